@@ -216,12 +216,28 @@ class _DenseStack:
 class _ModeFactor:
     """What a mode's sparse projection needs that does not depend on Q_i.
 
-    The null-space method: with V = Z⁻¹ E_m (n × n_m; one sparse LU of the
-    symmetric dynamic stiffness Z and n_m solves), the columns of V span the
-    null space of Z_oᵀ, so range(Z_o) = {r : Vᵀ r = 0}, and Vᵀ Z_m = I.  Every
+    The null-space method: the columns of V = Z⁻¹ E_m T (n × n_m; one sparse
+    LU of the symmetric dynamic stiffness Z and n_m solves) span the null
+    space of Z_oᵀ, so range(Z_o) = {r : Vᵀ r = 0}, and Vᵀ Z_m = Tᵀ.  Every
     least-squares problem of the kernel then reduces to a small dense system
     of size n_m (+ n_r), and the expanded shape is φ = Z⁻¹ r.
+
+    The basis change T (n_m × n_m) is what makes this accurate.  At a test
+    eigenvalue Z is nearly singular: Z⁻¹ = Σ_k ψ_k ψ_kᵀ / (λ_k − λ) is
+    dominated by the few model modes ψ_k with λ_k near λ, so every column of
+    Z⁻¹E_m is nearly parallel to them and rounding errors of relative size
+    ε‖Z‖/|λ_k − λ| (1e-5 on a frame in mm and rad) swamp the rest of the
+    span.  With T = [H, H⊥] D, where H is an orthonormal basis of the measured
+    partition of those near-null directions (two steps of block inverse
+    iteration with the same LU), only the first columns carry the resonant
+    part; the columns Z⁻¹E_m H⊥ have no component along it and are computed
+    to the accuracy of a well-conditioned solve.  D normalizes the columns.
+    The same near-null directions Ψ correct φ = Z⁻¹ r, whose rounding error
+    lies along them, so that φ_m equals the measured shape.
     """
+
+    #: Near-null directions set apart (the closest model modes to the test eigenvalue).
+    n_resonant = 3
 
     def __init__(self, Z: sp.csc_matrix, w: Weight, m: np.ndarray, o: np.ndarray):
         from .weighting import splu_symmetric
@@ -235,9 +251,22 @@ class _ModeFactor:
             raise ModelError("the dynamic stiffness K - lambda M is singular at a test "
                              "eigenvalue (the test frequency equals a model frequency exactly)"
                              ) from None
-        Em = np.zeros((n, m.size))
-        Em[m, np.arange(m.size)] = 1.0
-        self.V = self.lu.solve(Em)
+        n_m = m.size
+        d = min(self.n_resonant, n_m, n)
+        start = np.random.default_rng(0).standard_normal((n, d))
+        Y = self.lu.solve(self.lu.solve(start))
+        if not np.all(np.isfinite(Y)):
+            raise ModelError("the dynamic stiffness K - lambda M is numerically singular at a "
+                             "test eigenvalue")
+        self.psi = np.linalg.qr(Y)[0]                        # (n, d) near-null directions
+        T0 = np.linalg.qr(self.psi[m], mode="complete")[0]   # (n_m, n_m) orthogonal, [H, H⊥]
+        Em_T = np.zeros((n, n_m))
+        Em_T[m] = T0
+        V = self.lu.solve(Em_T)
+        scale = np.linalg.norm(V, axis=0)
+        self.V = V / scale
+        self.T = T0 / scale                                  # V = Z⁻¹ E_m T
+        self.logabsdet_T = -float(np.sum(np.log(scale)))
         if w.is_identity:
             self.G = self.V
             self.R = np.zeros((n, 0))
@@ -251,13 +280,24 @@ class _ModeFactor:
         """The stiffness that W inverts, applied to t (identity for W = I)."""
         return t if self.w.is_identity else np.asarray(self.w.stiffness @ t)
 
+    def expand(self, r: np.ndarray, F: np.ndarray | None) -> np.ndarray:
+        """φ = Z⁻¹ r (n, k) with its measured partition corrected to ``F`` (0 if None).
+
+        The rounding error of the solve lies along the near-null directions Ψ;
+        the component along them that makes φ_m miss F is removed.
+        """
+        phi = self.lu.solve(r)
+        miss = phi[self.m] if F is None else phi[self.m] - F
+        coef = np.linalg.lstsq(self.psi[self.m], miss, rcond=None)[0]
+        return phi - self.psi @ coef
+
 
 class _SparseProjector:
     """Least squares of one mode for one Q_i through a :class:`_ModeFactor`.
 
-    Minimizes ½ uᵀQ_u⁻¹u − tᵀr subject to Vᵀ r = F over r = K_W u + R b
+    Minimizes ½ uᵀQ_u⁻¹u − tᵀr subject to Vᵀ r = TᵀF over r = K_W u + R b
     (u = W r, Rᵀu = 0), with Q_u = Q (or Q/m for W = M^½K⁺).  With t = 0 and
-    F = φ_m this is the projection (Vᵀ Z_m φ_m = φ_m); with F = 0 and
+    F = φ_m this is the projection (Vᵀ Z_m φ_m = Tᵀφ_m); with F = 0 and
     t = Z⁻¹E_o h it gives x = N⁻¹ h.  The small saddle-point system is
     [S, −Ê; −Êᵀ, 0] with S = Gᵀ Q_u G, G = [K_W V, R].
     """
@@ -286,7 +326,7 @@ class _SparseProjector:
             rhs[:n_m + n_r] = f.G.T @ (self.qu[:, None] * Kt)
             rhs[n_m + n_r:] = -(f.R.T @ t)
         if F is not None:
-            rhs[:n_m] -= F
+            rhs[:n_m] -= f.T.T @ F
         sol = sla.lu_solve(self.small_lu, rhs)
         lam, b = sol[:n_m + n_r], sol[n_m + n_r:]
         u = -(self.qu[:, None] * (f.G @ lam))
@@ -294,7 +334,7 @@ class _SparseProjector:
             u += self.qu[:, None] * Kt
         r = u if f.w.is_identity else f.K_w(u) + f.R @ b
         y = u if f.w.m_sqrt is None else f.w.m_sqrt[:, None] * u
-        x = f.lu.solve(r)[f.o] if need_x else None
+        x = f.expand(r, F)[f.o] if need_x else None
         return x, y
 
     def project(self, Fm: np.ndarray, need_x: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -308,10 +348,11 @@ class _SparseProjector:
         return self._solve(None, self.f.lu.solve(Eo_h), h.shape[1])[0]
 
     def logdet_N(self) -> float:
-        """log det N = 2 log|det Z| + log det S − log det C, C = K_W Q K_W (Q for W = I).
+        """log det N = 2 log|det Z| + log det S − 2 log|det T| − log det C.
 
-        From [Z_o, C V]ᵀ C⁻¹ [Z_o, C V] = diag(N, S) and |det [Z_o, C V]| =
-        |det Z| det S (because Vᵀ = E_mᵀ Z⁻¹); W = I or a non-singular K_W only.
+        C = K_W Q K_W (Q for W = I).  From [Z_o, C V]ᵀ C⁻¹ [Z_o, C V] =
+        diag(N, S) and |det [Z_o, C V]| = |det Z| |det T| det S (because
+        Vᵀ = Tᵀ E_mᵀ Z⁻¹ and S = VᵀCV); W = I or a non-singular K_W only.
         """
         f = self.f
         if f.R.shape[1] or f.w.m_sqrt is not None:
@@ -321,7 +362,8 @@ class _SparseProjector:
         logdet_C = float(np.sum(np.log(self.q)))
         if not f.w.is_identity:
             logdet_C += 2.0 * f.w.lu.logabsdet()
-        return 2.0 * f.lu.logabsdet() + float(np.linalg.slogdet(S)[1]) - logdet_C
+        return (2.0 * f.lu.logabsdet() + float(np.linalg.slogdet(S)[1])
+                - 2.0 * f.logabsdet_T - logdet_C)
 
     def Ao_mul(self, x: np.ndarray) -> np.ndarray:
         return self.f.w.apply(np.asarray(self.f.Zo @ x)) / self.sq[:, None]

@@ -62,17 +62,14 @@ from pathlib import Path
 import numpy as np
 
 from bayesupdate.eigensens import update_eigensensitivity
-from bayesupdate.fem import Beam3D, Model
+from bayesupdate.fem import Model
+from bayesupdate.fem.examples import TOWER_NX, TOWER_NY, frame_tower, measured_dofs
 from bayesupdate.modal import solve_modes
 from bayesupdate.residual import ResidualProblem
 from bayesupdate.testdata import TestModes, draw_noisy_modes
 from bayesupdate.update import update
 
-# Sections in N-mm-t-s: columns stiffer about one axis so x- and y-sway separate.
-COLUMN = {"E": 2.0e5, "A": 1.16e4, "I1": 1.6e8, "I2": 0.9e8, "J": 2.0e8, "rho": 7.85e-9}
-BEAM = {"E": 2.0e5, "A": 8.0e3, "I1": 1.2e8, "I2": 0.5e8, "J": 1.0e8, "rho": 7.85e-9}
-NX, NY = 4, 3  # footprint nodes
-BAY = 3000.0  # mm, bay width and storey height
+NX, NY = TOWER_NX, TOWER_NY  # footprint nodes
 N_MODES = 12
 SENSOR_LEVELS = 8  # 8 levels x 4 corners x 3 translations = 96 sensor DOFs
 EXPECTED_MAC = 0.999
@@ -93,54 +90,13 @@ def n_levels(target_dofs: int) -> int:
 
 
 def build_tower(levels: int) -> Model:
-    """Clamped 4 × 3-node space-frame tower of ``levels`` storeys with 9 E parameters."""
-    model = Model(name=f"tower {NX}x{NY}x{levels}")
-
-    def nid(i, j, k):
-        return 1 + i + NX * (j + NY * k)
-
-    def zone(k):  # lower, middle, upper third
-        return min(3 * k // levels, 2)
-
-    for k in range(levels + 1):
-        for j in range(NY):
-            for i in range(NX):
-                model.add_node(nid(i, j, k), i * BAY, j * BAY, k * BAY)
-    eid = 0
-    for k in range(levels + 1):
-        for j in range(NY):
-            for i in range(NX):
-                a = nid(i, j, k)
-                if k < levels:
-                    eid += 1
-                    model.add(Beam3D(eid, (a, nid(i, j, k + 1)), dict(COLUMN),
-                                     group=f"col{zone(k)}", v=(1.0, 0.0, 0.0)))
-                if k == 0:
-                    continue
-                if i + 1 < NX:
-                    eid += 1
-                    model.add(Beam3D(eid, (a, nid(i + 1, j, k)), dict(BEAM),
-                                     group=f"bx{zone(k - 1)}", v=(0.0, 0.0, 1.0)))
-                if j + 1 < NY:
-                    eid += 1
-                    model.add(Beam3D(eid, (a, nid(i, j + 1, k)), dict(BEAM),
-                                     group=f"by{zone(k - 1)}", v=(0.0, 0.0, 1.0)))
-    for j in range(NY):
-        for i in range(NX):
-            model.fix(nid(i, j, 0))
-    for part, words in (("col", "columns"), ("bx", "x-beams"), ("by", "y-beams")):
-        for z, where in enumerate(("lower", "middle", "upper")):
-            model.add_parameter(f"E_{part}{z}", "E", group=f"{part}{z}", prior_cov=PRIOR_COV,
-                                description=f"E of the {where}-third {words}")
-    return model
+    """The ``frame-tower`` example of ``levels`` storeys (9 E parameters, prior COV 30 %)."""
+    return frame_tower(levels)
 
 
 def sensor_dofs(pm, levels: int) -> np.ndarray:
     """96 sensor DOFs: ux, uy, uz at the 4 corners of 8 evenly spaced levels."""
-    ks = np.unique(np.round(np.linspace(levels / SENSOR_LEVELS, levels, SENSOR_LEVELS)))
-    corners = [(0, 0), (NX - 1, 0), (0, NY - 1), (NX - 1, NY - 1)]
-    return np.array([pm.dofs.index(1 + i + NX * (j + NY * int(k)), lab)
-                     for k in ks for i, j in corners for lab in ("ux", "uy", "uz")])
+    return pm.dofs.indices(measured_dofs("frame-tower", levels=levels))
 
 
 def make_case(target_dofs: int, seed: int):
@@ -317,7 +273,8 @@ def run_isolated(target_dofs: int, method: str, seed: int, max_iter: int, tol: f
             proc.join()
             out = {"target_dofs": target_dofs, "method": method,
                    "error": f"timed out: estimator stopped after {timeout:.0f} s",
-                   "iterations_done": len(iterations), "wall_s": time.perf_counter() - t0}
+                   "iterations_done": len(iterations), "wall_s": time.perf_counter() - t0,
+                   "sources": _file_digest(*SOURCES)}
             if started is not None:
                 out.update({k: v for k, v in started.items() if k not in ("wall", "cpu")})
                 stamps = [(started["wall"], started["cpu"])]

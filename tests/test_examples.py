@@ -133,3 +133,17 @@ def test_unknown_example_name():
         example("bridge")
     with pytest.raises(ModelError, match="at least one storey"):
         shear_building(0)
+
+
+def test_frame_tower_size_sensors_and_clamped_modes():
+    """72 free DOFs per storey, 96 translational sensors, no rigid modes (clamped base)."""
+    from bayesupdate.modal import solve_modes
+
+    pm = example("frame-tower", levels=10).assemble()
+    assert pm.n_dof == 72 * 10 and pm.n_params == 9
+    dofs = measured_dofs("frame-tower", levels=10)
+    assert len(dofs) == 96 and {lab for _, lab in dofs} == {"ux", "uy", "uz"}
+    sol = solve_modes(pm.stiffness(), pm.mass(), 6)
+    assert sol.n_rigid == 0 and sol.frequencies_hz[0] > 0.1
+    with pytest.raises(ModelError, match="at least 8 storeys"):
+        example("frame-tower", levels=5)

@@ -163,3 +163,41 @@ def test_logdet_of_projection_normal_matrix(backend, weighting):
         Ao = A[:, prob.o]
         ref = np.linalg.slogdet(Ao.T @ Ao)[1]
         assert mode.logdet_N == pytest.approx(ref, rel=1e-8, abs=1e-8)
+
+
+@pytest.mark.parametrize("weighting", ["identity", "flexibility"])
+def test_sparse_backend_is_accurate_near_resonance(weighting):
+    """Sparse and dense kernels agree on an ill-conditioned frame (mm and rad units).
+
+    At a noisy test eigenvalue Z = K − λM of the frame tower is nearly singular
+    (cond ≈ 1e11), so a null-space basis Z⁻¹E_m taken column by column loses
+    about 5 digits (before the basis change T of ``_ModeFactor`` the misfit
+    differed by 2e-4 relative and jittered by 0.5 under 1e-8 steps).  The dense
+    normal-equation kernel is the reference; the misfit must be smooth too.
+    """
+    from bayesupdate.fem.examples import example, measured_dofs
+    from bayesupdate.modal import solve_modes
+    from bayesupdate.testdata import draw_noisy_modes
+
+    pm = example("frame-tower", levels=8).assemble()
+    dofs = pm.dofs.indices(measured_dofs("frame-tower", levels=8))
+    truth = np.array([1.05, 0.91, 0.82, 0.81, 1.13, 1.17, 1.04, 1.09, 1.02])
+    sol = solve_modes(pm.stiffness(truth), pm.mass(truth), 8)
+    sigma = 0.002 * 2 * np.pi * sol.frequencies_hz[0]
+    ((f, shapes),) = draw_noisy_modes(sol.frequencies_hz, sol.shapes[dofs], sigma_omega=sigma,
+                                      expected_mac=0.999, rng=3)
+    test = TestModes(f, shapes, dofs, sigma_omega=sigma, expected_mac=0.999)
+    dense = ResidualProblem(pm, test, weighting=weighting, backend="dense", dense_max=10**4)
+    sparse = ResidualProblem(pm, test, weighting=weighting, backend="sparse")
+    a, b = dense.evaluate(truth), sparse.evaluate(truth)
+    assert abs(a.misfit - b.misfit) < 1e-8 * a.misfit
+    np.testing.assert_allclose(b.gradient, a.gradient, rtol=1e-4,
+                               atol=1e-6 * np.abs(a.gradient).max())
+    q = [m.q for m in b.modes]
+    e = np.zeros(truth.size)
+    e[0] = 1e-7
+    up = sparse.evaluate(truth + e, jacobian=False, q_fixed=q).misfit
+    down = sparse.evaluate(truth - e, jacobian=False, q_fixed=q).misfit
+    ref = dense.evaluate(truth + e, jacobian=False, q_fixed=q).misfit - \
+        dense.evaluate(truth - e, jacobian=False, q_fixed=q).misfit
+    assert abs((up - down) - ref) < 1e-3 * abs(ref) + 1e-9 * a.misfit

@@ -12,6 +12,11 @@ Each builder returns an unassembled :class:`~bayesupdate.fem.model.Model`
   (96 sensor DOFs), nine parameters.  Units N, mm, t, s.
 * ``"shear-building"`` — an n-storey shear building, one ``ux`` DOF per floor,
   one stiffness multiplier per storey.  SI units.
+* ``"frame-tower"`` — a clamped 4 × 3-column space-frame tower of Beam3D
+  elements, 72 DOFs per storey (``levels`` storeys: 10^3 to 10^5 DOFs), nine
+  parameters (E of the columns, x- and y-beams in its lower, middle and upper
+  thirds, prior COV 30 %), 96 sensor DOFs (three translations at the four
+  corners of eight levels).  Units N, mm, t, s.  The scale benchmark's model.
 
 ``measured_dofs(name)`` gives the standard sensor set of each as a list of
 ``(node, label)`` pairs.
@@ -29,7 +34,7 @@ from .model import Model
 
 __all__ = [
     "EXAMPLES", "example", "measured_dofs", "planar_truss", "ladder_frame", "shear_building",
-    "tube_section",
+    "frame_tower", "tube_section",
 ]
 
 # ------------------------------------------------------------------ planar truss
@@ -255,11 +260,96 @@ def shear_building(n_stories: int = 5) -> Model:
     return model
 
 
+# ------------------------------------------------------------------ frame tower
+# Sections in N-mm-t-s: columns stiffer about one axis so that x- and y-sway separate.
+TOWER_COLUMN = {"E": 2.0e5, "A": 1.16e4, "I1": 1.6e8, "I2": 0.9e8, "J": 2.0e8, "rho": 7.85e-9}
+TOWER_BEAM = {"E": 2.0e5, "A": 8.0e3, "I1": 1.2e8, "I2": 0.5e8, "J": 1.0e8, "rho": 7.85e-9}
+TOWER_NX, TOWER_NY = 4, 3  # footprint nodes
+TOWER_BAY = 3000.0  # mm, bay width and storey height
+TOWER_SENSOR_LEVELS = 8
+TOWER_PRIOR_COV = 0.3
+
+
+def _tower_node(i: int, j: int, k: int) -> int:
+    return 1 + i + TOWER_NX * (j + TOWER_NY * k)
+
+
+def frame_tower(levels: int = 12) -> Model:
+    """A clamped 4 × 3-node space-frame tower of ``levels`` storeys, 9 E parameters.
+
+    Columns (Beam3D, ``TOWER_COLUMN``) run up from a clamped 3 × 2-bay footprint
+    of 3 m bays; x- and y-beams (``TOWER_BEAM``) tie every floor.  The tower has
+    72 free DOFs per storey and banded matrices, so its size is set by its height.
+    Parameters ``E_col0..2``, ``E_bx0..2``, ``E_by0..2`` scale E of the columns,
+    x-beams and y-beams of the lower, middle and upper thirds (prior COV 30 %).
+
+    Parameters
+    ----------
+    levels : int
+        Storeys (≥ 8, so that each sensor level is a distinct floor).
+
+    Returns
+    -------
+    Model
+    """
+    levels = int(levels)
+    if levels < TOWER_SENSOR_LEVELS:
+        raise ModelError(f"a frame tower needs at least {TOWER_SENSOR_LEVELS} storeys, "
+                         f"got {levels}")
+    model = Model(name=f"frame-tower-{TOWER_NX}x{TOWER_NY}x{levels}")
+    nid = _tower_node
+
+    def zone(k):  # lower, middle, upper third
+        return min(3 * k // levels, 2)
+
+    for k in range(levels + 1):
+        for j in range(TOWER_NY):
+            for i in range(TOWER_NX):
+                model.add_node(nid(i, j, k), i * TOWER_BAY, j * TOWER_BAY, k * TOWER_BAY)
+    eid = 0
+    for k in range(levels + 1):
+        for j in range(TOWER_NY):
+            for i in range(TOWER_NX):
+                a = nid(i, j, k)
+                if k < levels:
+                    eid += 1
+                    model.add(Beam3D(eid, (a, nid(i, j, k + 1)), dict(TOWER_COLUMN),
+                                     group=f"col{zone(k)}", v=(1.0, 0.0, 0.0)))
+                if k == 0:
+                    continue
+                if i + 1 < TOWER_NX:
+                    eid += 1
+                    model.add(Beam3D(eid, (a, nid(i + 1, j, k)), dict(TOWER_BEAM),
+                                     group=f"bx{zone(k - 1)}", v=(0.0, 0.0, 1.0)))
+                if j + 1 < TOWER_NY:
+                    eid += 1
+                    model.add(Beam3D(eid, (a, nid(i, j + 1, k)), dict(TOWER_BEAM),
+                                     group=f"by{zone(k - 1)}", v=(0.0, 0.0, 1.0)))
+    for j in range(TOWER_NY):
+        for i in range(TOWER_NX):
+            model.fix(nid(i, j, 0))
+    for part, words in (("col", "columns"), ("bx", "x-beams"), ("by", "y-beams")):
+        for z, where in enumerate(("lower", "middle", "upper")):
+            model.add_parameter(f"E_{part}{z}", "E", group=f"{part}{z}",
+                                prior_cov=TOWER_PRIOR_COV,
+                                description=f"E of the {where}-third {words}")
+    return model
+
+
+def _tower_sensor_dofs(levels: int) -> list[tuple[int, str]]:
+    ks = np.unique(np.round(np.linspace(levels / TOWER_SENSOR_LEVELS, levels,
+                                        TOWER_SENSOR_LEVELS)))
+    corners = [(0, 0), (TOWER_NX - 1, 0), (0, TOWER_NY - 1), (TOWER_NX - 1, TOWER_NY - 1)]
+    return [(_tower_node(i, j, int(k)), lab)
+            for k in ks for i, j in corners for lab in ("ux", "uy", "uz")]
+
+
 # ----------------------------------------------------------------------- registry
 EXAMPLES: dict[str, Callable[..., Model]] = {
     "planar-truss": planar_truss,
     "ladder-frame": ladder_frame,
     "shear-building": shear_building,
+    "frame-tower": frame_tower,
 }
 
 
@@ -274,9 +364,10 @@ def example(name: str, **kwargs) -> Model:
     Parameters
     ----------
     name : str
-        ``"planar-truss"``, ``"ladder-frame"`` or ``"shear-building"``.
+        ``"planar-truss"``, ``"ladder-frame"``, ``"shear-building"`` or ``"frame-tower"``.
     **kwargs
-        Passed to the builder (``n_stories`` for the shear building).
+        Passed to the builder (``n_stories`` for the shear building, ``levels``
+        for the frame tower).
 
     Returns
     -------
@@ -294,19 +385,23 @@ def measured_dofs(name: str, **kwargs) -> list[tuple[int, str]]:
     name : str
         Example name.
     **kwargs
-        ``n_stories`` for the shear building (default 5).
+        ``n_stories`` for the shear building (default 5), ``levels`` for the
+        frame tower (default 12).
 
     Returns
     -------
     list of (int, str)
         Planar truss: 7 DOFs spread over both chords; ladder frame: the 96 DOFs
         of the 16 sensor locations; shear building: ``ux`` at floors 1, the
-        middle floor and the roof.
+        middle floor and the roof; frame tower: ux, uy, uz at the four corners
+        of eight evenly spaced levels (96 DOFs).
     """
     _check_name(name)
     if name == "planar-truss":
         return list(TRUSS_MEASURED)
     if name == "ladder-frame":
         return [(node, lab) for node in _ladder_sensor_nodes() for lab in DOF_LABELS]
+    if name == "frame-tower":
+        return _tower_sensor_dofs(int(kwargs.get("levels", 12)))
     n = int(kwargs.get("n_stories", 5))
     return [(i, "ux") for i in sorted({1, (n + 1) // 2, n})]
