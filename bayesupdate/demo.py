@@ -76,7 +76,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 
 __all__ = [
     "DEMO_SEED", "LADDER_TRUTH", "LADDER_SIGMA_OMEGA", "LADDER_EXPECTED_MAC",
@@ -138,7 +137,9 @@ def ladder_joint_nodes(model) -> list[int]:
 
 def _rotation_scale(dofmap, length: float) -> np.ndarray:
     """Per-DOF factor of the sensor units: ``length`` for rotations, 1 otherwise."""
-    return np.array([length if lab.startswith("r") else 1.0 for _, lab in dofmap.free])
+    from .units import rotation_scale
+
+    return rotation_scale(dofmap, length)
 
 
 def _case_text(sensor_nodes: list[int], joint_nodes: list[int]) -> str:
@@ -271,17 +272,11 @@ def sensor_units(spec, rotation_length: float = ROTATION_LENGTH):
     -------
     CaseSpec
     """
-    from .fem.parametric import ParametricModel
+    from .units import scale_rotations
 
     pm = spec.model
     s = _rotation_scale(pm.dofs, float(rotation_length))
-    inv = sp.diags(1.0 / s)
-
-    def scaled(terms):
-        return {k: sp.csr_matrix(inv @ mat @ inv) for k, mat in terms.items()}
-
-    model = ParametricModel(pm.dofs, pm.parameters, scaled(pm.stiffness_terms),
-                            scaled(pm.mass_terms), pm.name, pm.geometry, pm.element_dofs)
+    model = scale_rotations(pm, rotation_length)
     test = replace(spec.test, shapes=spec.test.shapes * s[spec.test.dofs][:, None],
                    meta={**spec.test.meta, "rotation_length": float(rotation_length)})
     note = f"rotations in sensor units (x {rotation_length:g})"

@@ -3,7 +3,10 @@
 Problems (issue "Scale and the peer", item 4): on the planar truss, the shear
 building and the ladder frame, the truth is drawn within ±50 % of nominal for
 every parameter, the measured-DOF set is drawn at random, and the test data
-carry Appendix-level noise (σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999).  Every
+carry Appendix-level noise (σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999).  The
+ladder measures rotations beside translations, so its problems are posed in
+sensor units (rotations × 50 mm, :mod:`bayesupdate.units`), where the isotropic
+A2 noise is the physical one.  Every
 method is run on every problem; the suite counts crashes (exceptions),
 non-finite estimates, converged runs, and the reasons given by the others.
 
@@ -51,6 +54,11 @@ def problem(model_name: str, seed: int):
     from bayesupdate.testdata import simulate
 
     pm = example(model_name).assemble()
+    if model_name == "ladder-frame":
+        from bayesupdate.demo import ROTATION_LENGTH
+        from bayesupdate.units import scale_rotations
+
+        pm = scale_rotations(pm, ROTATION_LENGTH)
     rng = np.random.default_rng(seed)
     truth = pm.initial * rng.uniform(0.5, 1.5, pm.n_params)
     if model_name == "planar-truss":
