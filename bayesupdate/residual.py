@@ -527,15 +527,15 @@ class ResidualProblem:
             def weighted_measured_columns():
                 return WZ[:, :, m]
         else:
-            K = self.model.stiffness(p).tocsc()
-            M = self.model.mass(p).tocsc()
-            factors = [_ModeFactor((K - li * M).tocsc(), w, m, o) for li in lam]
+            M, factors = self._sparse_factors(p, w)
 
             def make(q):
                 return _SparseStack(factors, q)
 
             def weighted_measured_columns():
-                return np.stack([w.apply(f.Z[:, m].toarray()) for f in factors])
+                # W Z_m = W K E_m − λ_i W M E_m: W applied to 2 n_m columns, not k n_m
+                WKm, WMm = self._wm_columns
+                return WKm[None] - lam[:, None, None] * WMm[None]
 
         if q_fixed is not None:
             q = np.array([np.asarray(qi, dtype=float) for qi in q_fixed])
@@ -560,6 +560,57 @@ class ResidualProblem:
         if jacobian:
             self._jacobian(modes, proj, w, p, phi, r, sq)
         return KernelEvaluation(p, modes)
+
+    def _sparse_factors(self, p: np.ndarray, w: Weight):
+        """M(p) and the per-mode :class:`_ModeFactor` at ``p`` (sparse path).
+
+        The factors (one LU of Z_i and the null-space basis V per mode) do not
+        depend on Q_i, so they are kept for the last ``p``: the estimator
+        evaluates a trial point with Q_i held and then again, at the accepted
+        point, with Q_i recomputed and the Jacobian, and the second call reuses
+        them.  W K E_m and W M E_m (for the Eq. 34 predictor) are kept with them.
+        """
+        cached = getattr(self, "_factor_cache", None)
+        if cached is not None and cached[1] is w and np.array_equal(cached[0], p):
+            return cached[2], cached[3]
+        self._factor_cache = None  # free the old factors before making new ones
+        K = self.model.stiffness(p).tocsc()
+        M = self.model.mass(p).tocsc()
+        factors = [_ModeFactor((K - li * M).tocsc(), w, self.m, self.o) for li in self.lam]
+        self._wm_columns = (w.apply(K[:, self.m].toarray()), w.apply(M[:, self.m].toarray()))
+        self._factor_cache = (np.array(p, copy=True), w, M, factors)
+        return M, factors
+
+    def _residual_variance(self, M, w: Weight | None, make,
+                           weighted_measured_columns) -> np.ndarray:
+        """Eq. 34 predictor–corrector: from φ_m only, then after one projection.
+
+        ``M`` is the mass matrix and ``w`` the weight, or (dense path) ``M`` is
+        already W M and ``w`` is None.
+        """
+        m, o, n = self.m, self.o, self.model.n_dof
+        k = self.lam.size
+        s2, ql = self.s2_phi[:, None], self.q_lambda[:, None]
+
+        def wm(v):
+            return np.asarray(M @ v) if w is None else w.apply(np.asarray(M @ v))
+
+        def wm_measured(v):
+            return np.asarray(M[:, m] @ v) if w is None else w.apply(np.asarray(M[:, m] @ v))
+
+        WZm = weighted_measured_columns()                      # (k, n, n_m)
+        WMphi = wm_measured(self.phi_m).T                      # (k, n)
+        q0 = self._floor(s2 * np.sum(WZm**2, axis=2) + ql * WMphi**2)
+        # corrector: P_i = [I; P_o] from the predictor's projection
+        eye = np.broadcast_to(np.eye(m.size), (k, m.size, m.size))
+        proj0 = make(q0)
+        _, WZP = proj0.project(eye, need_x=False, identity=True)
+        x, _ = proj0.project(self.phi_m.T[:, :, None])
+        phi = np.zeros((n, k))
+        phi[m] = self.phi_m
+        phi[o] = x[:, :, 0].T
+        WMphi = wm(phi).T
+        return self._floor(s2 * np.sum(WZP**2, axis=2) + ql * WMphi**2)
 
     def _residual_variance(self, M, w: Weight | None, make,
                            weighted_measured_columns) -> np.ndarray:

@@ -38,13 +38,15 @@ METHODS = (
     ("consistent b=0.95", {"method": "consistent", "beta": 0.95}),
     ("consistent b=1", {"method": "consistent", "beta": 1.0}),
     ("basic", {"method": "basic"}),
+    ("eigensensitivity", {}),  # the peer (bayesupdate.eigensens), same prior and data
 )
 
 #: model: (number of test modes, max_iter, methods run)
 SETUP = {
     "planar-truss": (5, 300, [m for m, _ in METHODS]),
     "shear-building": (3, 300, [m for m, _ in METHODS]),
-    "ladder-frame": (10, 60, ["gauss-newton", "consistent b=0.95", "consistent b=1"]),
+    "ladder-frame": (10, 60, ["gauss-newton", "consistent b=0.95", "consistent b=1",
+                              "eigensensitivity"]),
 }
 
 
@@ -79,6 +81,7 @@ def problem(model_name: str, seed: int):
 
 def run_one(args: tuple[str, int, str]) -> dict:
     """Run one method on one problem; never raises (a crash is recorded)."""
+    from bayesupdate.eigensens import update_eigensensitivity
     from bayesupdate.update import update
 
     model_name, seed, label = args
@@ -87,14 +90,32 @@ def run_one(args: tuple[str, int, str]) -> dict:
     t0 = time.perf_counter()
     try:
         pm, test, truth = problem(model_name, seed)
-        res = update(pm, test, max_iter=SETUP[model_name][1], keep_evaluation=False, **kwargs)
+        if label == "eigensensitivity":
+            res = update_eigensensitivity(pm, test, max_iter=SETUP[model_name][1])
+        else:
+            res = update(pm, test, max_iter=SETUP[model_name][1], keep_evaluation=False,
+                         **kwargs)
         finite = bool(np.all(np.isfinite(res.estimate)))
-        out.update(converged=bool(res.converged) and finite, reason=res.reason,
+        # the reference: the same objective minimized from the truth (Gauss-Newton for
+        # the residual methods); a run that converged to an objective above it (beyond a
+        # unit of chi-square) found another stationary point, not the minimum near the truth
+        if label == "eigensensitivity":  # its own objective, from the truth
+            ref = update_eigensensitivity(pm, test, max_iter=SETUP[model_name][1], start=truth)
+        else:
+            ref = update(pm, test, method="gauss-newton", start=truth,
+                         max_iter=SETUP[model_name][1], keep_evaluation=False)
+        converged = bool(res.converged) and finite
+        in_basin = converged and bool(ref.converged) and \
+            res.objective <= ref.objective + max(1.0, 1e-6 * abs(ref.objective))
+        out.update(converged=converged, reason=res.reason,
                    iterations=res.iterations, finite=finite, crash=None,
+                   objective=float(res.objective), objective_from_truth=float(ref.objective),
+                   truth_basin=in_basin,
                    max_rel_error=float(np.max(np.abs(res.estimate - truth) / truth)))
     except Exception as exc:  # the suite's job is to record crashes, not to stop at one
         out.update(converged=False, reason=f"crash: {type(exc).__name__}: {exc}",
-                   iterations=0, finite=False, crash=type(exc).__name__, max_rel_error=None)
+                   iterations=0, finite=False, crash=type(exc).__name__, max_rel_error=None,
+                   truth_basin=False)
     out["time_s"] = time.perf_counter() - t0
     return out
 
@@ -112,6 +133,7 @@ def summarize(rows: list[dict]) -> list[dict]:
         table.append({
             "model": model_name, "method": label, "runs": len(sub),
             "converged": len(conv), "rate": len(conv) / len(sub),
+            "truth_basin": sum(bool(r.get("truth_basin")) for r in sub),
             "crashes": sum(r["crash"] is not None for r in sub),
             "non_finite": sum(not r["finite"] and r["crash"] is None for r in sub),
             "said_why": all(bool(r["reason"]) for r in sub),
@@ -158,12 +180,14 @@ if __name__ == "__main__":
     a = ap.parse_args()
     result = main(a.truss, a.shear, a.ladder, a.seed, a.workers,
                   Path(__file__).resolve().parent / "results" / "robustness.json")
-    print(f"{'model':<16}{'method':<20}{'runs':>5}{'conv':>6}{'rate':>7}{'crash':>6}{'NaN':>5}"
-          f"{'med it':>8}{'med s':>7}  failures")
+    print(f"{'model':<16}{'method':<20}{'runs':>5}{'conv':>6}{'rate':>7}{'basin':>6}{'crash':>6}"
+          f"{'NaN':>5}{'med it':>8}{'med s':>7}  failures")
     for r in result["summary"]:
         print(f"{r['model']:<16}{r['method']:<20}{r['runs']:>5}{r['converged']:>6}"
-              f"{r['rate']:>7.1%}{r['crashes']:>6}{r['non_finite']:>5}"
+              f"{r['rate']:>7.1%}{r['truth_basin']:>6}{r['crashes']:>6}{r['non_finite']:>5}"
               f"{(r['median_iterations'] or 0):>8.0f}{r['median_time_s']:>7.2f}  "
               f"{r['failure_reasons']}")
     print(f"gauss-newton converged on {result['gauss_newton_rate']:.1%} of its problems; "
           f"wall time {result['wall_time_s']:.0f} s")
+    print("basin: converged runs whose objective is at most that of the same objective "
+          "minimized from the truth (+1); the others found another stationary point")
