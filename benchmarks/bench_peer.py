@@ -203,7 +203,7 @@ def run_case(target_dofs: int, method: str, seed: int, max_iter: int, tol: float
     rel_err = (res.estimate - truth) / truth
     out = dict(info)
     out.update({
-        "target_dofs": target_dofs, "method": method, "build_s": build_s,
+        "target_dofs": target_dofs, "method": method, "build_s": build_s, "max_iter": max_iter,
         "converged": bool(res.converged), "reason": res.reason, "iterations": int(res.iterations),
         "total_s": total_s, "total_cpu_s": cpu_s, "time_per_iteration_s": per_iter,
         "cpu_per_iteration_s": per_iter_cpu,
