@@ -24,10 +24,28 @@ from bayesupdate.nastran import LADDER_BDF_PARAMETERS, read_bdf_model
 
 
 def test_regenerated_data_equal_the_shipped_files(tmp_path):
+    """The shipped files are what ``make_ladder_demo_data(seed=0)`` writes.
+
+    The case and the BDF must match byte for byte.  The UFF holds eigen-solution
+    output at the 6 significant digits of E13.5; modes 2 and 3 are 0.05 % apart,
+    so the small (rotational) components of their shapes move in the sixth digit
+    with another BLAS thread count.  The UFF must give the same frequencies to
+    1e-6 and the same shapes to MAC > 1 − 1e-9.
+    """
+    from bayesupdate.testdata.uff import read_uff_modes
+
     paths = make_ladder_demo_data(tmp_path, seed=0)
-    for key in ("test", "case", "model"):
+    for key in ("case", "model"):
         shipped = data_dir() / paths[key].name
         assert paths[key].read_bytes() == shipped.read_bytes(), paths[key].name
+    dofmap = read_bdf_model(paths["model"], parameters=LADDER_BDF_PARAMETERS).assemble().dofs
+    new = read_uff_modes(paths["test"], dofmap)
+    old = read_uff_modes(data_dir() / paths["test"].name, dofmap)
+    np.testing.assert_array_equal(new.dofs, old.dofs)
+    np.testing.assert_allclose(new.frequencies_hz, old.frequencies_hz, rtol=1e-6)
+    a, b = new.shapes, old.shapes
+    mac_diag = (np.sum(a * b, axis=0) ** 2) / (np.sum(a * a, axis=0) * np.sum(b * b, axis=0))
+    assert np.all(mac_diag > 1.0 - 1e-9)
     other = make_ladder_demo_data(tmp_path / "seed1", seed=1)["test"]
     assert other.read_bytes() != paths["test"].read_bytes()
 

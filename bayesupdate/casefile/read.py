@@ -1,242 +1,40 @@
-"""Case files (TOML): a model, its test data, solver options and staged updates.
-
-::
-
-    model = "frame.bdf"        # or example = "ladder-frame", or matrices = "CASEDIR"
-    test = "modes.uff"         # or a test.json; paths are relative to the case file
-    modes = [1, 2, 3]          # optional: test modes used (1-based numbers of the test file)
-    sigma_omega = 0.3376       # optional noise model, rad/s (Eq. A1)
-    expected_mac = 0.999       # optional (Eq. A2)
-    description = "..."        # optional free text
-
-    [example_options]          # optional keyword arguments of the example builder
-    n_stories = 5              #   (shear-building)
-
-    [solver]                   # optional: method, beta, weighting, max_iter, tol
-    method = "gauss-newton"
-
-    [uff]                      # optional, UFF test files only
-    sign_map = [[12, "uz", -1], ["ry", -1]]     # (node, direction) or direction: sign
-    direction_map = [["uy", "uz"], [7, "ux", "-uy"]]
-
-    [truth]                    # optional: true parameter values (synthetic data)
-    I1 = 0.94
-
-    [[parameter]]              # see "Parameters" below
-    name = "I1"
-    prior_cov = 0.03
-
-    [[stage]]                  # optional staged updates (the paper's LADDER, Sec. V.B)
-    name = "joint rotations"
-    parameters = ["K_thx", "K_thy", "K_thz"]
-    modes = [1, 2, 3, 4, 5, 6, 7, 8]
-    reduction = "guyan"        # "guyan", "craig-bampton" (with n_modes = k) or "none"
-    extra_dofs = ["rx", [3005, "ry"]]           # kept DOFs besides the sensors (projected)
-    method = "gauss-newton"    # any [solver] key overrides [solver] for this stage
-
-Parameters
-----------
-Built-in examples (``example = ...``)
-    Without ``[[parameter]]`` the example's own parameters are used, with
-    their priors.  With it, exactly the listed parameters are updated: an
-    entry ``name = "I1"`` takes the example's parameter of that name,
-    ``parameter = "K_thx"`` with ``name = "Kr"`` takes it under a new name,
-    and ``property`` with ``group`` (or ``elements``) defines a new one (a
-    multiplier of that property, see :mod:`bayesupdate.fem.model`).
-    ``prior_cov`` (prior COV, a fraction), ``initial`` (prior mean and
-    starting value) and ``description`` override the example's values; a new
-    parameter without ``prior_cov`` has no prior.  Example parameters that are
-    not listed are held at their initial values (dropped from the model when
-    that value is 1, the nominal property, else frozen with
-    :meth:`ParametricModel.fixed`).
-Matrix cases (``matrices = ...``)
-    Entries select, rename (``parameter``) and re-prior existing parameters
-    of ``parameters.csv``; the others are held at their initial values.  The
-    case's ``test.json`` is the default test.
-Bulk data (``model = "x.bdf"``)
-    Entries ``name, card, id, field`` (and optional ``initial``,
-    ``prior_cov``, ``description``) are passed as dictionaries to
-    ``bayesupdate.nastran.read_bdf_model(path, parameters=[...])``.
-
-Stages
-------
-:func:`run_stages` runs the stages in order.  The free parameters of a stage
-are its ``parameters``; every other parameter is held at its current value
-(the initial value, or the estimate of the last stage that freed it) through
-:meth:`ParametricModel.fixed`.  A stage uses its ``modes`` (numbers of the
-test file, among those selected by the top-level ``modes``; default all) and
-its ``reduction``: ``"guyan"`` or ``"craig-bampton"`` update a model reduced
-to the measured DOFs plus ``extra_dofs`` (and ``n_modes`` fixed-interface
-modes) with :func:`bayesupdate.reduced.reduce_for_update`, its basis computed
-at the stage's starting point; ``"none"`` updates the full model and
-projects the unmeasured DOFs (Eq. 12).  Each stage starts from the previous
-stage's estimates but keeps the ORIGINAL prior (mean and covariance) of the
-case: the previous posterior already contains the information of the modes it
-used, and the stages of Sec. V.B reuse those modes (1–8, then 1–9, then
-1–12), so using it as the next prior would count the same data twice and
-report intervals that are too narrow.  The covariance of a stage is that of
-its free parameters given the held ones at their point values (conditional,
-not marginal).  Without ``[[stage]]`` there is one stage, ``"all"``: every
-parameter, every selected mode, no reduction.
-
-Every problem is one :class:`CaseFileError` line that names the case file and
-the bad key or value.
-"""
+"""Reading and validating TOML case files (format: :mod:`bayesupdate.casefile`)."""
 
 from __future__ import annotations
 
 import math
 import os
 import tomllib
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .fem.dofs import DOF_LABELS, ModelError, label_index
-from .fem.parametric import Parameter, ParametricModel
-from .testdata.modes import TestModes
+from ..errors import InputError
+from ..fem.dofs import DOF_LABELS, ModelError, label_index
+from ..fem.parametric import Parameter, ParametricModel
+from ..testdata.modes import TestModes
+from .spec import (
+    _PER_MODE_META,
+    BDF_PARAMETER_KEYS,
+    BDF_SUFFIXES,
+    EXAMPLE_PARAMETER_KEYS,
+    MATRIX_PARAMETER_KEYS,
+    REDUCTIONS,
+    SOLVER_KEYS,
+    STAGE_KEYS,
+    TOP_KEYS,
+    UFF_KEYS,
+    UFF_SUFFIXES,
+    CaseFileError,
+    CaseSpec,
+    SolverOptions,
+    Stage,
+    _Bad,
+)
 
-__all__ = [
-    "CaseFileError", "CaseSpec", "SolverOptions", "Stage", "load_case_any", "read_case_file",
-    "run_stages", "staged_estimate",
-]
-
-TOP_KEYS = ("model", "example", "matrices", "test", "modes", "sigma_omega", "expected_mac",
-            "description", "example_options", "solver", "uff", "truth", "parameter", "stage")
-SOLVER_KEYS = ("method", "beta", "weighting", "max_iter", "tol")
-STAGE_KEYS = ("name", "parameters", "modes", "reduction", "n_modes", "extra_dofs") + SOLVER_KEYS
-EXAMPLE_PARAMETER_KEYS = ("name", "parameter", "property", "group", "elements", "initial",
-                          "prior_cov", "description")
-MATRIX_PARAMETER_KEYS = ("name", "parameter", "initial", "prior_cov", "description")
-BDF_PARAMETER_KEYS = ("name", "card", "id", "field", "initial", "prior_cov", "description")
-UFF_KEYS = ("sign_map", "direction_map")
-REDUCTIONS = ("none", "guyan", "craig-bampton")
-#: Per-mode entries of ``TestModes.meta`` (UFF reader, synthetic data) subset with the modes.
-_PER_MODE_META = ("uff_sets", "mode_numbers", "load_cases", "complex", "complexity", "damping",
-                  "modal_mass", "frequencies_hz_estimator2", "frequencies_hz_true")
-BDF_SUFFIXES = (".bdf", ".dat", ".nas", ".blk")
-UFF_SUFFIXES = (".uff", ".unv")
-
-
-class CaseFileError(InputError):
-    """A case file that cannot be used (one line naming the file and the problem)."""
-
-
-class _Bad(Exception):
-    """A problem found in the case file (wrapped with its name)."""
-
-
-# --------------------------------------------------------------------- types
-@dataclass(frozen=True)
-class SolverOptions:
-    """Options of :func:`bayesupdate.update.update`.
-
-    Attributes
-    ----------
-    method : {"basic", "consistent", "gauss-newton"}
-    beta : float
-        β of Eq. 35 (``consistent``), in [0, 1].
-    weighting : str
-        W of Eq. 32, one of :data:`bayesupdate.weighting.WEIGHTINGS`.
-    max_iter : int
-    tol : float
-        Convergence threshold on the relative parameter step.
-    """
-
-    method: str = "gauss-newton"
-    beta: float = 0.95
-    weighting: str = "flexibility"
-    max_iter: int = 200
-    tol: float = 1e-8
-
-    def as_kwargs(self) -> dict:
-        """Keyword arguments for :func:`bayesupdate.update.update`."""
-        return {"method": self.method, "beta": self.beta, "weighting": self.weighting,
-                "max_iter": self.max_iter, "tol": self.tol}
-
-
-@dataclass(frozen=True)
-class Stage:
-    """One stage of a staged update (Sec. V.B).
-
-    Attributes
-    ----------
-    name : str
-    parameters : tuple of str
-        The free parameters; the others are held at their current values.
-    modes : tuple of int
-        Test mode numbers (1-based numbers of the test file) used.
-    reduction : {"none", "guyan", "craig-bampton"}
-    n_modes : int
-        Fixed-interface modes kept by ``craig-bampton`` (0 otherwise).
-    extra_dofs : tuple of int
-        Global DOF indices kept besides the measured ones (projected).
-    solver : SolverOptions
-    """
-
-    name: str
-    parameters: tuple[str, ...]
-    modes: tuple[int, ...]
-    reduction: str = "none"
-    n_modes: int = 0
-    extra_dofs: tuple[int, ...] = ()
-    solver: SolverOptions = SolverOptions()
-
-
-@dataclass(frozen=True)
-class CaseSpec:
-    """A validated case: model, test modes, solver options and stages.
-
-    Attributes
-    ----------
-    path : Path
-        The case file (or matrix case directory).
-    model : ParametricModel
-        With exactly the parameters to update.
-    test : TestModes
-        The selected test modes, noise model applied.
-    mode_numbers : tuple of int
-        1-based number, in the test file, of every column of ``test``.
-    solver : SolverOptions
-        The ``[solver]`` options (stages may override them).
-    stages : tuple of Stage
-        Never empty (the implicit stage ``"all"`` without ``[[stage]]``).
-    truth : dict or None
-        True parameter values if the case records them.
-    kind : {"toml", "matrix"}
-    model_source, test_source : str
-        Where the model and the test came from.
-    description : str
-    """
-
-    path: Path
-    model: ParametricModel
-    test: TestModes
-    mode_numbers: tuple[int, ...]
-    solver: SolverOptions
-    stages: tuple[Stage, ...]
-    truth: dict[str, float] | None = None
-    kind: str = "toml"
-    model_source: str = ""
-    test_source: str = ""
-    description: str = ""
-
-    def with_solver(self, **overrides) -> CaseSpec:
-        """A copy whose solver options (and every stage's) take the given values.
-
-        ``None`` values are ignored, so command-line options that were not
-        given leave the case file's choices alone.  Values are not validated
-        here (the command line restricts them with ``choices``).
-        """
-        given = {k: v for k, v in overrides.items() if v is not None}
-        unknown = sorted(set(given) - set(SOLVER_KEYS))
-        if unknown:
-            raise TypeError(f"with_solver: unknown solver options {unknown}")
-        stages = tuple(replace(st, solver=replace(st.solver, **given)) for st in self.stages)
-        return replace(self, solver=replace(self.solver, **given), stages=stages)
+__all__ = ["load_case_any", "read_case_file"]
 
 
 # ------------------------------------------------------------ value checks
@@ -288,8 +86,8 @@ def _list(value: object, where: str) -> list:
 
 
 def _solver(table: dict, where: str, base: SolverOptions) -> SolverOptions:
-    from .update import METHODS
-    from .weighting import WEIGHTINGS
+    from ..update import METHODS
+    from ..weighting import WEIGHTINGS
 
     out = {}
     if "method" in table:
@@ -343,7 +141,7 @@ def _entries(doc: dict, allowed: Sequence[str]) -> list[tuple[str, dict, str]] |
 
 
 def _example_model(doc: dict) -> tuple[ParametricModel, str]:
-    from .fem.examples import EXAMPLES, example
+    from ..fem.examples import EXAMPLES, example
 
     name = _str(doc["example"], "example")
     if name not in EXAMPLES:
@@ -453,7 +251,7 @@ def _bdf_model(path: Path, doc: dict) -> ParametricModel:
                 isinstance(e["field"], int) and not isinstance(e["field"], bool)):
             raise _Bad(f"{where} field = {e['field']!r} must be a field name or number")
         specs.append(dict(e))
-    from .nastran import read_bdf_model  # lazily: pyNastran is heavy
+    from ..nastran import read_bdf_model  # lazily: pyNastran is heavy
 
     out = read_bdf_model(path, parameters=specs)
     return out.assemble() if hasattr(out, "assemble") else out
@@ -506,11 +304,11 @@ def _read_test(path: Path, model: ParametricModel, doc: dict) -> TestModes:
     if "uff" in doc and suffix not in UFF_SUFFIXES:
         raise _Bad("[uff] applies to UFF test files (.uff, .unv) only")
     if suffix == ".json":
-        from .testdata.jsonio import read_test_json
+        from ..testdata.jsonio import read_test_json
 
         test = read_test_json(path)
     elif suffix in UFF_SUFFIXES:
-        from .testdata.uff import read_uff_modes
+        from ..testdata.uff import read_uff_modes
 
         test = read_uff_modes(path, model.dofs, **_uff_maps(doc))
     else:
@@ -644,7 +442,7 @@ def _build(path: Path, doc: dict) -> CaseSpec:
     if kind == "example":
         model, model_source = _example_model(doc)
     elif kind == "matrices":
-        from .case import read_matrix_case
+        from ..case import read_matrix_case
 
         root = _resolve(base, doc["matrices"], "matrices")
         if not root.is_dir():
@@ -704,7 +502,7 @@ def _check_solver(doc: dict) -> dict:
 
 
 def read_case_file(path: str | os.PathLike) -> CaseSpec:
-    """Read and validate a TOML case file (format in the module docstring).
+    """Read and validate a TOML case file (format in :mod:`bayesupdate.casefile`).
 
     Parameters
     ----------
@@ -751,7 +549,7 @@ def load_case_any(spec: str | os.PathLike) -> CaseSpec:
     """
     path = Path(spec)
     if path.is_dir():
-        from .case import read_matrix_case
+        from ..case import read_matrix_case
 
         case = read_matrix_case(path)
         numbers = tuple(range(1, case.test.n_modes + 1))
@@ -765,70 +563,3 @@ def load_case_any(spec: str | os.PathLike) -> CaseSpec:
         raise InputError(f"{path}: case not found")
     raise InputError(f"{path}: not a case this version reads (a .toml case file or a matrix "
                      "case directory)")
-
-
-# ---------------------------------------------------------------------- run
-def run_stages(
-    spec: CaseSpec,
-    progress: Callable[[int, Stage, object], None] | None = None,
-) -> list[tuple[Stage, object]]:
-    """Run the stages of a case in order (Sec. V.B; rules in the module docstring).
-
-    Parameters
-    ----------
-    spec : CaseSpec
-    progress : callable, optional
-        Called as ``progress(number, stage, result)`` (number from 1) after
-        each stage.
-
-    Returns
-    -------
-    list of (Stage, UpdateResult)
-        One per stage; a result's ``names`` are the stage's free parameters.
-
-    Raises
-    ------
-    CaseFileError
-        If a stage cannot be set up (e.g. a reduction with a singular K_oo),
-        naming the case and the stage.
-    """
-    from .reduced import reduce_for_update
-    from .update import update
-
-    model = spec.model
-    current = dict(zip(model.names, model.initial.tolist()))
-    out: list[tuple[Stage, object]] = []
-    for number, stage in enumerate(spec.stages, start=1):
-        held = {n: current[n] for n in model.names if n not in stage.parameters}
-        sub = model.fixed(held) if held else model
-        start = np.array([current[n] for n in sub.names])
-        test = spec.test.select([spec.mode_numbers.index(m) for m in stage.modes])
-        try:
-            if stage.reduction == "none":
-                m, t = sub, test
-            else:
-                m, t = reduce_for_update(sub, test, method=stage.reduction,
-                                         extra_dofs=stage.extra_dofs, n_modes=stage.n_modes,
-                                         at=start)
-            result = update(m, t, start=start, **stage.solver.as_kwargs())
-        except InputError as err:
-            raise CaseFileError(f"{spec.path}: stage {number} ({stage.name}): "
-                                f"{_one_line(err)}") from None
-        for name, value in zip(result.names, result.estimate.tolist()):
-            current[name] = float(value)
-        out.append((stage, result))
-        if progress is not None:
-            progress(number, stage, result)
-    return out
-
-
-def staged_estimate(spec: CaseSpec, results: Sequence[tuple[Stage, object]]) -> np.ndarray:
-    """Every parameter of ``spec.model`` after the stages, shape ``(n_p,)``.
-
-    A parameter keeps the estimate of the last stage that freed it, or its
-    initial value if no stage did.
-    """
-    current = dict(zip(spec.model.names, spec.model.initial.tolist()))
-    for _, result in results:
-        current.update(zip(result.names, result.estimate.tolist()))
-    return np.array([current[n] for n in spec.model.names])
