@@ -45,7 +45,7 @@ METHODS = (
 SETUP = {
     "planar-truss": (5, 300, [m for m, _ in METHODS]),
     "shear-building": (3, 300, [m for m, _ in METHODS]),
-    "ladder-frame": (10, 60, ["gauss-newton", "consistent b=0.95", "consistent b=1",
+    "ladder-frame": (10, 200, ["gauss-newton", "consistent b=0.95", "consistent b=1",
                               "eigensensitivity"]),
 }
 

@@ -2,7 +2,8 @@
 
 Seeded random problems, truth within ±50 % of nominal, random sensors,
 Appendix noise: no crash, no NaN, every run says why it stopped, and the
-Gauss–Newton estimator converges on every one of these problems.
+Gauss–Newton estimator converges on every one of these problems, to the
+minimum that the same objective has near the truth.
 """
 
 from __future__ import annotations
@@ -23,3 +24,8 @@ def test_reduced_robustness_suite():
         assert row["non_finite"] == 0, row
         assert row["said_why"], row
     assert doc["gauss_newton_rate"] == 1.0
+    # on these small models Gauss-Newton also ends at the minimum near the truth
+    # (the same objective minimized from the truth, within a unit of chi-square)
+    for row in doc["summary"]:
+        if row["method"] == "gauss-newton":
+            assert row["truth_basin"] == row["runs"], row
