@@ -29,7 +29,10 @@ V = Z⁻¹E_m (one sparse LU of the symmetric Z_i and n_m solves per mode), and
 every least-squares problem of the kernel (projection, N⁻¹c, the Eq. 34
 corrector) becomes a small dense system of size n_m, whatever W is.  The
 normal matrix Ẑ_oᵀẐ_o, which squares the sparsity of Z (and is dense with
-W = K⁺), is never formed.
+W = K⁺), is never formed.  On the dense path, evaluations without the
+Jacobian can use the same null-space idea with the basis U = [I; −Z_oo⁻¹Z_om]
+built from the blocks of Z_oo (:mod:`bayesupdate.condensed`, chosen by
+``backend="auto"`` when the sensors cut Z_oo into small blocks).
 """
 
 from __future__ import annotations
@@ -40,13 +43,14 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from .condensed import CondensedFactor, CondensedPlan
 from .fem.dofs import ModelError
 from .fem.parametric import ParametricModel
 from .testdata.covariance import frequency_covariance, shape_variance
 from .testdata.modes import TestModes
 from .weighting import WEIGHTINGS, Weight, make_weight
 
-_potrf, _potrs = sla.lapack.dpotrf, sla.lapack.dpotrs
+_potrf, _potrs, _posv = sla.lapack.dpotrf, sla.lapack.dpotrs, sla.lapack.dposv
 
 __all__ = ["ModeResidual", "KernelEvaluation", "ResidualProblem", "HESSIANS"]
 
@@ -158,30 +162,53 @@ class KernelEvaluation:
 # (k, n, c) for k modes, n DOFs and c right-hand sides, so that the mode-level
 # algebra (predictor–corrector, Jacobian) is written once, in ResidualProblem.
 class _DenseStack:
-    """Least squares with explicit whitened operators (small models), all modes at once."""
+    """Least squares with explicit whitened operators (small models), all modes at once.
 
-    def __init__(self, WZ: np.ndarray, q: np.ndarray, m: np.ndarray, o: np.ndarray):
+    ``split`` passes the measured and unmeasured columns (W Z_m, W Z_o) when
+    the caller has them (shared by the stacks of one evaluation).  The normal
+    matrices are factored by the first solve (LAPACK dposv: factor and solve
+    in one call per mode); the identity projection of the Eq. 34 corrector is
+    kept, so that the predictor's projection of φ_m reuses it.
+    """
+
+    def __init__(self, WZ: np.ndarray, q: np.ndarray, m: np.ndarray, o: np.ndarray,
+                 split: tuple[np.ndarray, np.ndarray] | None = None):
         self.sq = np.sqrt(q)
-        A = WZ / self.sq[:, :, None]
-        self.Am, self.Ao = A[:, :, m], A[:, :, o]
-        self.WZm, self.WZo = WZ[:, :, m], WZ[:, :, o]
+        self.WZm, self.WZo = split if split is not None else (WZ[:, :, m], WZ[:, :, o])
+        inv = 1.0 / self.sq[:, :, None]
+        self.Am, self.Ao = self.WZm * inv, self.WZo * inv
         self.n_o = o.size
-        if self.n_o:
-            N = np.matmul(np.swapaxes(self.Ao, 1, 2), self.Ao)
-            self.L = []  # LAPACK Cholesky factors, one per mode (a loop beats batched LU here)
-            for Ni in N:
-                c, info = _potrf(Ni, lower=1, clean=0)
-                if info != 0:
-                    # numerically rank-deficient Z_o (e.g. tiny residual weights): take the
-                    # minimum-norm-like solution of a slightly regularized normal matrix
-                    shift = 1e-10 * float(np.max(np.diag(Ni)))
-                    c, info = _potrf(Ni + shift * np.eye(Ni.shape[0]), lower=1, clean=0)
+        self.N = np.matmul(np.swapaxes(self.Ao, 1, 2), self.Ao) if self.n_o else None
+        self.L: list | None = None
+        self._identity: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _factor(self, b: np.ndarray | None = None) -> np.ndarray | None:
+        """Cholesky factors of N, one LAPACK call per mode (solving N x = b if given)."""
+        self.L, out = [], []  # a loop over modes beats batched LU here
+        for i, Ni in enumerate(self.N):
+            # N is symmetric: its transpose is the Fortran-ordered view LAPACK takes uncopied
+            if b is not None:
+                c, x, info = _posv(Ni.T, b[i], lower=1)
+            else:
+                c, info = _potrf(Ni.T, lower=1, clean=0)
+            if info != 0:
+                # numerically rank-deficient Z_o (e.g. tiny residual weights): take the
+                # minimum-norm-like solution of a slightly regularized normal matrix
+                shift = 1e-10 * float(np.max(np.diag(Ni)))
+                c, info = _potrf(Ni + shift * np.eye(Ni.shape[0]), lower=1, clean=0)
                 if info != 0:
                     raise ModelError("the projection is singular: the unmeasured DOFs are not "
                                      "determined by the residual (Z_o has dependent columns)")
-                self.L.append(c)
+                if b is not None:
+                    x = _potrs(c, b[i], lower=1)[0]
+            self.L.append(c)
+            if b is not None:
+                out.append(x)
+        return np.stack(out) if b is not None else None
 
     def _solve(self, b: np.ndarray) -> np.ndarray:
+        if self.L is None:
+            return self._factor(b)
         return np.stack([_potrs(L, bi, lower=1)[0] for L, bi in zip(self.L, b)])
 
     def project(self, Fm: np.ndarray, need_x: bool = True,
@@ -189,14 +216,21 @@ class _DenseStack:
         """φ_o = P_o Fm and W Z [Fm; φ_o] for blocks Fm of shape (k, n_m, c).
 
         ``identity=True`` says that Fm is the identity (the corrector's P_i),
-        which skips the products with it.
+        which skips the products with it; its result is kept and a later call
+        reuses it (the projection is linear in Fm).
         """
+        if self._identity is not None and not identity:
+            xI, yI = self._identity
+            return np.matmul(xI, Fm), np.matmul(yI, Fm)
         WZm_F = self.WZm if identity else np.matmul(self.WZm, Fm)
         if self.n_o == 0:
             return np.zeros((Fm.shape[0], 0, Fm.shape[2])), WZm_F
         Am_F = self.Am if identity else np.matmul(self.Am, Fm)
         x = -self._solve(np.matmul(np.swapaxes(self.Ao, 1, 2), Am_F))
-        return x, WZm_F + np.matmul(self.WZo, x)
+        y = WZm_F + np.matmul(self.WZo, x)
+        if identity:
+            self._identity = (x, y)
+        return x, y
 
     def solve_N(self, h: np.ndarray) -> np.ndarray:
         return self._solve(h) if self.n_o else h
@@ -204,6 +238,8 @@ class _DenseStack:
     def logdet_N(self) -> np.ndarray:
         if self.n_o == 0:
             return np.zeros(self.Ao.shape[0])
+        if self.L is None:
+            self._factor()
         return np.array([2.0 * np.sum(np.log(np.diag(L))) for L in self.L])
 
     def Ao_mul(self, x: np.ndarray) -> np.ndarray:
@@ -414,8 +450,12 @@ class ResidualProblem:
         One of ``identity``, ``flexibility`` (W = K⁺ held at ``weight_at``),
         ``flexibility-updated`` (K⁺ of K(p) at every evaluation) or
         ``mass-flexibility`` (M^½K⁺, held).
-    backend : {"auto", "dense", "sparse"}
-        Linear algebra strategy; ``auto`` is dense up to ``dense_max`` DOFs.
+    backend : {"auto", "dense", "condensed", "sparse"}
+        Linear algebra strategy; ``auto`` is dense up to ``dense_max`` DOFs,
+        with the condensed projection (:mod:`bayesupdate.condensed`, systems of
+        the measured size from the Schur complement of Z_oo) for evaluations
+        without the Jacobian.  ``dense`` keeps the normal-equation projection
+        throughout; ``condensed`` is ``auto`` on the dense path.
     q_floor : float
         Residual variances below ``q_floor × max(q)`` are raised to it (the
         predictor of Sec. IV is zero at DOFs far from every sensor).
@@ -436,11 +476,14 @@ class ResidualProblem:
     ):
         if weighting not in WEIGHTINGS:
             raise ValueError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
-        if backend not in ("auto", "dense", "sparse"):
+        if backend not in ("auto", "dense", "condensed", "sparse"):
             raise ValueError(f"unknown backend {backend!r}")
         test.check_against(model.n_dof)
         self.model, self.test, self.weighting = model, test, weighting
-        self.dense = backend == "dense" or (backend == "auto" and model.n_dof <= dense_max)
+        self.dense = backend in ("dense", "condensed") or (backend == "auto"
+                                                           and model.n_dof <= dense_max)
+        self.backend = backend
+        self._condensed_plan: CondensedPlan | None = None
         self.q_floor = float(q_floor)
         n = model.n_dof
         self.m = np.asarray(test.dofs, dtype=int)
@@ -516,16 +559,21 @@ class ResidualProblem:
         dense = self.dense
         m, o, lam = self.m, self.o, self.lam
         k, n = lam.size, self.model.n_dof
-        if dense:
+        cf = self._condensed(p, w) if dense and not jacobian else None
+        if cf is not None:
+            M, make = None, cf.stack  # W M: cf.WM, formed only if Eq. 34 needs it
+            weighted_measured_columns = cf.weighted_measured_columns
+        elif dense:
             WK, WM = self._weighted_dense(w, p)
             M = WM  # only W M enters the Eq. 34 variances
             WZ = WK[None] - lam[:, None, None] * WM[None]
+            split = (WZ[:, :, m], WZ[:, :, o])
 
             def make(q):
-                return _DenseStack(WZ, q, m, o)
+                return _DenseStack(WZ, q, m, o, split)
 
             def weighted_measured_columns():
-                return WZ[:, :, m]
+                return split[0]
         else:
             M, factors = self._sparse_factors(p, w)
 
@@ -544,8 +592,8 @@ class ResidualProblem:
         elif self.test.perfect:
             q = np.ones((k, n))
         else:
-            q = self._residual_variance(M, w if not dense else None, make,
-                                        weighted_measured_columns)
+            q = self._residual_variance(M if cf is None else cf.WM, w if not dense else None,
+                                        make, weighted_measured_columns)
         proj = make(q)
         x, y = proj.project(self.phi_m.T[:, :, None])
         phi = np.zeros((k, n))
@@ -598,9 +646,11 @@ class ResidualProblem:
         def wm_measured(v):
             return np.asarray(M[:, m] @ v) if w is None else w.apply(np.asarray(M[:, m] @ v))
 
-        WZm = weighted_measured_columns()                      # (k, n, n_m)
+        # W Z_m (k, n, n_m), or already its row sums of squares Σ_j (W Z_m)²_rj (k, n)
+        WZm = weighted_measured_columns()
         WMphi = wm_measured(self.phi_m).T                      # (k, n)
-        q0 = self._floor(s2 * np.sum(WZm**2, axis=2) + ql * WMphi**2)
+        WZm_sq = WZm if WZm.ndim == 2 else np.einsum("kij,kij->ki", WZm, WZm)
+        q0 = self._floor(s2 * WZm_sq + ql * WMphi**2)
         # corrector: P_i = [I; P_o] from the predictor's projection
         eye = np.broadcast_to(np.eye(m.size), (k, m.size, m.size))
         proj0 = make(q0)
@@ -610,38 +660,26 @@ class ResidualProblem:
         phi[m] = self.phi_m
         phi[o] = x[:, :, 0].T
         WMphi = wm(phi).T
-        return self._floor(s2 * np.sum(WZP**2, axis=2) + ql * WMphi**2)
+        return self._floor(s2 * np.einsum("kij,kij->ki", WZP, WZP) + ql * WMphi**2)
 
-    def _residual_variance(self, M, w: Weight | None, make,
-                           weighted_measured_columns) -> np.ndarray:
-        """Eq. 34 predictor–corrector: from φ_m only, then after one projection.
+    def _condensed(self, p: np.ndarray, w: Weight) -> CondensedFactor | None:
+        """The condensed kernel's factor at ``p``, or None where it does not apply.
 
-        ``M`` is the mass matrix and ``w`` the weight, or (dense path) ``M`` is
-        already W M and ``w`` is None.
+        It applies on the dense path when some DOFs are unmeasured, always with
+        ``backend="condensed"`` and with ``auto`` when the sensors cut Z_oo into
+        blocks of at most a quarter of the unmeasured DOFs (then it is faster:
+        the ladder frame's largest block has 12 of 192 DOFs; the planar truss's
+        Z_oo is one 37-DOF block, as large as the normal matrix).  The Jacobian
+        keeps the normal-equation projector.
         """
-        m, o, n = self.m, self.o, self.model.n_dof
-        k = self.lam.size
-        s2, ql = self.s2_phi[:, None], self.q_lambda[:, None]
-
-        def wm(v):
-            return np.asarray(M @ v) if w is None else w.apply(np.asarray(M @ v))
-
-        def wm_measured(v):
-            return np.asarray(M[:, m] @ v) if w is None else w.apply(np.asarray(M[:, m] @ v))
-
-        WZm = weighted_measured_columns()                      # (k, n, n_m)
-        WMphi = wm_measured(self.phi_m).T                      # (k, n)
-        q0 = self._floor(s2 * np.sum(WZm**2, axis=2) + ql * WMphi**2)
-        # corrector: P_i = [I; P_o] from the predictor's projection
-        eye = np.broadcast_to(np.eye(m.size), (k, m.size, m.size))
-        proj0 = make(q0)
-        _, WZP = proj0.project(eye, need_x=False, identity=True)
-        x, _ = proj0.project(self.phi_m.T[:, :, None])
-        phi = np.zeros((n, k))
-        phi[m] = self.phi_m
-        phi[o] = x[:, :, 0].T
-        WMphi = wm(phi).T
-        return self._floor(s2 * np.sum(WZP**2, axis=2) + ql * WMphi**2)
+        if self.backend not in ("auto", "condensed") or self.o.size == 0 or self.m.size == 0:
+            return None
+        if self._condensed_plan is None:
+            self._condensed_plan = CondensedPlan(self.model, self.m, self.o, self.lam.size)
+        plan = self._condensed_plan
+        if self.backend == "auto" and 4 * plan.max_block > self.o.size:
+            return None
+        return CondensedFactor(plan, self, w, p)
 
     def _weighted_dense(self, w: Weight, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """W K(p) and W M(p) as dense arrays, from W applied once to every term.
@@ -671,6 +709,8 @@ class ResidualProblem:
     def _floor(self, q: np.ndarray) -> np.ndarray:
         """Raise each mode's variances to at least ``q_floor`` times its largest."""
         top = np.max(q, axis=1, keepdims=True)
+        if np.all(top > 0) and np.all(np.isfinite(top)):
+            return np.maximum(q, self.q_floor * top)
         ok = np.isfinite(top) & (top > 0)
         return np.where(ok, np.maximum(q, self.q_floor * np.where(ok, top, 1.0)), 1.0)
 

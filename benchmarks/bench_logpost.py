@@ -16,6 +16,11 @@ Usage::
     python benchmarks/bench_logpost.py --quick       # shorter timings
     python benchmarks/bench_logpost.py --profile     # cProfile of the kernel, per model
     python benchmarks/bench_logpost.py --ladder-run  # also a converged ladder run (long)
+    python benchmarks/bench_logpost.py --backends auto,dense,condensed   # side by side
+
+Each density is timed for every kernel backend of ``--backends`` in the same
+run (default ``auto,dense``: the automatic choice, and the normal-equation
+dense projection it replaces where it picks the condensed one).
 
 BLAS is restricted to one thread (environment variables set before numpy is
 imported); the machine load is printed, since other processes skew the rates.
@@ -129,29 +134,40 @@ def main(argv=None) -> dict:
     ap.add_argument("--quick", action="store_true", help="about 1 s per timing")
     ap.add_argument("--profile", action="store_true", help="cProfile the kernel per model")
     ap.add_argument("--ladder-run", action="store_true", help="also a converged ladder run")
+    ap.add_argument("--backends", default="auto,dense",
+                    help="comma-separated kernel backends timed side by side (first: the runs)")
     args = ap.parse_args(argv)
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     seconds = 1.0 if args.quick else 3.0
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores "
           "(rates fall with the load)")
     out: dict = {}
     cases = {}
     for name in CASES:
-        pm, test, est, cov, problem, t_update, target = setup(name)
-        cases[name] = (pm, test, est, cov, problem)
+        pm, test, est, cov, _, t_update, target = setup(name)
         print(f"\n== {name}: {pm.n_dof} DOFs, {test.n_meas} measured, {test.n_modes} modes, "
               f"{pm.n_params} parameters; update {t_update:.2f} s ({est.reason})")
         points = laplace_points(est, cov, 64)
+        problems = {b: ResidualProblem(pm, test, weighting="flexibility", backend=b)
+                    for b in backends}
+        problem = problems[backends[0]]
+        cases[name] = (pm, test, est, cov, problem)
         out[name] = {}
-        for kind, opts in DENSITIES:
-            lp = density(problem, est, kind, opts)
-            r_wall, r, n = rate(lp, points, seconds)
-            label = kind + (" q=map" if opts.get("q") == "map" else "")
-            tag = ""
-            if kind == "residual" and not opts:
-                tag = f"  target {target:.0f}/s: {'met' if r >= target else 'MISSED'}"
-            print(f"  {label:<22} {r:9.0f} evaluations/CPU-s ({1e3 / r:8.3f} ms; wall "
-                  f"{r_wall:7.0f}/s, n = {n}){tag}")
-            out[name][label] = r
+        for b, prob in problems.items():
+            used = ("condensed" if prob._condensed(est.estimate, prob.weight(est.estimate))
+                    is not None else "dense" if prob.dense else "sparse")
+            print(f"  backend {b!r} (projection: {used}); load average "
+                  f"{os.getloadavg()[0]:.2f}")
+            for kind, opts in DENSITIES:
+                lp = density(prob, est, kind, opts)
+                r_wall, r, n = rate(lp, points, seconds)
+                label = kind + (" q=map" if opts.get("q") == "map" else "")
+                tag = ""
+                if kind == "residual" and not opts and b == backends[0]:
+                    tag = f"  target {target:.0f}/s: {'met' if r >= target else 'MISSED'}"
+                print(f"    {label:<22} {r:9.0f} evaluations/CPU-s ({1e3 / r:8.3f} ms; wall "
+                      f"{r_wall:7.0f}/s, n = {n}){tag}")
+                out[name][label if b == backends[0] else f"{label} [{b}]"] = r
         if args.profile:
             for kind, opts in DENSITIES[:2]:
                 lp = density(problem, est, kind, opts)
