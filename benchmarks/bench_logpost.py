@@ -7,8 +7,11 @@ Appendix noise (σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999).  Each density of
 ``bayesupdate.likelihood`` is timed over points drawn from the Laplace
 approximation at the estimate, W = K⁺ held (the estimator's default).
 
-Targets: ≥ 5,000 evaluations/s for the truss, ≥ 200/s for the ladder
-(``residual`` density with Q_i from Eq. 34 — the default).
+Targets: ≥ 5,000 evaluations/s for the truss, ≥ 200/s for the ladder, checked
+on the density that ``bayesupdate sample`` uses by default (``residual`` with
+Q_i held at the estimate, ``q=map``; recomputing Q_i(p) with its log det
+shifts the posterior, see ``bayesupdate.likelihood``), and reported for the
+Eq. 34 variant (Q_i(p) recomputed at every p) beside it.
 
 Usage::
 
@@ -163,8 +166,10 @@ def main(argv=None) -> dict:
                 r_wall, r, n = rate(lp, points, seconds)
                 label = kind + (" q=map" if opts.get("q") == "map" else "")
                 tag = ""
-                if kind == "residual" and not opts and b == backends[0]:
-                    tag = f"  target {target:.0f}/s: {'met' if r >= target else 'MISSED'}"
+                if kind == "residual" and b == backends[0]:
+                    which = "default density" if opts.get("q") == "map" else "Eq. 34 variant"
+                    tag = (f"  target {target:.0f}/s ({which}): "
+                           f"{'met' if r >= target else 'MISSED'}")
                 print(f"    {label:<22} {r:9.0f} evaluations/CPU-s ({1e3 / r:8.3f} ms; wall "
                       f"{r_wall:7.0f}/s, n = {n}){tag}")
                 out[name][label if b == backends[0] else f"{label} [{b}]"] = r
