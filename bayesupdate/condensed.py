@@ -29,7 +29,8 @@ and the expanded shape follows from the unmeasured rows of f = Z φ:
 φ_o = Z_oo⁻¹(f_o − Z_om φ_m) with f = K_W D⁻¹u + R b (f = u for W = I).  The
 whitened residual is R̂ = Q^{-½} u.  T is (n_m + n_r)²; it is assembled from
 block-local pieces of H (the rows of an unmeasured block touch only the sensors
-of that block) and factored by a batched Cholesky over all modes.
+of that block) and factored by a batched Cholesky over all modes (for a large
+T, by LAPACK per mode, with the measured rows added by a symmetric rank update).
 
 Accuracy.  For W = I, T = UᵀQU is well conditioned.  For W = K⁺ its columns
 K_W U are forces, and T carries the square of the spread of the condensed
@@ -75,15 +76,17 @@ from .weighting import Weight
 
 __all__ = ["CondensedPlan", "CondensedFactor", "CondensedStack", "COND_MAX", "REFINE_COND"]
 
-_potrs, _potri, _trtri = sla.lapack.dpotrs, sla.lapack.dpotri, sla.lapack.dtrtri
+_potrf, _potrs, _potri = sla.lapack.dpotrf, sla.lapack.dpotrs, sla.lapack.dpotri
+_trtri, _syrk = sla.lapack.dtrtri, sla.blas.dsyrk
 
 #: Largest condition (Skeel's, for the rounding of K − λM) of a Z_oo block that the
 #: condensed strategy accepts; beyond it the dense projector is used.
 COND_MAX = 1e6
 #: Estimated scaled condition number of T above which every solve is refined once.
 REFINE_COND = 1e5
-#: T of at most this size is inverted explicitly (batched); larger T uses LAPACK
-#: per mode (potrs, or potri when a solve has many right-hand sides).
+#: T of at most this size is factored and inverted explicitly (batched); larger T
+#: uses LAPACK per mode (syrk and potrf; potrs, or potri when a solve has many
+#: right-hand sides).
 _SMALL_T = 48
 
 
@@ -168,6 +171,18 @@ class CondensedPlan:
             sizes += [nb * s * s, nb * s * t]
         self._offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
         self.L = int(self._offsets[-1])
+        # the row sums over the blocks Z_bb of flat values, as one sparse (n_o, L)
+        # product (rows in block order), for the conditioning check of Z_oo
+        rows, cols, base = [np.zeros(0, dtype=int)], [np.zeros(0, dtype=int)], 0
+        for i, g in enumerate(self.groups):
+            nb, s, _ = g.shape
+            e = np.arange(nb * s * s)
+            rows.append(base + e // s)
+            cols.append(self._offsets[1 + 2 * i] + e)
+            base += nb * s
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        self.bb_rowsum = sp.csr_matrix((np.ones(rows.size), (rows, cols)),
+                                       shape=(self.n_o, self.L))
         self.VK = np.array([self._extract(mat.toarray()) for _, mat in kterms]).reshape(-1, self.L)
         self.VM = np.array([self._extract(mat.toarray()) for _, mat in mterms]).reshape(-1, self.L)
         self.sparse_groups = [i for i, g in enumerate(self.groups) if not g.full]
@@ -254,9 +269,13 @@ class CondensedPlan:
         return np.bincount(flat, weights=w.ravel(), minlength=self.k * size).reshape(
             (self.k,) + shape)
 
-    def sensor_sum(self, key, base: np.ndarray, contrib: list[np.ndarray]) -> np.ndarray:
-        """base (k, n_m, n_m) + Σ_b of per-block (t × t) contributions at the sensors."""
-        out = base.copy()
+    def sensor_sum(self, key, base: np.ndarray, contrib: list[np.ndarray],
+                   inplace: bool = False) -> np.ndarray:
+        """base (k, n_m, n_m) + Σ_b of per-block (t × t) contributions at the sensors.
+
+        With ``inplace``, the sum is formed in ``base`` (which is returned).
+        """
+        out = base if inplace else base.copy()
         for i in self.full_groups:
             out += contrib[i][:, 0]
         if self.sparse_groups:
@@ -286,7 +305,7 @@ class _WeightData:
         n, m, groups = plan.n, plan.m, plan.groups
         self.identity = w.is_identity
         self.held = problem.weighting != "flexibility-updated"
-        self.d = self.Dinv = None
+        self.d = self.Dinv = self.kw_o = None
         self.logdet_D = 0.0
         self._logdet_B: float | None = 0.0 if self.identity else None
         if self.identity:
@@ -315,6 +334,11 @@ class _WeightData:
             self._B = np.block([[Kd, self.R], [self.R.T, zero]]) if self.n_r else Kd
             kw = plan._extract(Kd)
             self.kw_mm, self.kw_bb, self.kw_bm = plan.split(kw)
+            # the unmeasured rows of K_W and R in block order (rows and columns), so
+            # that f_o = K_W,o v + R_o b is one product over all blocks and modes
+            rows_o = plan.perm[plan.n_m:]
+            self.kw_o = np.ascontiguousarray(Kd[np.ix_(rows_o, plan.perm)])
+            self.R_o = np.ascontiguousarray(self.R[rows_o])
             W = self._W = w.dense
             if self.held:
                 WKm = [np.asarray((mat[:, m].T @ W.T).T)
@@ -377,8 +401,15 @@ class CondensedFactor:
         kv, mv = ck @ plan.VK, cm @ plan.VM
         if not wd.held:
             wd.kw_mm, wd.kw_bb, wd.kw_bm = plan.split(kv)   # K_W = K(p)
-        zv = kv[None, :] - lam[:, None] * mv[None, :]      # (k, L)
-        self.Zmm, self.Zoo, self.Zom = plan.split(zv)
+            wd.kw_o = None
+        # Z = K − λM on the blocks and their sensor columns, (k, L); Z_mm (most of
+        # the layout) is not formed here: S F needs only K_mm F and M_mm F
+        self._kv, self._mv = kv, mv
+        a = plan.n_m * plan.n_m
+        zv = np.empty((lam.size, plan.L))
+        np.multiply.outer(-lam, mv[a:], out=zv[:, a:])
+        zv[:, a:] += kv[a:]
+        _, self.Zoo, self.Zom = plan.split(zv)
         self._dense = None
         self.ok = self._invert(kv, mv)
         if self.ok:
@@ -392,13 +423,15 @@ class CondensedFactor:
         max row sum of |Z_bb⁻¹| (|K_bb| + λ|M_bb|), which is large when λ is
         close to a frequency of the block clamped at the sensors.
         """
-        _, kbb, _ = self.plan.split(kv)
-        _, mbb, _ = self.plan.split(mv)
-        lam = self.lam[:, None, None, None]
+        plan = self.plan
+        n_m, rs = plan.n_m, plan.bb_rowsum
+        # the row sums of |K_bb| + λ|M_bb| of every block, (k, n_o) in block order:
+        # the condition is the max of |Z_bb⁻¹|(|K_bb| + λ|M_bb|) 1
+        scale_all = (rs @ np.abs(kv))[None] + self.lam[:, None] * (rs @ np.abs(mv))[None]
         self.Zi = []
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            for Zbb, Kb, Mb in zip(self.Zoo, kbb, mbb):
-                scale = np.abs(Kb)[None] + lam * np.abs(Mb)[None]
+            for Zbb, sl in zip(self.Zoo, plan.row_slices[1:]):
+                scale = scale_all[:, sl.start - n_m:sl.stop - n_m].reshape(Zbb.shape[:3] + (1,))
                 if Zbb.shape[-1] == 1:
                     Zi = 1.0 / Zbb
                     kappa = np.max(np.abs(Zi) * scale) if Zi.size else 0.0
@@ -407,7 +440,7 @@ class CondensedFactor:
                         Zi = np.linalg.inv(Zbb)
                     except np.linalg.LinAlgError:
                         return False
-                    kappa = np.max(np.sum(np.abs(Zi) @ scale, axis=-1)) if Zi.size else 0.0
+                    kappa = np.max(np.abs(Zi) @ scale) if Zi.size else 0.0
                 if not kappa < COND_MAX:
                     return False
                 self.Zi.append(Zi)
@@ -418,9 +451,8 @@ class CondensedFactor:
         plan, wd = self.plan, self.wd
         n_m, k, groups = plan.n_m, plan.k, plan.groups
         self.X = X = [-(Zi @ Zbm) for Zi, Zbm in zip(self.Zi, self.Zom)]
-        XT = [np.swapaxes(x, -1, -2) for x in X]
-        self.S = plan.sensor_sum("mm", self.Zmm, [np.swapaxes(b, -1, -2) @ x
-                                                 for b, x in zip(self.Zom, X)])
+        XT = [x.swapaxes(-1, -2) for x in X]
+        self._S = None                  # S = Z_mm + Σ_b Z_bmᵀ X_b, formed when needed
         n_r = wd.n_r
         if n_r:
             contrib = [xt @ r for xt, r in zip(XT, wd.Rg)]                  # (k, nb, t, n_r)
@@ -439,7 +471,7 @@ class CondensedFactor:
             self.Vm, self.Vg, self.V = None, X, None
             return
         Hm = plan.sensor_sum("mm", np.broadcast_to(wd.kw_mm, (k, n_m, n_m)),
-                             [np.swapaxes(b, -1, -2) @ x for b, x in zip(wd.kw_bm, X)])
+                             [b.swapaxes(-1, -2) @ x for b, x in zip(wd.kw_bm, X)])
         Hg = [b + a @ x for a, b, x in zip(wd.kw_bb, wd.kw_bm, X)]
         if wd.Dinv is not None:
             # a dense M^½: H = D⁻¹[K_W U, R] has no block structure; one dense row block
@@ -465,6 +497,39 @@ class CondensedFactor:
                    for h, r in zip(Hg, wd.Rbar_g)]
 
     # ----------------------------------------------------------- interface
+    @property
+    def S(self) -> np.ndarray:
+        """The Schur complement S = Z_mm + Σ_b Z_bmᵀ X_b, shape (k, n_m, n_m) (formed once)."""
+        if self._S is None:
+            plan, a = self.plan, self.plan.n_m * self.plan.n_m
+            n_m = plan.n_m
+            Zmm = (self._kv[None, :a] - self.lam[:, None] * self._mv[None, :a]).reshape(
+                -1, n_m, n_m)
+            self._S = plan.sensor_sum("mm", Zmm, [
+                b.swapaxes(-1, -2) @ x for b, x in zip(self.Zom, self.X)], inplace=True)
+        return self._S
+
+    def S_times(self, F: np.ndarray) -> np.ndarray:
+        """S F for F of shape (k, n_m, c), from K_mm F, M_mm F and the blocks if S is not formed."""
+        if self._S is not None:
+            return self._S @ F
+        plan = self.plan
+        k, n_m, c = F.shape
+        a = n_m * n_m
+        Fc = F.transpose(1, 0, 2).reshape(n_m, k * c)           # all modes in one product
+        KF = (self._kv[:a].reshape(n_m, n_m) @ Fc).reshape(n_m, k, c).transpose(1, 0, 2)
+        MF = (self._mv[:a].reshape(n_m, n_m) @ Fc).reshape(n_m, k, c).transpose(1, 0, 2)
+        out = KF - self.lam[:, None, None] * MF
+        v = [b.swapaxes(-1, -2) @ (x @ F[:, g.cols])
+             for b, x, g in zip(self.Zom, self.X, plan.groups)]       # (k, nb, t, c)
+        for i in plan.full_groups:
+            out += v[i][:, 0]
+        if plan.sparse_groups:
+            out += plan.scatter(("HT", c), (n_m, c), lambda: [
+                plan.groups[i].cols[:, :, None] * c + np.arange(c) for i in plan.sparse_groups],
+                [v[i] for i in plan.sparse_groups])
+        return out
+
     def _weighted(self) -> None:
         """W K(p) E_m (n, n_m) and W M(p) (n, n), for the Eq. 34 variances only."""
         plan, wd, p = self.plan, self.wd, self.p
@@ -568,10 +633,11 @@ class CondensedStack:
         n_m, k, n_r = plan.n_m, plan.k, wd.n_r
         self.N = N = n_m + n_r
         self.qp = qp = q[:, plan.perm]                                     # block order
+        sVm = None
         # Q H by row blocks (kept: u = (QH) λ), and T = Hᵀ(QH) assembled from them
         if f.V is not None:
             self.qV = qp[:, :, None] * f.V
-            T = np.swapaxes(f.V, 1, 2) @ self.qV
+            T = f.V.swapaxes(1, 2) @ self.qV
         else:
             qm = qp[:, :n_m]
             if f.Vm is None:
@@ -579,18 +645,28 @@ class CondensedStack:
                 T[:, np.arange(n_m), np.arange(n_m)] = qm
                 self.qVm = None
             else:
-                self.qVm = qm[:, :, None] * f.Vm
-                T = np.swapaxes(f.Vm, 1, 2) @ self.qVm
+                if N <= _SMALL_T:
+                    self.qVm = qm[:, :, None] * f.Vm
+                    T = f.Vm.swapaxes(1, 2) @ self.qVm
+                else:       # the measured rows: by _factor (syrk per mode); no Q_m V_m
+                    self.qVm, T = None, None
+                    sVm = np.empty((k, n_m + n_r, N))
+                    np.multiply(np.sqrt(qm)[:, :, None], f.Vm, out=sVm[:, :n_m])
             self.qVg = [qp[:, sl].reshape(v.shape[:3])[..., None] * v
                         for sl, v in zip(plan.row_slices[1:], f.Vg)]
-            blocks = [np.swapaxes(v, -1, -2) @ a for v, a in zip(f.Vg, self.qVg)]
-            for i in plan.full_groups:      # its extended columns are all of T's
-                T += blocks[i][:, 0]
+            blocks = [v.swapaxes(-1, -2) @ a for v, a in zip(f.Vg, self.qVg)]
+            Ts = None
             if plan.sparse_groups:
-                T += plan.scatter(("T", n_r), (N, N), lambda: [
+                Ts = plan.scatter(("T", n_r), (N, N), lambda: [
                     c[:, :, None] * N + c[:, None, :]
                     for c in (plan.ext_cols(n_r)[i] for i in plan.sparse_groups)],
                     [blocks[i] for i in plan.sparse_groups])
+            if T is None:
+                T, Ts = (np.zeros((k, N, N)) if Ts is None else Ts), None
+            for i in plan.full_groups:      # its extended columns are all of T's
+                T += blocks[i][:, 0]
+            if Ts is not None:
+                T += Ts
         if n_r:
             # Augmented Lagrangian: T + ρÊÊᵀ has the same saddle solution (Êᵀλ = 0) and
             # the same log det of the saddle matrix, but no near-null directions: at a
@@ -599,16 +675,61 @@ class CondensedStack:
             # unit size in the metric of diag(T).
             E = f.E
             diag = np.diagonal(T, axis1=1, axis2=2)[:, :n_m]
+            if sVm is not None:
+                top = sVm[:, :n_m, :n_m]
+                diag = diag + np.einsum("kri,kri->ki", top, top)
             with np.errstate(divide="ignore"):          # a zero column fails the Cholesky
                 self.rho = n_r / np.einsum("kma,km->k", E * E, 1.0 / diag)
-            T[:, :n_m, :n_m] += self.rho[:, None, None] * (E @ np.swapaxes(E, 1, 2))
-        self.T = T
-        self.L = np.linalg.cholesky(T)
-        piv = np.diagonal(self.L, axis1=1, axis2=2) ** 2 / np.diagonal(T, axis1=1, axis2=2)
+            if N <= _SMALL_T:
+                T[:, :n_m, :n_m] += self.rho[:, None, None] * (E @ E.swapaxes(1, 2))
+            elif sVm is not None:               # ρÊÊᵀ in the same rank update
+                sVm[:, n_m:, :n_m] = np.sqrt(self.rho)[:, None, None] * E.swapaxes(1, 2)
+                sVm[:, n_m:, n_m:] = 0.0
+        if N <= _SMALL_T:
+            self.T = T
+            self.L = np.linalg.cholesky(T)
+            diag = np.diagonal(T, axis1=1, axis2=2)
+        else:
+            self.T, self.L, diag = None, *self._factor(T, sVm)
+        piv = np.diagonal(self.L, axis1=1, axis2=2) ** 2 / diag
         self.refine = bool(np.max(piv) > REFINE_COND * np.min(piv))
         self.Tinv = None
         self.YE = None
         self._cache_I = None
+
+    def _factor(self, T: np.ndarray,
+                sVm: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Cholesky factors of T (+ ρÊÊᵀ) by LAPACK per mode, overwriting T (k, N, N).
+
+        With ``sVm`` = [Q_m^½ V_m; ρ^½ Êᵀ] (k, n_m + n_r, N), the measured rows'
+        part V_mᵀQ_mV_m and ρÊÊᵀ are added here by one symmetric rank update
+        (half the flops of the product; only the triangle the factorization
+        reads is formed); without it ρÊÊᵀ is added by a product.  The
+        factor of each mode is written in place, in Fortran order, so that the
+        per-mode solves take it without a copy.  Returns the lower factors L
+        (k, N, N) (a view of T) and diag(T + ρÊÊᵀ) (k, N).
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If a T is not numerically positive definite.
+        """
+        n_m, n_r = self.f.plan.n_m, self.f.wd.n_r
+        diag = np.empty(T.shape[:2])
+        if n_r and sVm is None:
+            E = self.f.E
+            rE = self.rho[:, None, None] * E
+            Et = np.ascontiguousarray(E.swapaxes(1, 2))
+        for i, Ti in enumerate(T):
+            if sVm is not None:                 # the lower triangle of Ti.T (Fortran)
+                _syrk(1.0, sVm[i].T, beta=1.0, c=Ti.T, lower=1, overwrite_c=1)
+            elif n_r:
+                Ti[:n_m, :n_m] += rE[i] @ Et[i]
+            diag[i] = np.diagonal(Ti)
+            _, info = _potrf(Ti.T, lower=1, overwrite_a=1, clean=1)
+            if info:
+                raise np.linalg.LinAlgError("T is not positive definite")
+        return T.swapaxes(1, 2), diag
 
     # ------------------------------------------------------------- solves
     def _solve(self, B: np.ndarray) -> np.ndarray:
@@ -637,7 +758,7 @@ class CondensedStack:
         c = 0 if B is None else B.shape[2]
         sol = self._solve(Ehat if B is None else np.concatenate([B, Ehat], axis=2))
         self.YE = sol[:, :, c:]
-        self.C = np.swapaxes(f.E, 1, 2) @ self.YE[:, :n_m]
+        self.C = f.E.swapaxes(1, 2) @ self.YE[:, :n_m]
         self.Cinv = np.linalg.inv(self.C)
         return None if B is None else sol[:, :, :c]
 
@@ -652,7 +773,7 @@ class CondensedStack:
             r1 = r1.copy()
             r1[:, :n_m] += self.rho[:, None, None] * (E @ r2)
         lam = self._solve(r1) if self.YE is not None else self._border(r1)
-        b = np.swapaxes(E, 1, 2) @ lam[:, :n_m]
+        b = E.swapaxes(1, 2) @ lam[:, :n_m]
         if r2 is not None:
             b -= r2
         b = self.Cinv @ b
@@ -676,7 +797,7 @@ class CondensedStack:
             r2 = None
             if self.f.wd.n_r:
                 r1[:, :n_m] -= self.f.E @ b
-                r2 = -(np.swapaxes(self.f.E, 1, 2) @ lam[:, :n_m])
+                r2 = -(self.f.E.swapaxes(1, 2) @ lam[:, :n_m])
             dlam, db = self._solve_saddle(r1, r2)
             lam, b = lam + dlam, b + db
             u = u + self._residual(dlam)
@@ -691,8 +812,12 @@ class CondensedStack:
         k, _, c = lam.shape
         u = np.empty((k, plan.n, c))
         sl = plan.row_slices
-        u[:, sl[0]] = (self.qp[:, sl[0], None] * lam[:, :plan.n_m] if self.qVm is None
-                       else self.qVm @ lam)
+        if f.Vm is None:
+            u[:, sl[0]] = self.qp[:, sl[0], None] * lam[:, :plan.n_m]
+        elif self.qVm is None:
+            u[:, sl[0]] = self.qp[:, sl[0], None] * (f.Vm @ lam)
+        else:
+            u[:, sl[0]] = self.qVm @ lam
         for s_, cols, qv in zip(sl[1:], plan.ext_cols(f.wd.n_r), self.qVg):
             u[:, s_] = (qv @ lam[:, cols]).reshape(k, -1, c)
         return u
@@ -702,13 +827,13 @@ class CondensedStack:
         f, plan = self.f, self.f.plan
         n_m, n_r = plan.n_m, f.wd.n_r
         if f.V is not None:
-            return np.swapaxes(f.V, 1, 2) @ u
+            return f.V.swapaxes(1, 2) @ u
         k, _, c = u.shape
         sl = plan.row_slices
         out = np.empty((k, self.N, c))
         um = u[:, sl[0]]
-        out[:, :n_m] = um if f.Hm is None else np.swapaxes(f.Hm, 1, 2) @ um
-        v = [np.swapaxes(h, -1, -2) @ u[:, s_].reshape(h.shape[:3] + (c,))
+        out[:, :n_m] = um if f.Hm is None else f.Hm.swapaxes(1, 2) @ um
+        v = [h.swapaxes(-1, -2) @ u[:, s_].reshape(h.shape[:3] + (c,))
              for s_, h in zip(sl[1:], f.Hg)]
         for i in plan.full_groups:
             out[:, :n_m] += v[i][:, 0]
@@ -730,10 +855,20 @@ class CondensedStack:
         elif wd.Dinv is not None:
             v = (wd.Dinv @ u[:, plan.inv_perm])[:, plan.perm]
         x = np.empty((k, plan.n_o, c))
+        fo_all = None
+        if wd.kw_o is not None:
+            n_m, n_r = plan.n_m, wd.n_r
+            fo_all = wd.kw_o @ np.moveaxis(v, 0, 1).reshape(plan.n, k * c)     # (n_o, k c)
+            if n_r:
+                fo_all += wd.R_o @ np.moveaxis(b, 0, 1).reshape(n_r, k * c)
+            fo_all = np.moveaxis(fo_all.reshape(plan.n_o, k, c), 1, 0)
         for i, (g, s_) in enumerate(zip(plan.groups, plan.row_slices[1:])):
             nb, s, t = g.shape
-            fo = v[:, s_].reshape(k, nb, s, c)
-            if not wd.identity:
+            if fo_all is not None:
+                fo = fo_all[:, s_.start - n_m:s_.stop - n_m].reshape(k, nb, s, c)
+            else:
+                fo = v[:, s_].reshape(k, nb, s, c)
+            if not wd.identity and fo_all is None:
                 fo = wd.kw_bb[i] @ fo + wd.kw_bm[i] @ v[:, g.cols]
                 if wd.n_r:
                     fo = fo + wd.Rg[i] @ b[:, None]
@@ -757,7 +892,7 @@ class CondensedStack:
             bI, uI = self._cache_I
             b, u = bI @ Fm, uI @ Fm
         else:
-            _, b, u = self._saddle(self.f.S @ Fm)
+            _, b, u = self._saddle(self.f.S_times(Fm))
         x = self._expand(u, b, Fm) if need_x else None
         return x, u[:, self.f.plan.inv_perm]
 
@@ -791,11 +926,11 @@ class CondensedStack:
         H = self.f.V if self.f.V is not None else self._dense_H()
         Linv = np.stack([_trtri(L, lower=1)[0] for L in self.L])
         Linv = np.tril(Linv)
-        Y = H @ np.swapaxes(Linv, 1, 2)                                  # (k, n, N)
-        G = np.swapaxes(Y, 1, 2) @ (self.qp[:, :, None] * Y)
+        Y = H @ Linv.swapaxes(1, 2)                                  # (k, n, N)
+        G = Y.swapaxes(1, 2) @ (self.qp[:, :, None] * Y)
         if n_r:
             Zt = Linv[:, :, :n_m] @ f.E                                  # L⁻¹Ê, (k, N, n_r)
-            G += self.rho[:, None, None] * (Zt @ np.swapaxes(Zt, 1, 2))
+            G += self.rho[:, None, None] * (Zt @ Zt.swapaxes(1, 2))
         return out + 2.0 * np.sum(np.log(np.diagonal(np.linalg.cholesky(G), axis1=1, axis2=2)),
                                   axis=1)
 
