@@ -182,10 +182,10 @@ def main(argv=None) -> dict:
 
     name = "planar-truss"
     pm, test, est, cov, problem = cases[name]
-    lp = density(problem, est, "residual", {})
+    lp = density(problem, est, "residual", {"q": "map"})  # the default density of `sample`
     res, wall, cpu = converged_run(name, lp, est, cov, walkers=16, steps=2000, max_steps=40000)
     evals = res.n_steps * res.n_walkers
-    print(f"\n== converged run, {name}, residual density: {res.n_steps} steps x "
+    print(f"\n== converged run, {name}, residual density (q=map): {res.n_steps} steps x "
           f"{res.n_walkers} walkers = {evals} evaluations in {wall:.1f} s wall, {cpu:.1f} s "
           f"CPU ({evals / cpu:.0f}/CPU-s); tau = {np.round(res.tau, 1)}; {res.reason}")
     print(format_comparison_table(compare(res, est.estimate, cov),
@@ -196,7 +196,7 @@ def main(argv=None) -> dict:
 
     name = "ladder-frame"
     pm, test, est, cov, problem = cases[name]
-    lp = density(problem, est, "residual", {})
+    lp = density(problem, est, "residual", {"q": "map"})  # the default density of `sample`
     walkers = 4 * pm.n_params
     if args.ladder_run:
         res, wall, cpu = converged_run(name, lp, est, cov, walkers=walkers, steps=2000,
