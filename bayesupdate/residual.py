@@ -324,7 +324,9 @@ class _ModeFactor:
         """
         phi = self.lu.solve(r)
         miss = phi[self.m] if F is None else phi[self.m] - F
-        coef = np.linalg.lstsq(self.psi[self.m], miss, rcond=None)[0]
+        # directions that the sensors hardly see (singular values below 1e-8 of
+        # the largest) are left alone: their coefficient would amplify rounding
+        coef = np.linalg.lstsq(self.psi[self.m], miss, rcond=1e-8)[0]
         return phi - self.psi @ coef
 
 
