@@ -77,6 +77,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .units import rotation_scale, scale_rotations
+
 __all__ = [
     "DEMO_SEED", "LADDER_TRUTH", "LADDER_SIGMA_OMEGA", "LADDER_EXPECTED_MAC",
     "LADDER_N_MODES", "LADDER_STAGES", "ROTATION_LENGTH", "LadderRun", "add_subcommands",
@@ -133,13 +135,6 @@ def ladder_joint_nodes(model) -> list[int]:
     """
     return sorted({int(n) for el in model.elements.values() if el.kind == "spring6"
                    for n in el.nodes})
-
-
-def _rotation_scale(dofmap, length: float) -> np.ndarray:
-    """Per-DOF factor of the sensor units: ``length`` for rotations, 1 otherwise."""
-    from .units import rotation_scale
-
-    return rotation_scale(dofmap, length)
 
 
 def _case_text(sensor_nodes: list[int], joint_nodes: list[int]) -> str:
@@ -235,7 +230,7 @@ def make_ladder_demo_data(out_dir: str | os.PathLike | None = None, *,
     pairs = measured_dofs("ladder-frame")
     dofs = pm.dofs.indices(pairs)
     sol = solve_modes(pm.stiffness(truth), pm.mass(truth), LADDER_N_MODES)
-    scale = _rotation_scale(pm.dofs, ROTATION_LENGTH)[dofs][:, None]
+    scale = rotation_scale(pm.dofs, ROTATION_LENGTH)[dofs][:, None]
     freqs, shapes = draw_noisy_modes(sol.frequencies_hz, sol.shapes[dofs] * scale,
                                      sigma_omega=LADDER_SIGMA_OMEGA,
                                      expected_mac=LADDER_EXPECTED_MAC,
@@ -272,10 +267,8 @@ def sensor_units(spec, rotation_length: float = ROTATION_LENGTH):
     -------
     CaseSpec
     """
-    from .units import scale_rotations
-
     pm = spec.model
-    s = _rotation_scale(pm.dofs, float(rotation_length))
+    s = rotation_scale(pm.dofs, float(rotation_length))
     model = scale_rotations(pm, rotation_length)
     test = replace(spec.test, shapes=spec.test.shapes * s[spec.test.dofs][:, None],
                    meta={**spec.test.meta, "rotation_length": float(rotation_length)})

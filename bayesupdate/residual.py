@@ -577,14 +577,13 @@ class ResidualProblem:
             def weighted_measured_columns():
                 return split[0]
         else:
-            M, factors = self._sparse_factors(p, w)
+            M, factors, (WKm, WMm) = self._sparse_factors(p, w)
 
             def make(q):
                 return _SparseStack(factors, q)
 
             def weighted_measured_columns():
                 # W Z_m = W K E_m − λ_i W M E_m: W applied to 2 n_m columns, not k n_m
-                WKm, WMm = self._wm_columns
                 return WKm[None] - lam[:, None, None] * WMm[None]
 
         if q_fixed is not None:
@@ -612,7 +611,7 @@ class ResidualProblem:
         return KernelEvaluation(p, modes)
 
     def _sparse_factors(self, p: np.ndarray, w: Weight):
-        """M(p) and the per-mode :class:`_ModeFactor` at ``p`` (sparse path).
+        """M(p), the per-mode :class:`_ModeFactor` and (W K E_m, W M E_m) at ``p`` (sparse path).
 
         The factors (one LU of Z_i and the null-space basis V per mode) do not
         depend on Q_i, so they are kept for the last ``p``: the estimator
@@ -622,14 +621,14 @@ class ResidualProblem:
         """
         cached = getattr(self, "_factor_cache", None)
         if cached is not None and cached[1] is w and np.array_equal(cached[0], p):
-            return cached[2], cached[3]
+            return cached[2:]
         self._factor_cache = None  # free the old factors before making new ones
         K = self.model.stiffness(p).tocsc()
         M = self.model.mass(p).tocsc()
         factors = [_ModeFactor((K - li * M).tocsc(), w, self.m, self.o) for li in self.lam]
-        self._wm_columns = (w.apply(K[:, self.m].toarray()), w.apply(M[:, self.m].toarray()))
-        self._factor_cache = (np.array(p, copy=True), w, M, factors)
-        return M, factors
+        wm = (w.apply(K[:, self.m].toarray()), w.apply(M[:, self.m].toarray()))
+        self._factor_cache = (np.array(p, copy=True), w, M, factors, wm)
+        return M, factors, wm
 
     def _residual_variance(self, M, w: Weight | None, make,
                            weighted_measured_columns) -> np.ndarray:

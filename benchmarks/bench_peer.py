@@ -69,7 +69,6 @@ from bayesupdate.residual import ResidualProblem
 from bayesupdate.testdata import TestModes, draw_noisy_modes
 from bayesupdate.update import update
 
-NX, NY = TOWER_NX, TOWER_NY  # footprint nodes
 N_MODES = 12
 SENSOR_LEVELS = 8  # 8 levels x 4 corners x 3 translations = 96 sensor DOFs
 EXPECTED_MAC = 0.999
@@ -78,7 +77,7 @@ TRUTH_RANGE = 0.2
 PRIOR_COV = 0.3
 METHODS = ("gn-identity", "gn-flexibility", "eigensensitivity")
 DEFAULT_SIZES = (1_000, 10_000, 100_000)
-DOFS_PER_LEVEL = 6 * NX * NY
+DOFS_PER_LEVEL = 6 * TOWER_NX * TOWER_NY
 #: Sources whose digests are recorded with each case (they change under development).
 SOURCES = ("residual.py", "update.py", "eigensens.py", "modal/eigen.py", "weighting.py")
 
