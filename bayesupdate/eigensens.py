@@ -74,23 +74,19 @@ import scipy.sparse.linalg as spla
 from .fem.parametric import ParametricModel
 from .modal.correlation import pair_modes
 from .modal.eigen import ModalError, solve_modes
+from .optimizer import inverse_or_nan, levenberg_marquardt
 from .testdata.covariance import frequency_covariance, shape_variance
 from .testdata.modes import TestModes
-from .update import (
-    IterationRecord,
-    UpdateResult,
-    _inverse_or_nan,
-    _keep_positive,
-    _tiny_gradient,
-    fix_parameters,
-    prior_precision,
-)
+from .update import IterationRecord, UpdateResult, fix_parameters, prior_precision
 
 __all__ = [
     "REPEATED_RTOL",
     "EigensensitivityError",
     "ModalFit",
     "eigenvalue_derivatives",
+    "modal_jacobian",
+    "modal_residuals",
+    "modal_weights",
     "nelson_derivatives",
     "update_eigensensitivity",
 ]
@@ -196,6 +192,117 @@ def nelson_derivatives(
     return dlam, v + np.outer(phi, c)
 
 
+# ------------------------------------------------------- the modal objective
+def modal_weights(test: TestModes) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """Unit test shapes and the standard deviations that whiten the modal residuals.
+
+    With a noise model (``sigma_omega`` and ``expected_mac`` both given) s_λ,i²
+    is the variance of ω² of Eq. A1 and s_φ,i² the shape variance of Eq. A2 on
+    the unit test shape; with perfect data (neither given) the weights are
+    relative: s_λ,i = λ_E,i and s_φ,i = 1.
+
+    Parameters
+    ----------
+    test : TestModes
+
+    Returns
+    -------
+    t : ndarray, shape (n_meas, n_test)
+        Test shapes scaled to unit norm.
+    s_lambda : ndarray, shape (n_test,)
+        (rad/s)².
+    s_phi : ndarray, shape (n_test,)
+    description : str
+
+    Raises
+    ------
+    EigensensitivityError
+        A noise model with only one of the two variances, or fewer than two
+        measured DOFs with Eq. A2.
+    """
+    t = test.shapes / np.linalg.norm(test.shapes, axis=0)
+    if test.perfect:
+        return (t, test.eigenvalues.copy(), np.ones(test.n_modes),
+                "relative (perfect data): lambda error / lambda_test, unit shapes")
+    if not (test.sigma_omega and test.expected_mac is not None and test.expected_mac < 1.0):
+        raise EigensensitivityError(
+            "modal-data weights need both sigma_omega > 0 (Eq. A1) and "
+            "expected_mac < 1 (Eq. A2), or neither (perfect data, relative weights); "
+            f"got sigma_omega={test.sigma_omega!r}, expected_mac={test.expected_mac!r}")
+    if test.n_meas < 2:
+        raise EigensensitivityError("Eq. A2 needs at least two measured DOFs")
+    s_lambda = np.sqrt(frequency_covariance(test.omega, test.sigma_omega))
+    s_phi = np.sqrt(shape_variance(t, test.expected_mac))
+    return t, s_lambda, s_phi, "data covariances: Eq. A1 (lambda), Eq. A2 (unit shapes)"
+
+
+def modal_residuals(
+    lam: np.ndarray, a: np.ndarray, lam_t: np.ndarray, t: np.ndarray,
+    s_lambda: np.ndarray, s_phi: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Whitened eigenvalue and MSF-scaled shape residuals of model modes against test modes.
+
+    r_λ,i = (λ_i − λ_E,i) / s_λ,i and r_φ,i = (α_i a_i − t_i) / s_φ,i with the
+    modal scale factor α_i = a_iᵀt_i / a_iᵀa_i; ‖α a − t‖² = 1 − MAC.
+
+    Parameters
+    ----------
+    lam : ndarray, shape (n_test,)
+        Model eigenvalues, (rad/s)².
+    a : ndarray, shape (n_meas, n_test)
+        Model shapes at the measured DOFs.
+    lam_t : ndarray, shape (n_test,)
+        Test eigenvalues.
+    t : ndarray, shape (n_meas, n_test)
+        Unit test shapes.
+    s_lambda, s_phi : ndarray, shape (n_test,)
+        From :func:`modal_weights`.
+
+    Returns
+    -------
+    r_lambda : ndarray, shape (n_test,)
+    r_phi : ndarray, shape (n_meas, n_test)
+    msf : ndarray, shape (n_test,)
+    mac : ndarray, shape (n_test,)
+    """
+    aa = np.sum(a**2, axis=0)
+    at = np.sum(a * t, axis=0)
+    msf = at / aa
+    mac = at**2 / aa  # the test shapes have unit norm
+    return (lam - lam_t) / s_lambda, (a * msf - t) / s_phi, msf, mac
+
+
+def modal_jacobian(
+    a: np.ndarray, da: np.ndarray, dlam: np.ndarray, alpha: float, t: np.ndarray,
+    s_lambda: float, s_phi: float,
+) -> np.ndarray:
+    """∂[r_λ; r_φ]/∂p of one test mode from the model mode's derivatives.
+
+    ∂α = (∂aᵀt − 2 α aᵀ∂a) / aᵀa and ∂(α a) = ∂α a + α ∂a.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n_meas,)
+        Model shape at the measured DOFs.
+    da : ndarray, shape (n_meas, n_p)
+        Its derivatives.
+    dlam : ndarray, shape (n_p,)
+        Eigenvalue derivatives, (rad/s)².
+    alpha : float
+        Modal scale factor.
+    t : ndarray, shape (n_meas,)
+        Unit test shape.
+    s_lambda, s_phi : float
+        Whitening standard deviations.
+
+    Returns
+    -------
+    ndarray, shape (1 + n_meas, n_p)
+    """
+    dalpha = (da.T @ t - 2.0 * alpha * (da.T @ a)) / float(a @ a)
+    return np.vstack([dlam[None, :] / s_lambda, (np.outer(a, dalpha) + alpha * da) / s_phi])
+
+
 # ------------------------------------------------------------------ the fit
 @dataclass
 class ModalFit:
@@ -257,24 +364,8 @@ class _ModalProblem:
             raise ValueError(f"n_extra_modes must be >= 0, got {n_extra_modes}")
         self.model, self.test = model, test
         self.m = np.asarray(test.dofs, dtype=int)
-        self.t = test.shapes / np.linalg.norm(test.shapes, axis=0)
         self.lam_t = test.eigenvalues
-        if test.perfect:
-            self.s_lambda = self.lam_t.copy()
-            self.s_phi = np.ones(test.n_modes)
-            self.weights = "relative (perfect data): lambda error / lambda_test, unit shapes"
-        else:
-            if not (test.sigma_omega and test.expected_mac is not None
-                    and test.expected_mac < 1.0):
-                raise EigensensitivityError(
-                    "eigensensitivity weights need both sigma_omega > 0 (Eq. A1) and "
-                    "expected_mac < 1 (Eq. A2), or neither (perfect data, relative weights); "
-                    f"got sigma_omega={test.sigma_omega!r}, expected_mac={test.expected_mac!r}")
-            if test.n_meas < 2:
-                raise EigensensitivityError("Eq. A2 needs at least two measured DOFs")
-            self.s_lambda = np.sqrt(frequency_covariance(test.omega, test.sigma_omega))
-            self.s_phi = np.sqrt(shape_variance(self.t, test.expected_mac))
-            self.weights = "data covariances: Eq. A1 (lambda), Eq. A2 (unit shapes)"
+        self.t, self.s_lambda, self.s_phi, self.weights = modal_weights(test)
         n_t = test.n_modes
         self.n_candidates = n_t + int(n_extra_modes)
         self.n_solve = self.n_candidates + 1  # one more to check the gap above the highest
@@ -302,13 +393,8 @@ class _ModalProblem:
         pairing = pair_modes(self.t, phi_m[:, :nc], f_t, sol.frequencies_hz[:nc])
         if np.any(pairing < 0):
             raise EigensensitivityError("a test mode found no model partner")
-        a = phi_m[:, pairing]
-        aa = np.sum(a**2, axis=0)
-        at = np.sum(a * self.t, axis=0)
-        msf = at / aa
-        mac = at**2 / aa  # the test shapes have unit norm
-        r_phi = (a * msf - self.t) / self.s_phi
-        r_lambda = (lam[pairing] - self.lam_t) / self.s_lambda
+        r_lambda, r_phi, msf, mac = modal_residuals(
+            lam[pairing], phi_m[:, pairing], self.lam_t, self.t, self.s_lambda, self.s_phi)
         return ModalFit(np.array(p, dtype=float), lam, shapes, pairing, mac, msf,
                         r_lambda, r_phi)
 
@@ -325,10 +411,8 @@ class _ModalProblem:
             self._check_distinct(i, int(j), lam)
             dlam, dphi = nelson_derivatives(K, M, float(lam[j]), fit.shapes[:, j], dK, dM)
             self.n_factorizations += 1
-            a, da, alpha = fit.shapes[self.m, j], dphi[self.m], fit.msf[i]
-            dalpha = (da.T @ self.t[:, i] - 2.0 * alpha * (da.T @ a)) / float(a @ a)
-            jac[i, 0] = dlam / self.s_lambda[i]
-            jac[i, 1:] = (np.outer(a, dalpha) + alpha * da) / self.s_phi[i]
+            jac[i] = modal_jacobian(fit.shapes[self.m, j], dphi[self.m], dlam, fit.msf[i],
+                                    self.t[:, i], self.s_lambda[i], self.s_phi[i])
         fit.jac = jac.reshape(n_t * (1 + n_m), n_p)
 
     def _check_distinct(self, i: int, j: int, lam: np.ndarray) -> None:
@@ -414,84 +498,36 @@ def update_eigensensitivity(
     prec, prior_std = prior_precision(model)
     p0 = model.initial
     positive = np.array([q.positive for q in model.parameters])
-    scale = np.maximum(np.abs(p0), 1e-12)
 
-    def objective(f: ModalFit) -> float:
-        dp = f.p - p0
-        return f.misfit + float(dp @ (prec * dp))
-
-    def trial_fit(pp: np.ndarray) -> tuple[ModalFit | None, float]:
+    def trial_fit(pp: np.ndarray, base: ModalFit) -> ModalFit | None:
         try:
-            f = problem.fit(pp)
+            return problem.fit(pp)
         except ModalError:  # e.g. K not positive semi-definite far from p0
-            return None, np.inf
-        return f, objective(f)
+            return None
 
     p = p0.copy() if start is None else model.check_p(start).copy()
     fit = problem.fit(p)
     problem.jacobian(fit)
-    J = objective(fit)
     labels = test.labels
     pairing_history = [fit.pairing.copy()]
     switches: list[tuple[int, str, int, int]] = []
-    history: list[IterationRecord] = []
-    mu = 1e-4
-    converged = False
-    reason = f"reached the iteration limit ({max_iter}) before the step fell below tol"
-    it = 0
-    for it in range(1, max_iter + 1):
-        r, Jr = fit.residual, fit.jac
-        g = Jr.T @ r + prec * (p - p0)
-        H = Jr.T @ Jr + np.diag(prec)
-        accepted = False
-        note = ""
-        dH = np.maximum(np.diag(H), 1e-300)
-        dp = np.zeros_like(p)
-        for _ in range(30):
-            try:
-                dp = -np.linalg.solve(H + mu * np.diag(dH), g)
-            except np.linalg.LinAlgError:
-                mu = max(mu * 10, 1e-8)
-                continue
-            dp, cut = _keep_positive(p, dp, positive)
-            trial, J_trial = trial_fit(p + dp)
-            if trial is not None and np.isfinite(J_trial) and J_trial <= J:
-                accepted = True
-                if cut:
-                    note = "step shortened to stay positive"
-                mu = max(mu / 10.0, 1e-12)
-                break
-            mu = max(mu * 10.0, 1e-8)
-        if not accepted:
-            step = float(np.max(np.abs(dp) / np.maximum(np.abs(p), scale)))
-            history.append(IterationRecord(it, p.copy(), J, 0.0, None, mu, "no step decreases J"))
-            if step < 1e2 * tol or _tiny_gradient(g, H):
-                converged, reason = True, "converged: no damped step decreases J (stationary)"
-            else:
-                reason = "stopped: no damped step decreases J (the objective may be non-smooth)"
-            break
-        step = float(np.max(np.abs(dp) / np.maximum(np.abs(p), scale)))
-        if not np.array_equal(trial.pairing, fit.pairing):
-            change = _pairing_note(fit.pairing, trial.pairing, trial.mac, labels)
-            note = f"{note}; {change}" if note else change
-            switches += [(it, labels[i], int(fit.pairing[i]) + 1, int(trial.pairing[i]) + 1)
-                         for i in range(trial.pairing.size) if trial.pairing[i] != fit.pairing[i]]
-        p, fit, J = p + dp, trial, J_trial
-        problem.jacobian(fit)
-        pairing_history.append(fit.pairing.copy())
-        rec = IterationRecord(it, p.copy(), J, step, None, mu, note)
-        history.append(rec)
-        if callback is not None:
-            callback(rec)
-        if not np.all(np.isfinite(p)):
-            reason = "stopped: parameters became non-finite"
-            break
-        if step < tol:
-            converged, reason = True, f"converged: relative step {step:.2e} < tol {tol:.1e}"
-            break
+
+    def on_accept(it: int, old: ModalFit, new: ModalFit) -> str:
+        pairing_history.append(new.pairing.copy())
+        if np.array_equal(new.pairing, old.pairing):
+            return ""
+        switches.extend((it, labels[i], int(old.pairing[i]) + 1, int(new.pairing[i]) + 1)
+                        for i in range(new.pairing.size) if new.pairing[i] != old.pairing[i])
+        return _pairing_note(old.pairing, new.pairing, new.mac, labels)
+
+    opt = levenberg_marquardt(fit, trial_fit, problem.jacobian, precision=prec, p0=p0,
+                              positive=positive, max_iter=max_iter, tol=tol, callback=callback,
+                              on_accept=on_accept)
+    fit, p, J = opt.fit, opt.p, opt.objective
+    converged, reason, it, history = opt.converged, opt.reason, opt.iterations, opt.history
 
     H_gn = fit.jac.T @ fit.jac + np.diag(prec)
-    cov = _inverse_or_nan(H_gn)
+    cov = inverse_or_nan(H_gn)
     note = ("Gauss-Newton (Laplace) covariance (J^T W J + Q_p^-1)^-1 in both fields")
     if test.perfect:
         note += "; perfect data: the weights are relative, not variances, so it is not calibrated"

@@ -37,13 +37,43 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .fem.parametric import ParametricModel
+from .optimizer import inverse_or_nan as _inverse_or_nan
+from .optimizer import is_pd as _is_pd
+from .optimizer import keep_positive as _keep_positive
+from .optimizer import tiny_gradient as _tiny_gradient
 from .residual import KernelEvaluation, ResidualProblem
 from .testdata.modes import TestModes
 
-__all__ = ["METHODS", "IterationRecord", "UpdateResult", "update", "prior_precision",
-           "fix_parameters"]
+__all__ = ["METHODS", "RESIDUAL_METHODS", "GoodnessOfFit", "IterationRecord", "UpdateResult",
+           "update", "prior_precision", "fix_parameters"]
 
-METHODS = ("basic", "consistent", "gauss-newton")
+#: The paper's estimators on the dynamic residual (Table 1 and its Gauss–Newton variant).
+RESIDUAL_METHODS = ("basic", "consistent", "gauss-newton")
+#: Every estimator :func:`update` runs; ``constrained`` (DESIGN §4c) is the default.
+METHODS = ("constrained", *RESIDUAL_METHODS, "eigensensitivity")
+
+
+@dataclass(frozen=True)
+class GoodnessOfFit:
+    """χ² test of the whitened modal-data misfit at an estimate.
+
+    Attributes
+    ----------
+    chi2 : float
+        Σ_i (r_λ,i² + ‖r_φ,i‖²) at the estimate.
+    dof : float
+        Degrees of freedom: data count less the effective number of parameters.
+    p_value : float
+        P(χ²_dof ≥ chi2): small values say the model cannot fit the data.
+    """
+
+    chi2: float
+    dof: float
+    p_value: float
+
+    def as_dict(self) -> dict:
+        """JSON-ready fields."""
+        return {"chi2": self.chi2, "dof": self.dof, "p_value": self.p_value}
 
 
 @dataclass(frozen=True)
@@ -130,6 +160,7 @@ class UpdateResult:
     correlation_initial: list | None = None
     correlation: list | None = None
     extra: dict = field(default_factory=dict)
+    goodness_of_fit: GoodnessOfFit | None = None
 
     @property
     def std(self) -> np.ndarray:
@@ -182,6 +213,8 @@ class UpdateResult:
             "posterior_covariance_gauss_newton": [[fl(v) for v in row]
                                                   for row in self.covariance_gn],
             "covariance_note": self.covariance_note,
+            **({"goodness_of_fit": self.goodness_of_fit.as_dict()}
+               if self.goodness_of_fit is not None else {}),
             "residual_norms": [fl(v) for v in self.residual_norms],
             **({"correlation_initial": _rows(self.correlation_initial)}
                if self.correlation_initial is not None else {}),
@@ -220,26 +253,11 @@ def prior_precision(model: ParametricModel) -> tuple[np.ndarray, np.ndarray]:
     return precision, std
 
 
-def _is_pd(H: np.ndarray) -> bool:
-    try:
-        np.linalg.cholesky(H)
-    except np.linalg.LinAlgError:
-        return False
-    return bool(np.all(np.isfinite(H)))
-
-
-def _inverse_or_nan(H: np.ndarray) -> np.ndarray:
-    if _is_pd(H):
-        inv = np.linalg.inv(H)
-        return 0.5 * (inv + inv.T)
-    return np.full_like(H, np.nan)
-
-
 def update(
     model: ParametricModel,
     test: TestModes,
     *,
-    method: str = "gauss-newton",
+    method: str = "constrained",
     beta: float = 0.95,
     weighting: str = "flexibility",
     max_iter: int = 200,
@@ -263,7 +281,15 @@ def update(
         point; their ``prior_cov`` gives Q_p (diagonal, Appendix).
     test : TestModes
         Frequencies, shapes at the measured DOFs and the noise model (A1/A2).
-    method : {"basic", "consistent", "gauss-newton"}
+    method : {"constrained", "basic", "consistent", "gauss-newton", "eigensensitivity"}
+        ``constrained`` (the default): latent test modes with the dynamic
+        residual held as a constraint (:mod:`bayesupdate.constrained`, DESIGN
+        §4c), consistent when few DOFs are measured.  ``basic``,
+        ``consistent`` and ``gauss-newton`` minimize the paper's dynamic
+        residual (module docstring); ``eigensensitivity`` is the classical
+        peer (:mod:`bayesupdate.eigensens`).  ``beta``, ``weighting``,
+        ``problem``, ``backend``, ``q_freeze`` and ``hybrid`` apply to the
+        residual methods only.
     beta : float
         β of Eq. 35 for ``consistent``.
     weighting : str
@@ -297,6 +323,10 @@ def update(
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    if method in ("constrained", "eigensensitivity"):
+        return _modal_update(model, test, method, max_iter=max_iter, tol=tol, fixed=fixed,
+                             start=start, keep_evaluation=keep_evaluation,
+                             correlate=correlate, callback=callback)
     if fixed:
         model = fix_parameters(model, fixed, start)
         problem = None
@@ -474,20 +504,19 @@ def fix_parameters(model: ParametricModel, fixed, start=None) -> ParametricModel
     return model.fixed(values)
 
 
-def _tiny_gradient(g: np.ndarray, H: np.ndarray) -> bool:
-    """Newton decrement g H⁻¹ g is negligible (J cannot decrease by rounding)."""
-    try:
-        dec = float(g @ np.linalg.solve(H, g))
-    except np.linalg.LinAlgError:
-        return False
-    return dec < 1e-14 * max(1.0, float(np.abs(np.diag(H)).max()))
+def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_evaluation,
+                  correlate, callback) -> UpdateResult:
+    """The modal-data estimators behind :func:`update` (imported here: they import this module)."""
+    if method == "constrained":
+        from .constrained import update_constrained as run
+    else:
+        from .eigensens import update_eigensensitivity as run
+    result = run(model, test, max_iter=max_iter, tol=tol, fixed=fixed, start=start,
+                 keep_evaluation=keep_evaluation, callback=callback)
+    if correlate:
+        from .tables import correlate as correlate_modes
 
-
-def _keep_positive(p: np.ndarray, dp: np.ndarray, positive: np.ndarray):
-    """Shorten ``dp`` so that positive parameters fall at most to 10 % of their value."""
-    new = p + dp
-    bad = positive & (new < 0.1 * p)
-    if not np.any(bad):
-        return dp, False
-    factor = np.min((0.9 * p[bad]) / (-dp[bad]))
-    return dp * factor, True
+        fitted = fix_parameters(model, fixed, start) if fixed else model
+        result.correlation_initial = correlate_modes(fitted, fitted.initial, test)
+        result.correlation = correlate_modes(fitted, result.estimate, test)
+    return result
