@@ -102,7 +102,12 @@ MAX_REFINE = 8
 #: Least contraction of the refinement residual per sweep that keeps the older factor.
 CONTRACTION = 0.25
 #: Relative residual of the derivative solves.
-DERIVATIVE_RTOL = 1e-10
+DERIVATIVE_RTOL = 1e-9
+#: Relative residual of a linear solve at which stalled refinement is accepted as rounding.
+FLOOR = 1e-10
+#: Largest relative constraint residual of an accepted latent mode (a stalled Newton
+#: iteration ends at the floor of the arithmetic, about 1e-9 for stiff towers).
+ACCEPT_TOL = 1e-7
 
 
 class ConstrainedError(EigensensitivityError):
@@ -120,10 +125,6 @@ class LatentFit:
         Latent eigenvalues λ̃_i, (rad/s)².
     shapes : ndarray, shape (n_dof, n_test)
         Latent mass-normalized shapes χ_i.
-    dlam : ndarray, shape (n_test, n_p)
-        ∂λ̃_i/∂p_j.
-    dshapes : ndarray, shape (n_test, n_dof, n_p)
-        ∂χ_i/∂p_j.
     msf, mac : ndarray, shape (n_test,)
         Modal scale factors α_i and MAC of χ_i,m with the test shapes.
     r_lambda : ndarray, shape (n_test,)
@@ -131,6 +132,10 @@ class LatentFit:
         Whitened residuals.
     constraint : ndarray, shape (n_test,)
         Relative constraint residual of each latent mode.
+    dlam : ndarray, shape (n_test, n_p)
+        ∂λ̃_i/∂p_j (filled by the Jacobian, for accepted fits).
+    dshapes : ndarray, shape (n_test, n_dof, n_p)
+        ∂χ_i/∂p_j.
     jac : ndarray, shape (n_test (1 + n_meas), n_p)
         ∂r/∂p of :attr:`residual`.
     """
@@ -138,14 +143,14 @@ class LatentFit:
     p: np.ndarray
     eigenvalues: np.ndarray
     shapes: np.ndarray
-    dlam: np.ndarray
-    dshapes: np.ndarray
     msf: np.ndarray
     mac: np.ndarray
     r_lambda: np.ndarray
     r_phi: np.ndarray
     constraint: np.ndarray
-    jac: np.ndarray = field(repr=False, default=None)
+    dlam: np.ndarray | None = field(repr=False, default=None)
+    dshapes: np.ndarray | None = field(repr=False, default=None)
+    jac: np.ndarray | None = field(repr=False, default=None)
 
     @property
     def residual(self) -> np.ndarray:
@@ -212,16 +217,44 @@ class _ModeSolver:
                 if rel <= rtol:
                     return x
                 if rel > CONTRACTION * prev:
+                    if rel < FLOOR:  # stalled at rounding: a new factor would do no better
+                        return x
                     break
                 prev = rel
                 x = x + self.lu.solve(np.asfortranarray(res))
-        self.lu = spla.splu(A)
+        self.lu = _factor(A)
         self.counter[0] += 1
         x = self.lu.solve(b)
-        res = b - A @ x
-        if float(np.linalg.norm(res)) > rtol * bnorm:
+        for _ in range(3):
+            res = b - A @ x
+            if float(np.linalg.norm(res)) <= rtol * bnorm:
+                break
             x = x + self.lu.solve(np.asfortranarray(res))
         return x
+
+
+def _factor(A: sp.csc_matrix):
+    """Sparse LU of a bordered matrix: symmetric ordering and static pivoting when it serves.
+
+    A minimum-degree ordering of A + Aᵀ without row interchanges (the border
+    eliminated last, as in NASTRAN's LDLᵀ) filled a 10^4-DOF frame tower 1.5×
+    less than COLAMD with partial pivoting, and its solves were 2× faster; a
+    pivot made small by a near-singular K − λ̃M costs accuracy, which the
+    refinement sweeps of :meth:`_ModeSolver.solve` restore.  Where a probe
+    solve shows a backward error above 1e-10, COLAMD with threshold partial
+    pivoting is used instead.
+    """
+    try:
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        probe = np.linspace(1.0, 2.0, A.shape[0])
+        x = lu.solve(probe)
+        scale = abs(A).max() * np.abs(x).sum() + np.abs(probe).max()
+        if np.all(np.isfinite(x)) and np.abs(A @ x - probe).max() / scale < 1e-10:
+            return lu
+    except RuntimeError:
+        pass
+    return spla.splu(A)
 
 
 def _relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.ndarray,
@@ -251,13 +284,19 @@ def _newton(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: _ModeSolv
     """
     n = chi.size
     steps = 0
+    prev = np.inf
     while True:
         rel, r, Mchi = _relative_constraint(K, M, lam, chi)
         norm_err = 0.5 * (1.0 - float(chi @ Mchi))
-        if (rel < CONSTRAINT_TOL and abs(norm_err) < CONSTRAINT_TOL) or steps >= max_steps:
+        if rel < CONSTRAINT_TOL and abs(norm_err) < CONSTRAINT_TOL:
             return lam, chi, Mchi, rel, steps
+        if steps >= max_steps or rel > 0.5 * prev:
+            # out of steps, or stalled: the floor the arithmetic allows for this mode
+            # (the lowest modes of a tall 10^4-DOF tower stop near 1e-9)
+            return lam, chi, Mchi, rel, steps
+        prev = rel
         A = _bordered(K, M, lam, Mchi)
-        d = solver.solve(A, -np.append(r, norm_err), 1e-3 * min(1.0, rel))
+        d = solver.solve(A, -np.append(r, norm_err), max(1e-3 * min(1.0, rel), FLOOR))
         chi = chi + d[:n]
         lam = lam + float(d[n])
         steps += 1
@@ -324,6 +363,12 @@ class _LatentProblem:
         if reason:
             fit = self._eigen_start(p, K, M)
             self.start = f"eigen-solution paired by MAC ({reason} from the test shapes)"
+        try:
+            self.jacobian(fit)
+        except RuntimeError:
+            raise ConstrainedError(
+                "the latent modes cannot be started: a model eigenvalue is repeated (its "
+                "bordered matrix is singular); drop one of the repeated test modes") from None
         return fit
 
     def _ritz_start(self, p, K, M, basis: np.ndarray) -> LatentFit | None:
@@ -392,54 +437,57 @@ class _LatentProblem:
         return fit
 
     def _fit(self, p, K, M, lam0, chi0, max_steps: int) -> LatentFit | None:
-        n_t, n_p = self.test.n_modes, self.model.n_params
-        n = self.model.n_dof
-        dK = self.model.stiffness_derivatives(p)
-        dM = self.model.mass_derivatives(p)
+        n_t = self.test.n_modes
         lam = np.empty(n_t)
-        chi = np.empty((n, n_t))
-        dlam = np.zeros((n_t, n_p))
-        dchi = np.zeros((n_t, n, n_p))
+        chi = np.empty((self.model.n_dof, n_t))
         rel = np.empty(n_t)
         for i in range(n_t):
-            solver = self.solvers[i]
             try:
-                li, ci, Mci, rel[i], steps = _newton(K, M, float(lam0[i]), chi0[:, i].copy(),
-                                                     max_steps, solver)
-                self.n_newton += steps
-                if (not (np.isfinite(li) and np.all(np.isfinite(ci)))
-                        or rel[i] > 1e3 * CONSTRAINT_TOL):
-                    return None
-                lam[i], chi[:, i] = li, ci
-                if n_p:
-                    # implicit-function derivatives: A [dχ; dλ̃] = [−(∂K − λ̃∂M)χ; ½ χᵀ∂Mχ]
-                    dMc = [np.asarray(dM[j] @ ci).ravel() for j in range(n_p)]
-                    top = np.column_stack([-(np.asarray(dK[j] @ ci).ravel() - li * dMc[j])
-                                           for j in range(n_p)])
-                    bottom = np.array([0.5 * float(ci @ dMc[j]) for j in range(n_p)])
-                    x = solver.solve(_bordered(K, M, li, Mci), np.vstack([top, bottom]),
-                                     DERIVATIVE_RTOL)
-                    if not np.all(np.isfinite(x)):
-                        return None
-                    dchi[i], dlam[i] = x[:n], x[n]
+                li, ci, _, rel[i], steps = _newton(K, M, float(lam0[i]), chi0[:, i].copy(),
+                                                   max_steps, self.solvers[i])
             except RuntimeError:  # SuperLU: exactly singular (a repeated eigenvalue)
-                solver.lu = None
+                self.solvers[i].lu = None
                 return None
-        a = chi[self.m]
-        r_lambda, r_phi, msf, mac = modal_residuals(lam, a, self.lam_t, self.t,
+            self.n_newton += steps
+            if not (np.isfinite(li) and np.all(np.isfinite(ci))) or rel[i] > ACCEPT_TOL:
+                return None
+            lam[i], chi[:, i] = li, ci
+        r_lambda, r_phi, msf, mac = modal_residuals(lam, chi[self.m], self.lam_t, self.t,
                                                     self.s_lambda, self.s_phi)
-        fit = LatentFit(np.array(p, dtype=float), lam, chi, dlam, dchi, msf, mac,
-                        r_lambda, r_phi, rel)
-        self.jacobian(fit)
-        return fit
+        return LatentFit(np.array(p, dtype=float), lam, chi, msf, mac, r_lambda, r_phi, rel)
 
     def jacobian(self, fit: LatentFit) -> None:
-        """Fill ``fit.jac`` from the latent derivatives (:func:`modal_jacobian`)."""
+        """Fill ``fit.dlam``, ``fit.dshapes`` and ``fit.jac`` (an accepted fit only).
+
+        Implicit-function derivatives of the latent modes,
+        A [∂χ/∂p_j; ∂λ̃/∂p_j] = [−(∂K_j − λ̃ ∂M_j)χ; ½ χᵀ∂M_jχ], then
+        :func:`~bayesupdate.eigensens.modal_jacobian`.
+
+        Raises
+        ------
+        RuntimeError
+            SuperLU: a bordered matrix is exactly singular (repeated eigenvalue).
+        """
         if fit.jac is not None:
             return
-        n_t, n_m, n_p = self.test.n_modes, self.m.size, self.model.n_params
+        p = fit.p
+        n, n_t, n_m, n_p = self.model.n_dof, self.test.n_modes, self.m.size, self.model.n_params
+        K, M = self.model.stiffness(p), self.model.mass(p)
+        dK = self.model.stiffness_derivatives(p)
+        dM = self.model.mass_derivatives(p)
+        fit.dlam = np.zeros((n_t, n_p))
+        fit.dshapes = np.zeros((n_t, n, n_p))
         jac = np.zeros((n_t, 1 + n_m, n_p))
         for i in range(n_t):
+            li, ci = float(fit.eigenvalues[i]), fit.shapes[:, i]
+            if n_p:
+                dMc = [np.asarray(dM[j] @ ci).ravel() for j in range(n_p)]
+                top = np.column_stack([-(np.asarray(dK[j] @ ci).ravel() - li * dMc[j])
+                                       for j in range(n_p)])
+                bottom = np.array([0.5 * float(ci @ dMc[j]) for j in range(n_p)])
+                A = _bordered(K, M, li, np.asarray(M @ ci).ravel())
+                x = self.solvers[i].solve(A, np.vstack([top, bottom]), DERIVATIVE_RTOL)
+                fit.dshapes[i], fit.dlam[i] = x[:n], x[n]
             jac[i] = modal_jacobian(fit.shapes[self.m, i], fit.dshapes[i][self.m], fit.dlam[i],
                                     fit.msf[i], self.t[:, i], self.s_lambda[i], self.s_phi[i])
         fit.jac = jac.reshape(n_t * (1 + n_m), n_p)
@@ -566,7 +614,15 @@ def update_constrained(
     positive = np.array([q.positive for q in model.parameters])
     p = p0.copy() if start is None else model.check_p(start).copy()
     fit = problem.start_fit(p)
-    opt = levenberg_marquardt(fit, problem.fit, problem.jacobian, precision=prec, p0=p0,
+    def jacobian(f: LatentFit) -> None:
+        try:
+            problem.jacobian(f)
+        except RuntimeError:
+            raise ConstrainedError(
+                "a latent mode's eigenvalue became repeated during the update (its bordered "
+                "matrix is singular); drop one of the repeated test modes") from None
+
+    opt = levenberg_marquardt(fit, problem.fit, jacobian, precision=prec, p0=p0,
                               positive=positive, max_iter=max_iter, tol=tol, callback=callback,
                               sigma_tol=sigma_tol)
     fit = opt.fit

@@ -6,6 +6,7 @@ One run puts side by side, on sparse 3-D frame models of about 10^3, 10^4 and
 * ``update(..., method="gauss-newton", weighting="identity")`` (force residual),
 * ``update(..., method="gauss-newton", weighting="flexibility")`` (W = K⁻¹ held),
 * ``update_eigensensitivity(...)`` (the classical modal-data peer method),
+* ``update_constrained(...)`` (the default: latent test modes, DESIGN §4c),
 
 and reports iterations to converge, time per iteration, total time, peak
 memory, the accuracy of the estimates and the fitted growth exponent of the time
@@ -61,6 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bayesupdate.constrained import update_constrained
 from bayesupdate.eigensens import update_eigensensitivity
 from bayesupdate.fem import Model
 from bayesupdate.fem.examples import TOWER_NX, TOWER_NY, frame_tower, measured_dofs
@@ -75,11 +77,12 @@ EXPECTED_MAC = 0.999
 SIGMA_OMEGA_REL = 0.002  # σ_ω as a fraction of the first circular frequency
 TRUTH_RANGE = 0.2
 PRIOR_COV = 0.3
-METHODS = ("gn-identity", "gn-flexibility", "eigensensitivity")
+METHODS = ("gn-identity", "gn-flexibility", "eigensensitivity", "constrained")
 DEFAULT_SIZES = (1_000, 10_000, 100_000)
 DOFS_PER_LEVEL = 6 * TOWER_NX * TOWER_NY
 #: Sources whose digests are recorded with each case (they change under development).
-SOURCES = ("residual.py", "update.py", "eigensens.py", "modal/eigen.py", "weighting.py")
+SOURCES = ("residual.py", "update.py", "eigensens.py", "modal/eigen.py", "weighting.py",
+           "constrained.py", "optimizer.py")
 
 
 # ------------------------------------------------------------------- model
@@ -176,6 +179,8 @@ def run_case(target_dofs: int, method: str, seed: int, max_iter: int, tol: float
         prof.enable()
     if method == "eigensensitivity":
         res = update_eigensensitivity(pm, test, max_iter=max_iter, tol=tol, callback=callback)
+    elif method == "constrained":
+        res = update_constrained(pm, test, max_iter=max_iter, tol=tol, callback=callback)
     else:
         weighting = method.split("-", 1)[1]
         problem = ResidualProblem(pm, test, weighting=weighting)
@@ -225,6 +230,11 @@ def run_case(target_dofs: int, method: str, seed: int, max_iter: int, tol: float
                     "factorizations": res.extra["factorizations"],
                     "mode_switches": len(res.extra["mode_switches"]),
                     "min_mac": float(np.min(res.extra["mac"]))})
+    elif method == "constrained":
+        out.update({"factorizations": res.extra["factorizations"],
+                    "newton_steps": res.extra["newton_steps"], "start": res.extra["start"],
+                    "min_mac": float(np.min(res.extra["mac"])),
+                    "p_value": res.goodness_of_fit.p_value})
     else:
         out.update(counts)
     return out

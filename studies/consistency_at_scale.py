@@ -211,7 +211,7 @@ def main(sizes: dict[str, list[int]] | None = None, replicates: int = 30,
     out : path, optional
         JSON output path.
     """
-    sizes = sizes or {"frame-tower": [7, 28, 139], "space-truss": [8, 64, 256]}
+    sizes = sizes or {"frame-tower": [8, 28, 139], "space-truss": [8, 64, 256]}
     modes = {"frame-tower": 12, "space-truss": 6}
     records = []
     for name, values in sizes.items():
