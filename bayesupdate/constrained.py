@@ -101,8 +101,9 @@ START_SWEEPS = 3
 MAX_REFINE = 8
 #: Least contraction of the refinement residual per sweep that keeps the older factor.
 CONTRACTION = 0.25
-#: Relative residual of the derivative solves.
-DERIVATIVE_RTOL = 1e-9
+#: Relative residual of the derivative solves during the iteration, and at the estimate.
+DERIVATIVE_RTOL = 1e-6
+FINAL_RTOL = 1e-10
 #: Relative residual of a linear solve at which stalled refinement is accepted as rounding.
 FLOOR = 1e-10
 #: Largest relative constraint residual of an accepted latent mode (a stalled Newton
@@ -456,8 +457,12 @@ class _LatentProblem:
                                                     self.s_lambda, self.s_phi)
         return LatentFit(np.array(p, dtype=float), lam, chi, msf, mac, r_lambda, r_phi, rel)
 
-    def jacobian(self, fit: LatentFit) -> None:
+    def jacobian(self, fit: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
         """Fill ``fit.dlam``, ``fit.dshapes`` and ``fit.jac`` (an accepted fit only).
+
+        ``rtol`` is the relative residual of the derivative solves: loose
+        during the iteration (Gauss–Newton needs no more), tight for the
+        final covariance.
 
         Implicit-function derivatives of the latent modes,
         A [∂χ/∂p_j; ∂λ̃/∂p_j] = [−(∂K_j − λ̃ ∂M_j)χ; ½ χᵀ∂M_jχ], then
@@ -486,7 +491,7 @@ class _LatentProblem:
                                        for j in range(n_p)])
                 bottom = np.array([0.5 * float(ci @ dMc[j]) for j in range(n_p)])
                 A = _bordered(K, M, li, np.asarray(M @ ci).ravel())
-                x = self.solvers[i].solve(A, np.vstack([top, bottom]), DERIVATIVE_RTOL)
+                x = self.solvers[i].solve(A, np.vstack([top, bottom]), rtol)
                 fit.dshapes[i], fit.dlam[i] = x[:n], x[n]
             jac[i] = modal_jacobian(fit.shapes[self.m, i], fit.dshapes[i][self.m], fit.dlam[i],
                                     fit.msf[i], self.t[:, i], self.s_lambda[i], self.s_phi[i])
@@ -614,9 +619,9 @@ def update_constrained(
     positive = np.array([q.positive for q in model.parameters])
     p = p0.copy() if start is None else model.check_p(start).copy()
     fit = problem.start_fit(p)
-    def jacobian(f: LatentFit) -> None:
+    def jacobian(f: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
         try:
-            problem.jacobian(f)
+            problem.jacobian(f, rtol)
         except RuntimeError:
             raise ConstrainedError(
                 "a latent mode's eigenvalue became repeated during the update (its bordered "
@@ -626,6 +631,8 @@ def update_constrained(
                               positive=positive, max_iter=max_iter, tol=tol, callback=callback,
                               sigma_tol=sigma_tol)
     fit = opt.fit
+    fit.jac = None
+    jacobian(fit, FINAL_RTOL)  # the covariance from tight derivative solves
     H = fit.jac.T @ fit.jac + np.diag(prec)
     cov = inverse_or_nan(H)
     note = "Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1"
