@@ -73,7 +73,6 @@ from scipy import stats
 
 from .eigensens import EigensensitivityError, modal_jacobian, modal_residuals, modal_weights
 from .fem.parametric import ParametricModel
-from .modal.correlation import pair_modes
 from .modal.eigen import ModalError, solve_modes
 from .optimizer import inverse_or_nan, levenberg_marquardt
 from .testdata.modes import TestModes
@@ -382,10 +381,8 @@ class _LatentProblem:
         if theta.size < self.test.n_modes:
             return None
         shapes = Q @ V  # M-normalized: Vᵀ Mr V = I
-        pairing = pair_modes(self.t, shapes[self.m], self.test.frequencies_hz,
-                             np.sqrt(theta) / (2 * np.pi))
-        if np.any(pairing < 0):
-            return None
+        pairing = _pair(self.t, shapes[self.m], self.test.frequencies_hz,
+                        np.sqrt(theta) / (2 * np.pi))
         return self._fit(p, K, M, theta[pairing], shapes[:, pairing], MAX_NEWTON_START)
 
     def _start_problem(self, fit: LatentFit | None, M) -> str:
@@ -408,10 +405,8 @@ class _LatentProblem:
         if nc < n_t:
             raise ConstrainedError(
                 f"the model has {nc} flexible modes, fewer than the {n_t} test modes")
-        pairing = pair_modes(self.t, sol.shapes[self.m, :nc], self.test.frequencies_hz,
-                             sol.frequencies_hz[:nc])
-        if np.any(pairing < 0):
-            raise ConstrainedError("a test mode found no model partner to start its latent mode")
+        pairing = _pair(self.t, sol.shapes[self.m, :nc], self.test.frequencies_hz,
+                        sol.frequencies_hz[:nc])
         fit = self._fit(p, K, M, sol.eigenvalues[pairing], sol.shapes[:, pairing],
                         MAX_NEWTON_START)
         if fit is None:
@@ -496,6 +491,37 @@ class _LatentProblem:
             jac[i] = modal_jacobian(fit.shapes[self.m, i], fit.dshapes[i][self.m], fit.dlam[i],
                                     fit.msf[i], self.t[:, i], self.s_lambda[i], self.s_phi[i])
         fit.jac = jac.reshape(n_t * (1 + n_m), n_p)
+
+
+def _pair(t: np.ndarray, a: np.ndarray, f_test: np.ndarray, f_model: np.ndarray) -> np.ndarray:
+    """Start partners: the assignment maximizing Σ (MAC − |f_model − f_test| / f_test).
+
+    MAC alone can pair the first bending mode of a tall tower with a much
+    higher one of the same direction (MAC 0.93 at 8 sensor levels, 6.6 times
+    the frequency); the relative frequency distance, weighted like a MAC
+    deficit, keeps the partners near in frequency.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n_meas, n_test)
+        Unit test shapes.
+    a : ndarray, shape (n_meas, n_model)
+        Model shapes at the sensors.
+    f_test : ndarray, shape (n_test,)
+    f_model : ndarray, shape (n_model,)
+
+    Returns
+    -------
+    ndarray of int, shape (n_test,)
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    mac = (t.T @ a) ** 2 / np.maximum(np.sum(a**2, axis=0), 1e-300)
+    score = mac - np.abs(f_model[None, :] - f_test[:, None]) / f_test[:, None]
+    rows, cols = linear_sum_assignment(-score)
+    pairing = np.empty(t.shape[1], dtype=int)
+    pairing[rows] = cols
+    return pairing
 
 
 def _duplicates(fit: LatentFit, M) -> bool:
