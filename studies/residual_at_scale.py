@@ -16,6 +16,8 @@ noise (E[MAC] = 0.999, σ_ω = 0.2 % of the first circular frequency), and
 * Gauss–Newton with W = K⁺ (held) and W = I, started at the truth, with the
   Eq. 34 weights;
 * eigensensitivity (the peer), started at the truth;
+* the constrained estimator (latent test modes, the default of ``update``),
+  started at the truth;
 
 are run to convergence.  The table gives the objective at the truth and at the
 estimate, the largest |p̂ − p_true| / σ (σ from the Gauss–Newton form of
@@ -35,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bayesupdate.constrained import update_constrained
 from bayesupdate.eigensens import update_eigensensitivity
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.modal import solve_modes
@@ -46,7 +49,7 @@ N_MODES = 12
 EXPECTED_MAC = 0.999
 SIGMA_OMEGA_REL = 0.002
 TRUTH_RANGE = 0.2
-ESTIMATORS = ("gauss-newton W=K+", "gauss-newton W=I", "eigensensitivity")
+ESTIMATORS = ("gauss-newton W=K+", "gauss-newton W=I", "eigensensitivity", "constrained")
 
 
 def case(levels: int, seed: int):
@@ -71,6 +74,9 @@ def run(levels: int, seed: int, max_iter: int = 40, tol: float = 1e-6) -> list[d
         if label == "eigensensitivity":
             res = update_eigensensitivity(pm, test, start=truth, max_iter=max_iter, tol=tol)
             j_truth = float(update_eigensensitivity(pm, test, start=truth, max_iter=0).objective)
+        elif label == "constrained":
+            res = update_constrained(pm, test, start=truth, max_iter=max_iter, tol=tol)
+            j_truth = float(update_constrained(pm, test, start=truth, max_iter=0).objective)
         else:
             weighting = "flexibility" if "K+" in label else "identity"
             problem = ResidualProblem(pm, test, weighting=weighting)
