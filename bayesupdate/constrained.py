@@ -69,7 +69,6 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy import stats
 
 from .eigensens import EigensensitivityError, modal_jacobian, modal_residuals, modal_weights
 from .fem.parametric import ParametricModel
@@ -81,11 +80,12 @@ from .update import (
     IterationRecord,
     UpdateResult,
     fix_parameters,
+    goodness_of_fit,
     prior_precision,
 )
 
-__all__ = ["ConstrainedError", "LatentFit", "goodness_of_fit", "latent_modes",
-           "update_constrained"]
+__all__ = ["ConstrainedError", "LatentFit", "latent_modes",
+           "modal_fit_test", "update_constrained"]
 
 #: Relative constraint residual ‖(K − λ̃M)χ‖ / (‖Kχ‖ + |λ̃| ‖Mχ‖) accepted as converged.
 CONSTRAINT_TOL = 1e-10
@@ -552,36 +552,31 @@ def latent_modes(model: ParametricModel, test: TestModes, p: np.ndarray | None =
     return problem.start_fit(model.check_p(p))
 
 
-def goodness_of_fit(misfit: float, n_data: int, jac: np.ndarray, precision: np.ndarray,
-                    ) -> GoodnessOfFit:
-    """χ² test of the whitened data misfit at an estimate.
+def modal_fit_test(model: ParametricModel, test: TestModes, p: np.ndarray
+                   ) -> GoodnessOfFit | None:
+    """The χ² test of :func:`goodness_of_fit` for the modal data at any estimate ``p``.
 
-    Under the data model (Eqs. A1, A2) the misfit Σ_i (r_λ,i² + ‖r_φ,i‖²) at the
-    maximum a posteriori is χ² with n_data − n_eff degrees of freedom, where
-    n_data = n_test · n_meas (one eigenvalue and n_meas − 1 shape components
-    per mode: the modal scale factor is profiled) and n_eff = tr(JᵀJ (JᵀJ +
-    Q_p⁻¹)⁻¹) the effective number of parameters the data determine.
+    The latent modes are solved at ``p`` (as at the start of the constrained
+    estimator), so that the paper's residual estimators are judged by the
+    same data misfit.  ``None`` where they cannot be (an incomplete noise
+    model, a repeated eigenvalue).
 
     Parameters
     ----------
-    misfit : float
-    n_data : int
-    jac : ndarray, shape (n_r, n_p)
-        Whitened Jacobian at the estimate.
-    precision : ndarray, shape (n_p,)
-        Diagonal prior precision.
+    model : ParametricModel
+    test : TestModes
+    p : ndarray, shape (n_p,)
 
     Returns
     -------
-    GoodnessOfFit
+    GoodnessOfFit or None
     """
-    JtJ = jac.T @ jac
     try:
-        n_eff = float(np.trace(np.linalg.solve(JtJ + np.diag(precision), JtJ)))
-    except np.linalg.LinAlgError:
-        n_eff = float(jac.shape[1])
-    dof = max(float(n_data) - n_eff, 1.0)
-    return GoodnessOfFit(chi2=float(misfit), dof=dof, p_value=float(stats.chi2.sf(misfit, dof)))
+        fit = latent_modes(model, test, p)
+    except (ConstrainedError, RuntimeError):
+        return None
+    prec, _ = prior_precision(model)
+    return goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec)
 
 
 def update_constrained(
@@ -668,7 +663,8 @@ def update_constrained(
         note += "; the curvature is not positive definite at the estimate"
     dp = fit.p - p0
     J = fit.misfit + float(dp @ (prec * dp))
-    gof = goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec)
+    gof = (None if test.perfect
+           else goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec))
     extra = {
         "model_frequencies_hz": fit.frequencies_hz,
         "mac": fit.mac.copy(),

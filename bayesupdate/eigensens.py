@@ -77,7 +77,13 @@ from .modal.eigen import ModalError, solve_modes
 from .optimizer import inverse_or_nan, levenberg_marquardt
 from .testdata.covariance import frequency_covariance, shape_variance
 from .testdata.modes import TestModes
-from .update import IterationRecord, UpdateResult, fix_parameters, prior_precision
+from .update import (
+    IterationRecord,
+    UpdateResult,
+    fix_parameters,
+    goodness_of_fit,
+    prior_precision,
+)
 
 __all__ = [
     "REPEATED_RTOL",
@@ -551,4 +557,6 @@ def update_eigensensitivity(
         method="eigensensitivity", weighting="n/a", beta=None, history=history,
         objective=J, misfit=fit.misfit, residual_norms=fit.residual_norms,
         evaluation=None, covariance_note=note, extra=extra,
+        goodness_of_fit=(None if test.perfect else
+                         goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec)),
     )

@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import stats
 
 from .fem.parametric import ParametricModel
 from .optimizer import inverse_or_nan as _inverse_or_nan
@@ -45,7 +46,7 @@ from .residual import KernelEvaluation, ResidualProblem
 from .testdata.modes import TestModes
 
 __all__ = ["METHODS", "RESIDUAL_METHODS", "GoodnessOfFit", "IterationRecord", "UpdateResult",
-           "update", "prior_precision", "fix_parameters"]
+           "update", "prior_precision", "fix_parameters", "goodness_of_fit"]
 
 #: The paper's estimators on the dynamic residual (Table 1 and its Gauss–Newton variant).
 RESIDUAL_METHODS = ("basic", "consistent", "gauss-newton")
@@ -233,6 +234,38 @@ def _rows(rows) -> list[dict]:
     return rows_as_dicts(rows)
 
 
+def goodness_of_fit(misfit: float, n_data: int, jac: np.ndarray, precision: np.ndarray,
+                    ) -> GoodnessOfFit:
+    """χ² test of the whitened data misfit at an estimate.
+
+    Under the data model (Eqs. A1, A2) the misfit Σ_i (r_λ,i² + ‖r_φ,i‖²) at the
+    maximum a posteriori is χ² with n_data − n_eff degrees of freedom, where
+    n_data = n_test · n_meas (one eigenvalue and n_meas − 1 shape components
+    per mode: the modal scale factor is profiled) and n_eff = tr(JᵀJ (JᵀJ +
+    Q_p⁻¹)⁻¹) the effective number of parameters the data determine.
+
+    Parameters
+    ----------
+    misfit : float
+    n_data : int
+    jac : ndarray, shape (n_r, n_p)
+        Whitened Jacobian at the estimate.
+    precision : ndarray, shape (n_p,)
+        Diagonal prior precision.
+
+    Returns
+    -------
+    GoodnessOfFit
+    """
+    JtJ = jac.T @ jac
+    try:
+        n_eff = float(np.trace(np.linalg.solve(JtJ + np.diag(precision), JtJ)))
+    except np.linalg.LinAlgError:
+        n_eff = float(jac.shape[1])
+    dof = max(float(n_data) - n_eff, 1.0)
+    return GoodnessOfFit(chi2=float(misfit), dof=dof, p_value=float(stats.chi2.sf(misfit, dof)))
+
+
 def prior_precision(model: ParametricModel) -> tuple[np.ndarray, np.ndarray]:
     """Diagonal prior precision Q_p⁻¹ and prior std from the parameters' prior COVs.
 
@@ -271,6 +304,7 @@ def update(
     hybrid: bool = True,
     correlate: bool = False,
     callback=None,
+    fit_test: bool = True,
 ) -> UpdateResult:
     """Update the parameters of ``model`` to the test modes ``test``.
 
@@ -316,6 +350,10 @@ def update(
         estimate and pair them with the test modes (Tables 4 and 6).
     callback : callable, optional
         Called with every :class:`IterationRecord`.
+    fit_test : bool
+        Also test the goodness of fit of the modal data at the estimate
+        (:func:`bayesupdate.constrained.modal_fit_test`; residual methods:
+        the latent modes are solved once there).  Skipped for perfect data.
 
     Returns
     -------
@@ -470,7 +508,12 @@ def update(
 
         before = correlate_modes(model, p0, test)
         after = correlate_modes(model, p, test)
-    return UpdateResult(
+    gof = None
+    if fit_test and not test.perfect:
+        from .constrained import modal_fit_test
+
+        gof = modal_fit_test(model, test, p)
+    return UpdateResult(goodness_of_fit=gof,
         correlation_initial=before, correlation=after,
         names=model.names, initial=p0, estimate=p, prior_std=prior_std, covariance=cov,
         covariance_gn=_inverse_or_nan(H_gn), converged=converged, reason=reason,
