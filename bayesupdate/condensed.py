@@ -205,8 +205,10 @@ class CondensedPlan:
             by_shape.setdefault((opos.size, cols.size), []).append((opos, cols))
         groups = []
         for (s, t), members in sorted(by_shape.items()):
-            opos = np.array([a for a, _ in members], dtype=int).reshape(-1, s)
-            cols = np.array([c for _, c in members], dtype=int).reshape(-1, t)
+            # t = 0: blocks coupled to no sensor (the torsion of a straight beam
+            # measured in bending) are legal; their X, H rows are empty
+            opos = np.array([a for a, _ in members], dtype=int).reshape(len(members), s)
+            cols = np.array([c for _, c in members], dtype=int).reshape(len(members), t)
             full = len(members) == 1 and t == self.n_m and np.array_equal(cols[0], np.arange(t))
             groups.append(_Group(opos, o[opos], cols, bool(full)))
         return groups
@@ -453,6 +455,7 @@ class CondensedFactor:
         self.X = X = [-(Zi @ Zbm) for Zi, Zbm in zip(self.Zi, self.Zom)]
         XT = [x.swapaxes(-1, -2) for x in X]
         self._S = None                  # S = Z_mm + Σ_b Z_bmᵀ X_b, formed when needed
+        self.P = self.null = None       # invisible rigid-body directions (_visible)
         n_r = wd.n_r
         if n_r:
             contrib = [xt @ r for xt, r in zip(XT, wd.Rg)]                  # (k, nb, t, n_r)
@@ -463,7 +466,10 @@ class CondensedFactor:
                 E += plan.scatter("E", (n_m, n_r), lambda: [
                     groups[i].cols[:, :, None] * n_r + np.arange(n_r)
                     for i in plan.sparse_groups], [contrib[i] for i in plan.sparse_groups])
-            self.E = E
+            self.E = self._visible(E)
+            if self.E is None:
+                self.ok = False
+                return
         else:
             self.E = np.zeros((k, n_m, 0))
         if wd.identity:
@@ -495,6 +501,42 @@ class CondensedFactor:
         self.Vm = np.concatenate([Hm, np.broadcast_to(wd.Rbar_m, (k, n_m, n_r))], axis=2)
         self.Vg = [np.concatenate([h, np.broadcast_to(r, (k,) + r.shape)], axis=3)
                    for h, r in zip(Hg, wd.Rbar_g)]
+
+    def _visible(self, E: np.ndarray) -> np.ndarray | None:
+        """Ê restricted to the rigid-body directions the sensors see, (k, n_m, r).
+
+        A rigid-body mode β with Ê β = UᵀR β = 0 (the torsion of a straight
+        free–free beam measured in translations: its unmeasured block couples to
+        no sensor) is invisible: W = K⁺ annihilates M Φ_r β, so the projection
+        leaves φ_o free along Δ = Z_oo⁻¹R_o β, and b along β.  The saddle is then
+        solved with b in the visible directions P (Ê P has full column rank;
+        ``self.P``, (k, n_r, r)), and φ_o is made orthogonal to Δ (``self.null``,
+        an orthonormal (k, n_o, n_r − r) basis), the rule of the dense and
+        sparse paths.  Returns None (use the dense projector) if the number of
+        visible directions differs between modes.
+        """
+        from .residual import _NULL_SV
+
+        plan, wd = self.plan, self.wd
+        k, n_m, n_r = E.shape
+        _, s, vt = np.linalg.svd(E, full_matrices=True)
+        sv = np.zeros((k, n_r))
+        sv[:, :s.shape[1]] = s
+        r = np.sum(sv > _NULL_SV * sv[:, :1], axis=1)
+        if np.all(r == n_r):
+            return E
+        if np.any(r != r[0]):
+            return None
+        r = int(r[0])
+        self.P = vt[:, :r].swapaxes(1, 2)                                   # (k, n_r, r)
+        beta = vt[:, r:].swapaxes(1, 2)                                     # (k, n_r, nn)
+        delta = np.zeros((k, plan.n_o, n_r - r))
+        for g, Zi, Rb in zip(plan.groups, self.Zi, wd.Rg):
+            nb, s_, _ = g.shape
+            d = Zi @ (Rb[None] @ beta[:, None])                             # (k, nb, s, nn)
+            delta[:, g.opos.ravel()] = d.reshape(k, nb * s_, n_r - r)
+        self.null = np.linalg.qr(delta)[0]
+        return E @ self.P
 
     # ----------------------------------------------------------- interface
     @property
@@ -679,12 +721,14 @@ class CondensedStack:
                 top = sVm[:, :n_m, :n_m]
                 diag = diag + np.einsum("kri,kri->ki", top, top)
             with np.errstate(divide="ignore"):          # a zero column fails the Cholesky
-                self.rho = n_r / np.einsum("kma,km->k", E * E, 1.0 / diag)
+                self.rho = E.shape[2] / np.einsum("kma,km->k", E * E, 1.0 / diag)
             if N <= _SMALL_T:
                 T[:, :n_m, :n_m] += self.rho[:, None, None] * (E @ E.swapaxes(1, 2))
             elif sVm is not None:               # ρÊÊᵀ in the same rank update
-                sVm[:, n_m:, :n_m] = np.sqrt(self.rho)[:, None, None] * E.swapaxes(1, 2)
+                r = E.shape[2]
+                sVm[:, n_m:n_m + r, :n_m] = np.sqrt(self.rho)[:, None, None] * E.swapaxes(1, 2)
                 sVm[:, n_m:, n_m:] = 0.0
+                sVm[:, n_m + r:, :n_m] = 0.0
         if N <= _SMALL_T:
             self.T = T
             self.L = np.linalg.cholesky(T)
@@ -752,7 +796,7 @@ class CondensedStack:
         With ``B`` (k, N, c), T⁻¹B is solved in the same call and returned.
         """
         f = self.f
-        n_m, n_r = f.plan.n_m, f.wd.n_r
+        n_m, n_r = f.plan.n_m, f.E.shape[2]       # n_r: the visible rigid directions
         Ehat = np.zeros((f.plan.k, self.N, n_r))
         Ehat[:, :n_m] = f.E
         c = 0 if B is None else B.shape[2]
@@ -764,7 +808,7 @@ class CondensedStack:
 
     def _solve_saddle(self, r1: np.ndarray, r2: np.ndarray | None):
         """[T, Ê; Êᵀ, 0] [λ; b] = [r1; r2] (r2 = 0 when None), through T + ρÊÊᵀ."""
-        n_m, n_r = self.f.plan.n_m, self.f.wd.n_r
+        n_m, n_r = self.f.plan.n_m, self.f.E.shape[2]
         k, _, c = r1.shape
         if not n_r:
             return self._solve(r1), np.zeros((k, 0, c))
@@ -801,6 +845,8 @@ class CondensedStack:
             dlam, db = self._solve_saddle(r1, r2)
             lam, b = lam + dlam, b + db
             u = u + self._residual(dlam)
+        if self.f.P is not None:            # b of the visible rigid directions -> all n_r
+            b = self.f.P @ b
         return lam, b, u
 
     # ------------------------------------------------------ products with H
@@ -874,6 +920,8 @@ class CondensedStack:
                     fo = fo + wd.Rg[i] @ b[:, None]
             xg = f.Zi[i] @ (fo - f.Zom[i] @ F[:, g.cols])
             x[:, g.opos.ravel()] = xg.reshape(k, nb * s, c)
+        if f.null is not None:              # no component along what the residual cannot see
+            x -= f.null @ (f.null.swapaxes(1, 2) @ x)
         return x
 
     # ---------------------------------------------------------- interface
@@ -897,8 +945,15 @@ class CondensedStack:
         return x, u[:, self.f.plan.inv_perm]
 
     def logdet_N(self) -> np.ndarray:
-        """log det(Ẑ_oᵀẐ_o) per mode, shape (k,) (module docstring for the formula)."""
+        """log det(Ẑ_oᵀẐ_o) per mode, shape (k,) (module docstring for the formula).
+
+        With invisible rigid-body directions (:meth:`CondensedFactor._visible`)
+        N is singular; its log pseudo-determinant is taken from the dense
+        projector, so that both paths give the same number.
+        """
         f = self.f
+        if f.null is not None:
+            return f.dense_stack(self.q).logdet_N()
         out = 2.0 * f.logdet_Zoo()
         out += self._logdet_T()
         if f.wd.n_r:

@@ -183,7 +183,16 @@ class _DenseStack:
         self._identity: tuple[np.ndarray, np.ndarray] | None = None
 
     def _factor(self, b: np.ndarray | None = None) -> np.ndarray | None:
-        """Cholesky factors of N, one LAPACK call per mode (solving N x = b if given)."""
+        """Cholesky factors of N, one LAPACK call per mode (solving N x = b if given).
+
+        A mode whose pivots show N numerically singular (a pivot below
+        ``_NULL_PIVOT`` of its diagonal, or a failed factorization) is checked
+        by the SVD of its column-scaled Ẑ_o: when Ẑ_o has exact null directions
+        (unmeasured DOFs the residual cannot see, e.g. the torsion of a straight
+        free-free beam measured in translations, whose rigid rotation W = K⁺
+        annihilates), that mode is solved by the pseudo-inverse (the
+        minimum-norm φ_o: no component along the null directions).
+        """
         self.L, out = [], []  # a loop over modes beats batched LU here
         for i, Ni in enumerate(self.N):
             # N is symmetric: its transpose is the Fortran-ordered view LAPACK takes uncopied
@@ -191,6 +200,13 @@ class _DenseStack:
                 c, x, info = _posv(Ni.T, b[i], lower=1)
             else:
                 c, info = _potrf(Ni.T, lower=1, clean=0)
+            if info != 0 or np.min(np.diag(c) ** 2 / np.diag(Ni)) < _NULL_PIVOT:
+                pinv = self._null_solver(i)
+                if pinv is not None:
+                    self.L.append(pinv)
+                    if b is not None:
+                        out.append(pinv.solve(b[i]))
+                    continue
             if info != 0:
                 # numerically rank-deficient Z_o (e.g. tiny residual weights): take the
                 # minimum-norm-like solution of a slightly regularized normal matrix
@@ -206,10 +222,22 @@ class _DenseStack:
                 out.append(x)
         return np.stack(out) if b is not None else None
 
+    def _null_solver(self, i: int) -> _NullSpaceSolve | None:
+        """The pseudo-inverse of mode i's N if Ẑ_o has exact null directions, else None."""
+        A = self.Ao[i]
+        scale = np.linalg.norm(A, axis=0)
+        scale[scale == 0] = 1.0
+        s, vt = np.linalg.svd(A / scale, full_matrices=False)[1:]
+        keep = s > _NULL_SV * s[0]
+        if np.all(keep):
+            return None
+        return _NullSpaceSolve(self.N[i], scale, vt[keep].T, s[keep], vt[~keep].T)
+
     def _solve(self, b: np.ndarray) -> np.ndarray:
         if self.L is None:
             return self._factor(b)
-        return np.stack([_potrs(L, bi, lower=1)[0] for L, bi in zip(self.L, b)])
+        return np.stack([L.solve(bi) if isinstance(L, _NullSpaceSolve)
+                         else _potrs(L, bi, lower=1)[0] for L, bi in zip(self.L, b)])
 
     def project(self, Fm: np.ndarray, need_x: bool = True,
                 identity: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -240,13 +268,48 @@ class _DenseStack:
             return np.zeros(self.Ao.shape[0])
         if self.L is None:
             self._factor()
-        return np.array([2.0 * np.sum(np.log(np.diag(L))) for L in self.L])
+        return np.array([L.logdet if isinstance(L, _NullSpaceSolve)
+                         else 2.0 * np.sum(np.log(np.diag(L))) for L in self.L])
 
     def Ao_mul(self, x: np.ndarray) -> np.ndarray:
         return np.matmul(self.Ao, x)
 
     def AoT_mul(self, r: np.ndarray) -> np.ndarray:
         return np.matmul(np.swapaxes(self.Ao, 1, 2), r)
+
+
+#: A Cholesky pivot of N below this fraction of its diagonal entry flags a possibly
+#: singular N (exact null directions give ~1e-16; the examples' smallest is 2e-4).
+_NULL_PIVOT = 1e-12
+#: Singular values of the column-scaled Ẑ_o below this fraction of the largest are
+#: null directions (the rounding of W = K⁺ leaves them at ~1e-12; the examples' and
+#: the cantilever's smallest are above 1e-5).
+_NULL_SV = 1e-9
+
+
+class _NullSpaceSolve:
+    """N⁺ h for a rank-deficient N = Ẑ_oᵀẐ_o, from the SVD of the column-scaled Ẑ_o.
+
+    With Ẑ_o C⁻¹ = U Σ Vᵀ (C the column norms, which make the threshold
+    unit-free), a solution of N x = h is x = C⁻¹V Σ⁻² VᵀC⁻¹ h over the non-null
+    singular values; the null directions Δ = C⁻¹V_null are then projected out
+    (Euclidean), the rule of every kernel path: φ_o has no component along the
+    directions that the residual cannot see.  The right-hand sides the kernel
+    forms (Ẑ_oᵀ of something, or the coupling c) are orthogonal to Δ.
+    ``logdet`` is log pdet N = log det(N + ΔΔᵀ), the product of its non-zero
+    eigenvalues, so that the φ_o-marginal likelihood stays finite (the
+    condensed path gives the same number through this class).
+    """
+
+    def __init__(self, N: np.ndarray, scale: np.ndarray, v: np.ndarray, s: np.ndarray,
+                 v_null: np.ndarray):
+        self.basis, self.s = v / scale[:, None], s
+        self.null = np.linalg.qr(v_null / scale[:, None])[0]      # orthonormal Δ
+        self.logdet = float(np.linalg.slogdet(N + self.null @ self.null.T)[1])
+
+    def solve(self, h: np.ndarray) -> np.ndarray:
+        x = self.basis @ ((self.basis.T @ h) / (self.s**2)[:, None])
+        return x - self.null @ (self.null.T @ x)
 
 
 class _ModeFactor:
@@ -310,7 +373,21 @@ class _ModeFactor:
             self.R = w.rigid_columns
             self.G = np.hstack([np.asarray(w.stiffness @ self.V), self.R])
         n_r = self.R.shape[1]
-        self.Ehat = np.vstack([self.V.T @ self.R, np.zeros((n_r, n_r))])  # (n_m + n_r, n_r)
+        # rigid-body directions the sensors cannot see (V^T R beta = 0, e.g. the torsion
+        # of a straight free-free beam measured in translations) leave b and phi_o free
+        # along them: b is kept to the visible directions Rb = R P and phi_o is made
+        # orthogonal to Delta = Z^-1 R beta (the rule of the dense and condensed paths)
+        self.Rb, self.null = self.R, None
+        VR = self.V.T @ self.R
+        if n_r:
+            _, sv, vt = np.linalg.svd(VR, full_matrices=True)
+            r = int(np.sum(sv > _NULL_SV * sv[0])) if sv.size else 0
+            if r < n_r:
+                self.Rb = self.R @ vt[:r].T
+                VR = VR @ vt[:r].T
+                delta = self.lu.solve(self.R @ vt[r:].T)[o]
+                self.null = np.linalg.qr(delta)[0]
+        self.Ehat = np.vstack([VR, np.zeros((n_r, VR.shape[1]))])         # (n_m + n_r, r)
 
     def K_w(self, t: np.ndarray) -> np.ndarray:
         """The stiffness that W inverts, applied to t (identity for W = I)."""
@@ -327,7 +404,10 @@ class _ModeFactor:
         # directions that the sensors hardly see (singular values below 1e-8 of
         # the largest) are left alone: their coefficient would amplify rounding
         coef = np.linalg.lstsq(self.psi[self.m], miss, rcond=1e-8)[0]
-        return phi - self.psi @ coef
+        phi = phi - self.psi @ coef
+        if self.null is not None:
+            phi[self.o] -= self.null @ (self.null.T @ phi[self.o])
+        return phi
 
 
 class _SparseProjector:
@@ -346,8 +426,8 @@ class _SparseProjector:
         w = f.w
         self.qu = q / w.m_sqrt**2 if w.m_sqrt is not None else q
         S = f.G.T @ (self.qu[:, None] * f.G)
-        n_r = f.R.shape[1]
-        self.small = np.block([[S, -f.Ehat], [-f.Ehat.T, np.zeros((n_r, n_r))]])
+        n_b = f.Ehat.shape[1]
+        self.small = np.block([[S, -f.Ehat], [-f.Ehat.T, np.zeros((n_b, n_b))]])
         try:
             self.small_lu = sla.lu_factor(self.small, check_finite=True)
         except (ValueError, np.linalg.LinAlgError):
@@ -357,12 +437,12 @@ class _SparseProjector:
     def _solve(self, F: np.ndarray | None, t: np.ndarray | None, k: int, need_x: bool = True):
         f = self.f
         n_m, n_r = f.m.size, f.R.shape[1]
-        rhs = np.zeros((n_m + 2 * n_r, k))
+        rhs = np.zeros((n_m + n_r + f.Rb.shape[1], k))
         Kt = None
         if t is not None:
             Kt = f.K_w(t)
             rhs[:n_m + n_r] = f.G.T @ (self.qu[:, None] * Kt)
-            rhs[n_m + n_r:] = -(f.R.T @ t)
+            rhs[n_m + n_r:] = -(f.Rb.T @ t)
         if F is not None:
             rhs[:n_m] -= f.T.T @ F
         sol = sla.lu_solve(self.small_lu, rhs)
@@ -370,7 +450,7 @@ class _SparseProjector:
         u = -(self.qu[:, None] * (f.G @ lam))
         if Kt is not None:
             u += self.qu[:, None] * Kt
-        r = u if f.w.is_identity else f.K_w(u) + f.R @ b
+        r = u if f.w.is_identity else f.K_w(u) + f.Rb @ b
         y = u if f.w.m_sqrt is None else f.w.m_sqrt[:, None] * u
         x = f.expand(r, F)[f.o] if need_x else None
         return x, y

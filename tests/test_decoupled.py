@@ -1,0 +1,166 @@
+"""Unmeasured DOFs coupled to no sensor (issue 13, item 1): every kernel path.
+
+The model is a straight CBAR cantilever measured in translations at 5 grids
+(tests/cantilever.py): its torsion DOFs form an unmeasured block that touches
+no sensor.  Reference: the dense normal-equation path (``backend="dense"``),
+which never looked at the block structure; the condensed projection (Schur
+complement of Z_oo by blocks) and the sparse null-space path must agree with
+it to rounding (misfit, Eq. 34 variances, expanded shapes, Jacobian), as the
+condensed tests require on the built-in examples.
+
+On the free–free beam the torsional rigid rotation is invisible to the
+sensors and W = K⁺ annihilates M Φ_r, so φ_o is not determined along the
+rx block; every path takes the minimum-norm φ_o there (φ_rx = 0: nothing in
+the data twists the beam), and the misfit, which is unique, must agree.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bayesupdate.casefile import read_case_file, run_stages
+from bayesupdate.cli import main
+from bayesupdate.residual import ResidualProblem
+from bayesupdate.update import update
+from tests.cantilever import TRUTH, model_and_test, rx_dofs, write_case
+from tests.test_condensed import _reference
+
+WEIGHTINGS = ("identity", "flexibility", "flexibility-updated", "mass-flexibility")
+_CACHE: dict = {}
+
+
+def _problem(tmp_path_factory, free=False, comps="ux,uy,uz", noisy=True):
+    key = (free, comps, noisy)
+    if key not in _CACHE:
+        folder = tmp_path_factory.mktemp("cantilever")
+        _CACHE[key] = model_and_test(folder, free=free, comps=comps, noisy=noisy)
+    return _CACHE[key]
+
+
+def _rel(a, b):
+    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(b))
+
+
+def test_the_torsion_block_touches_no_sensor(tmp_path_factory):
+    model, test = _problem(tmp_path_factory)
+    prob = ResidualProblem(model, test, backend="condensed")
+    prob.evaluate(jacobian=False)                      # old code: ValueError in _blocks
+    groups = prob._condensed_plan.groups
+    lonely = [g for g in groups if g.cols.shape[1] == 0]
+    assert len(lonely) == 1
+    assert sorted(lonely[0].rows.ravel().tolist()) == rx_dofs(model).tolist()
+
+
+@pytest.mark.parametrize("comps", ["ux,uy,uz", "uy,uz"])
+@pytest.mark.parametrize("weighting", WEIGHTINGS)
+def test_condensed_and_sparse_match_dense(tmp_path_factory, weighting, comps):
+    model, test = _problem(tmp_path_factory, comps=comps)
+    p = model.initial * 1.02
+    ref = ResidualProblem(model, test, weighting=weighting, backend="dense").evaluate(
+        p, logdet=True)
+    cond = ResidualProblem(model, test, weighting=weighting, backend="condensed").evaluate(
+        p, jacobian=False, logdet=True)
+    sparse = ResidualProblem(model, test, weighting=weighting, backend="sparse").evaluate(p)
+    # arbiter: QR least squares of the same predictor-corrector (tests/test_condensed.py);
+    # the dense normal equations square cond(Z_o) (W = I in mm and rad: 2e-9 on Q_i)
+    J_qr, q_qr, phi_qr = _reference(ResidualProblem(model, test, weighting=weighting), p)
+    assert ref.misfit == pytest.approx(J_qr, rel=1e-9)
+    for ev in (cond, sparse):
+        assert ev.misfit == pytest.approx(J_qr, rel=1e-9)
+        for a, q, phi in zip(ev.modes, q_qr, phi_qr):
+            assert _rel(a.phi, phi) < 1e-9
+            np.testing.assert_allclose(a.q, q, rtol=1e-9)
+    for a, b in zip(cond.modes, ref.modes):
+        assert a.logdet_N == pytest.approx(b.logdet_N, abs=1e-6)
+    for a, b in zip(sparse.modes, ref.modes):
+        assert _rel(a.jac, b.jac) < 1e-6
+
+
+@pytest.mark.parametrize("weighting", ["flexibility", "mass-flexibility"])
+def test_free_free_invisible_rigid_rotation(tmp_path_factory, weighting):
+    """W = K⁺ on a free–free straight beam: the rx block is free; φ_rx = 0 on every path."""
+    model, test = _problem(tmp_path_factory, free=True, noisy=False)
+    rx = rx_dofs(model)
+    p = model.initial * 1.02
+    ref = ResidualProblem(model, test, weighting=weighting, backend="dense").evaluate(
+        p, logdet=True)
+    cond = ResidualProblem(model, test, weighting=weighting, backend="condensed").evaluate(
+        p, jacobian=False, logdet=True)
+    sparse = ResidualProblem(model, test, weighting=weighting, backend="sparse").evaluate(
+        p, jacobian=False)
+    scale = max(np.abs(m.phi).max() for m in ref.modes)
+    for ev in (ref, cond, sparse):
+        assert np.all(np.isfinite(ev.misfit))
+        assert max(np.abs(m.phi[rx]).max() for m in ev.modes) < 1e-9 * scale
+        assert ev.misfit == pytest.approx(ref.misfit, rel=1e-9)
+    # log det N is the pseudo-determinant on both paths that give it
+    for a, b in zip(cond.modes, ref.modes):
+        assert np.isfinite(b.logdet_N) and a.logdet_N == pytest.approx(b.logdet_N, abs=1e-8)
+
+
+def test_free_free_noisy_condensed_matches_dense(tmp_path_factory):
+    """With noise, Q_i (Eq. 34) depends on φ_o: the rule φ_rx = 0 must be the same."""
+    model, test = _problem(tmp_path_factory, free=True)
+    p = model.initial * 1.02
+    ref = ResidualProblem(model, test, weighting="flexibility", backend="dense").evaluate(p)
+    cond = ResidualProblem(model, test, weighting="flexibility", backend="condensed").evaluate(
+        p, jacobian=False)
+    assert cond.misfit == pytest.approx(ref.misfit, rel=1e-9)
+    for a, b in zip(cond.modes, ref.modes):
+        assert _rel(a.q, b.q) < 1e-9
+
+
+@pytest.mark.parametrize("free", [False, True])
+def test_gauss_newton_recovers_the_truth(tmp_path_factory, free):
+    model, test = _problem(tmp_path_factory, free=free)
+    res = update(model, test, method="gauss-newton", weighting="flexibility")
+    assert res.converged, res.reason
+    z = (res.estimate - np.array([TRUTH[n] for n in model.names])) / res.std
+    assert np.all(np.abs(z) < 3.0), z
+
+
+def test_staged_reductions_with_a_decoupled_block(tmp_path):
+    """Guyan with a torsion DOF kept, Craig–Bampton whose torsion modes couple to no sensor."""
+    stages = """
+[solver]
+method = "gauss-newton"
+
+[[stage]]
+name = "guyan"
+parameters = ["I1", "I2"]
+modes = [1, 2, 3, 4]
+reduction = "guyan"
+extra_dofs = [[11, "rx"], [11, "ry"], [11, "rz"], [6, "rx"]]
+
+[[stage]]
+name = "craig-bampton"
+parameters = ["I1", "I2", "M_tip"]
+modes = [1, 2, 3, 4]
+reduction = "craig-bampton"
+n_modes = 8
+
+[[stage]]
+name = "projected"
+parameters = ["I1", "I2", "M_tip"]
+modes = [1, 2, 3, 4]
+"""
+    spec = read_case_file(write_case(tmp_path, extra=stages))
+    results = run_stages(spec)
+    assert all(r.converged for _, r in results), [r.reason for _, r in results]
+    last = results[-1][1]
+    z = (last.estimate - np.array([TRUTH[n] for n in last.names])) / last.std
+    assert np.all(np.abs(z) < 3.0), z
+
+
+def test_cli_update_on_the_hand_written_cantilever(tmp_path, capsys):
+    case = write_case(tmp_path)
+    out = tmp_path / "out"
+    assert main(["update", str(case), "--out", str(out), "--method", "gauss-newton",
+                 "--no-report", "--quiet"]) == 0
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["converged"]
+    for row in doc["parameters"]:
+        assert abs(row["estimate"] - TRUTH[row["name"]]) < 3.0 * row["std"], row
