@@ -45,6 +45,23 @@ def _print(args, text: str) -> None:
         print(text)
 
 
+def check_noise_options(sigma_omega: float | None, expected_mac: float | None) -> None:
+    """--sigma-omega (finite, ≥ 0 rad/s) and --expected-mac (in (0, 1]), or one InputError."""
+    import math
+
+    if sigma_omega is not None and not (math.isfinite(sigma_omega) and sigma_omega >= 0):
+        raise InputError(f"--sigma-omega {sigma_omega:g}: must be a finite, non-negative "
+                         "frequency noise in rad/s")
+    if expected_mac is not None and not (0 < expected_mac <= 1):
+        raise InputError(f"--expected-mac {expected_mac:g}: an expected MAC must lie in (0, 1]")
+
+
+def say(args, text: str) -> None:
+    """A progress line on stderr (silenced by --quiet)."""
+    if not getattr(args, "quiet", False):
+        print(text, file=sys.stderr, flush=True)
+
+
 # ------------------------------------------------------------------ commands
 def cmd_modes(args) -> int:
     """``bayesupdate modes MODEL [--n N] [--json]``."""
@@ -72,6 +89,9 @@ def cmd_export_case(args) -> int:
 
     if args.example not in example_names():
         raise InputError(f"{args.example}: not a built-in example ({', '.join(example_names())})")
+    check_noise_options(args.sigma_omega, args.expected_mac)
+    if args.modes is not None and args.modes < 1:
+        raise InputError(f"--modes {args.modes}: must be at least 1")
     model = load_model(args.example)
     truth = _truth_vector(model, _truth_args(args.truth))
     dofs = model.dofs.indices(measured_dofs(args.example))
@@ -131,9 +151,16 @@ def _rows(rows):
 def cmd_update(args) -> int:
     """``bayesupdate update CASE --out OUT [options]``: the estimator (staged if the case says)."""
     from .casefile import load_case_any, run_stages, staged_estimate
-    from .outputs import staged_output
+    from .outputs import check_output_dir, staged_output
     from .tables import correlate, format_correlation_table, parameter_table
 
+    if args.beta is not None and not 0 < args.beta <= 1:
+        raise InputError(f"--beta {args.beta:g}: beta of Eq. 35 must lie in (0, 1]")
+    if args.max_iter is not None and args.max_iter < 1:
+        raise InputError(f"--max-iter {args.max_iter}: must be at least 1")
+    if args.tol is not None and not args.tol > 0:
+        raise InputError(f"--tol {args.tol:g}: must be positive")
+    check_output_dir(args.out, args.force)
     spec = load_case_any(args.case).with_solver(
         method=args.method, beta=args.beta, weighting=args.weighting, max_iter=args.max_iter,
         tol=args.tol)
@@ -143,11 +170,14 @@ def cmd_update(args) -> int:
         _print(args, f"stage {number} ({stage.name}): {result.method}, {result.reason} "
                      f"after {result.iterations} iterations")
 
-    results = run_stages(spec, progress=progress if len(spec.stages) > 1 else None)
+    say(args, f"{spec.model.n_dof} DOFs, {spec.test.n_meas} measured, {spec.test.n_modes} "
+              f"modes, {len(spec.stages)} stage(s)")
+    results = run_stages(spec, progress=progress if len(spec.stages) > 1 else None,
+                         **_iteration_progress(args))
     estimate = staged_estimate(spec, results)
     after = correlate(spec.model, estimate, spec.test)
     doc = update_document(spec, results, estimate, before, after)
-    with staged_output(args.out) as tmp:
+    with staged_output(args.out, force=args.force) as tmp:
         (tmp / "result.json").write_text(json.dumps(doc, indent=2))
         try:
             from .report import write_update_report
@@ -167,14 +197,40 @@ def cmd_update(args) -> int:
     _print(args, format_correlation_table(after, "Final model-test comparison (Table 6 form)"))
     _print(args, "")
     converged = all(r.converged for _, r in results)
-    _print(args, f"{'converged' if converged else 'NOT converged'}: "
-                 f"{'; '.join(r.reason for _, r in results)}; wrote {args.out}/result.json")
+    reasons = "; ".join(_strip_status(r.reason) for _, r in results)
+    _print(args, f"{'converged' if converged else 'NOT converged'}: {reasons}; "
+                 f"wrote {args.out}/result.json")
     return 0 if converged else 1
+
+
+def _strip_status(reason: str) -> str:
+    """A stop reason without its leading "converged: " (the summary line says it once)."""
+    return reason.split(": ", 1)[1] if reason.startswith("converged: ") else reason
+
+
+def _iteration_progress(args) -> dict:
+    """``run_stages`` keyword arguments for per-iteration progress lines, where supported."""
+    import inspect
+
+    from .casefile import run_stages
+
+    if getattr(args, "quiet", False) or "callback" not in inspect.signature(run_stages).parameters:
+        return {}
+
+    def callback(state) -> None:
+        it = getattr(state, "iteration", None)
+        J = getattr(state, "objective", None)
+        if it is not None and J is not None:
+            say(args, f"  iteration {it}: J = {J:.6g}")
+
+    return {"callback": callback}
 
 
 # -------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
+    from . import __version__
+    from .sources import example_names
     from .update import METHODS
     from .weighting import WEIGHTINGS
 
@@ -182,38 +238,60 @@ def build_parser() -> argparse.ArgumentParser:
         prog="bayesupdate",
         description="Finite element model updating from modal test data by Bayesian "
                     "minimization of dynamic residuals (Alvin 1997).")
+    parser.add_argument("--version", action="version", version=f"bayesupdate {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    examples = ", ".join(example_names())
 
-    p = sub.add_parser("modes", help="rigid-body count and flexible frequencies of a model")
-    p.add_argument("model", help="built-in example, matrix case directory or .bdf file")
+    p = sub.add_parser("modes", help="rigid-body count and flexible frequencies of a model",
+                       description="Rigid-body count and flexible frequencies of a model. "
+                                   f"Built-in examples: {examples}.")
+    p.add_argument("model", help=f"built-in example ({examples}), matrix case directory or "
+                                 "NASTRAN .bdf file")
     p.add_argument("--n", type=int, default=10, help="number of flexible modes (default 10)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_modes)
 
-    p = sub.add_parser("export-case", help="write a built-in example as a matrix case")
-    p.add_argument("example")
-    p.add_argument("out")
+    p = sub.add_parser("export-case", help="write a built-in example as a matrix case",
+                       description="Write a built-in example as a matrix case with synthetic "
+                                   f"test data. Built-in examples: {examples}.")
+    p.add_argument("example", help=f"built-in example ({examples})")
+    p.add_argument("out", help="output directory of the matrix case (must not exist or be "
+                               "empty)")
     p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
-                   help="true parameter values of the synthetic test data")
-    p.add_argument("--modes", type=int, default=None, help="number of test modes")
-    p.add_argument("--sigma-omega", type=float, default=None, help="frequency noise, rad/s (A1)")
-    p.add_argument("--expected-mac", type=float, default=None, help="shape noise as E[MAC] (A2)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true")
+                   help="true parameter values of the synthetic test data (recorded in "
+                        "test.json; simulate and montecarlo use them)")
+    p.add_argument("--modes", type=int, default=None,
+                   help="number of test modes (default: the example's)")
+    p.add_argument("--sigma-omega", type=float, default=None,
+                   help="frequency noise, rad/s, >= 0 (Eq. A1; default: none)")
+    p.add_argument("--expected-mac", type=float, default=None,
+                   help="shape noise as E[MAC] in (0, 1] (Eq. A2; default: none)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the noise (default 0)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=cmd_export_case)
 
     p = sub.add_parser("update", help="update a case's parameters from its test data")
     p.add_argument("case", help="matrix case directory or .toml case file")
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True,
+                   help="output directory for result.json and the report (refused if "
+                        "non-empty, unless --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the files of a non-empty --out")
     p.add_argument("--method", choices=METHODS, default=None,
-                   help="estimator (default: the case's, else gauss-newton)")
-    p.add_argument("--beta", type=float, default=None, help="beta of Eq. 35 (consistent)")
+                   help="estimator (default: the case's, else the package default)")
+    p.add_argument("--beta", type=float, default=None,
+                   help="beta of Eq. 35 for the consistent method, in (0, 1] (default 0.95)")
     p.add_argument("--weighting", choices=WEIGHTINGS, default=None,
                    help="W of Eq. 32 (default: the case's, else flexibility)")
-    p.add_argument("--max-iter", type=int, default=None)
-    p.add_argument("--tol", type=float, default=None)
+    p.add_argument("--max-iter", type=int, default=None,
+                   help="iteration limit per stage (default: the case's, else 200)")
+    p.add_argument("--tol", type=float, default=None,
+                   help="convergence threshold on the relative parameter step "
+                        "(default: the case's, else 1e-8)")
     p.add_argument("--no-report", action="store_true", help="write result.json only")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true",
+                   help="no tables and no progress lines on stderr")
     p.set_defaults(func=cmd_update)
 
     # commands that live beside their subject: simulate / montecarlo, sample, discover, demo
@@ -224,15 +302,69 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warnings(command: str):
+    """A ``warnings.showwarning`` that prints one clean line (no source line, no path)."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = " ".join(str(message).split())
+        print(f"bayesupdate {command}: warning: {text}", file=sys.stderr if file is None
+              else file)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``bayesupdate`` console script."""
+    """Entry point of the ``bayesupdate`` console script.
+
+    Bad input ends with exit status 2 and one line; warnings are shown as one
+    line each; Ctrl-C (SIGINT) ends with status 130 and SIGTERM with 143,
+    without a traceback (output directories are staged, so they are complete
+    or untouched).
+    """
+    import signal
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = warnings.showwarning
+    warnings.showwarning = _one_line_warnings(args.command)
+    term = sigint = None
+    if threading_is_main():
+        term = signal.signal(signal.SIGTERM, _raise_terminated)
+        # Ctrl-C stops the command even when it was started with SIGINT ignored
+        sigint = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return int(args.func(args) or 0)
-    except (InputError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+    except (InputError, FileNotFoundError, IsADirectoryError, PermissionError,
+            NotADirectoryError, FileExistsError) as exc:
         print(f"bayesupdate {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"bayesupdate {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print(f"bayesupdate {args.command}: terminated", file=sys.stderr)
+        return 143
+    finally:
+        warnings.showwarning = previous
+        if term is not None:
+            signal.signal(signal.SIGTERM, term)
+            signal.signal(signal.SIGINT, sigint)
+
+
+class Terminated(BaseException):
+    """Raised in the main thread on SIGTERM (a BaseException, like KeyboardInterrupt)."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def threading_is_main() -> bool:
+    """True in the main thread (where signal handlers can be installed)."""
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":  # pragma: no cover

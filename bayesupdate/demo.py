@@ -26,10 +26,12 @@ update the same coordinates (every rotational DOF of the model times ℓ), in
 which Eq. A2 holds as written.  Frequencies and parameters do not depend on
 ℓ; MACs are reported in sensor units.  Measured on seed 0: in sensor units
 stage 1 gives K_θx 0.22 (COV 1.2 %) and the end max error is 0.23 %, J
-1.047; the same data updated in model units (``bayesupdate update
-ladder.toml``, which does not know ℓ) give K_θx 0.31 (COV 23 %) after stage
-1 and end at 0.56 %, J 1.10 (COV 1.4 %); with data whose noise is isotropic
-in model units, stage 1 drives K_θx to 0.01 and the end is 0.96 %.
+1.047; the same data updated in model units (the case file without its
+``rotation_length``) give K_θx 0.31 (COV 23 %) after stage 1 and end at
+0.56 %, J 1.10 (COV 1.4 %); with data whose noise is isotropic in model
+units, stage 1 drives K_θx to 0.01 and the end is 0.96 %.  The shipped
+case file says ``rotation_length = 50.0``, so ``bayesupdate update
+ladder.toml`` and the demo run the same update.
 
 The stages (the case file's comments say the same)
 --------------------------------------------------
@@ -148,7 +150,8 @@ def _case_text(sensor_nodes: list[int], joint_nodes: list[int]) -> str:
         f"# Test noise (Appendix): sigma_omega^2 = 0.1140 (rad/s)^2, E[MAC] = "
         f"{LADDER_EXPECTED_MAC}, drawn isotropic in sensor units (rotations x "
         f"{ROTATION_LENGTH:g} mm);",
-        "# bayesupdate.demo.sensor_units applies the same units to the update.",
+        "# rotation_length applies the same units to the update (model and test rotations",
+        "# times that length, mm), so `bayesupdate update ladder.toml` is the demo.",
         'description = "Synthetic LADDER (Alvin 1997, Sec. V.B): 96 sensor DOFs, 14 modes, '
         '1-12 updated, 13-14 withheld"',
         'model = "ladder.bdf"',
@@ -156,6 +159,7 @@ def _case_text(sensor_nodes: list[int], joint_nodes: list[int]) -> str:
         f"modes = {list(range(1, LADDER_N_MODES + 1))}",
         f"sigma_omega = {LADDER_SIGMA_OMEGA:.6g}",
         f"expected_mac = {LADDER_EXPECTED_MAC}",
+        f"rotation_length = {ROTATION_LENGTH!r}",
         "",
         "[solver]",
         'method = "gauss-newton"',
@@ -302,18 +306,23 @@ class LadderRun:
 
 
 def run_ladder(case: str | os.PathLike | None = None, *,
-               rotation_length: float = ROTATION_LENGTH,
-               progress: Callable[[int, object, object], None] | None = None) -> LadderRun:
-    """Read the LADDER case, run its stages in sensor units, correlate before and after.
+               rotation_length: float | None = None,
+               progress: Callable[[int, object, object], None] | None = None,
+               callback: Callable[[object], None] | None = None) -> LadderRun:
+    """Run the LADDER case file as ``bayesupdate update`` does; correlate before and after.
 
     Parameters
     ----------
     case : path-like, optional
-        Case file (default the shipped ``ladder.toml``).
-    rotation_length : float
-        ℓ of :func:`sensor_units` (mm).
+        Case file (default the shipped ``ladder.toml``, whose ``rotation_length``
+        puts the update in sensor units).
+    rotation_length : float, optional
+        ℓ of :func:`sensor_units` (mm) for a case file that gives none
+        (default: the case file's; a case that has one is used as it is).
     progress : callable, optional
         Passed to :func:`bayesupdate.casefile.run_stages`.
+    callback : callable, optional
+        Called with every iteration's record (progress lines).
 
     Returns
     -------
@@ -322,10 +331,12 @@ def run_ladder(case: str | os.PathLike | None = None, *,
     from .casefile import read_case_file, run_stages, staged_estimate
     from .tables import correlate
 
-    spec = sensor_units(read_case_file(case or ladder_case_path()), rotation_length)
+    spec = read_case_file(case or ladder_case_path())
+    if spec.rotation_length is None and rotation_length is not None:
+        spec = replace(sensor_units(spec, rotation_length), rotation_length=rotation_length)
     before = correlate(spec.model, None, spec.test)
     t0 = time.perf_counter()
-    results = run_stages(spec, progress=progress)
+    results = run_stages(spec, progress=progress, callback=callback)
     seconds = time.perf_counter() - t0
     estimate = staged_estimate(spec, results)
     after = correlate(spec.model, estimate, spec.test)
@@ -337,7 +348,8 @@ def _bdf_specs(case: Path) -> list[dict]:
     return [{k: e[k] for k in ("name", "card", "id", "field")} for e in doc["parameter"]]
 
 
-def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False) -> Path:
+def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
+             force: bool | None = None) -> Path:
     """Run the LADDER demo and write its outputs; print and return the report's path.
 
     Writes ``result.json`` (as ``bayesupdate update`` does, plus the sensor
@@ -351,6 +363,9 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False) -> P
         Output directory, default ``./bayesupdate-demo``.
     quiet : bool
         Print only the report's path (no stage messages).
+    force : bool, optional
+        Replace the files of a non-empty ``out_dir`` (False: refuse it, the
+        command line's rule; None: replace silently).
 
     Returns
     -------
@@ -359,29 +374,33 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False) -> P
     """
     from .cli import update_document
     from .nastran import ladder_bdf_path, write_updated_bdf
-    from .outputs import staged_output
+    from .outputs import check_output_dir, staged_output
     from .report import write_update_report
 
     out = Path(out_dir) if out_dir is not None else Path("bayesupdate-demo")
+    check_output_dir(out, force)
     t0 = time.perf_counter()
 
     def say(text: str) -> None:
         if not quiet:
-            print(text, flush=True)
+            print(text, file=sys.stderr, flush=True)
+
+    def iteration(rec) -> None:
+        say(f"  iteration {rec.iteration}: J = {rec.objective:.6g}")
 
     def progress(number, stage, result):
         say(f"stage {number} ({stage.name}, modes {stage.modes[0]}-{stage.modes[-1]}, "
             f"{stage.reduction}): {result.reason} after {result.iterations} iterations")
 
     say(f"bayesupdate demo: LADDER (Alvin 1997, Sec. V.B) from {ladder_case_path()}")
-    run = run_ladder(progress=progress)
+    run = run_ladder(progress=progress, callback=None if quiet else iteration)
     spec = run.spec
     doc = update_document(spec, run.results, run.estimate, run.before, run.after)
-    doc["sensor_units"] = {"rotation_length_mm": ROTATION_LENGTH,
+    doc["sensor_units"] = {"rotation_length_mm": spec.rotation_length,
                            "note": "model and test rotations multiplied by the length; "
                                    "MAC values are in these units"}
     values = dict(zip(spec.model.names, run.estimate.tolist()))
-    with staged_output(out) as tmp:
+    with staged_output(out, force=force) as tmp:
         write_update_report(tmp, spec=spec, results=run.results, estimate=run.estimate,
                             before=run.before, after=run.after)
         write_updated_bdf(ladder_bdf_path(), tmp / "ladder_updated.bdf", values,
@@ -389,8 +408,8 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False) -> P
         doc["seconds"] = {"stages": run.seconds, "total": time.perf_counter() - t0}
         (tmp / "result.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
     path = out / "report.html"
-    say(f"done in {time.perf_counter() - t0:.1f} s; wrote {out}/result.json, "
-        "ladder_updated.bdf, report.md")
+    say(f"done in {time.perf_counter() - t0:.1f} s; wrote {out}/report.html, report.md, "
+        "result.json, ladder_updated.bdf")
     print(path)
     return path
 
@@ -398,7 +417,7 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False) -> P
 # --------------------------------------------------------------------- CLI
 def cmd_demo(args) -> int:
     """``bayesupdate demo [--out DIR] [--quiet]``."""
-    run_demo(args.out, quiet=args.quiet)
+    run_demo(args.out, quiet=args.quiet, force=args.force)
     return 0
 
 
@@ -408,7 +427,9 @@ def add_subcommands(sub) -> None:
                                     "write an HTML report")
     p.add_argument("--out", default="bayesupdate-demo",
                    help="output directory (default ./bayesupdate-demo)")
-    p.add_argument("--quiet", action="store_true", help="print only the report's path")
+    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
+    p.add_argument("--quiet", action="store_true",
+                   help="print only the report's path (no progress lines on stderr)")
     p.set_defaults(func=cmd_demo)
 
 

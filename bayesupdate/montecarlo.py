@@ -428,6 +428,37 @@ def _worker_blas_threads(threads: int) -> Iterator[None]:
             os.environ.pop(var, None)
 
 
+def _worker_signals() -> None:
+    """Make a worker ignore SIGINT.
+
+    Ctrl-C reaches the whole process group; the parent stops the workers
+    (:func:`_stop_pool`) instead of each printing a traceback.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(pool) -> None:
+    """Terminate the worker processes of a ProcessPoolExecutor now (Ctrl-C, SIGTERM).
+
+    ``shutdown(wait=True)`` would wait for the running chunks (minutes); the
+    workers are sent SIGTERM, then SIGKILL after 2 s, and reaped, so that no
+    process outlives the command.
+    """
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    deadline = time.monotonic() + 2.0
+    for proc in procs:
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join(1.0)
+    pool.shutdown(wait=True)
+
+
 def _open_executor(executor, workers: int | None):
     """(executor or None, owned resources to close, description, worker count)."""
     if workers is not None and int(workers) < 1:
@@ -437,7 +468,8 @@ def _open_executor(executor, workers: int | None):
     if executor is None or executor == "process":
         n = int(workers or os.cpu_count() or 1)
         pool = cf.ProcessPoolExecutor(max_workers=n,
-                                      mp_context=multiprocessing.get_context("spawn"))
+                                      mp_context=multiprocessing.get_context("spawn"),
+                                      initializer=_worker_signals)
         return pool, [pool], f"process({n})", n
     if isinstance(executor, str):
         try:
@@ -568,8 +600,12 @@ def run_montecarlo(
                         results[o.index] = o
                     bar.update(len(block))
             except BaseException:
-                for fut in futures:
-                    fut.cancel()
+                if isinstance(pool, cf.ProcessPoolExecutor) and pool in owned:
+                    _stop_pool(pool)            # no cancel(): the broken pool fails them
+                    owned.remove(pool)
+                else:
+                    for fut in futures:
+                        fut.cancel()
                 raise
     finally:
         bar.close()
@@ -666,7 +702,7 @@ def cmd_simulate(args) -> int:
     model at its parameters' initial values (or ``--truth``), at the case's
     measured DOFs, with as many modes as the case's test.json.
     """
-    from .outputs import staged_output
+    from .outputs import check_output_dir, staged_output
     from .sources import load_case
     from .testdata.jsonio import write_test_json
 
@@ -675,11 +711,15 @@ def cmd_simulate(args) -> int:
     if args.replicates < 1:
         raise InputError("--replicates must be at least 1")
     sigma, emac = _noise_args(args, test)
-    truth = _truth_from(model, _parse_truth(args.truth), "--truth", complete=False)
+    # one rule with montecarlo: the truth the case records (export-case --truth), with
+    # --truth overriding single values; without either, the initial values
+    truth = _truth_from(model, {**(case.truth or {}), **_parse_truth(args.truth)}, "--truth",
+                        complete=False)
+    check_output_dir(args.out, args.force)
     extra_k, extra_m = _hidden_effect(args, model)
     width = max(3, len(str(args.replicates - 1)))
     seeds = replicate_seeds(args.seed, args.replicates)
-    with staged_output(args.out) as tmp:
+    with staged_output(args.out, force=args.force) as tmp:
         for r, s in enumerate(seeds):
             try:
                 rep = simulate(model, test.dofs, test.n_modes, truth=truth, sigma_omega=sigma,
@@ -697,10 +737,11 @@ def cmd_simulate(args) -> int:
 
 def cmd_montecarlo(args) -> int:
     """``montecarlo CASE --replicates N ... --out OUT``: coverage.json and figures."""
-    from .outputs import staged_output
+    from .outputs import check_output_dir, staged_output
     from .plots_montecarlo import plot_montecarlo
     from .sources import load_case
 
+    check_output_dir(args.out, args.force)
     case = load_case(args.case)
     model, test = case.model, case.test
     if case.truth is None:
@@ -719,7 +760,7 @@ def cmd_montecarlo(args) -> int:
         executor=executor, workers=args.workers, progress=not args.quiet)
     doc = result.as_dict()
     doc["case"] = str(args.case)
-    with staged_output(args.out) as tmp:
+    with staged_output(args.out, force=args.force) as tmp:
         (tmp / "coverage.json").write_text(json.dumps(doc, indent=2))
         plot_montecarlo(result, tmp)
     if not args.quiet:
@@ -749,39 +790,52 @@ def add_subcommands(sub) -> None:
     from .update import METHODS
     from .weighting import WEIGHTINGS
 
-    p = sub.add_parser("simulate", help="synthetic noisy replicates of a case's test data")
-    p.add_argument("case", help="matrix case directory")
-    p.add_argument("--replicates", type=int, required=True)
+    p = sub.add_parser("simulate", help="synthetic noisy replicates of a case's test data",
+                       description="Synthetic noisy replicates of a case's test data, at the "
+                                   "truth the case records (export-case --truth), else at its "
+                                   "initial values; --truth overrides single values.")
+    p.add_argument("case", help="matrix case directory or .toml case file")
+    p.add_argument("--replicates", type=int, required=True, help="number of test files")
     p.add_argument("--sigma-omega", type=float, default=None,
                    help="frequency noise, rad/s (A1; default: the case's)")
     p.add_argument("--expected-mac", type=float, default=None,
                    help="shape noise as E[MAC] (A2; default: the case's)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="root seed; replicate r uses SeedSequence(seed).spawn(N)[r] (default 0)")
     p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
-                   help="true parameter values (default: the case's initial values)")
+                   help="true parameter values (default: the case's recorded truth, else "
+                        "its initial values)")
     p.add_argument("--second-estimator", action="store_true",
                    help="also draw a second estimator's frequencies (Appendix)")
     p.add_argument("--hide", action="append", default=[], metavar="KIND:LOCATION:VALUE",
                    help="an effect in the truth model that the case's model lacks, e.g. "
-                        "joint_spring:1002:rz:0.1 or added_mass:7:0.01 (repeatable)")
-    p.add_argument("--out", required=True, help="output directory for test_000.json ...")
-    p.add_argument("--quiet", action="store_true")
+                        "joint_spring:1002:rz:0.1 or added_mass:7:0.5 (repeatable)")
+    p.add_argument("--out", required=True, help="output directory for test_000.json ... "
+                                                "(refused if non-empty, unless --force)")
+    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("montecarlo", help="coverage of the Eq. 36 intervals by Monte Carlo")
-    p.add_argument("case", help="matrix case directory whose test.json records a truth")
-    p.add_argument("--replicates", type=int, required=True)
+    p.add_argument("case", help="matrix case directory or .toml case file that records a truth")
+    p.add_argument("--replicates", type=int, required=True,
+                   help="number of synthetic tests (at least 2)")
     p.add_argument("--sigma-omega", type=float, default=None,
                    help="frequency noise, rad/s (A1; default: the case's)")
     p.add_argument("--expected-mac", type=float, default=None,
                    help="shape noise as E[MAC] (A2; default: the case's)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True)
+    p.add_argument("--seed", type=int, default=0,
+                   help="root seed; replicate r uses SeedSequence(seed).spawn(N)[r] (default 0)")
+    p.add_argument("--out", required=True, help="output directory for coverage.json and the "
+                                                "figures (refused if non-empty, unless --force)")
+    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: CPU count; 1 runs in this process)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (tcp://host:port) instead of local processes")
-    p.add_argument("--method", choices=METHODS, default="gauss-newton")
-    p.add_argument("--weighting", choices=WEIGHTINGS, default="flexibility")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--method", choices=METHODS, default="gauss-newton",
+                   help="estimator (default gauss-newton)")
+    p.add_argument("--weighting", choices=WEIGHTINGS, default="flexibility",
+                   help="W of Eq. 32 (default flexibility)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=cmd_montecarlo)

@@ -229,10 +229,11 @@ def test_cli_simulate_writes_replicates(case_dir, tmp_path):
     t1 = read_test_json(out / "test_001.json")
     np.testing.assert_array_equal(t1.dofs, case.test.dofs)
     assert t1.n_modes == case.test.n_modes
-    assert t1.meta["truth"] == {"E1": 0.7, "E2": 1.0}  # E2 at its initial value
+    # one rule with montecarlo: the truth export-case recorded, --truth overriding E1
+    assert t1.meta["truth"] == {"E1": 0.7, "E2": 1.4}
     assert t1.sigma_omega == 0.3 and t1.expected_mac == 0.998
     assert "frequencies_hz_estimator2" in t1.meta
-    ref = simulate(case.model, case.test.dofs, case.test.n_modes, truth={"E1": 0.7},
+    ref = simulate(case.model, case.test.dofs, case.test.n_modes, truth={"E1": 0.7, "E2": 1.4},
                    sigma_omega=0.3, expected_mac=0.998, second_estimator=True,
                    rng=np.random.default_rng(replicate_seeds(4, 3)[1]))[0]
     np.testing.assert_array_equal(t1.frequencies_hz, ref.frequencies_hz)

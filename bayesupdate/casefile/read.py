@@ -491,8 +491,27 @@ def _build(path: Path, doc: dict) -> CaseSpec:
             _number(value, f"[truth] {name}")
         truth = {k: float(v) for k, v in table.items()}
     stages = _stages(doc, model, mode_numbers, solver)
+    length = None
+    if "rotation_length" in doc:
+        length = _positive(doc["rotation_length"], "rotation_length")
+        model, test = _sensor_units(model, test, length)
     return CaseSpec(path, model, test, mode_numbers, solver, stages, truth, "toml",
-                    model_source, test_source, description)
+                    model_source, test_source, description, length)
+
+
+def _sensor_units(model: ParametricModel, test: TestModes, length: float):
+    """Model and test with every rotation θ written as ℓ θ (:mod:`bayesupdate.units`).
+
+    The same eigenvalues and parameters; shapes in the units in which the
+    isotropic noise of Eq. A2 is the physical one when rotations come from
+    translational sensors a lever arm ℓ apart.
+    """
+    from ..units import rotation_scale, scale_rotations
+
+    s = rotation_scale(model.dofs, length)
+    test = replace(test, shapes=test.shapes * s[test.dofs][:, None],
+                   meta={**test.meta, "rotation_length": float(length)})
+    return scale_rotations(model, length), test
 
 
 def _check_solver(doc: dict) -> dict:

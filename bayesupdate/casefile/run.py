@@ -17,6 +17,7 @@ __all__ = ["run_stages", "staged_estimate"]
 def run_stages(
     spec: CaseSpec,
     progress: Callable[[int, Stage, object], None] | None = None,
+    callback: Callable[[object], None] | None = None,
 ) -> list[tuple[Stage, object]]:
     """Run the stages of a case in order (Sec. V.B; rules in :mod:`bayesupdate.casefile`).
 
@@ -26,6 +27,9 @@ def run_stages(
     progress : callable, optional
         Called as ``progress(number, stage, result)`` (number from 1) after
         each stage.
+    callback : callable, optional
+        Passed to :func:`bayesupdate.update.update` (called with every
+        iteration's record).
 
     Returns
     -------
@@ -56,7 +60,8 @@ def run_stages(
                 m, t = reduce_for_update(sub, test, method=stage.reduction,
                                          extra_dofs=stage.extra_dofs, n_modes=stage.n_modes,
                                          at=start)
-            result = update(m, t, start=start, **stage.solver.as_kwargs())
+            extra = {} if callback is None else {"callback": callback}
+            result = update(m, t, start=start, **stage.solver.as_kwargs(), **extra)
         except InputError as err:
             raise CaseFileError(f"{spec.path}: stage {number} ({stage.name}): "
                                 f"{_one_line(err)}") from None

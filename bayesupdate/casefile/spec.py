@@ -12,7 +12,8 @@ from ..testdata.modes import TestModes
 __all__ = ["CaseFileError", "CaseSpec", "SolverOptions", "Stage"]
 
 TOP_KEYS = ("model", "example", "matrices", "test", "modes", "sigma_omega", "expected_mac",
-            "description", "example_options", "solver", "uff", "truth", "parameter", "stage")
+            "rotation_length", "description", "example_options", "solver", "uff", "truth",
+            "parameter", "stage")
 SOLVER_KEYS = ("method", "beta", "weighting", "max_iter", "tol")
 STAGE_KEYS = ("name", "parameters", "modes", "reduction", "n_modes", "extra_dofs") + SOLVER_KEYS
 EXAMPLE_PARAMETER_KEYS = ("name", "parameter", "property", "group", "elements", "initial",
@@ -117,6 +118,9 @@ class CaseSpec:
     model_source, test_source : str
         Where the model and the test came from.
     description : str
+    rotation_length : float or None
+        ℓ of the sensor units (``rotation_length`` in the case file): model and
+        test rotations are multiplied by it (:mod:`bayesupdate.units`).
     """
 
     path: Path
@@ -130,6 +134,7 @@ class CaseSpec:
     model_source: str = ""
     test_source: str = ""
     description: str = ""
+    rotation_length: float | None = None
 
     def with_solver(self, **overrides) -> CaseSpec:
         """A copy whose solver options (and every stage's) take the given values.
