@@ -1,0 +1,203 @@
+"""A new user's first hour (issue 13): one-line errors, output rule, help, case files."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bayesupdate import __version__
+from bayesupdate.cli import build_parser, main
+from tests.cantilever import bdf_text, write_case
+
+ROOT = Path(__file__).resolve().parents[1]
+OWN_COMMANDS = ("modes", "export-case", "update", "simulate", "montecarlo", "demo")
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "Traceback" not in err, err
+    assert ": error: " in err
+    return err
+
+
+@pytest.mark.parametrize("option, value, word", [
+    ("--expected-mac", "1.5", "(0, 1]"), ("--expected-mac", "0", "(0, 1]"),
+    ("--sigma-omega", "-1", "non-negative"), ("--sigma-omega", "nan", "non-negative"),
+    ("--modes", "0", "at least 1")])
+def test_export_case_bad_noise_is_one_line(tmp_path, capsys, option, value, word):
+    out = tmp_path / "case"
+    assert main(["export-case", "planar-truss", str(out), option, value]) == 2
+    assert word in _one_line_error(capsys)
+    assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def truss_case(tmp_path_factory):
+    case = tmp_path_factory.mktemp("nu") / "case"
+    assert main(["export-case", "planar-truss", str(case), "--truth", "E1=0.6", "E2=1.4",
+                 "--quiet"]) == 0
+    return case
+
+
+@pytest.mark.parametrize("beta", ["0", "-0.5", "1.5", "nan"])
+def test_update_beta_outside_0_1_is_one_line(truss_case, tmp_path, capsys, beta):
+    assert main(["update", str(truss_case), "--out", str(tmp_path / "o"), "--method",
+                 "consistent", "--beta", beta]) == 2
+    assert "(0, 1]" in _one_line_error(capsys)
+    assert not (tmp_path / "o").exists()
+
+
+def test_update_out_naming_a_file_is_one_line(truss_case, tmp_path, capsys):
+    target = tmp_path / "result.txt"
+    target.write_text("keep me")
+    assert main(["update", str(truss_case), "--out", str(target), "--method",
+                 "gauss-newton"]) == 2
+    assert "is a file" in _one_line_error(capsys)
+    assert target.read_text() == "keep me"
+
+
+def test_one_rule_for_output_directories(truss_case, tmp_path, capsys):
+    """Refuse a non-empty --out unless --force; with --force replace and say so."""
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    for argv in (["update", str(truss_case), "--out", str(out), "--method", "gauss-newton",
+                  "--no-report"],
+                 ["simulate", str(truss_case), "--replicates", "1", "--sigma-omega", "0.3",
+                  "--out", str(out)],
+                 ["montecarlo", str(truss_case), "--replicates", "2", "--sigma-omega", "0.3",
+                  "--out", str(out)],
+                 ["demo", "--out", str(out)]):
+        assert main(argv) == 2, argv
+        assert "--force" in _one_line_error(capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    assert main(["update", str(truss_case), "--out", str(out), "--method", "gauss-newton",
+                 "--no-report", "--quiet"]) == 2
+    capsys.readouterr()
+    assert main(["update", str(truss_case), "--out", str(out), "--method", "gauss-newton",
+                 "--no-report", "--quiet", "--force"]) == 0
+    assert (out / "notes.txt").read_text() == "mine" and (out / "result.json").exists()
+    assert main(["update", str(truss_case), "--out", str(out), "--method", "gauss-newton",
+                 "--no-report", "--quiet", "--force"]) == 0
+    assert "replaced 1 existing file(s)" in capsys.readouterr().err
+    assert oct((out / "result.json").stat().st_mode & 0o777) == "0o644"
+
+
+def test_converged_is_said_once(truss_case, tmp_path, capsys):
+    assert main(["update", str(truss_case), "--out", str(tmp_path / "o"), "--method",
+                 "gauss-newton", "--no-report"]) == 0
+    captured = capsys.readouterr()
+    last = captured.out.strip().splitlines()[-1]
+    assert last.startswith("converged: ") and "converged: converged" not in last
+    # progress on stderr, silenced by --quiet
+    assert "DOFs" in captured.err and "iteration 1: J = " in captured.err
+    assert main(["update", str(truss_case), "--out", str(tmp_path / "q"), "--method",
+                 "gauss-newton", "--no-report", "--quiet"]) == 0
+    quiet = capsys.readouterr()
+    assert quiet.out == "" and quiet.err == ""
+
+
+def test_warnings_reach_the_user_as_one_line(tmp_path, capsys):
+    """PBAR K1/K2 (shear flexibility neglected): one clean line, no source line."""
+    text = bdf_text().replace("PBAR,1,1,200.,1666.7,6666.7,4577.",
+                              "PBAR,1,1,200.,1666.7,6666.7,4577.,0.\n"
+                              ",0.,0.,0.,0.,0.,0.,0.,0.\n,0.85,0.85")
+    bdf = tmp_path / "k1.bdf"
+    bdf.write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert main(["modes", str(bdf), "--n", "2"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("bayesupdate modes: warning: ") and "K1/K2" in err[0]
+    assert "warnings.warn" not in err[0] and ".py:" not in err[0]
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"bayesupdate {__version__}"
+
+
+def _subparsers(parser):
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return action.choices
+
+
+def test_every_option_and_positional_has_help():
+    sub = _subparsers(build_parser())
+    missing = [f"{name} {a.dest}" for name in OWN_COMMANDS for a in sub[name]._actions
+               if not isinstance(a, argparse._HelpAction) and not (a.help or "").strip()]
+    assert not missing
+
+
+def test_modes_and_simulate_help_say_what_they_accept():
+    sub = _subparsers(build_parser())
+    modes = sub["modes"].format_help()
+    for name in ("planar-truss", "ladder-frame", "shear-building"):
+        assert name in modes
+    assert ".toml" in sub["simulate"].format_help()
+
+
+def test_gitignore_covers_the_demo_output():
+    out = subprocess.run(["git", "check-ignore", "-q", "bayesupdate-demo/report.html"],
+                         cwd=ROOT, check=False)
+    if out.returncode == 128:
+        pytest.skip("not a git checkout")
+    assert out.returncode == 0
+
+
+def test_ladder_case_file_carries_the_sensor_units():
+    """`update ladder.toml` is the demo: the case file itself says rotation_length = 50."""
+    from bayesupdate.casefile import read_case_file
+    from bayesupdate.demo import ROTATION_LENGTH, ladder_case_path, run_ladder, sensor_units
+
+    spec = read_case_file(ladder_case_path())
+    assert spec.rotation_length == ROTATION_LENGTH
+    text = ladder_case_path().read_text().replace("rotation_length = 50.0\n", "")
+    plain = ladder_case_path().with_name("_plain_test.toml")
+    try:
+        plain.write_text(text)
+        ref = sensor_units(read_case_file(plain), ROTATION_LENGTH)
+    finally:
+        plain.unlink()
+    np.testing.assert_array_equal(spec.test.shapes, ref.test.shapes)
+    for key, mat in ref.model.stiffness_terms.items():
+        assert abs(spec.model.stiffness_terms[key] - mat).max() == 0.0
+    for key, mat in ref.model.mass_terms.items():
+        assert abs(spec.model.mass_terms[key] - mat).max() == 0.0
+    assert run_ladder.__defaults__[0] is None      # the demo applies no units of its own
+
+
+def test_rotation_length_must_be_positive_in_a_case_file(tmp_path):
+    from bayesupdate.casefile import CaseFileError, read_case_file
+
+    case = write_case(tmp_path, extra="")
+    text = case.read_text().replace('test = "test.json"', 'test = "test.json"\n'
+                                    "rotation_length = -5")
+    case.write_text(text)
+    with pytest.raises(CaseFileError, match="rotation_length"):
+        read_case_file(case)
+
+
+def test_cantilever_case_in_sensor_units_keeps_frequencies(tmp_path):
+    from bayesupdate.casefile import read_case_file
+    from bayesupdate.modal.eigen import solve_modes
+
+    case = write_case(tmp_path)
+    base = read_case_file(case)
+    case.write_text(case.read_text().replace('test = "test.json"',
+                                             'test = "test.json"\nrotation_length = 25.0'))
+    scaled = read_case_file(case)
+    f0 = solve_modes(base.model.stiffness(), base.model.mass(), 4).frequencies_hz
+    f1 = solve_modes(scaled.model.stiffness(), scaled.model.mass(), 4).frequencies_hz
+    np.testing.assert_allclose(f1, f0, rtol=1e-10)
+    doc = json.loads((tmp_path / "test.json").read_text())
+    assert scaled.test.meta["rotation_length"] == 25.0 and doc["dofs"]
