@@ -165,6 +165,9 @@ def cmd_update(args) -> int:
         method=args.method, beta=args.beta, weighting=args.weighting, max_iter=args.max_iter,
         tol=args.tol)
     before = correlate(spec.model, None, spec.test)
+    from .sources import check_model_test
+
+    check_model_test(before, str(args.case))
 
     def progress(number, stage, result):
         _print(args, f"stage {number} ({stage.name}): {result.method}, {result.reason} "

@@ -15,7 +15,13 @@ from .case import read_matrix_case
 from .errors import InputError
 from .fem.parametric import ParametricModel
 
-__all__ = ["load_model", "load_case", "example_names", "parse_truth_args"]
+__all__ = ["load_model", "load_case", "example_names", "parse_truth_args", "check_model_test",
+           "MIN_BEST_MAC"]
+
+#: A test whose best-correlated mode has a MAC below this with every model mode of
+#: the initial model is refused as not this model's test (a truss test on the ladder
+#: frame: best 0.59; the shipped cases: 1.00, the worst legitimate mode 0.81).
+MIN_BEST_MAC = 0.7
 
 
 def parse_truth_args(items) -> dict[str, float]:
@@ -76,3 +82,29 @@ def load_case(spec: str | os.PathLike):
     from .casefile import load_case_any
 
     return load_case_any(spec)
+
+
+def check_model_test(rows, where: str) -> None:
+    """Refuse at once a test that does not belong to the model (before any update work).
+
+    Parameters
+    ----------
+    rows : list of CorrelationRow
+        The initial model-test comparison (Table 4 form,
+        :func:`bayesupdate.tables.correlate`).
+    where : str
+        The case, for the message.
+
+    Raises
+    ------
+    InputError
+        When no test mode correlates with any mode of the initial model
+        (every MAC below :data:`MIN_BEST_MAC`): the test DOFs do not measure
+        this model (a test file of another model, or DOF indices of another
+        numbering).
+    """
+    macs = [float(r.mac) for r in rows]
+    if macs and max(macs) < MIN_BEST_MAC:
+        raise InputError(f"{where}: the test does not correlate with the model (best MAC "
+                         f"{max(macs):.2f} < {MIN_BEST_MAC} over {len(macs)} test modes): its "
+                         "DOFs do not measure this model (a test of another model?)")

@@ -201,3 +201,18 @@ def test_cantilever_case_in_sensor_units_keeps_frequencies(tmp_path):
     np.testing.assert_allclose(f1, f0, rtol=1e-10)
     doc = json.loads((tmp_path / "test.json").read_text())
     assert scaled.test.meta["rotation_length"] == 25.0 and doc["dofs"]
+
+
+def test_a_test_of_another_model_is_refused_at_once(truss_case, tmp_path, capsys):
+    """A truss test on the ladder frame: DOF indices in range, but nothing correlates."""
+    import time
+
+    case = tmp_path / "wrong.toml"
+    case.write_text(f'example = "ladder-frame"\ntest = "{truss_case / "test.json"}"\n')
+    t0 = time.perf_counter()
+    assert main(["update", str(case), "--out", str(tmp_path / "o"), "--method",
+                 "gauss-newton"]) == 2
+    assert time.perf_counter() - t0 < 30.0
+    err = _one_line_error(capsys)
+    assert "does not correlate" in err and "best MAC" in err
+    assert not (tmp_path / "o").exists()
