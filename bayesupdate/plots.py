@@ -56,21 +56,29 @@ def mac_matrix_plot(
     -------
     str
     """
-    fig = _figure(11.0, 4.8)
-    axes = fig.subplots(1, 2)
+    n_test, n_model = np.shape(mac_after)
+    # one panel above the other, cells wide enough for a 3-decimal label at 7 pt
+    # (the report shows figures at about 8 in: 880 px at 110 dpi, so that 8 pt reads)
+    width = float(np.clip(1.6 + 0.40 * n_model, 5.0, 9.0))
+    height = float(np.clip(0.26 * n_test + 1.2, 2.2, 6.5))
+    fig = _figure(width, 2.0 * height)
+    fig.set_layout_engine("constrained")
+    axes = fig.subplots(2, 1)
     for ax, mm, title in zip(axes, (mac_before, mac_after), ("initial model", "updated model")):
         im = ax.imshow(mm, vmin=0.0, vmax=1.0, cmap="Blues", aspect="auto")
-        ax.set_title(f"MAC, {title}")
+        ax.set_title(f"MAC, {title}", fontsize=10)
         ax.set_xlabel("model mode")
         ax.set_ylabel("test mode")
-        ax.set_xticks(range(mm.shape[1]), [str(k + 1) for k in range(mm.shape[1])], fontsize=7)
-        ax.set_yticks(range(mm.shape[0]), list(test_labels), fontsize=7)
-        if mm.size <= 400:
+        ax.set_xticks(range(mm.shape[1]), [str(k + 1) for k in range(mm.shape[1])], fontsize=8)
+        ax.set_yticks(range(mm.shape[0]), list(test_labels), fontsize=8)
+        if mm.size <= 600:
             for (i, j), v in np.ndenumerate(mm):
-                if v >= 0.1:
-                    ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=5,
+                if v >= 0.05:
+                    ax.text(j, i, f"{v:.3f}", ha="center", va="center",
+                            fontsize=8 if n_model <= 16 else 7,
                             color="white" if v > 0.6 else "black")
-    fig.colorbar(im, ax=list(axes), shrink=0.9, label="MAC")
+    cb = fig.colorbar(im, ax=list(axes), shrink=0.8)
+    cb.set_label("MAC")
     return _save(fig, path)
 
 
@@ -132,9 +140,13 @@ def convergence_plot(
     -------
     str
     """
+    from matplotlib.ticker import MaxNLocator
+
     n = max(len(stages), 1)
-    fig = _figure(max(4.0 * n, 6.0), 6.0)
-    axes = np.atleast_2d(fig.subplots(2, n, squeeze=False))
+    fig = _figure(max(3.4 * n, 6.0), 6.4)
+    fig.set_layout_engine("constrained")
+    axes = np.atleast_2d(fig.subplots(2, n, squeeze=False, sharex="col"))
+    handles: dict = {}
     for col, (name, its, obj, ratios) in enumerate(stages):
         top, bottom = axes[0, col], axes[1, col]
         if len(its):
@@ -142,15 +154,23 @@ def convergence_plot(
             positive = obj[np.isfinite(obj) & (obj > 0)]
             if positive.size and positive.max() > 10.0 * positive.min():
                 top.set_yscale("log")
-        top.set_title(f"stage {col + 1}: {name}", fontsize=9)
-        top.set_ylabel("objective J")
+        top.set_title(f"stage {col + 1}: {name}", fontsize=10, wrap=True)
+        top.set_ylabel("objective J (Eq. 34)", labelpad=6, fontsize=10)
+        top.tick_params(labelsize=9)
         top.grid(alpha=0.3)
         for pname, r in ratios.items():
-            bottom.semilogy(np.arange(len(r)), r, "o-", ms=3, label=pname)
-        bottom.set_xlabel("iteration")
-        bottom.set_ylabel("value / initial")
+            (line,) = bottom.semilogy(np.arange(len(r)), r, "o-", ms=3, label=pname)
+            handles.setdefault(pname, line)
+        bottom.set_xlabel("iteration (0: stage start)", fontsize=10)
+        bottom.set_ylabel("value / initial", labelpad=6, fontsize=10)
+        bottom.tick_params(labelsize=9)
         bottom.grid(alpha=0.3)
-        bottom.legend(fontsize=7)
+        # both rows on the same iteration axis, from 0 (the objective starts at 1)
+        bottom.set_xlim(-0.5, max([len(r) for r in ratios.values()] + [len(its) + 1]) - 0.5)
+        bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
+    if handles:  # one legend for every parameter, outside the curves
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+                   ncol=min(len(handles), 7), fontsize=9, title="parameter", title_fontsize=9)
     return _save(fig, path)
 
 
@@ -162,6 +182,7 @@ def geometry_indicator_plot(
     path: str | os.PathLike,
     *,
     title: str = "",
+    length_unit: str = "model length unit",
 ) -> str:
     """Elements as lines and nodes colored by a residual indicator (Eq. 7, "zooming").
 
@@ -179,6 +200,8 @@ def geometry_indicator_plot(
         Nodes with measured DOFs (drawn as squares).
     path : path-like
     title : str
+    length_unit : str
+        Unit of the coordinates, for the axis labels.
 
     Returns
     -------
@@ -212,8 +235,8 @@ def geometry_indicator_plot(
     if sc is not None:
         fig.colorbar(sc, ax=ax, label="share of Σ R̂² (per node)")
     labels = "xyz"
-    ax.set_xlabel(labels[a])
-    ax.set_ylabel(labels[b])
+    ax.set_xlabel(f"{labels[a]}, {length_unit}")
+    ax.set_ylabel(f"{labels[b]}, {length_unit}")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title(title or "Residual indicator per node (squares: sensors)", fontsize=9,
                  wrap=True)

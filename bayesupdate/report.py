@@ -102,16 +102,74 @@ def _truth_ratio(spec, name: str, initial: float) -> str:
     return f"{truth[name] / initial:.4g}" if name in truth else "–"
 
 
+#: Dimensions of the bulk data parameter fields, in the model's units of force F,
+#: length L and mass M (a BDF carries no unit system; the LADDER's are N, mm, t).
+_FIELD_UNITS = {"A": "L²", "I1": "L⁴", "I2": "L⁴", "J": "L⁴", "NSM": "M/L", "E": "F/L²",
+                "G": "F/L²", "RHO": "M/L³", "K1": "F/L", "K2": "F/L", "K3": "F/L",
+                "K4": "F·L/rad", "K5": "F·L/rad", "K6": "F·L/rad", "K": "F/L", "M": "M",
+                "I11": "M·L²", "I22": "M·L²", "I33": "M·L²"}
+
+
+_PHYSICAL_CACHE: dict = {}
+
+
+def _physical(spec) -> dict[str, tuple[float, str]]:
+    """{parameter: (bulk data value at p = 1, unit)} for a NASTRAN case, else {}.
+
+    The parameters of a BDF case multiply a field (``K5 of PBUSH 2``): the
+    physical value of an estimate p is p times the field in the deck.
+    """
+    source = str(getattr(spec, "model_source", "") or "")
+    if not source.lower().endswith((".bdf", ".dat", ".nas", ".blk")):
+        return {}
+    key = (source, tuple((q.name, q.description) for q in spec.model.parameters))
+    if key not in _PHYSICAL_CACHE:
+        _PHYSICAL_CACHE.clear()
+        _PHYSICAL_CACHE[key] = _read_physical(spec, source)
+    return _PHYSICAL_CACHE[key]
+
+
+def _read_physical(spec, source: str) -> dict[str, tuple[float, str]]:
+    try:
+        from .nastran.read import _FIELDS, BulkParameter, _card_object, _load
+
+        bdf = _load(source)[0]
+        out = {}
+        for q in spec.model.parameters:
+            field, _, rest = str(q.description).partition(" of ")
+            card, _, ident = rest.partition(" ")
+            bp = BulkParameter.coerce((q.name, card, int(ident), field))
+            attr, index = _FIELDS[bp.card][bp.field][1][0]
+            value = getattr(_card_object(bdf, bp, Path(source)), attr)
+            value = value if index is None else (list(value) + [None] * 6)[index]
+            out[q.name] = (float(np.ravel(np.asarray(value, dtype=float))[0]),
+                           _FIELD_UNITS.get(bp.field, ""))
+        return out
+    except Exception:  # noqa: BLE001 - the physical column is an addition, never a failure
+        return {}
+
+
+def _value(phys: dict, name: str, p: float) -> str:
+    if name not in phys:
+        return "–"
+    nominal, unit = phys[name]
+    return f"{p * nominal:.4g} {unit}".strip()
+
+
 def _stage_table(number: int, stage, res, spec) -> tuple:
-    header = ["Parameter", "Initial", "Final", "Final / initial", "COV % initial",
-              "COV % updated"] + (["Truth / initial"] if spec.truth else [])
+    phys = _physical(spec)
+    ones = bool(np.all(np.asarray(res.initial, dtype=float) == 1.0))
+    header = (["Parameter"] + ([] if ones else ["Initial"])
+              + ["Final / initial"] + (["Final value"] if phys else [])
+              + ["COV % initial", "COV % updated"] + (["Truth / initial"] if spec.truth else []))
     body, gn = [], False
     for j, name in enumerate(res.names):
         init, est = float(res.initial[j]), float(res.estimate[j])
         cu, used_gn = _cov_updated(res, j)
         gn = gn or used_gn
-        row = [name, f"{init:.5g}", f"{est:.5g}", f"{est / init:.4f}",
-               _num(float(res.cov_pct_initial[j]), ".3g"), cu]
+        row = ([name] + ([] if ones else [f"{init:.5g}"]) + [f"{est / init:.4f}"]
+               + ([_value(phys, name, est)] if phys else [])
+               + [_num(float(res.cov_pct_initial[j]), ".3g"), cu])
         body.append(row + ([_truth_ratio(spec, name, init)] if spec.truth else []))
     modes = list(stage.modes)
     span = f"{modes[0]}–{modes[-1]}" if modes == list(range(modes[0], modes[-1] + 1)) else \
@@ -130,17 +188,24 @@ def _final_table(spec, results, estimate) -> tuple:
     for _, res in results:
         for j, name in enumerate(res.names):
             last[name] = (res, j)
-    header = ["Parameter", "Final value (relative to initial)", "COV % initial",
-              "COV % updated"] + (["Truth / initial"] if spec.truth else [])
+    phys = _physical(spec)
+    header = (["Parameter", "Final / initial"]
+              + (["Initial value", "Final value"] if phys else [])
+              + ["COV % initial", "COV % updated"] + (["Truth / initial"] if spec.truth else []))
     body = []
     for j, q in enumerate(spec.model.parameters):
         init = float(q.initial)
         ci = "none" if q.prior_cov is None else f"{100.0 * q.prior_cov:.3g}"
         cu = _cov_updated(*last[q.name])[0] if q.name in last else "held (no stage)"
-        row = [q.name, f"{float(estimate[j]) / init:.4f}", ci, cu]
+        row = ([q.name, f"{float(estimate[j]) / init:.4f}"]
+               + ([_value(phys, q.name, init), _value(phys, q.name, float(estimate[j]))]
+                  if phys else []) + [ci, cu])
         body.append(row + ([_truth_ratio(spec, q.name, init)] if spec.truth else []))
     note = ("COV updated: 100 σ/p from Eq. 36 at the last stage that freed the parameter, "
             "given the parameters it held (conditional).")
+    if phys:
+        note += (" Values: the bulk data field times the estimate, in the model's units of "
+                 "force F, length L and mass M (for the LADDER: N, mm, t).")
     return ("table", "Table 5 Parameter update results (final)", header, body, note, None)
 
 
@@ -398,7 +463,8 @@ def write_update_report(
     paths["mac"] = figdir / "mac.png"
     mac_matrix_plot(_mac_matrix(spec, None), _mac_matrix(spec, estimate), labels, paths["mac"])
     blocks.append(("figure", paths["mac"], "MAC matrix of the test modes against the model "
-                   "modes, initial (left) and updated (right); * withheld modes"))
+                   "modes, initial (top) and updated (bottom), 3 decimals in the cells; "
+                   "* withheld modes"))
     paths["frequency_errors"] = figdir / "frequency_errors.png"
     frequency_error_plot(labels, np.array([r.diff_pct for r in before]),
                          np.array([r.diff_pct for r in after]),

@@ -133,3 +133,33 @@ def test_localization_of_a_reduced_last_stage_is_on_the_full_model(report):
     assert loc.dof.shape == (spec.model.n_dof,)
     assert set(loc.node) == set(spec.model.geometry.nodes)
     assert sum(loc.node.values()) == pytest.approx(1.0)
+
+
+def test_table5_physical_values_with_units_for_a_bdf_case(tmp_path):
+    """Issue 13 item 8: Table 5 shows the bulk data value times p with its unit, no
+    "Initial" column when every initial value is 1 (the cantilever of tests/cantilever.py:
+    PBAR 1 has I1 = 1666.7, I2 = 6666.7 mm⁴; the CONM2 0.5 kg = 5e-4 t)."""
+    from tests.cantilever import write_case
+
+    spec = read_case_file(write_case(tmp_path))
+    results = run_stages(spec)
+    estimate = staged_estimate(spec, results)
+    out = tmp_path / "out"
+    write_update_report(out, spec=spec, results=results, estimate=estimate,
+                        before=correlate(spec.model, None, spec.test),
+                        after=correlate(spec.model, estimate, spec.test))
+    md = (out / "report.md").read_text()
+    final = md[md.index("Table 5 Parameter update results (final)"):]
+    header = next(ln for ln in final.splitlines() if ln.startswith("| Parameter"))
+    assert "Initial value" in header and "Final value" in header
+    rows = {ln.split("|")[1].strip(): [c.strip() for c in ln.split("|")[1:-1]]
+            for ln in final.splitlines()[:12] if ln.startswith("| I1") or ln.startswith("| M_")}
+    cols = [c.strip() for c in header.split("|")[1:-1]]
+    i1 = rows["I1"]
+    assert i1[cols.index("Initial value")] == "1667 L⁴"
+    j = list(spec.model.names).index("I1")
+    assert i1[cols.index("Final value")] == f"{1666.7 * estimate[j]:.4g} L⁴"
+    assert rows["M_tip"][cols.index("Initial value")] == "0.0005 M"
+    stage = md[md.index("Table 5, stage 1"):]
+    stage_header = next(ln for ln in stage.splitlines() if ln.startswith("| Parameter"))
+    assert "| Initial |" not in stage_header and "Final value" in stage_header
