@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from bayesupdate.modal import ModalError, ModalSolution, mass_normalize, solve_modes
 
@@ -329,12 +331,14 @@ def test_rejects_asymmetric():
 
 
 @pytest.mark.parametrize("dense_threshold", [600, 0])
-def test_rejects_mass_not_positive_definite(dense_threshold):
+def test_rejects_mass_not_positive_semi_definite(dense_threshold):
     K, _ = _good_pair()
     indefinite = np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    massless = np.diag([1.0, 0.0, 1.0])
-    for M in (indefinite, massless, -np.eye(3)):
-        with pytest.raises(ModalError, match="M is not positive definite"):
+    coupled = np.array([[1.0, 0.5, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for M, words in ((indefinite, "not positive semi-definite"),
+                     (-np.eye(3), "DOF 0 has negative mass"),
+                     (coupled, "DOF 1 has no mass on the diagonal but mass coupling")):
+        with pytest.raises(ModalError, match=words):
             solve_modes(sp.csr_matrix(K), sp.csr_matrix(M), 1, dense_threshold=dense_threshold)
 
 
@@ -350,3 +354,147 @@ def test_rejects_bad_n_modes_complex_and_indefinite_k():
     with pytest.raises(ModalError, match="positive semi-definite"):
         solve_modes(-K, M, 1)
     assert issubclass(ModalError, ValueError)
+
+
+# ---------------------------------------------------------------------------
+# rigid-body detection independent of n_modes
+# ---------------------------------------------------------------------------
+
+
+def test_a_stiff_and_a_soft_dof_are_both_flexible():
+    # Issue 12, defect 1: the old test |λ| < 1e-6 max(computed λ) made λ = 1 rigid
+    # beside λ = 1e7.  Neither DOF can move without strain energy (K is definite).
+    sol = solve_modes(np.diag([1.0, 1e7]), np.eye(2), 1)
+    assert sol.n_rigid == 0
+    np.testing.assert_allclose(sol.eigenvalues, [1.0], rtol=1e-15)
+    both = solve_modes(np.diag([1.0, 1e7]), np.eye(2), 2)
+    assert both.n_rigid == 0
+    np.testing.assert_allclose(both.eigenvalues, [1.0, 1e7], rtol=1e-15)
+
+
+def _soft_mounted_tower():
+    """Space tower on 4 soft springs to ground (no rigid mode) and the same tower free."""
+    nodes, bars = space_tower(6)
+    K, M = bar_truss(nodes, bars, ea=1e6)
+    soft = K.copy()
+    for dof in range(12):  # the four base nodes, 3 directions, 1e-2 of a bar's EA/L
+        soft[dof, dof] += 1e4
+    return sp.csr_matrix(K), sp.csr_matrix(soft), sp.csr_matrix(M)
+
+
+_TOWER_SPECTRA: dict = {}
+
+
+@pytest.mark.parametrize("dense_threshold", [600, 0])
+@settings(max_examples=12, deadline=None, database=None)
+@given(n_modes=st.integers(min_value=1, max_value=60))
+def test_rigid_count_and_frequencies_do_not_depend_on_n_modes(dense_threshold, n_modes):
+    # Property: for any n, the same rigid count (free: 6, soft-mounted: 0) and the
+    # first n eigenvalues of the 60-mode solution (1e-10 relative: the same solver
+    # on a different subset), which match the full dense spectrum to 1e-9 (λ_1 is
+    # about 1e-5 λ_max, so round-off is ~eps λ_max / λ_1 ~ 1e-11).
+    K, soft, M = _soft_mounted_tower()
+    for stiffness, n_rigid in ((K, 6), (soft, 0)):
+        key = (dense_threshold, n_rigid)
+        if key not in _TOWER_SPECTRA:
+            ref = solve_modes(stiffness, M, 60, dense_threshold=dense_threshold)
+            full = sla.eigvalsh(stiffness.toarray(), M.toarray())[n_rigid:n_rigid + 60]
+            np.testing.assert_allclose(ref.eigenvalues, full, rtol=1e-9)
+            _TOWER_SPECTRA[key] = ref
+        ref = _TOWER_SPECTRA[key]
+        sol = solve_modes(stiffness, M, n_modes, dense_threshold=dense_threshold)
+        assert sol.n_rigid == ref.n_rigid == n_rigid
+        np.testing.assert_allclose(sol.eigenvalues, ref.eigenvalues[:n_modes], rtol=1e-10)
+
+
+# ---------------------------------------------------------------------------
+# massless DOFs (positive semi-definite M)
+# ---------------------------------------------------------------------------
+
+
+def massless_chain(n_mass: int, k: float = 2.0, m: float = 3.0):
+    """Fixed-free chain of 2 n_mass springs k whose odd nodes carry no mass.
+
+    Node 2i+1 (massless) sits between the masses at nodes 2i and 2i+2, so each pair
+    of springs acts as one spring k/2 (series): the chain of n_mass masses m and
+    springs k/2, fixed-free, whose closed form is that of the fixed-free test above.
+    """
+    n = 2 * n_mass
+    K, _ = chain(n, k, 1.0, fixed=True)
+    masses = np.zeros(n)
+    masses[1::2] = m  # DOF i is node i+1: nodes 2, 4, ... carry mass
+    return K, sp.diags(masses, format="csr")
+
+
+@pytest.mark.parametrize(("n_mass", "dense_threshold"), [(40, 600), (500, 600)])
+def test_massless_chain_condensation_and_shift_invert_give_the_closed_form(n_mass,
+                                                                          dense_threshold):
+    # Closed form: fixed-free chain of N masses m and springs k/2 (derived in the
+    # fixed-free test): λ_j = (k/m)(1 - cos θ_j), θ_j = (2j - 1)π / (2N + 1).
+    # N = 40 runs the dense condensation, N = 500 (1000 DOFs) shift-invert Lanczos
+    # with purification.  1e-9 relative (λ_1 / λ_max ~ 1e-5).
+    k, m = 2.0, 3.0
+    K, M = massless_chain(n_mass, k, m)
+    j = np.arange(1, 9)
+    theta = (2 * j - 1) * np.pi / (2 * n_mass + 1)
+    exact = k / m * (1 - np.cos(theta))
+    sol = solve_modes(K, M, 8, dense_threshold=dense_threshold)
+    assert sol.n_rigid == 0 and sol.n_massless == n_mass
+    np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-9)
+    np.testing.assert_allclose(sol.shapes.T @ (M @ sol.shapes), np.eye(8), atol=1e-10)
+    # the massless nodes follow statically: K φ = λ M φ holds on every DOF
+    r = K @ sol.shapes - (M @ sol.shapes) * sol.eigenvalues
+    assert np.abs(r).max() < 1e-9 * np.abs(K @ sol.shapes).max()
+
+
+def test_massless_chain_dense_and_sparse_agree():
+    K, M = massless_chain(300)
+    dense = solve_modes(K, M, 10, dense_threshold=1000)
+    sparse = solve_modes(K, M, 10, dense_threshold=0)
+    np.testing.assert_allclose(sparse.eigenvalues, dense.eigenvalues, rtol=1e-10)
+    np.testing.assert_allclose(sparse.shapes, dense.shapes, atol=1e-8)
+    with pytest.raises(ModalError, match="only 300 flexible modes .*300 massless"):
+        solve_modes(K, M, 301, dense_threshold=1000)
+
+
+def offset_bodies(k_x, k_y, k_t, m, r):
+    """Planar bodies (ux, uy, θ) on grounded springs, each carrying a point mass m at
+    offset (0, r) and no rotary inertia: M = m [[1, 0, -r], [0, 1, 0], [-r, 0, r²]] has
+    rank 2 with no zero diagonal.  The mass sees q = ux - r θ, restrained by kx and
+    kθ in series through the lever r: λ = k_eff / m, k_eff = 1 / (1/kx + r²/kθ); and
+    uy alone: λ = ky / m (statics of the massless combination, derived here).
+    """
+    blocks_k, blocks_m, lam = [], [], []
+    for kx, ky, kt, mi, ri in zip(k_x, k_y, k_t, m, r):
+        blocks_k.append(np.diag([kx, ky, kt]))
+        blocks_m.append(mi * np.array([[1.0, 0.0, -ri], [0.0, 1.0, 0.0], [-ri, 0.0, ri * ri]]))
+        lam += [1.0 / (1.0 / kx + ri * ri / kt) / mi, ky / mi]
+    return sp.block_diag(blocks_k, format="csr"), sp.block_diag(blocks_m, format="csr"), \
+        np.sort(lam)
+
+
+@pytest.mark.parametrize(("n_bodies", "dense_threshold"), [(5, 600), (400, 600)])
+def test_offset_mass_without_inertia_rank_deficient_mass(rng, n_bodies, dense_threshold):
+    K, M, exact = offset_bodies(rng.uniform(1, 2, n_bodies) * 1e4, rng.uniform(3, 4, n_bodies)
+                                * 1e4, rng.uniform(1, 2, n_bodies) * 1e2,
+                                rng.uniform(1, 2, n_bodies), rng.uniform(0.05, 0.2, n_bodies))
+    sol = solve_modes(K, M, 6, dense_threshold=dense_threshold)
+    assert sol.n_rigid == 0
+    np.testing.assert_allclose(sol.eigenvalues, exact[:6], rtol=1e-10)
+    if K.shape[0] <= dense_threshold:
+        assert sol.n_massless == n_bodies
+
+
+def test_a_dof_with_neither_mass_nor_stiffness_is_named():
+    K = np.diag([1.0, 0.0, 1.0])
+    M = np.diag([1.0, 0.0, 1.0])
+    names = ["GRID 1 component 1", "GRID 1 component 5", "GRID 2 component 1"]
+    for threshold in (600, 0):
+        with pytest.raises(ModalError, match="GRID 1 component 5: neither mass nor stiffness"):
+            solve_modes(K, M, 1, dense_threshold=threshold, dof_names=names)
+    # a massless pair that only moves together: no stiffness on that motion
+    K = np.array([[2.0, -1.0, 0.0, 0.0], [-1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, -1.0],
+                  [0.0, 0.0, -1.0, 1.0]])
+    M = np.diag([1.0, 1.0, 0.0, 0.0])
+    with pytest.raises(ModalError, match="not restrained .*DOF 2, DOF 3"):
+        solve_modes(K, M, 1)

@@ -292,7 +292,9 @@ def test_orientation_vector_parallel_to_the_axis():
 
 
 @pytest.mark.parametrize("make, message", [
-    (lambda: ScalarSpring(1, (1, 2), {"k": 1.0}, label=("ux", "uy")), "differ between its nodes"),
+    # different components at the two ends are legal (NASTRAN CELAS C1 != C2, issue 12);
+    # the same DOF at both ends is not
+    (lambda: ScalarSpring(1, (1, 1), {"k": 1.0}, label="uy"), "joins DOF uy of node 1 to itself"),
     (lambda: Spring6(1, (1, 2), {"k_ux": 1.0}, axes=np.ones((3, 3))), "orthonormal"),
     (lambda: Spring6(1, (1, 2), {"kx": 1.0}), "unknown properties \\['kx'\\]"),
     (lambda: LumpedMass(1, (1,), {"m": 1.0, "Ixx": 1.0}, dim=2), "not available with dim=2"),

@@ -11,7 +11,6 @@ from bayesupdate.fem import Bar, Beam3D, LumpedMass, Model, ScalarSpring, Spring
 from bayesupdate.fem.examples import example
 from bayesupdate.nastran import (
     LADDER_BDF_PARAMETERS,
-    NastranSemanticsWarning,
     ladder_bdf_path,
     read_bdf_deck,
     read_bdf_model,
@@ -126,17 +125,27 @@ def test_cantilever_cbeam_frequencies_match_euler_bernoulli(tmp_path):
 
 
 def test_cantilever_cbeam_equals_builtin_beam3d(tmp_path):
+    # Lumped CBEAM mass is NASTRAN's (MSC/NX): translations (rho A + NSM) L/2 per end and
+    # torsional inertia, no bending rotary inertia (issue 12; DESIGN.md 4d).  Until
+    # issue 12 this compared with the HRZ lumping (rotary m L^3/78), which NASTRAN lacks.
     pm = read_bdf_model(deck(tmp_path, cantilever_bulk(coupled=False), case="SPC = 1\n"))
     model = Model()
     for i in range(N + 1):
         model.add_node(i + 1, i * L / N)
     for i in range(N):
         model.add(Beam3D(i + 1, (i + 1, i + 2), dict(E=E, nu=NU, A=A, I1=I1, I2=I2, J=J,
-                                                      rho=RHO), v=(0, 0, 1), lumped=True))
+                                                      rho=RHO), v=(0, 0, 1), lumped=True,
+                         lumped_rotations=False))
     model.fix(1)
     a, b = pm.assemble(), model.assemble()
     assert rel(a.stiffness(dense=True), b.stiffness(dense=True)) < 1e-12
     assert rel(a.mass(dense=True), b.mass(dense=True)) < 1e-12
+    # the bending rotations carry no mass; each torsional rotation rho (I1 + I2) L / 2 * 2
+    m = a.mass(dense=True)
+    labels = np.array(a.dofs.labels())
+    assert np.all(m[np.ix_(labels == "ry", labels == "ry")] == 0.0)
+    rx = np.flatnonzero(labels == "rx")
+    assert np.allclose(np.diag(m)[rx[:-1]], RHO * (I1 + I2) * L / N, rtol=1e-14)
 
 
 def test_crod_fixed_free_bar_brackets_the_closed_form(tmp_path):
@@ -228,9 +237,18 @@ def test_celas_springs_and_mass_give_sqrt_k_over_m(tmp_path):
     pm = read_bdf_model(deck(tmp_path, bulk, head=False)).assemble()
     lam = spectrum(pm)[0]  # k1 = 400 to ground, k2 = 100 between two unit masses
     assert np.allclose(lam, np.linalg.eigvalsh([[500.0, -100.0], [-100.0, 100.0]]), rtol=1e-12)
-    with pytest.raises(InputError, match="components 1 and 2 differ"):
-        read_bdf_model(deck(tmp_path, bulk.replace("CELAS1,2,7,1,1,2,1", "CELAS1,2,7,1,1,2,2"),
-                            head=False, name="bad.bdf"))
+    # C1 != C2 (x of grid 1 to y of grid 2) is a legal CELAS: k (u1x - u2y)^2.  A mass on
+    # a grid without any stiffness (grid 3) is constrained by AUTOSPC, NASTRAN's default.
+    skew = read_bdf_deck(deck(tmp_path, bulk.replace("CELAS1,2,7,1,1,2,1", "CELAS1,2,7,1,1,2,2")
+                              .replace("GRID,2,,0.,0.,0.,,23456", "GRID,2,,0.,0.,0.,,13456")
+                              + "GRID,3,,1.,0.,0.\nCONM2,5,3,,1.\n",
+                              head=False, name="skew.bdf"))
+    pm = skew.model.assemble()
+    assert pm.dofs.free == ((1, "ux"), (2, "uy"))
+    assert any("AUTOSPC" in note and "GRID 3 123" in note for note in skew.notes)
+    assert np.allclose(spectrum(pm)[0], np.linalg.eigvalsh([[500.0, -100.0], [-100.0, 100.0]]),
+                       rtol=1e-12)
+    assert np.allclose(pm.stiffness(dense=True), [[500.0, -100.0], [-100.0, 100.0]], rtol=1e-15)
 
 
 def test_cbush_in_a_rectangular_cid_equals_spring6_axes(tmp_path):
@@ -279,19 +297,32 @@ def test_cbeam_g0_rbe2_and_cp_coordinates(tmp_path):
     assert rel(a.mass(dense=True), b.mass(dense=True)) < 1e-14
 
 
-def test_pbeam_default_shear_factors_warn_and_can_be_refused(tmp_path):
+def test_shear_factors_mean_what_nastran_means(tmp_path):
+    # MSC QRG: PBEAM K1/K2 blank = 1.0 (shear-flexible, Remark 12), 0.0 = Euler-Bernoulli;
+    # PBAR K1/K2 blank = infinite shear stiffness, a value = shear-flexible (Remark 5).
     path = deck(tmp_path, cantilever_bulk(k=""), case="SPC = 1\n")
-    with pytest.warns(NastranSemanticsWarning, match="PBEAM 10: transverse shear"):
-        d = read_bdf_deck(path)
-    assert any("shear" in note for note in d.notes)
-    with pytest.raises(InputError, match="Euler-Bernoulli"):
-        read_bdf_model(path, shear="refuse")
-    assert read_bdf_model(path, shear="neglect").elements[1].props["I1"] == I1
+    d = read_bdf_deck(path)
+    assert d.model.elements[1].shear == (1.0, 1.0)
+    assert any("Timoshenko" in note and "PBEAM 10" in note for note in d.notes)
+    neglected = read_bdf_deck(path, shear="neglect")
+    assert neglected.model.elements[1].shear == (0.0, 0.0)
+    assert any("neglected on request" in note for note in neglected.notes)
+    assert read_bdf_model(deck(tmp_path, cantilever_bulk(), name="eb.bdf")).elements[1].shear \
+        == (0.0, 0.0)
+    # shear flexibility lowers the frequencies (Timoshenko < Euler-Bernoulli)
+    f_t = hz(spectrum(d.model.assemble())[0][:4])
+    f_eb = hz(spectrum(neglected.model.assemble())[0][:4])
+    assert np.all(f_t < f_eb)
     pbar = ("GRID,1,,0.,0.,0.\nGRID,2,,100.,0.,0.\nCBAR,1,20,1,2,0.,0.,1.\n"
             f"MAT1,1,{E},,{NU},{RHO}\nPBAR,20,1,10.,20.,30.,40.\n")
-    read_bdf_model(deck(tmp_path, pbar, head=False, name="pbar.bdf"))  # K1/K2 blank: no warning
-    with pytest.warns(NastranSemanticsWarning, match="PBAR 20"):
-        read_bdf_model(deck(tmp_path, pbar + ",,,,,,,,\n,.8,.8\n", head=False, name="k.bdf"))
+    blank = read_bdf_model(deck(tmp_path, pbar, head=False, name="pbar.bdf"))
+    assert blank.elements[1].shear == (0.0, 0.0)
+    given = read_bdf_model(deck(tmp_path, pbar + ",,,,,,,,\n,.8,.7\n", head=False, name="k.bdf"))
+    assert given.elements[1].shear == (0.8, 0.7)
+    with pytest.raises(InputError, match="I1 of beam3d element 1 enter its stiffness "
+                                         "nonlinearly"):
+        read_bdf_model(path, parameters=[("I1s", "PBEAM", 10, "I1")]).assemble()
+    read_bdf_model(path, parameters=[("Es", "MAT1", 1, "E")]).assemble()  # E/G held: linear
 
 
 # ------------------------------------------------------------------ round trip

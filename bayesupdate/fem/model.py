@@ -14,7 +14,9 @@ constant Poisson ratio), as NASTRAN's MAT1 does when G is derived from E.
 Constraints: single-point constraints remove DOFs; rigid links (RBE2-like)
 eliminate the DOFs of dependent nodes by the transformation
 ``u_dep = u_ind + theta_ind x (x_dep - x_ind)``, ``theta_dep = theta_ind``
-(Cook et al., 4th ed., Sec. 9.3), applied as ``T^T K T`` to every term.
+(Cook et al., 4th ed., Sec. 9.3), and linear constraints (an MPC row: one
+dependent DOF as a linear combination of others, as RBE3 gives) eliminate one
+DOF each; both are applied as ``T^T K T`` to every term.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from .dofs import DOF_LABELS, DofMap, ModelError, label_index
 from .elements.base import Element
 from .parametric import Parameter, ParametricModel
 
-__all__ = ["Model", "ParameterSpec", "RigidLink"]
+__all__ = ["LinearConstraint", "Model", "ParameterSpec", "RigidLink"]
 
 # Property aliases: a parameter on the key scales every property in the value.
 _ALIASES = {
@@ -82,6 +84,18 @@ class RigidLink:
     labels: tuple[str, ...] = DOF_LABELS
 
 
+@dataclass(frozen=True)
+class LinearConstraint:
+    """A dependent DOF as a linear combination of independent ones (an MPC row).
+
+    ``u(dependent) = sum(coef * u(dof) for dof, coef in terms)``; the dependent
+    DOF is eliminated like a rigid link's.
+    """
+
+    dependent: tuple[int, str]
+    terms: tuple[tuple[tuple[int, str], float], ...]
+
+
 @dataclass
 class Model:
     """An editable finite element model.
@@ -95,6 +109,7 @@ class Model:
     spcs : dict of int to set of str
         Constrained DOF labels per node.
     rigid_links : list of RigidLink
+    constraints : list of LinearConstraint
     parameters : list of ParameterSpec
     """
 
@@ -103,6 +118,7 @@ class Model:
     elements: dict[int, Element] = field(default_factory=dict)
     spcs: dict[int, set[str]] = field(default_factory=dict)
     rigid_links: list[RigidLink] = field(default_factory=list)
+    constraints: list[LinearConstraint] = field(default_factory=list)
     parameters: list[ParameterSpec] = field(default_factory=list)
 
     # -------------------------------------------------------------- building
@@ -155,6 +171,34 @@ class Model:
         self.rigid_links.append(link)
         return link
 
+    def add_constraint(self, dependent: tuple[int, str],
+                       terms: Sequence[tuple[tuple[int, str], float]]) -> LinearConstraint:
+        """Make DOF ``dependent`` = Σ coef · DOF (an MPC row; RBE3 gives one per component).
+
+        Parameters
+        ----------
+        dependent : (node, label)
+        terms : sequence of ((node, label), coef)
+            The independent DOFs (free or constrained, not themselves dependent).
+        """
+        def key(pair) -> tuple[int, str]:
+            node, label = pair
+            if int(node) not in self.nodes:
+                raise ModelError(f"linear constraint refers to unknown node {node}")
+            return int(node), DOF_LABELS[label_index(label)]
+
+        dep = key(dependent)
+        rows = tuple((key(pair), float(coef)) for pair, coef in terms)
+        if not rows or not all(np.isfinite(c) for _, c in rows):
+            raise ModelError(f"linear constraint on DOF {dep[1]} of node {dep[0]}: give finite "
+                             "coefficients of at least one independent DOF")
+        if any(k == dep for k, _ in rows):
+            raise ModelError(f"linear constraint: DOF {dep[1]} of node {dep[0]} cannot depend "
+                             "on itself")
+        con = LinearConstraint(dep, rows)
+        self.constraints.append(con)
+        return con
+
     def add_parameter(
         self,
         name: str,
@@ -200,6 +244,17 @@ class Model:
             raise ModelError(
                 f"parameter {spec.name!r}: none of its elements has property {spec.prop!r}"
             )
+        # E and G scaled together keep E/G, so only G alone enters nonlinearly.
+        linear_pair = {"G"} if {"E", "G"} <= props else set()
+        for e in hit:
+            bad = (props & self.elements[e].nonlinear_properties()) - linear_pair
+            if bad:
+                el = self.elements[e]
+                raise ModelError(
+                    f"parameter {spec.name!r}: {', '.join(sorted(bad))} of {el.kind} element "
+                    f"{e} enter its stiffness nonlinearly (shear-flexible beam, "
+                    "Φ = 12 E I / (k G A L²)); a parameter may scale E, J, rho or nsm there"
+                )
         return hit
 
     # ------------------------------------------------------------- assembly
@@ -334,6 +389,18 @@ class Model:
                                 combo.append(((link.independent, DOF_LABELS[rot]), coef))
                     dependent[key] = link.independent
                     dep_rows[key] = combo
+        for con in self.constraints:
+            key = con.dependent
+            if key not in full_index:
+                continue
+            if key in dependent:
+                raise ModelError(f"DOF {key[1]} of node {key[0]} is dependent twice (a rigid "
+                                 "link or linear constraint each)")
+            if key in constrained:
+                raise ModelError(f"DOF {key[1]} of node {key[0]} is both constrained (SPC) and "
+                                 "dependent in a linear constraint")
+            dependent[key] = con.terms[0][0][0]
+            dep_rows[key] = [(k, c) for k, c in con.terms if c != 0.0]
         free = [key for key in order if key not in constrained and key not in dependent]
         free_index = {key: k for k, key in enumerate(free)}
         rows, cols, vals = [], [], []

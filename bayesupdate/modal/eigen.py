@@ -11,12 +11,40 @@ once more about −λ_1 when the tiny shift has cost accuracy).  Both paths end 
 Rayleigh–Ritz clean-up, rigid-body detection and sign convention, so they give
 the same answer to round-off.
 
+Rigid-body modes
+----------------
+A computed mode φ is rigid when its strain energy is zero to round-off: the
+energy φᵀKφ is a sum of element terms, and for a rigid motion they cancel, so
+
+    |φᵀ K φ| ≤ rigid_tol · |φ|ᵀ |K| |φ|      (|·| elementwise).
+
+The test looks at the mode alone, not at the other eigenvalues computed, so the
+count does not depend on how many modes are asked for, nor on units or DOF
+scaling.  Measured on the built-in examples and on free–free beams, rigid modes
+sit at 1e-19 to 6e-17 of their absolute energy (dense and sparse paths, up to
+2,952 DOFs) and the lowest flexible mode of a free–free beam of N cubic
+elements at about 1e-11 (N/1000)^-4; the default ``rigid_tol = 1e-12`` lies
+between.
+
+Massless DOFs
+-------------
+A positive semi-definite M is legal (NASTRAN's lumped CBAR mass leaves the
+rotations massless).  The dense path condenses the massless set statically,
+K_c = K_rr − K_rn K_nn⁻¹ K_nr in a basis that splits M into its range (r) and
+null space (n) (exact for the finite eigenvalues), and recovers
+φ_n = −K_nn⁻¹ K_nr φ_r; the sparse path runs shift-invert Lanczos, which
+needs only K − σM to be non-singular, and purifies the Ritz vectors with one
+more application of (K − σM)⁻¹ M.  A DOF with neither mass nor stiffness, or a
+massless set that K does not restrain, has no finite eigenvalue and is refused,
+naming the DOF when ``dof_names`` is given.
+
 Units: the eigenvalues λ = ω² are in (rad/s)² when K and M are in consistent
 units (N/m and kg, or N/mm and t); frequencies are f = ω / 2π in Hz.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +66,8 @@ _SYM_TOL = 1e-8
 _PIVOT_TOL = 1e-12
 #: Backward error of a sparse-path mode above which it is recomputed about a better shift.
 _BACKWARD_TOL = 1e-14
+#: Default rigid-body tolerance: |φᵀKφ| / (|φ|ᵀ|K||φ|) below it is a rigid mode.
+RIGID_TOL = 1e-12
 
 
 class ModalError(InputError):
@@ -61,6 +91,11 @@ class ModalSolution:
         A mass-orthonormal basis of the rigid-body (zero-frequency) modes.
     n_rigid : int
         Number of rigid-body modes detected.
+    n_massless : int
+        Dimension of the null space of M (infinite eigenvalues, no mode): exact
+        on the dense path; on the sparse path the number of DOFs without mass
+        (a lower bound).  The model has at most ``n_dof - n_rigid - n_massless``
+        flexible modes.
     """
 
     eigenvalues: np.ndarray
@@ -68,6 +103,7 @@ class ModalSolution:
     shapes: np.ndarray
     rigid_shapes: np.ndarray
     n_rigid: int
+    n_massless: int = 0
 
     @property
     def n_modes(self) -> int:
@@ -177,6 +213,15 @@ def _check_positive_definite(M: np.ndarray | sp.csr_matrix) -> None:
         raise ModalError("M is not positive definite (factorization has a non-positive pivot)")
 
 
+def _is_definite(M: np.ndarray | sp.csr_matrix) -> bool:
+    """True when M is numerically positive definite (see :func:`_check_positive_definite`)."""
+    try:
+        _check_positive_definite(M)
+    except ModalError:
+        return False
+    return True
+
+
 # ---------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------
@@ -267,7 +312,9 @@ def _sparse_lowest(
     """Lowest ``k`` eigenpairs by shift-invert Lanczos about ``sigma``, Ritz-refined.
 
     ``op_inv`` applies (K − σM)⁻¹ when a factorization is already at hand;
-    otherwise K − σM is factorized here by sparse LU.
+    otherwise K − σM is factorized here by sparse LU.  M must be positive
+    definite (ARPACK's M-inner product); a semi-definite M goes through
+    :func:`bayesupdate.modal.massless.sparse_condensed`.
     """
     n = K.shape[0]
     if op_inv is None:
@@ -295,18 +342,32 @@ def _sparse_lowest(
     return lam, vecs @ y
 
 
-def _classify(lam: np.ndarray, rigid_tol: float, floor: float) -> np.ndarray:
-    """Flag rigid-body eigenvalues, |λ| < rigid_tol · max(max|λ|, floor).
+def _energy_ratio(K: np.ndarray | sp.csr_matrix, phi: np.ndarray) -> np.ndarray:
+    """|φᵀKφ| / (|φ|ᵀ|K||φ|) per column: 0 to round-off for a rigid-body motion."""
+    absK = abs(K) if sp.issparse(K) else np.abs(K)
+    energy = np.einsum("ik,ik->k", phi, K @ phi)
+    scale = np.einsum("ik,ik->k", np.abs(phi), absK @ np.abs(phi))
+    return np.abs(energy) / np.where(scale > 0.0, scale, 1.0)
 
-    Raises ModalError for an eigenvalue clearly below zero (K not semi-definite).
+
+def _classify(
+    K: np.ndarray | sp.csr_matrix, lam: np.ndarray, phi: np.ndarray, rigid_tol: float
+) -> np.ndarray:
+    """Flag rigid-body modes: zero strain energy to round-off (see the module docstring).
+
+    Raises ModalError for a clearly negative eigenvalue (K not semi-definite).
     """
-    thresh = rigid_tol * max(float(np.max(np.abs(lam))), floor)
-    if lam[0] < -thresh:
+    ratio = _energy_ratio(K, phi)
+    rigid = ratio <= rigid_tol
+    bad = np.flatnonzero((lam < 0.0) & ~rigid)
+    if bad.size:
+        j = int(bad[0])
         raise ModalError(
-            f"K is not positive semi-definite: eigenvalue {lam[0]:.6g} < 0 "
-            f"(|λ| above the rigid-body tolerance {thresh:.3g})"
+            f"K is not positive semi-definite: eigenvalue {lam[j]:.6g} < 0 "
+            f"(strain energy {ratio[j]:.3g} of its absolute size, above the rigid-body "
+            f"tolerance {rigid_tol:g})"
         )
-    return np.abs(lam) < thresh
+    return rigid
 
 
 def _backward_error(
@@ -330,7 +391,8 @@ def solve_modes(
     *,
     dense_threshold: int = 600,
     shift: float | None = None,
-    rigid_tol: float = 1e-6,
+    rigid_tol: float = RIGID_TOL,
+    dof_names: Sequence[str] | None = None,
 ) -> ModalSolution:
     """Lowest ``n_modes`` flexible modes of K φ = λ M φ (Eq. 2).
 
@@ -340,7 +402,9 @@ def solve_modes(
         Stiffness matrix, symmetric positive semi-definite (singular for a free
         or partly free structure).
     M : ndarray or sparse matrix, shape (n_dof, n_dof)
-        Mass matrix, symmetric positive definite.
+        Mass matrix, symmetric positive semi-definite; DOFs without mass
+        (massless rotations, for example) are condensed or handled by
+        shift-invert (module docstring).
     n_modes : int
         Number of flexible modes wanted (rigid-body modes are not counted).
     dense_threshold : int, optional
@@ -348,14 +412,16 @@ def solve_modes(
         (``scipy.linalg.eigh``); larger ones by sparse shift-invert Lanczos.
     shift : float or None, optional
         Shift σ, (rad/s)², of the sparse path; it must lie below the lowest
-        eigenvalue wanted.  The default is −1e-10 · min_i(K_ii / M_ii), which
-        keeps K − σM factorizable when K is singular; when rigid-body modes are
-        found and the flexible modes show round-off from that tiny shift
-        (backward error > 1e-14), they are solved again about σ = −λ_1.
+        eigenvalue wanted.  The default is −1e-10 · min_i(K_ii / M_ii) over the
+        DOFs with mass, which keeps K − σM factorizable when K is singular; when
+        rigid-body modes are found and the flexible modes show round-off from
+        that tiny shift (backward error > 1e-14), they are solved again about
+        σ = −λ_1.
     rigid_tol : float, optional
-        A mode is rigid when |λ| < rigid_tol · λ_ref, λ_ref being the largest
-        eigenvalue computed (about ``n_modes + 10`` of them); with the default a
-        mode below 1e-3 of the highest computed frequency counts as rigid.
+        A mode is rigid when |φᵀKφ| ≤ rigid_tol · |φ|ᵀ|K||φ| (its strain energy
+        cancels to round-off); the test does not depend on ``n_modes``.
+    dof_names : sequence of str, optional
+        A name per DOF (for example ``"GRID 12 component 5"``) for the messages.
 
     Returns
     -------
@@ -368,7 +434,8 @@ def solve_modes(
     ------
     ModalError
         On non-square, mismatched, non-finite or non-symmetric matrices, an M
-        that is not positive definite, a K with a clearly negative eigenvalue, or
+        that is not positive semi-definite, a DOF (or massless motion) with
+        neither mass nor stiffness, a K with a clearly negative eigenvalue, or
         when the model has fewer than ``n_modes`` flexible modes.
     """
     Kc, Mc = _check_pair(K, M)
@@ -380,29 +447,53 @@ def solve_modes(
     n_modes = int(n_modes)
     if n_modes > n:
         raise ModalError(f"n_modes = {n_modes} exceeds the number of DOFs ({n})")
-    _check_positive_definite(Mc)
+    from .massless import (
+        MAX_BLOCK,
+        check_mass_diagonal,
+        dense_condensed,
+        sparse_condensed,
+        split_mass,
+    )
 
+    zero = check_mass_diagonal(Kc, Mc, dof_names)
+    definite = zero.size == 0 and _is_definite(Mc)
     dense = n <= dense_threshold
+    split = None if definite else split_mass(Kc, Mc, zero, dof_names,
+                                             max_block=None if dense else MAX_BLOCK)
+    n_massless = 0 if split is None else int(split.z.size)
+    n_finite = n - n_massless
+    sigma = 0.0
     if not dense:
         sigma = _default_shift(Kc, Mc) if shift is None else float(shift)
         Kc, Mc = sp.csr_matrix(Kc), sp.csr_matrix(Mc)
-    floor = np.sqrt(np.finfo(float).eps) * _spectral_scale(Kc, Mc)
+    dense_solver = None
 
-    k = min(n, n_modes + _MAX_RIGID + _EXTRA)
+    def lowest(k: int, about: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The lowest k pairs: sparse Lanczos about σ (or ``about``), else dense."""
+        nonlocal dense_solver
+        if not dense and k < n_finite - 1:
+            at = sigma if about is None else about
+            if split is None:
+                return _sparse_lowest(Kc, Mc, k, at)
+            return sparse_condensed(split, k, at)
+        if dense_solver is None:  # dense, or a sparse model asked for (nearly) all modes
+            if split is None:
+                pair = tuple(a.toarray() if sp.issparse(a) else a for a in (Kc, Mc))
+                dense_solver = lambda j: _dense_lowest(*pair, j)  # noqa: E731
+            else:
+                dense_solver = dense_condensed(split, dof_names)
+        return dense_solver(k)
+
+    k = min(n_finite, n_modes + _MAX_RIGID + _EXTRA)
     while True:
-        sparse_path = not dense and k < n - 1
-        if sparse_path:
-            lam, vecs = _sparse_lowest(Kc, Mc, k, sigma)
-        else:
-            Kd = Kc.toarray() if sp.issparse(Kc) else Kc
-            Md = Mc.toarray() if sp.issparse(Mc) else Mc
-            lam, vecs = _dense_lowest(Kd, Md, k)
-        rigid = _classify(lam, rigid_tol, floor)
+        lam, vecs = lowest(k)
+        rigid = _classify(Kc, lam, vecs, rigid_tol)
         n_flex = int(np.count_nonzero(~rigid))
-        if n_flex >= n_modes or k >= n:
+        if n_flex >= n_modes or k >= n_finite:
             break
-        k = min(n, 2 * k)  # more zero-energy modes than expected: ask for more
+        k = min(n_finite, 2 * k)  # more zero-energy modes than expected: ask for more
 
+    sparse_path = not dense and k < n_finite - 1
     if sparse_path and shift is None and rigid.any() and n_flex > 0:
         # The tiny default shift makes ‖(K − σM)⁻¹‖ ≈ 1/|σ| when K is singular, and
         # round-off of that size pollutes the flexible vectors (backward error
@@ -410,14 +501,15 @@ def solve_modes(
         # flexible eigenvalue just found), where the operator is well scaled.
         lam1 = float(lam[~rigid][0])
         if np.max(_backward_error(Kc, Mc, lam[~rigid], vecs[:, ~rigid])) > _BACKWARD_TOL:
-            lam, vecs = _sparse_lowest(Kc, Mc, k, -lam1)
-            rigid = _classify(lam, rigid_tol, floor)
+            lam, vecs = lowest(k, -lam1)
+            rigid = _classify(Kc, lam, vecs, rigid_tol)
             n_flex = int(np.count_nonzero(~rigid))
 
     if n_flex < n_modes:
+        massless = f", {n_massless} massless" if n_massless else ""
         raise ModalError(
-            f"the model has only {n_flex} flexible modes ({int(rigid.sum())} rigid-body), "
-            f"{n_modes} requested"
+            f"the model has only {n_flex} flexible modes ({int(rigid.sum())} rigid-body"
+            f"{massless}), {n_modes} requested"
         )
     flex_idx = np.flatnonzero(~rigid)[:n_modes]
     rigid_idx = np.flatnonzero(rigid)
@@ -432,4 +524,5 @@ def solve_modes(
         shapes=shapes,
         rigid_shapes=rshapes,
         n_rigid=int(rigid_idx.size),
+        n_massless=n_massless,
     )

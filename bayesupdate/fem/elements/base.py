@@ -96,6 +96,15 @@ class Element:
         """Names of the properties that this element's terms can name."""
         return set(self.props)
 
+    def nonlinear_properties(self) -> set[str]:
+        """Properties the terms are not linear in (a parameter may not scale them).
+
+        Empty for every element whose matrices are products of its properties;
+        a shear-flexible beam's bending stiffness depends on I, A and G through
+        Φ = 12 E I / (k G A L²).
+        """
+        return set()
+
 
 def check_positive(element: Element, *names: str, allow_zero: bool = False) -> None:
     """Raise :class:`ModelError` if a property is not positive (or negative)."""

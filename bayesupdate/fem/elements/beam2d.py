@@ -34,29 +34,34 @@ from .base import Element, Term, check_positive, element_length
 __all__ = ["Beam2D", "hermite_stiffness", "hermite_mass", "rod_stiffness", "rod_mass"]
 
 
-def hermite_stiffness(length: float) -> np.ndarray:
-    """Bending stiffness of a cubic Hermite beam for ``EI = 1``.
+def hermite_stiffness(length: float, phi: float = 0.0) -> np.ndarray:
+    """Bending stiffness of a beam for ``EI = 1``, cubic Hermite or shear-flexible.
 
     Parameters
     ----------
     length : float
         Element length L.
+    phi : float
+        Shear-deformation parameter Φ = 12 E I / (k G A L²); 0 is the
+        Euler–Bernoulli (cubic Hermite) beam.  With Φ > 0 the matrix is the
+        Timoshenko beam's, exact for end loads (Przemieniecki, *Theory of Matrix
+        Structural Analysis*, Eq. 5.115).
 
     Returns
     -------
     ndarray, shape (4, 4)
         On ``(v1, theta1, v2, theta2)`` with ``theta = dv/dx``; units 1/L^3.
     """
-    L = length
+    L, f = length, phi
     return np.array([
         [12.0, 6 * L, -12.0, 6 * L],
-        [6 * L, 4 * L * L, -6 * L, 2 * L * L],
+        [6 * L, (4 + f) * L * L, -6 * L, (2 - f) * L * L],
         [-12.0, -6 * L, 12.0, -6 * L],
-        [6 * L, 2 * L * L, -6 * L, 4 * L * L],
-    ]) / L**3
+        [6 * L, (2 - f) * L * L, -6 * L, (4 + f) * L * L],
+    ]) / (L**3 * (1.0 + f))
 
 
-def hermite_mass(length: float, lumped: bool = False) -> np.ndarray:
+def hermite_mass(length: float, lumped: bool = False, *, rotations: bool = True) -> np.ndarray:
     """Translational mass of a cubic Hermite beam for mass per length 1.
 
     Parameters
@@ -64,7 +69,10 @@ def hermite_mass(length: float, lumped: bool = False) -> np.ndarray:
     length : float
         Element length L.
     lumped : bool
-        HRZ-lumped diagonal ``[L/2, L^3/78, L/2, L^3/78]`` instead of consistent.
+        Lumped diagonal ``[L/2, L^3/78, L/2, L^3/78]`` (HRZ) instead of consistent.
+    rotations : bool
+        With ``lumped``: keep the HRZ ``L^3/78`` on the rotations (False: ``[L/2,
+        0, L/2, 0]``, translations only, as NASTRAN lumps a CBAR).
 
     Returns
     -------
@@ -73,7 +81,8 @@ def hermite_mass(length: float, lumped: bool = False) -> np.ndarray:
     """
     L = length
     if lumped:
-        return np.diag([L / 2, L**3 / 78, L / 2, L**3 / 78])
+        r = L**3 / 78 if rotations else 0.0
+        return np.diag([L / 2, r, L / 2, r])
     return L / 420.0 * np.array([
         [156.0, 22 * L, 54.0, -13 * L],
         [22 * L, 4 * L * L, 13 * L, -3 * L * L],

@@ -10,12 +10,16 @@ as if its two nodes coincided (the usual welded-joint model with coincident
 grids); between separated nodes a rigid rotation of the pair strains its
 translational rates.
 
-:class:`ScalarSpring` is a rate ``k`` between one DOF of one node and the same
-DOF of another node, or to ground (NASTRAN CELAS1/CELAS2 with equal components).
+:class:`ScalarSpring` is a rate ``k`` between one DOF of one node and one DOF
+of another node (the same component or not), or to ground (NASTRAN
+CELAS1/CELAS2): ``k (e_a − e_b)(e_a − e_b)ᵀ``.  :func:`scalar_pair` places such
+a two-terminal matrix; :class:`~bayesupdate.fem.elements.mass.ScalarMass` uses it
+for CMASS1/CMASS2.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -24,9 +28,50 @@ import numpy as np
 from ..dofs import DOF_LABELS, ModelError, label_index
 from .base import Element, Term, check_positive
 
-__all__ = ["Spring6", "ScalarSpring", "SPRING_RATES"]
+__all__ = ["Spring6", "ScalarSpring", "SPRING_RATES", "scalar_dofs", "scalar_pair"]
 
 SPRING_RATES: tuple[str, ...] = ("k_ux", "k_uy", "k_uz", "k_rx", "k_ry", "k_rz")
+
+
+def scalar_dofs(element, labels: str | Sequence[str], kind: str) -> tuple[tuple[str, ...],
+                                                                         tuple[str, ...]]:
+    """Per-terminal labels and the element's DOF labels (their union, in ``ux .. rz`` order).
+
+    Parameters
+    ----------
+    element : Element
+        The scalar element (for its id and node count in messages).
+    labels : str or sequence of str
+        One label for every terminal, or one per terminal.
+    kind : str
+        The element kind, for messages.
+    """
+    given = (labels,) if isinstance(labels, str) else tuple(labels)
+    canon = tuple(DOF_LABELS[label_index(x)] for x in given)
+    n = len(element.nodes)
+    if n not in (1, 2):
+        raise ModelError(f"{kind} element {element.id} needs 1 or 2 nodes, got {n}")
+    if len(canon) == 1:
+        canon = canon * n
+    if len(canon) != n:
+        raise ModelError(f"{kind} element {element.id}: {len(canon)} labels for {n} nodes")
+    if n == 2 and element.nodes[0] == element.nodes[1] and canon[0] == canon[1]:
+        raise ModelError(f"{kind} element {element.id} joins DOF {canon[0]} of node "
+                         f"{element.nodes[0]} to itself")
+    union = tuple(lab for lab in DOF_LABELS if lab in canon)
+    return canon, union
+
+
+def scalar_pair(value: float, labels: tuple[str, ...], dofs: tuple[str, ...]) -> np.ndarray:
+    """``value (e_a − e_b)(e_a − e_b)ᵀ`` (two terminals) or ``value e_a e_aᵀ`` (grounded).
+
+    Rows follow the element's DOF order: node-major, ``dofs`` at every node.
+    """
+    n = len(dofs) * len(labels)
+    e = np.zeros(n)
+    for t, lab in enumerate(labels):
+        e[t * len(dofs) + dofs.index(lab)] += 1.0 if t == 0 else -1.0
+    return value * np.outer(e, e)
 
 
 def _two_node(block: np.ndarray, n_nodes: int) -> np.ndarray:
@@ -118,19 +163,21 @@ class Spring6(Element):
 
 @dataclass
 class ScalarSpring(Element):
-    """Scalar spring ``k`` on one DOF label between two nodes, or from one node to ground.
+    """Scalar spring ``k`` between one DOF of each of two nodes, or from one node to ground.
 
     Properties: ``k`` (N/mm for a translation, N·mm/rad for a rotation).
 
     Parameters
     ----------
     label : str or tuple of str
-        The DOF label (``ux .. rz``, or NASTRAN component 1..6); a pair
-        ``(label_a, label_b)`` is accepted only when both are the same DOF.
+        The DOF label (``ux .. rz``, or NASTRAN component 1..6) at every node, or
+        one per node ``(label_a, label_b)`` (NASTRAN C1, C2, which may differ).
 
     Notes
     -----
-    Term ``("k",)``, matrix ``k [1 -1; -1 1]`` (two nodes) or ``[k]`` (ground).
+    Term ``("k",)``, matrix ``k (e_a − e_b)(e_a − e_b)ᵀ`` on the labels used
+    (their union at every node, so that a spring between ``ux`` of one node and
+    ``uz`` of another gives both nodes ``ux`` and ``uz``), or ``[k]`` to ground.
     A parameter on ``k`` also scales the six rates of any :class:`Spring6` in
     its element set (the model's ``k`` alias).
     """
@@ -141,23 +188,16 @@ class ScalarSpring(Element):
     required: ClassVar[tuple[str, ...]] = ("k",)
 
     def __post_init__(self) -> None:
-        labels = (self.label,) if isinstance(self.label, str) else tuple(self.label)
-        canon = {DOF_LABELS[label_index(x)] for x in labels}
-        if len(canon) != 1:
-            raise ModelError(
-                f"scalar spring element {self.id}: labels {labels} differ between its nodes; "
-                "a spring between different DOF components is not supported"
-            )
-        self.label = canon.pop()
-        self.dofs = (self.label,)
+        self.nodes = tuple(int(n) for n in self.nodes)
+        labels, self.dofs = scalar_dofs(self, self.label, self.kind)
+        self.label = labels[0] if len(set(labels)) == 1 else labels
         super().__post_init__()
-        if len(self.nodes) not in (1, 2):
-            raise ModelError(
-                f"scalar spring element {self.id} needs 1 or 2 nodes, got {len(self.nodes)}")
-        if len(self.nodes) == 2 and self.nodes[0] == self.nodes[1]:
-            raise ModelError(f"scalar spring element {self.id} joins node {self.nodes[0]} "
-                             "to itself")
         check_positive(self, "k")
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The label at each node."""
+        return (self.label,) * len(self.nodes) if isinstance(self.label, str) else self.label
 
     def property_names(self) -> set[str]:
         """``{"k"}``."""
@@ -174,7 +214,6 @@ class ScalarSpring(Element):
         Returns
         -------
         stiffness, mass : list of Term
-            Matrices of shape ``(n_nodes, n_nodes)``.
+            Matrices of shape ``(n_nodes * n_labels, n_nodes * n_labels)``.
         """
-        block = np.array([[self.props["k"]]])
-        return [Term(("k",), _two_node(block, len(self.nodes)))], []
+        return [Term(("k",), scalar_pair(self.props["k"], self.labels, self.dofs))], []
