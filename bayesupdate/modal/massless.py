@@ -237,9 +237,36 @@ def dense_condensed(split: MassSplit, dof_names: Sequence[str] | None,
         full = np.zeros((K.shape[0], x.shape[1]))
         full[a] = x
         full[z] = recover @ x
-        return lam, split.to_dofs(full)
+        return _refine(split, lam, full)
 
     return lowest
+
+
+def _refine(split: MassSplit, lam: np.ndarray, vecs: np.ndarray,
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """One block inverse-iteration step on the full pencil, then Rayleigh–Ritz.
+
+    K_c = K_aa − K_az K_zz⁻¹ K_za loses digits to cancellation when the massless
+    DOFs are stiff (eps ‖K‖ absolute, against λ_1 M_aa); one solve with the
+    factor of K̃ − σM̃ (σ = −λ_min/2 over the clearly flexible λ) restores them,
+    as on the sparse path.  Shapes on the DOFs.
+    """
+    top = float(np.max(np.abs(lam))) if lam.size else 0.0
+    flexible = lam[lam > 1e-8 * top]
+    sigma = -0.5 * float(flexible.min()) if flexible.size else -1.0
+    try:
+        lu = spla.splu(sp.csc_matrix(split.K - sigma * split.M))
+    except RuntimeError:
+        return lam, split.to_dofs(vecs)
+    rhs = np.asarray(split.M @ vecs)
+    better = np.column_stack([lu.solve(rhs[:, j]) for j in range(vecs.shape[1])])
+    kr = better.T @ (split.K @ better)
+    mr = better.T @ (split.M @ better)
+    try:
+        lam2, y = sla.eigh(0.5 * (kr + kr.T), 0.5 * (mr + mr.T))
+    except np.linalg.LinAlgError:
+        return lam, split.to_dofs(vecs)
+    return lam2, split.to_dofs(better @ y)
 
 
 def sparse_condensed(split: MassSplit, k: int, sigma: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,286 @@
+"""NASTRAN reference decks with hand-derived eigenvalues, one per mass/stiffness convention.
+
+Each deck is small enough that its exact eigenvalues follow by hand from the
+element matrices NASTRAN documents (MSC/NX: lumped CBAR mass (rho A + NSM) L/2
+per end on the translations only, lumped CBEAM adds torsional inertia, COUPMASS
+CBAR has none; PBAR/PBEAM K1, K2 the Timoshenko shear factors; CROD torsion
+GJ/L; CONM2 offsets rigid).  With massless rotations the eigenvalues are those
+of the statically condensed problem, i.e. 1/(m f) with f the static
+flexibility at the masses, which is exact for these elements (cubic
+Euler-Bernoulli and Przemieniecki's shear-flexible beam are exact for end
+loads).  Tolerance 1e-10 relative unless stated (round-off of the condensation).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bayesupdate.cli import main
+from bayesupdate.modal import solve_modes
+from bayesupdate.nastran import read_bdf_deck, read_bdf_model
+
+E, NU, RHO = 7.0e4, 0.3, 2.7e-9          # N, mm, t (aluminium)
+G = E / (2 * (1 + NU))
+A, I1, I2, J = 80.0, 1.2e3, 2.9e3, 2.0e3  # mm^2, mm^4
+L = 500.0                                  # mm
+HEAD = "SOL 103\nCEND\nSPC = 1\nMETHOD = 1\nBEGIN BULK\nEIGRL,1,,,20\n"
+
+
+def deck(tmp_path, bulk: str, name: str = "ref.bdf"):
+    path = tmp_path / name
+    path.write_text(HEAD + bulk.strip() + "\nENDDATA\n")
+    return path
+
+
+def all_modes(path, **kw):
+    """Every finite eigenvalue of a deck (asks for all, then keeps what exists)."""
+    pm = read_bdf_model(path, **kw).assemble()
+    K, M = pm.stiffness(), pm.mass()
+    probe = solve_modes(K, M, 1)
+    n = pm.n_dof - probe.n_rigid - probe.n_massless
+    return solve_modes(K, M, n), pm
+
+
+def quadratic_eigs(K, M):
+    """Roots of det(K - λM) = 0 for 2x2 K, M: (b ∓ sqrt(b² - 4ac)) / 2a by hand."""
+    a = M[0, 0] * M[1, 1] - M[0, 1] ** 2
+    b = K[0, 0] * M[1, 1] + K[1, 1] * M[0, 0] - 2 * K[0, 1] * M[0, 1]
+    c = K[0, 0] * K[1, 1] - K[0, 1] ** 2
+    disc = np.sqrt(b * b - 4 * a * c)
+    return np.array([(b - disc) / (2 * a), (b + disc) / (2 * a)])
+
+
+def cantilever(card: str, n_el: int, prop: str, coupled: bool = False, length: float = L,
+               extra: str = "") -> str:
+    """Clamped at grid 1, n_el elements along x, plane 1 = x-y (v along y)."""
+    lines = [f"GRID,{i + 1},,{i * length / n_el},0.,0." for i in range(n_el + 1)]
+    lines += [f"{card},{i + 1},10,{i + 1},{i + 2},0.,1.,0." for i in range(n_el)]
+    lines += [prop, f"MAT1,1,{E},,{NU},{RHO}", "SPC1,1,123456,1"]
+    if coupled:
+        lines.append("PARAM,COUPMASS,1")
+    return "\n".join(lines) + "\n" + extra
+
+
+PBAR = f"PBAR,10,1,{A},{I1},{I2},{J}"
+PBEAM_EB = f"PBEAM,10,1,{A},{I1},{I2},,{J}\n,,,,,,,,\n,0.,0."  # K1 = K2 = 0: Euler-Bernoulli
+
+
+def two_mass_chain(k1, k2, m1, m2):
+    """Ground -k1- m1 -k2- m2 (axial or torsional): the 2x2 closed form."""
+    return quadratic_eigs(np.array([[k1 + k2, -k2], [-k2, k2]]), np.diag([m1, m2]))
+
+
+def bending_two_masses(inertia, m_mid, m_tip, shear_k=0.0):
+    """Cantilever, masses at L/2 and L, Timoshenko flexibility (shear_k = 0: none).
+
+    f(x, c) for x <= c: x² (3c - x) / (6 EI) + x / (k G A) (a unit load at c).
+    """
+    a, b = L / 2, L
+    shear = 0.0 if shear_k == 0.0 else 1.0 / (shear_k * G * A)
+    F = np.array([[a**3 / 3, a**2 * (3 * b - a) / 6], [a**2 * (3 * b - a) / 6, b**3 / 3]])
+    F = F / (E * inertia) + shear * np.array([[a, a], [a, b]])
+    K = np.linalg.inv(F)
+    return quadratic_eigs(K, np.diag([m_mid, m_tip]))
+
+
+# ---------------------------------------------------------------- lumped mass
+def test_lumped_cbar_two_elements_no_rotary_no_torsion(tmp_path):
+    # Masses rho A L/2 at mid-span and rho A L/4 at the tip (translations only);
+    # 2 bending modes per plane + 2 axial, and no torsion mode (CBAR has no
+    # torsional inertia: the 1507 Hz mode of issue 12 is gone).
+    sol, pm = all_modes(deck(tmp_path, cantilever("CBAR", 2, PBAR)))
+    m_mid, m_tip = RHO * A * L / 2, RHO * A * L / 4
+    k = 2 * E * A / L
+    exact = np.sort(np.concatenate([
+        bending_two_masses(I1, m_mid, m_tip), bending_two_masses(I2, m_mid, m_tip),
+        two_mass_chain(k, k, m_mid, m_tip)]))
+    assert sol.n_modes == 6 and sol.n_rigid == 0 and sol.n_massless == 6
+    np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-10)
+
+
+def test_lumped_cbeam_adds_torsional_inertia_only(tmp_path):
+    sol, _ = all_modes(deck(tmp_path, cantilever("CBEAM", 2, PBEAM_EB)))
+    m_mid, m_tip = RHO * A * L / 2, RHO * A * L / 4
+    ip = RHO * (I1 + I2)
+    k, kt = 2 * E * A / L, 2 * G * J / L
+    exact = np.sort(np.concatenate([
+        bending_two_masses(I1, m_mid, m_tip), bending_two_masses(I2, m_mid, m_tip),
+        two_mass_chain(k, k, m_mid, m_tip), two_mass_chain(kt, kt, ip * L / 2, ip * L / 4)]))
+    assert sol.n_modes == 8 and sol.n_massless == 4  # the bending rotations
+    np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-10)
+
+
+# --------------------------------------------------------------- coupled mass
+@pytest.mark.parametrize("card, prop", [("CBAR", PBAR), ("CBEAM", PBEAM_EB)])
+def test_coupmass_single_element_cantilever(tmp_path, card, prop):
+    # One element, clamped: bending (v, θ) with K = EI/L³ [[12, -6L], [-6L, 4L²]] and
+    # M = ρAL/420 [[156, -22L], [-22L, 4L²]] (the tip block of the cubic Hermite
+    # matrices); axial λ = (EA/L) / (ρAL/3); torsion (CBEAM only) λ = (GJ/L)/(ρ Ip L/3).
+    sol, _ = all_modes(deck(tmp_path, cantilever(card, 1, prop, coupled=True)))
+    Mb = RHO * A * L / 420 * np.array([[156, -22 * L], [-22 * L, 4 * L * L]])
+    bending = [quadratic_eigs(E * i / L**3 * np.array([[12, -6 * L], [-6 * L, 4 * L * L]]), Mb)
+               for i in (I1, I2)]
+    exact = [*bending[0], *bending[1], 3 * E / (RHO * L * L)]
+    if card == "CBEAM":
+        exact.append(3 * G * J / (RHO * (I1 + I2) * L * L))
+    assert sol.n_massless == (0 if card == "CBEAM" else 1)  # CBAR: the tip torsion
+    np.testing.assert_allclose(sol.eigenvalues, np.sort(exact), rtol=1e-10)
+
+
+# ------------------------------------------------------------------ Timoshenko
+def test_timoshenko_pbar_k_5_6_cantilever_and_simply_supported(tmp_path):
+    # K1 = K2 = 5/6 (PBAR, lumped): the cantilever's two masses see the Timoshenko
+    # flexibility x²(3c - x)/(6EI) + x/(kGA); a 2-element simply supported beam's
+    # mid-span mass ρAL/2 sees L³/(48EI) + L/(4kGA) (Timoshenko & Gere statics).
+    k = 5.0 / 6.0
+    prop = f"{PBAR}\n,,,,,,,,\n,{k},{k}"
+    sol, _ = all_modes(deck(tmp_path, cantilever("CBAR", 2, prop)))
+    m_mid, m_tip = RHO * A * L / 2, RHO * A * L / 4
+    bend = np.concatenate([bending_two_masses(I1, m_mid, m_tip, k),
+                           bending_two_masses(I2, m_mid, m_tip, k)])
+    got = np.sort(sol.eigenvalues)
+    axial = two_mass_chain(2 * E * A / L, 2 * E * A / L, m_mid, m_tip)
+    np.testing.assert_allclose(got, np.sort(np.concatenate([bend, axial])), rtol=1e-10)
+    # shear flexibility lowers each bending frequency against Euler-Bernoulli
+    eb = np.concatenate([bending_two_masses(I1, m_mid, m_tip), bending_two_masses(I2, m_mid,
+                                                                                   m_tip)])
+    assert np.all(np.sort(bend) < np.sort(eb))
+    ss = ("GRID,1,,0.,0.,0.\nGRID,2,,250.,0.,0.\nGRID,3,,500.,0.,0.\n"
+          "CBAR,1,10,1,2,0.,1.,0.\nCBAR,2,10,2,3,0.,1.,0.\n" + prop + "\n"
+          f"MAT1,1,{E},,{NU},{RHO}\nSPC1,1,1234,1\nSPC1,1,23,3\n")
+    sol, _ = all_modes(deck(tmp_path, ss, "ss.bdf"))
+    m = RHO * A * L / 2
+    exact = [1 / (m * (L**3 / (48 * E * i) + L / (4 * k * G * A))) for i in (I1, I2)]
+    np.testing.assert_allclose(np.sort(sol.eigenvalues)[:2], np.sort(exact), rtol=1e-10)
+
+
+def test_timoshenko_converges_to_the_shear_beam_closed_form(tmp_path):
+    # Simply supported, 64 lumped CBARs, K = 5/6: the shear beam without rotary inertia
+    # (lumped NASTRAN mass has none), ω² = (EI/ρA) β⁴ / (1 + β² EI/(kGA)), β = nπ/L.
+    # A short, thick beam (L = 60 mm) so that shear matters (15 % on mode 1).  The
+    # lumped-mass discretization error is O((nπ/N)²) ≈ 2e-4 for n = 2: rtol 5e-4.
+    n_el, k, short = 64, 5.0 / 6.0, 60.0
+    lines = [f"GRID,{i + 1},,{i * short / n_el},0.,0." for i in range(n_el + 1)]
+    lines += [f"CBAR,{i + 1},10,{i + 1},{i + 2},0.,1.,0." for i in range(n_el)]
+    lines += [f"{PBAR}\n,,,,,,,,\n,{k},{k}", f"MAT1,1,{E},,{NU},{RHO}",
+              "SPC1,1,1234,1", f"SPC1,1,23,{n_el + 1}"]
+    pm = read_bdf_model(deck(tmp_path, "\n".join(lines))).assemble()
+    sol = solve_modes(pm.stiffness(), pm.mass(), 6)
+    labels = np.array(pm.dofs.labels())
+    trans = np.isin(labels, ["ux", "uy", "uz"])
+    plane1 = [j for j in range(6) if (sol.shapes[labels == "uy", j] ** 2).sum() > 0.5 * (
+        sol.shapes[trans, j] ** 2).sum()][:2]
+    beta = np.array([1, 2]) * np.pi / short
+    exact = E * I1 / (RHO * A) * beta**4 / (1 + beta**2 * E * I1 / (k * G * A))
+    np.testing.assert_allclose(sol.eigenvalues[plane1], exact, rtol=5e-4)
+    eb = E * I1 / (RHO * A) * beta**4
+    assert np.all(exact < 0.9 * eb)  # the test would see Euler-Bernoulli
+
+
+def test_pbeam_blank_k_is_one(tmp_path):
+    prop = f"PBEAM,10,1,{A},{I1},{I2},,{J}"  # K1, K2 blank: 1.0 (MSC QRG PBEAM Remark 12)
+    sol, _ = all_modes(deck(tmp_path, cantilever("CBEAM", 2, prop)))
+    m_mid, m_tip = RHO * A * L / 2, RHO * A * L / 4
+    bend = np.concatenate([bending_two_masses(i, m_mid, m_tip, 1.0) for i in (I1, I2)])
+    got = sol.eigenvalues
+    for value in bend:
+        assert np.min(np.abs(got / value - 1)) < 1e-10
+
+
+# ------------------------------------------------------------------ CROD torsion
+def test_single_crod_with_torsion_and_a_tip_inertia(tmp_path):
+    # CROD with PROD J, clamped at 1; grid 2 carries a CONM2 (mass m, I11).  Torsion
+    # λ = (GJ/L) / I11 (the rod has no torsional inertia), axial λ = (EA/L) / (m + ρAL/2).
+    # The transverse translations and bending rotations of grid 2 have no stiffness and
+    # are constrained by AUTOSPC, as in NASTRAN.
+    m, i11 = 2.0e-4, 3.0e-2
+    bulk = (f"GRID,1,,0.,0.,0.\nGRID,2,,{L},0.,0.\nCROD,1,5,1,2\nPROD,5,1,{A},{J}\n"
+            f"MAT1,1,{E},,{NU},{RHO}\nSPC1,1,123456,1\nCONM2,2,2,,{m}\n,{i11}\n")
+    d = read_bdf_deck(deck(tmp_path, bulk))
+    assert any("AUTOSPC" in note and "GRID 2 2356" in note for note in d.notes)
+    pm = d.model.assemble()
+    sol = solve_modes(pm.stiffness(), pm.mass(), 2)
+    exact = np.sort([G * J / (L * i11), E * A / (L * (m + RHO * A * L / 2))])
+    np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-12)
+    assert pm.n_dof == 2
+    with pytest.raises(Exception, match="exceeds the number of DOFs"):
+        solve_modes(pm.stiffness(), pm.mass(), 3)
+
+
+# ------------------------------------------------------ massless stick model
+def test_massless_cbar_with_rbe2_and_offset_conm2(tmp_path):
+    # A massless CBAR cantilever (no density); grid 2 at the tip carries an RBE2 to grid
+    # 3, e1 further along x, and grid 3 a CONM2 at offset e2 along x with mass m and only
+    # I11: the rotations of grid 2 get mass m e² only through the offset (M singular on
+    # them).  Per plane the mass sees the flexibility at x = L + e of the tip loads:
+    # f = L³/(3EI) + e L²/EI + e² L/EI; λ = 1/(m f).  Axial EA/(L m), torsion GJ/(L I11).
+    m, i11, e1, e2 = 5.0e-3, 4.0, 30.0, 20.0
+    e = e1 + e2
+    bulk = (f"GRID,1,,0.,0.,0.\nGRID,2,,{L},0.,0.\nGRID,3,,{L + e1},0.,0.\n"
+            f"CBAR,1,10,1,2,0.,1.,0.\nPBAR,10,1,{A},{I1},{I2},{J}\nMAT1,1,{E},,{NU}\n"
+            f"SPC1,1,123456,1\nRBE2,5,2,123456,3\nCONM2,6,3,,{m},{e2},0.,0.\n,{i11}\n")
+    d = read_bdf_deck(deck(tmp_path, bulk))
+    pm = d.model.assemble()
+    for threshold in (600, 0):  # dense condensation; the sparse path falls back densely
+        sol = solve_modes(pm.stiffness(), pm.mass(), 4, dense_threshold=threshold)
+        f = [L**3 / (3 * E * i) + e * L**2 / (E * i) + e * e * L / (E * i) for i in (I1, I2)]
+        exact = np.sort([1 / (m * f[0]), 1 / (m * f[1]), E * A / (L * m), G * J / (L * i11)])
+        np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-10)
+        assert sol.n_massless == 2
+
+
+def stick_bulk(n_el: int = 12, i_scale: float = 1.0) -> str:
+    """Massless CBAR stick along x with CONM2 offsets (no inertia) on every outboard grid."""
+    lines = [f"GRID,{i + 1},,{i * L / 4},0.,0." for i in range(n_el + 1)]
+    lines += [f"CBAR,{i + 1},10,{i + 1},{i + 2},0.,1.,0." for i in range(n_el)]
+    lines += [f"PBAR,10,1,{A},{I1 * i_scale},{I2},{J}", f"MAT1,1,{E},,{NU}",
+              "SPC1,1,123456,1"]
+    lines += [f"CONM2,{100 + i},{i + 1},,{1e-3 * (1 + 0.1 * i)},0.,{5.0 * (-1) ** i},10."
+              for i in range(1, n_el + 1)]
+    return "\n".join(lines) + "\n"
+
+
+def test_massless_stick_model_dense_and_sparse_agree(tmp_path):
+    # 60 massless CBARs (7.5 m), 60 offset CONM2s without inertia: the dense
+    # condensation (refined by one inverse-iteration step) and the sparse
+    # shift-invert path agree to 1e-8 (λ_1 is ~1e-12 of the condensed λ_max).
+    pm = read_bdf_model(deck(tmp_path, stick_bulk(60))).assemble()
+    dense = solve_modes(pm.stiffness(), pm.mass(), 8, dense_threshold=1000)
+    sparse = solve_modes(pm.stiffness(), pm.mass(), 8, dense_threshold=0)
+    assert dense.n_rigid == sparse.n_rigid == 0
+    np.testing.assert_allclose(sparse.eigenvalues, dense.eigenvalues, rtol=1e-8)
+
+
+# ------------------------------------------------- modes --n: a property test
+_CANTILEVER_REF: dict = {}
+
+
+def _modes_json(path, n):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["modes", str(path), "--n", str(n), "--json"]) == 0
+    return json.loads(out.getvalue())
+
+
+@settings(max_examples=10, deadline=None, database=None)
+@given(n=st.integers(min_value=1, max_value=30))
+def test_modes_gives_the_same_rigid_count_and_frequencies_for_any_n(tmp_path_factory, n):
+    # The issue's clamped 10-CBAR COUPMASS cantilever: --n 6 and --n 7 used to disagree
+    # (a flexible mode counted rigid).  For every n: no rigid mode, and the first n
+    # frequencies of the 30-mode run (1e-9 relative).
+    if "path" not in _CANTILEVER_REF:
+        path = tmp_path_factory.mktemp("modes") / "cantilever.bdf"
+        path.write_text(HEAD + cantilever("CBAR", 10, PBAR, coupled=True) + "ENDDATA\n")
+        _CANTILEVER_REF["path"] = path
+        _CANTILEVER_REF["ref"] = _modes_json(path, 30)
+    ref = _CANTILEVER_REF["ref"]
+    doc = _modes_json(_CANTILEVER_REF["path"], n)
+    assert doc["rigid_body_modes"] == ref["rigid_body_modes"] == 0
+    np.testing.assert_allclose(doc["frequencies_hz"], ref["frequencies_hz"][:n], rtol=1e-9)
