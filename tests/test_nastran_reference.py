@@ -284,3 +284,37 @@ def test_modes_gives_the_same_rigid_count_and_frequencies_for_any_n(tmp_path_fac
     doc = _modes_json(_CANTILEVER_REF["path"], n)
     assert doc["rigid_body_modes"] == ref["rigid_body_modes"] == 0
     np.testing.assert_allclose(doc["frequencies_hz"], ref["frequencies_hz"][:n], rtol=1e-9)
+
+
+# ------------------------------------------------- the massless stick through update
+def test_massless_stick_model_updates_by_gauss_newton(tmp_path):
+    # 12 massless CBARs with offset CONM2s (no inertia): M singular on every rotation.
+    # Synthetic test at EI1 = 0.8, EI2 = 1.15, all 24 transverse translations measured,
+    # 4 modes, nearly perfect data (σ_ω = 1e-5 rad/s, E[MAC] = 1 - 1e-10): the
+    # gauss-newton update recovers the truth to 1e-4.  (With σ_ω = 2e-3 rad/s the estimate
+    # is 0.8019 ± 0.0006, 1.1481 ± 0.0007 for this model and for the same stick with a
+    # coupled, definite mass alike: the residual estimator's own bias, DESIGN.md 4c.)
+    from bayesupdate.testdata import write_test_json
+    from bayesupdate.testdata.synthetic import simulate
+
+    path = deck(tmp_path, stick_bulk(12), "stick.bdf")
+    specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]
+    pm = read_bdf_model(path, parameters=specs).assemble()
+    assert solve_modes(pm.stiffness(), pm.mass(), 4).n_massless == 36
+    meas = pm.dofs.indices([(g, lab) for g in range(2, 14) for lab in ("uy", "uz")])
+    truth = {"EI1": 0.8, "EI2": 1.15}
+    test = simulate(pm, meas, 4, truth=truth, sigma_omega=1e-5, expected_mac=1 - 1e-10,
+                    rng=3)[0]
+    write_test_json(tmp_path / "test.json", test)
+    params = "".join(f'[[parameter]]\nname = "{n}"\ncard = "PBAR"\nid = 10\nfield = "{f}"\n'
+                     f"prior_cov = 0.3\n" for n, f in (("EI1", "I1"), ("EI2", "I2")))
+    (tmp_path / "case.toml").write_text(f'model = "stick.bdf"\ntest = "test.json"\n{params}')
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        rc = main(["update", str(tmp_path / "case.toml"), "--out", str(tmp_path / "out"),
+                   "--method", "gauss-newton", "--no-report"])
+    assert rc == 0
+    doc = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert doc["converged"]
+    for name, value in truth.items():
+        assert abs(doc["estimate"][name] - value) < 1e-4, doc["estimate"]
