@@ -180,15 +180,31 @@ def cmd_update(args) -> int:
     estimate = staged_estimate(spec, results)
     after = correlate(spec.model, estimate, spec.test)
     doc = update_document(spec, results, estimate, before, after)
+    sections = []
+    if not args.no_compare:
+        from .judge import judge_case
+
+        say(args, "the paper's estimator beside the default (--no-compare skips it)")
+        comparison = judge_case(spec, results)
+        doc["paper_comparison"] = comparison.as_dict()
+        sections.append(("The paper's estimator beside the default", comparison.markdown(), []))
+        for line in comparison.warnings():
+            print(line, file=sys.stderr)
+    from .judge import fit_test_lines
+
+    fit_lines = fit_test_lines(results)
+    if fit_lines:
+        sections.append(("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), []))
+    for line in fit_lines:
+        if line.startswith("warning"):
+            print(line, file=sys.stderr)
     with staged_output(args.out, force=args.force) as tmp:
         (tmp / "result.json").write_text(json.dumps(doc, indent=2))
-        try:
+        if not args.no_report:
             from .report import write_update_report
-        except ImportError:  # the report module is optional at this stage of the code
-            write_update_report = None
-        if write_update_report is not None and not args.no_report:
+
             write_update_report(tmp, spec=spec, results=results, estimate=estimate,
-                                before=before, after=after)
+                                before=before, after=after, extra_sections=sections)
     _print(args, format_correlation_table(before, "Initial model-test comparison (Table 4 form)"))
     _print(args, "")
     for st, res in results:
@@ -282,7 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace the files of a non-empty --out")
     p.add_argument("--method", choices=METHODS, default=None,
-                   help="estimator (default: the case's, else the package default)")
+                   help="estimator (default: the case's, else constrained, the latent-mode "
+                        "estimator; gauss-newton, consistent and basic are the paper's, "
+                        "eigensensitivity the classical peer)")
     p.add_argument("--beta", type=float, default=None,
                    help="beta of Eq. 35 for the consistent method, in (0, 1] (default 0.95)")
     p.add_argument("--weighting", choices=WEIGHTINGS, default=None,
@@ -293,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="convergence threshold on the relative parameter step "
                         "(default: the case's, else 1e-8)")
     p.add_argument("--no-report", action="store_true", help="write result.json only")
+    p.add_argument("--no-compare", action="store_true",
+                   help="skip the second run that puts the paper's residual estimator beside "
+                        "the default (or the default beside a residual method)")
     p.add_argument("--quiet", action="store_true",
                    help="no tables and no progress lines on stderr")
     p.set_defaults(func=cmd_update)

@@ -101,6 +101,14 @@ LADDER_EXPECTED_MAC = 0.999
 LADDER_N_MODES = 14
 #: Lever arm ℓ of the sensor units (mm): rotations are measured as ℓ θ.
 ROTATION_LENGTH = 50.0
+#: Why intervals on this case miss the truth (shown under the estimator comparison).
+LADDER_PRIOR_NOTE = (
+    f"On this case a miss is expected: the true K_thy = {LADDER_TRUTH['K_thy']:g} lies "
+    f"{LADDER_TRUTH['K_thy'] - 1.0:g} prior standard deviations above the Table 3 prior "
+    "(mean 1, COV 100 %), so the posterior holds K_thy far below it and the other parameters "
+    "compensate; K_uy is held at 1 (truth "
+    f"{LADDER_TRUTH['K_uy']:g}: modes 1-12 hardly see it).  The goodness-of-fit test below says "
+    "when the data and the model with its prior disagree.")
 #: The stages of Sec. V.B: (name, parameters, last mode, reduction).
 LADDER_STAGES = (
     ("joint rotations", ("K_thx", "K_thy", "K_thz"), 8, "guyan"),
@@ -373,6 +381,7 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
         ``out_dir/report.html``.
     """
     from .cli import update_document
+    from .judge import fit_test_lines, judge_case
     from .nastran import ladder_bdf_path, write_updated_bdf
     from .outputs import check_output_dir, staged_output
     from .report import write_update_report
@@ -399,10 +408,19 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     doc["sensor_units"] = {"rotation_length_mm": spec.rotation_length,
                            "note": "model and test rotations multiplied by the length; "
                                    "MAC values are in these units"}
+    say("the default estimator (constrained) beside the paper's")
+    comparison = judge_case(spec, run.results)
+    doc["paper_comparison"] = comparison.as_dict()
+    fit_lines = fit_test_lines(run.results)
+    for line in comparison.warnings() + [t for t in fit_lines if t.startswith("warning")]:
+        say(line)
+    sections = [("The paper's estimator beside the default", comparison.markdown() + "\n\n"
+                 + LADDER_PRIOR_NOTE, []),
+                ("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), [])]
     values = dict(zip(spec.model.names, run.estimate.tolist()))
     with staged_output(out, force=force) as tmp:
         write_update_report(tmp, spec=spec, results=run.results, estimate=run.estimate,
-                            before=run.before, after=run.after)
+                            before=run.before, after=run.after, extra_sections=sections)
         write_updated_bdf(ladder_bdf_path(), tmp / "ladder_updated.bdf", values,
                           _bdf_specs(ladder_case_path()))
         doc["seconds"] = {"stages": run.seconds, "total": time.perf_counter() - t0}

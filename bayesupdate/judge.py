@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FLAG_SIGMA", "Z95", "EstimatorComparison", "compare_estimators", "judge_case",
-           "staged_values"]
+__all__ = ["FLAG_SIGMA", "Z95", "EstimatorComparison", "compare_estimators", "fit_test_lines",
+           "judge_case", "staged_values"]
 
 #: Distance, in the default estimator's σ, above which the two estimates disagree.
 FLAG_SIGMA = 2.0
@@ -220,3 +220,33 @@ def judge_case(spec, results: Sequence[tuple], progress=None) -> EstimatorCompar
     other = run_stages(spec.with_solver(method="gauss-newton"), progress=progress)
     return compare_estimators(names, (method, *mine),
                               ("gauss-newton", *staged_values(names, other)), spec.truth)
+
+
+def fit_test_lines(results) -> list[str]:
+    """One line per stage with a χ² goodness-of-fit test; a warning where the last has p < 0.01.
+
+    Earlier stages of a staged update hold some parameters at values the data
+    contradict by design, so only the final stage's test can warn.
+
+    Parameters
+    ----------
+    results : sequence of (Stage, UpdateResult)
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    many = len(results) > 1
+    for stage, res in results:
+        gof = res.goodness_of_fit
+        if gof is None:
+            continue
+        where = f"stage {stage.name}: " if many else ""
+        text = (f"{where}chi-square of the modal data {gof.chi2:.1f} on {gof.dof:.1f} degrees "
+                f"of freedom, p = {gof.p_value:.3g}")
+        if gof.p_value < 0.01 and stage is results[-1][0]:  # earlier stages hold parameters
+            text = (f"warning: {text}: the model cannot fit the test data to their noise "
+                    "model; its intervals describe the wrong model")
+        out.append(text)
+    return out

@@ -12,7 +12,10 @@ spread of the estimates with three covariance forms reported at every estimate:
     (JᵀJ + Q_p⁻¹)⁻¹;
 ``calibrated``
     the sandwich of :mod:`bayesupdate.calibrated`, which propagates the data
-    covariance of A1/A2 through the estimator.
+    covariance of A1/A2 through the estimator (the paper's residual methods
+    only: for the default ``constrained`` estimator, maximum likelihood of the
+    modal data, ``laplace`` and ``gauss_newton`` are its Laplace covariance
+    and the calibrated form is not computed).
 
 Per parameter: bias, empirical std, mean reported std and the ratio
 empirical/reported, coverage of the 68 % and 95 % intervals p̂ ± z σ̂ with its
@@ -54,7 +57,7 @@ from .errors import InputError
 from .fem.parametric import ParametricModel
 from .residual import ResidualProblem
 from .testdata.synthetic import simulate
-from .update import update
+from .update import RESIDUAL_METHODS, update
 
 __all__ = [
     "FORMS",
@@ -376,26 +379,35 @@ def _run_chunk(chunk: _Chunk) -> list[ReplicateOutcome]:
     model, n_p = chunk.model, chunk.model.n_params
     base: ResidualProblem | None = None
     weighting = chunk.update_options.get("weighting", "flexibility")
+    # the paper's residual methods share one weighting operator and have a sandwich form;
+    # the modal-data methods (the default constrained one) are maximum likelihood, whose
+    # Laplace covariance is already the calibrated one under the data model
+    residual = chunk.update_options.get("method", "constrained") in RESIDUAL_METHODS
     out = []
     for index, seed in zip(chunk.indices, chunk.seeds):
+        problem = None
         try:
             test = simulate(model, chunk.dofs, chunk.n_modes, truth=chunk.truth,
                             sigma_omega=chunk.sigma_omega, expected_mac=chunk.expected_mac,
                             rng=np.random.default_rng(seed))[0]
-            if base is None:
-                base = ResidualProblem(model, test, weighting=weighting,
-                                       backend=chunk.update_options.get("backend", "auto"))
-                base.weight(model.initial)
-            problem = rebind_problem(base, test)
-            res = update(model, test, problem=problem, keep_evaluation=False,
-                         **chunk.update_options)
+            if residual:
+                if base is None:
+                    base = ResidualProblem(model, test, weighting=weighting,
+                                           backend=chunk.update_options.get("backend", "auto"))
+                    base.weight(model.initial)
+                problem = rebind_problem(base, test)
+                res = update(model, test, problem=problem, keep_evaluation=False,
+                             fit_test=False, **chunk.update_options)
+            else:
+                res = update(model, test, keep_evaluation=False, **chunk.update_options)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             out.append(_nan_outcome(index, n_p, f"error: {exc}"))
             continue
         cov = {"laplace": res.covariance, "gauss_newton": res.covariance_gn,
                "calibrated": np.full((n_p, n_p), np.nan)}
         reason = res.reason
-        if chunk.calibrated_options is not None and np.all(np.isfinite(res.estimate)):
+        if (residual and chunk.calibrated_options is not None
+                and np.all(np.isfinite(res.estimate))):
             try:
                 cov["calibrated"] = sandwich_covariance(
                     model, test, res.estimate, weighting=weighting, problem=problem,
@@ -833,8 +845,9 @@ def add_subcommands(sub) -> None:
                    help="worker processes (default: CPU count; 1 runs in this process)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (tcp://host:port) instead of local processes")
-    p.add_argument("--method", choices=METHODS, default="gauss-newton",
-                   help="estimator (default gauss-newton)")
+    p.add_argument("--method", choices=METHODS, default="constrained",
+                   help="estimator (default constrained; gauss-newton, consistent and basic "
+                        "are the paper's, with the calibrated sandwich form)")
     p.add_argument("--weighting", choices=WEIGHTINGS, default="flexibility",
                    help="W of Eq. 32 (default flexibility)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")

@@ -54,7 +54,7 @@ class SolverOptions:
         Convergence threshold on the relative parameter step.
     """
 
-    method: str = "gauss-newton"
+    method: str = "constrained"
     beta: float = 0.95
     weighting: str = "flexibility"
     max_iter: int = 200
