@@ -153,8 +153,10 @@ def make_weight(kind: str, K, M, *, dense: bool, rigid: np.ndarray | None = None
         G = sla.solve(Bd, rhs, assume_a="sym")[:n]
         G = 0.5 * (G + G.T)
         if kind == "mass-flexibility":
-            Md = Ms.toarray()
-            G = np.real(sla.sqrtm(Md)) @ G
+            # M^½ of a symmetric positive semi-definite M (massless DOFs are legal):
+            # V diag(√w) Vᵀ with the round-off negatives of w set to 0
+            w, V = np.linalg.eigh(Ms.toarray())
+            G = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T @ G
         return Weight(kind, n, dense=G, n_rigid=n_r)
     m_sqrt = None
     if kind == "mass-flexibility":
