@@ -439,6 +439,26 @@ def _worker_signals() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in this process for the block: the disposition spawned children inherit.
+
+    The block is a loop of submits (milliseconds); the workers it starts keep
+    ignoring SIGINT while they import, before :func:`_worker_signals` runs.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _stop_pool(pool) -> None:
     """Terminate the worker processes of a ProcessPoolExecutor now (Ctrl-C, SIGTERM).
 
@@ -591,7 +611,11 @@ def run_montecarlo(
             threads = max(1, (os.cpu_count() or 1) // n_workers)
             # only processes started here can be given a thread limit
             limit = isinstance(pool, cf.ProcessPoolExecutor) and pool in owned
-            with _worker_blas_threads(threads) if limit else nullcontext():
+            # the workers start here (one per submit, up to n); SIGINT is ignored while
+            # they are spawned, so that a Ctrl-C reaching them during their imports
+            # (before _worker_signals runs) does not print a traceback from each
+            with _worker_blas_threads(threads) if limit else nullcontext(), \
+                    _sigint_ignored() if limit else nullcontext():
                 futures = [pool.submit(_run_chunk, chunk(r)) for r in blocks]
             try:
                 for fut in cf.as_completed(futures):

@@ -226,7 +226,8 @@ class _DenseStack:
         """The pseudo-inverse of mode i's N if Ẑ_o has exact null directions, else None."""
         A = self.Ao[i]
         scale = np.linalg.norm(A, axis=0)
-        scale[scale == 0] = 1.0
+        if not np.all(scale > 0):       # a DOF with no stiffness and no mass: a model error
+            return None
         s, vt = np.linalg.svd(A / scale, full_matrices=False)[1:]
         keep = s > _NULL_SV * s[0]
         if np.all(keep):
