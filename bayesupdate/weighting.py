@@ -141,6 +141,13 @@ def make_weight(kind: str, K, M, *, dense: bool, rigid: np.ndarray | None = None
     n_r = rigid.shape[1]
     Ks = sp.csc_matrix(K)
     Ms = sp.csc_matrix(M)
+    if kind == "mass-flexibility":
+        massless = int(np.sum(Ms.diagonal() <= 0.0))
+        if massless:
+            raise ValueError(
+                f"mass-flexibility weighting (W = M^1/2 K+) needs a positive definite M; this "
+                f"model has {massless} massless DOFs, whose residual rows it would drop: use "
+                "flexibility")
     if n_r:
         C = sp.csc_matrix(Ms @ rigid)
         border = sp.bmat([[Ks, C], [C.T, None]], format="csc")
@@ -153,8 +160,8 @@ def make_weight(kind: str, K, M, *, dense: bool, rigid: np.ndarray | None = None
         G = sla.solve(Bd, rhs, assume_a="sym")[:n]
         G = 0.5 * (G + G.T)
         if kind == "mass-flexibility":
-            # M^½ of a symmetric positive semi-definite M (massless DOFs are legal):
-            # V diag(√w) Vᵀ with the round-off negatives of w set to 0
+            # M^½ of a symmetric positive (semi-)definite M: V diag(√w) Vᵀ, the
+            # round-off negatives of w set to 0
             w, V = np.linalg.eigh(Ms.toarray())
             G = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T @ G
         return Weight(kind, n, dense=G, n_rigid=n_r)

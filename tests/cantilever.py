@@ -2,7 +2,10 @@
 
 Aluminium (E = 70 GPa, ρ = 2700 kg/m³) in N, mm, t, s: 1 m long along x, a
 10 × 20 mm section (I1 = 20·10³/12 about the element z axis, I2 = 10·20³/12,
-J = 4577 mm⁴ from the thin-rectangle formula), a 0.5 kg tip mass, clamped at
+J = 4577 mm⁴ from the thin-rectangle formula), a 0.5 kg tip mass with
+0.05 t·mm² rotary inertia (NASTRAN's lumped CBAR mass has none, so without
+it the free–free beam's rigid torsion would carry neither mass nor strain
+energy, a mechanism NASTRAN refuses too), clamped at
 GRID 1 (SPC1 123456).  Measured in translations only (T1, T2, T3) at GRIDs 3, 5,
 7, 9 and 11: the torsion DOFs (rx) of a straight beam are coupled to no sensor,
 so the unmeasured DOFs contain a block that decouples from the measured ones
@@ -32,7 +35,7 @@ def bdf_text(free: bool = False) -> str:
     lines += [f"GRID,{i + 1},,{100.0 * i:.1f},0.,0." for i in range(11)]
     lines += [f"CBAR,{i + 1},1,{i + 1},{i + 2},0.,1.,0." for i in range(10)]
     lines += ["PBAR,1,1,200.,1666.7,6666.7,4577.", "MAT1,1,70000.,,0.33,2.7-9",
-              "CONM2,100,11,,5.-4"]
+              "CONM2,100,11,,5.-4,0.,0.,0.", ",.05,0.,.05,0.,0.,.05"]
     if not free:
         lines.append("SPC1,1,123456,1")
     return "\n".join(lines + ["ENDDATA"]) + "\n"

@@ -40,6 +40,15 @@ def _problem(tmp_path_factory, free=False, comps="ux,uy,uz", noisy=True):
     return _CACHE[key]
 
 
+def _refused_massless(model, test, p):
+    """NASTRAN's lumped CBAR mass leaves the rotations massless: W = M^½K⁺ is refused."""
+    assert np.sum(model.mass(p).diagonal() == 0) > 0
+    for backend in ("dense", "condensed", "sparse"):
+        with pytest.raises(ValueError, match="massless DOFs"):
+            ResidualProblem(model, test, weighting="mass-flexibility",
+                            backend=backend).evaluate(p, jacobian=False)
+
+
 def _rel(a, b):
     return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(b))
 
@@ -59,6 +68,9 @@ def test_the_torsion_block_touches_no_sensor(tmp_path_factory):
 def test_condensed_and_sparse_match_dense(tmp_path_factory, weighting, comps):
     model, test = _problem(tmp_path_factory, comps=comps)
     p = model.initial * 1.02
+    if weighting == "mass-flexibility":
+        _refused_massless(model, test, p)
+        return
     ref = ResidualProblem(model, test, weighting=weighting, backend="dense").evaluate(
         p, logdet=True)
     cond = ResidualProblem(model, test, weighting=weighting, backend="condensed").evaluate(
@@ -85,6 +97,9 @@ def test_free_free_invisible_rigid_rotation(tmp_path_factory, weighting):
     model, test = _problem(tmp_path_factory, free=True, noisy=False)
     rx = rx_dofs(model)
     p = model.initial * 1.02
+    if weighting == "mass-flexibility":
+        _refused_massless(model, test, p)
+        return
     ref = ResidualProblem(model, test, weighting=weighting, backend="dense").evaluate(
         p, logdet=True)
     cond = ResidualProblem(model, test, weighting=weighting, backend="condensed").evaluate(

@@ -103,19 +103,29 @@ def test_converged_is_said_once(truss_case, tmp_path, capsys):
     assert quiet.out == "" and quiet.err == ""
 
 
-def test_warnings_reach_the_user_as_one_line(tmp_path, capsys):
-    """PBAR K1/K2 (shear flexibility neglected): one clean line, no source line."""
-    text = bdf_text().replace("PBAR,1,1,200.,1666.7,6666.7,4577.",
-                              "PBAR,1,1,200.,1666.7,6666.7,4577.,0.\n"
-                              ",0.,0.,0.,0.,0.,0.,0.,0.\n,0.85,0.85")
-    bdf = tmp_path / "k1.bdf"
-    bdf.write_text(text)
+def test_warnings_reach_the_user_as_one_line(tmp_path, capsys, monkeypatch):
+    """A warning raised deep in a command: one clean line, no source line.
+
+    (The PBAR K1/K2 warning this test first used is gone: shear flexibility is
+    now modelled, issue 12; any library warning takes the same path.)
+    """
+    import bayesupdate.modal.eigen as eigen
+
+    solve = eigen.solve_modes
+
+    def noisy(*args, **kwargs):
+        warnings.warn("a multi-line\n   library warning", RuntimeWarning, stacklevel=2)
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(eigen, "solve_modes", noisy)
+    bdf = tmp_path / "c.bdf"
+    bdf.write_text(bdf_text())
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         assert main(["modes", str(bdf), "--n", "2"]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
-    assert err[0].startswith("bayesupdate modes: warning: ") and "K1/K2" in err[0]
+    assert err[0] == "bayesupdate modes: warning: a multi-line library warning"
     assert "warnings.warn" not in err[0] and ".py:" not in err[0]
 
 
