@@ -71,7 +71,7 @@ def setup(name: str, weighting: str = "flexibility"):
     test = simulate(pm, dofs, n_modes, truth=truth * pm.initial, sigma_omega=SIGMA_OMEGA,
                     expected_mac=EXPECTED_MAC, rng=2024)[0]
     t0 = time.perf_counter()
-    est = update(pm, test, weighting=weighting)
+    est = update(pm, test, method="gauss-newton", weighting=weighting)
     t_update = time.perf_counter() - t0
     cov = est.covariance if np.all(np.isfinite(est.covariance)) else est.covariance_gn
     problem = ResidualProblem(pm, test, weighting=weighting)

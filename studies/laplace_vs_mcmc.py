@@ -143,7 +143,7 @@ def run_level(cfg: dict, factor: float, *, walkers: int, steps: int, seed: int,
                     expected_mac=emac, rng=np.random.default_rng(seed))[0]
     problem = ResidualProblem(pm, test, weighting="flexibility")
     t0 = time.perf_counter()
-    res = update(pm, test, problem=problem, weighting="flexibility")
+    res = update(pm, test, method="gauss-newton", problem=problem, weighting="flexibility")
     mean, cov, form, _ = laplace_approximation(res)
     out = {"factor": float(factor), "sigma_omega": sigma, "expected_mac": emac,
            "update": {"estimate": res.estimate.tolist(), "converged": bool(res.converged),

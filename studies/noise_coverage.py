@@ -20,6 +20,12 @@ Noise levels multiply the Appendix variances: σ_ω² = f · 0.1140 (rad/s)² an
 1 − E[MAC] = f · 0.001 (Eq. A2's variance is proportional to 1 − E[MAC]), for
 f = 0.1, 1, 10.
 
+Beside the paper's estimator (Gauss–Newton on the Eq. 34-weighted residual,
+W = K⁺), every level is run again with the default ``constrained`` estimator
+on the same replicates (same seeds): the last three columns of the table are
+its 95 % coverage (its Laplace covariance), its std ratio (empirical /
+reported) and its bias / empirical std.
+
 Models.  ``planar-truss``: 44 DOFs, the standard 7 measured DOFs, 5 flexible
 modes, the two moduli at truth (0.6, 1.4), no prior.  ``ladder-frame``: the
 synthetic LADDER, its 96 standard sensor DOFs, 12 modes (the paper's final
@@ -59,7 +65,7 @@ from bayesupdate.calibrated import residual_covariance_check, sandwich_parts
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.montecarlo import FORMS, replicate_seeds, run_montecarlo
 from bayesupdate.testdata import simulate
-from bayesupdate.update import update
+from bayesupdate.update import RESIDUAL_METHODS, update
 
 APPENDIX_SIGMA2 = 0.1140  # (rad/s)^2
 APPENDIX_EMAC = 0.999
@@ -120,7 +126,7 @@ def _diagnose(cfg: dict, sigma: float | None, emac: float | None, seed: int, n: 
     pm = cfg["model"]
     test = simulate(pm, cfg["dofs"], cfg["n_modes"], truth=cfg["truth"], sigma_omega=sigma,
                     expected_mac=emac, rng=np.random.default_rng(replicate_seeds(seed, n)[0]))[0]
-    res = update(pm, test, keep_evaluation=False)
+    res = update(pm, test, method="gauss-newton", keep_evaluation=False)
     chk = residual_covariance_check(
         sandwich_parts(pm, test, res.estimate, **cfg["calibrated_options"]), test)
     return {"rank_mean": float(np.mean(chk["rank"])), "n_dof": pm.n_dof,
@@ -189,9 +195,11 @@ def main(
             return int(r.get(level, 0) if isinstance(r, dict) else r)
         return int(replicates)
 
-    def go(cfg, sigma, emac, n, cal_opts=None):
+    def go(cfg, sigma, emac, n, cal_opts=None, method="gauss-newton"):
         return run_montecarlo(cfg["model"], cfg["truth"], cfg["dofs"], cfg["n_modes"],
                               replicates=n, sigma_omega=sigma, expected_mac=emac, seed=seed,
+                              update_options={"method": method},
+                              calibrated=method in RESIDUAL_METHODS,
                               calibrated_options=cal_opts or cfg["calibrated_options"],
                               executor=executor, workers=workers, progress=progress)
 
@@ -208,16 +216,20 @@ def main(
             t0 = time.perf_counter()
             res = go(cfg, sigma, emac, n)
             runs[(name, level)] = res
+            default = go(cfg, sigma, emac, n, method="constrained")
             summ = _run_summary(res)
+            summ["constrained"] = _run_summary(default)
             summ.update(sigma_omega=sigma, expected_mac=emac, wall_s=time.perf_counter() - t0)
             if diagnostics:
                 summ["diagnostics"] = _diagnose(cfg, sigma, emac, seed, n)
             entry["runs"][str(level)] = summ
-            for p in res.parameters:
+            for p, c in zip(res.parameters, default.parameters):
                 lap, gn, cal = (p.forms[f] for f in FORMS)
+                con = c.forms["gauss_newton"]
                 doc["table"].append([name, level, p.name, lap.coverage_95, gn.coverage_95,
                                      cal.coverage_95, cal.coverage_95_se, lap.std_ratio,
-                                     cal.std_ratio, p.bias / p.empirical_std, cal.n])
+                                     cal.std_ratio, p.bias / p.empirical_std, cal.n,
+                                     con.coverage_95, con.std_ratio, c.bias / c.empirical_std])
         if explain and name == "planar-truss" and 1.0 in levels and n_for(name, 1.0) >= 2:
             n = n_for(name, 1.0)
             sigma, emac = noise(1.0)
@@ -242,12 +254,13 @@ def main(
 def format_table(doc: dict) -> str:
     """The coverage table of :func:`main`'s result as text."""
     lines = [f"{'model':<13}{'level':>6} {'param':<7}{'Eq.36':>7}{'GN':>7}{'calib.':>7}"
-             f"{'s.e.':>7}{'ratio36':>8}{'ratioC':>8}{'bias/sd':>8}{'n':>6}"]
-    for m, lv, p, lap, gn, cal, se, r36, rc, b, n in doc["table"]:
+             f"{'s.e.':>7}{'ratio36':>8}{'ratioC':>8}{'bias/sd':>8}{'n':>6}"
+             f"{'constr.':>8}{'ratio':>7}{'bias/sd':>8}"]
+    for m, lv, p, lap, gn, cal, se, r36, rc, b, n, cc, cr, cb in doc["table"]:
         def f(x, w=7, d=3):
             return f"{x:{w}.{d}f}" if x is not None and np.isfinite(x) else f"{'nan':>{w}}"
         lines.append(f"{m:<13}{lv:>6g} {p:<7}{f(lap)}{f(gn)}{f(cal)}{f(se)}{f(r36, 8, 2)}"
-                     f"{f(rc, 8, 2)}{f(b, 8, 2)}{n:>6d}")
+                     f"{f(rc, 8, 2)}{f(b, 8, 2)}{n:>6d}{f(cc, 8)}{f(cr, 7, 2)}{f(cb, 8, 2)}")
     return "\n".join(lines)
 
 

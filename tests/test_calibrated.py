@@ -42,7 +42,7 @@ def one(truss):
     pm, dofs = truss
     test = simulate(pm, dofs, 5, truth=TRUTH, sigma_omega=SIGMA_OMEGA, expected_mac=EMAC,
                     rng=np.random.default_rng(7))[0]
-    res = update(pm, test, tol=1e-12)
+    res = update(pm, test, method="gauss-newton", tol=1e-12)
     assert res.converged, res.reason
     return pm, test, res
 
@@ -56,7 +56,7 @@ def _estimates(pm, dofs, n, seed, **cal):
                         rng=np.random.default_rng(s))[0]
         base = base or ResidualProblem(pm, test, weighting="flexibility")
         prob = rebind_problem(base, test)
-        res = update(pm, test, problem=prob, keep_evaluation=False)
+        res = update(pm, test, method="gauss-newton", problem=prob, keep_evaluation=False)
         assert res.converged, res.reason
         est.append(res.estimate)
         lap.append(np.diag(res.covariance))
@@ -145,7 +145,7 @@ def test_holding_q_is_a_second_order_change(one):
 def test_perfect_data_give_zero_covariance(truss):
     pm, dofs = truss
     test = simulate(pm, dofs, 5, truth=TRUTH, rng=np.random.default_rng(1))[0]
-    res = update(pm, test)
+    res = update(pm, test, method="gauss-newton")
     np.testing.assert_array_equal(sandwich_covariance(pm, test, res.estimate), 0.0)
 
 

@@ -111,7 +111,7 @@ def test_residual_logpost_is_hand_computed_minus_half_J(rng):
 def test_q_held_at_map_drops_the_constant_logdet(rng):
     pm, test = chain_model(), chain_test(rng)
     prob = ResidualProblem(pm, test, weighting="identity")
-    est = update(pm, test, weighting="identity").estimate
+    est = update(pm, test, method="gauss-newton", weighting="identity").estimate
     lp_map = LogPosterior(prob, "residual", q="map", q_at=est)
     lp_eq = LogPosterior(prob, "residual", q="eq34", logdet_q=False)
     # here Q_i depends on M and the data only, so both are the same function of p
@@ -135,7 +135,7 @@ def test_exact_case_is_the_closed_form_gaussian(rng):
     exact = -0.5 * np.einsum("ni,ij,nj->n", d, H, d)
     got = lp.batch(P) - lp(mu)
     np.testing.assert_allclose(got, exact, rtol=1e-9, atol=1e-9)
-    res = update(pm, test, weighting="identity")
+    res = update(pm, test, method="gauss-newton", weighting="identity")
     np.testing.assert_allclose(res.estimate, mu, rtol=1e-9)
     np.testing.assert_allclose(res.covariance, C, rtol=1e-8)  # Eq. 36 is exact here
     np.testing.assert_allclose(res.covariance_gn, C, rtol=1e-8)

@@ -39,7 +39,9 @@ def truss():
 
 
 def _run(truss, n, seed, **kw):
+    """The paper's estimator (these tests are about Eq. 36 and its sandwich) unless told."""
     pm, dofs = truss
+    kw.setdefault("update_options", {"method": "gauss-newton"})
     return run_montecarlo(pm, TRUTH, dofs, 5, replicates=n, sigma_omega=SIGMA_OMEGA,
                           expected_mac=EMAC, seed=seed, progress=False, **kw)
 
@@ -94,7 +96,7 @@ def test_replicate_data_come_from_spawned_seeds(truss, serial_run):
 
     test = simulate(pm, dofs, 5, truth=TRUTH, sigma_omega=SIGMA_OMEGA, expected_mac=EMAC,
                     rng=np.random.default_rng(s))[0]
-    np.testing.assert_allclose(update(pm, test).estimate, serial_run.outcomes[3].estimate,
+    np.testing.assert_allclose(update(pm, test, method="gauss-newton").estimate, serial_run.outcomes[3].estimate,
                                rtol=1e-12)
 
 
@@ -257,7 +259,8 @@ def test_cli_montecarlo_round_trip(case_dir, tmp_path):
     case = read_matrix_case(case_dir)
     res = run_montecarlo(case.model, TRUTH, case.test.dofs, 5, replicates=8,
                          sigma_omega=SIGMA_OMEGA, expected_mac=EMAC, seed=2,
-                         executor="serial", progress=False)
+                         executor="serial", progress=False,
+                         update_options={"method": "constrained", "weighting": "flexibility"})
     assert doc["parameters"][1]["mean_estimate"] == res.parameters[1].mean_estimate
 
 

@@ -30,7 +30,7 @@ def test_craig_bampton_bias_shrinks_with_more_modes():
     for n_modes in (2, 8, 20):
         red, rtest = reduce_for_update(pm, test, method="craig-bampton", n_modes=n_modes)
         assert red.n_dof == test.n_meas + n_modes
-        res = update(red, rtest, weighting="identity")
+        res = update(red, rtest, method="gauss-newton", weighting="identity")
         assert res.converged, res.reason
         errors.append(np.max(np.abs(res.estimate - [0.7, 1.3])))
     assert errors[2] < errors[1] < errors[0]
@@ -40,7 +40,7 @@ def test_craig_bampton_with_all_modes_is_exact():
     pm, test = _case()
     n_all = pm.n_dof - test.n_meas
     red, rtest = reduce_for_update(pm, test, method="craig-bampton", n_modes=n_all, at=None)
-    res = update(red, rtest, weighting="identity")
+    res = update(red, rtest, method="gauss-newton", weighting="identity")
     # T is held at the initial parameters, so exactness needs a basis that spans everything
     np.testing.assert_allclose(res.estimate, [0.7, 1.3], rtol=1e-6)
 

@@ -119,7 +119,7 @@ def test_mcmc_matches_closed_form_and_eq36_in_the_exact_case(rng):
     exactly Gaussian; MCMC mean/std agree with it (and Eq. 36) within 3 MC standard errors."""
     pm, test = chain_model(), chain_test(rng)
     mu, C, _ = closed_form_posterior(pm, test)
-    est = update(pm, test, weighting="identity")
+    est = update(pm, test, method="gauss-newton", weighting="identity")
     np.testing.assert_allclose(est.covariance, C, rtol=1e-8)
     lp = LogPosterior(ResidualProblem(pm, test, weighting="identity"), "residual")
     # 8 walkers x 12000 steps: per-walker chains long enough (~350 tau) for R-hat < 1.01
@@ -134,7 +134,7 @@ def test_mcmc_matches_closed_form_and_eq36_in_the_exact_case(rng):
 def test_mcmc_exact_case_long(rng, kind, q):
     pm, test = chain_model(), chain_test(rng)
     mu, C, _ = closed_form_posterior(pm, test)
-    est = update(pm, test, weighting="identity")
+    est = update(pm, test, method="gauss-newton", weighting="identity")
     opts = {"q_at": est.estimate} if q == "map" else {}
     lp = LogPosterior(ResidualProblem(pm, test, weighting="identity"), kind, q=q, **opts)
     res = sample(lp, start_mean=est.estimate, start_cov=est.covariance, walkers=16, steps=12000,
@@ -334,7 +334,7 @@ def test_inference_data_netcdf_round_trip_keeps_laplace(tmp_path, rng):
     import arviz as az
 
     pm, test = chain_model(), chain_test(rng)
-    est = update(pm, test, weighting="identity")
+    est = update(pm, test, method="gauss-newton", weighting="identity")
     lp = LogPosterior(ResidualProblem(pm, test, weighting="identity"))
     res = sample(lp, start_mean=est.estimate, start_cov=est.covariance, walkers=6, steps=40,
                  seed=int(rng.integers(2**31)), progress=False)

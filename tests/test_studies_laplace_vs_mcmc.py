@@ -51,7 +51,7 @@ def test_small_truss_run(study, tmp_path):
     sigma, emac = study.noise(0.1)
     test = simulate(cfg["model"], cfg["dofs"], 5, truth=cfg["truth"], sigma_omega=sigma,
                     expected_mac=emac, rng=np.random.default_rng(0))[0]
-    res = update(cfg["model"], test, weighting="flexibility")
+    res = update(cfg["model"], test, method="gauss-newton", weighting="flexibility")
     np.testing.assert_allclose(level["update"]["estimate"], res.estimate, rtol=1e-10)
     np.testing.assert_allclose(level["laplace_std"], res.std, rtol=1e-10)
 
