@@ -96,8 +96,8 @@ def test_replicate_data_come_from_spawned_seeds(truss, serial_run):
 
     test = simulate(pm, dofs, 5, truth=TRUTH, sigma_omega=SIGMA_OMEGA, expected_mac=EMAC,
                     rng=np.random.default_rng(s))[0]
-    np.testing.assert_allclose(update(pm, test, method="gauss-newton").estimate, serial_run.outcomes[3].estimate,
-                               rtol=1e-12)
+    np.testing.assert_allclose(update(pm, test, method="gauss-newton").estimate,
+                               serial_run.outcomes[3].estimate, rtol=1e-12)
 
 
 def test_other_seed_other_numbers(truss, serial_run):
