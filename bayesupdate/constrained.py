@@ -70,7 +70,13 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .eigensens import EigensensitivityError, modal_jacobian, modal_residuals, modal_weights
+from .eigensens import (
+    EigensensitivityError,
+    ModalResiduals,
+    modal_jacobian,
+    modal_residuals,
+    modal_weights,
+)
 from .fem.parametric import ParametricModel
 from .modal.eigen import ModalError, solve_modes
 from .optimizer import inverse_or_nan, levenberg_marquardt
@@ -83,6 +89,7 @@ from .update import (
     goodness_of_fit,
     prior_precision,
 )
+from .weighting import splu_symmetric
 
 __all__ = ["ConstrainedError", "LatentFit", "latent_modes",
            "modal_fit_test", "update_constrained"]
@@ -115,7 +122,7 @@ class ConstrainedError(EigensensitivityError):
 
 
 @dataclass
-class LatentFit:
+class LatentFit(ModalResiduals):
     """Latent model modes tracking the test modes at one parameter vector.
 
     Attributes
@@ -152,20 +159,6 @@ class LatentFit:
     dshapes: np.ndarray | None = field(repr=False, default=None)
     jac: np.ndarray | None = field(repr=False, default=None)
 
-    @property
-    def residual(self) -> np.ndarray:
-        """Stacked residual [r_λ,1, r_φ,1, r_λ,2, r_φ,2, ...], shape (n_test (1 + n_meas),)."""
-        return np.vstack([self.r_lambda[None, :], self.r_phi]).T.ravel()
-
-    @property
-    def residual_norms(self) -> np.ndarray:
-        """(r_λ,i² + ‖r_φ,i‖²)^½ per test mode, shape (n_test,)."""
-        return np.sqrt(self.r_lambda**2 + np.sum(self.r_phi**2, axis=0))
-
-    @property
-    def misfit(self) -> float:
-        """Σ_i (r_λ,i² + ‖r_φ,i‖²)."""
-        return float(np.sum(self.r_lambda**2) + np.sum(self.r_phi**2))
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -222,7 +215,10 @@ class _ModeSolver:
                     break
                 prev = rel
                 x = x + self.lu.solve(np.asfortranarray(res))
-        self.lu = _factor(A)
+        # symmetric ordering, static pivoting, probe-checked (weighting.splu_symmetric): on a
+        # 10^4-DOF tower 1.5x less fill than COLAMD and 2x faster solves; the accuracy a
+        # small pivot of a near-singular K - lam M costs is restored by the refinement
+        self.lu = splu_symmetric(A, backward_tol=1e-10)
         self.counter[0] += 1
         x = self.lu.solve(b)
         for _ in range(3):
@@ -231,30 +227,6 @@ class _ModeSolver:
                 break
             x = x + self.lu.solve(np.asfortranarray(res))
         return x
-
-
-def _factor(A: sp.csc_matrix):
-    """Sparse LU of a bordered matrix: symmetric ordering and static pivoting when it serves.
-
-    A minimum-degree ordering of A + Aᵀ without row interchanges (the border
-    eliminated last, as in NASTRAN's LDLᵀ) filled a 10^4-DOF frame tower 1.5×
-    less than COLAMD with partial pivoting, and its solves were 2× faster; a
-    pivot made small by a near-singular K − λ̃M costs accuracy, which the
-    refinement sweeps of :meth:`_ModeSolver.solve` restore.  Where a probe
-    solve shows a backward error above 1e-10, COLAMD with threshold partial
-    pivoting is used instead.
-    """
-    try:
-        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": True})
-        probe = np.linspace(1.0, 2.0, A.shape[0])
-        x = lu.solve(probe)
-        scale = abs(A).max() * np.abs(x).sum() + np.abs(probe).max()
-        if np.all(np.isfinite(x)) and np.abs(A @ x - probe).max() / scale < 1e-10:
-            return lu
-    except RuntimeError:
-        pass
-    return spla.splu(A)
 
 
 def _relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.ndarray,

@@ -89,6 +89,7 @@ __all__ = [
     "REPEATED_RTOL",
     "EigensensitivityError",
     "ModalFit",
+    "ModalResiduals",
     "eigenvalue_derivatives",
     "modal_jacobian",
     "modal_residuals",
@@ -310,8 +311,34 @@ def modal_jacobian(
 
 
 # ------------------------------------------------------------------ the fit
+class ModalResiduals:
+    """The stacked whitened modal residuals of a fit (``r_lambda``, ``r_phi`` attributes).
+
+    Shared by :class:`ModalFit` (eigen-solutions) and
+    :class:`~bayesupdate.constrained.LatentFit` (latent modes).
+    """
+
+    r_lambda: np.ndarray
+    r_phi: np.ndarray
+
+    @property
+    def residual(self) -> np.ndarray:
+        """Stacked residual [r_λ,1, r_φ,1, r_λ,2, r_φ,2, ...], shape (n_test (1 + n_meas),)."""
+        return np.vstack([self.r_lambda[None, :], self.r_phi]).T.ravel()
+
+    @property
+    def residual_norms(self) -> np.ndarray:
+        """(r_λ,i² + ‖r_φ,i‖²)^½ per test mode, shape (n_test,)."""
+        return np.sqrt(self.r_lambda**2 + np.sum(self.r_phi**2, axis=0))
+
+    @property
+    def misfit(self) -> float:
+        """Σ_i (r_λ,i² + ‖r_φ,i‖²)."""
+        return float(np.sum(self.r_lambda**2) + np.sum(self.r_phi**2))
+
+
 @dataclass
-class ModalFit:
+class ModalFit(ModalResiduals):
     """Model modes paired with the test modes at one parameter vector.
 
     Attributes
@@ -345,20 +372,6 @@ class ModalFit:
     r_phi: np.ndarray
     jac: np.ndarray | None = None
 
-    @property
-    def residual(self) -> np.ndarray:
-        """Stacked residual [r_λ,1, r_φ,1, r_λ,2, r_φ,2, ...], shape (n_test (1 + n_meas),)."""
-        return np.vstack([self.r_lambda[None, :], self.r_phi]).T.ravel()
-
-    @property
-    def residual_norms(self) -> np.ndarray:
-        """(r_λ,i² + ‖r_φ,i‖²)^½ per test mode, shape (n_test,)."""
-        return np.sqrt(self.r_lambda**2 + np.sum(self.r_phi**2, axis=0))
-
-    @property
-    def misfit(self) -> float:
-        """Σ_i (r_λ,i² + ‖r_φ,i‖²)."""
-        return float(np.sum(self.r_lambda**2) + np.sum(self.r_phi**2))
 
 
 class _ModalProblem:

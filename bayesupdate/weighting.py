@@ -205,7 +205,7 @@ class _ColumnSolver:
         return out
 
 
-def splu_symmetric(A, *, definite: bool = False) -> _ColumnSolver:
+def splu_symmetric(A, *, definite: bool = False, backward_tol: float = 1e-12) -> _ColumnSolver:
     """Sparse LU of a symmetric matrix with a symmetric fill-reducing ordering.
 
     Static pivoting (no row interchanges, as in NASTRAN's LDLᵀ of K − σM)
@@ -220,6 +220,9 @@ def splu_symmetric(A, *, definite: bool = False) -> _ColumnSolver:
         Documentation only: the static-pivoting path is exact in exact
         arithmetic for a positive definite A, and usually adequate for the
         indefinite dynamic stiffness away from its eigenvalues.
+    backward_tol : float
+        Largest normwise backward error of a probe solve accepted from the
+        static-pivoting factorization.
 
     Returns
     -------
@@ -234,7 +237,7 @@ def splu_symmetric(A, *, definite: bool = False) -> _ColumnSolver:
         # normwise backward error (Rigal-Gaches); independent of the conditioning of A
         scale = abs(A).max() * np.abs(x).sum() + np.abs(probe).max()
         err = np.abs(A @ x - probe).max() / scale
-        if np.all(np.isfinite(x)) and err < 1e-12:
+        if np.all(np.isfinite(x)) and err < backward_tol:
             return _ColumnSolver(lu)
     except RuntimeError:
         pass
