@@ -351,3 +351,97 @@ def test_pyuff_warnings_when_writing_are_returned(tmp_path, truss, monkeypatch):
     notes = write_uff_modes(tmp_path / "b.uff", test, pm.dofs)
     assert notes == ["UserWarning: text truncated"] * test.n_modes
     assert read_uff_modes(tmp_path / "b.uff", pm.dofs).n_modes == test.n_modes
+
+
+# ------------------------------------------------------------ data set 2414
+def test_2414_round_trip_to_uff_precision(tmp_path, ladder):
+    # Data set 2414 (analysis data at nodes, normal modes), as NX/Simcenter write them:
+    # written by write_uff_modes(dataset=2414) and read back to the frequencies and the
+    # shapes at six significant digits, like data set 55.
+    model, pm, test = ladder
+    path = tmp_path / "ladder_2414.unv"
+    write_uff_modes(path, test, pm.dofs, node_coords=model.nodes, dataset=2414)
+    assert " 2414" in path.read_text() and "    55\n" not in path.read_text()
+    back = read_uff_modes(path, pm.dofs)
+    np.testing.assert_array_equal(back.dofs, test.dofs)
+    assert _max_rel(back.frequencies_hz, test.frequencies_hz) <= UFF_RTOL
+    assert _max_rel(back.shapes, test.shapes) <= UFF_RTOL
+    assert back.meta["mode_numbers"] == list(range(1, 7))
+    assert set(back.meta["nodes"]) == set(model.nodes)
+    with pytest.raises(TestDataError, match="dataset=58"):
+        write_uff_modes(tmp_path / "x.unv", test, pm.dofs, dataset=58)
+
+
+def _hand_2414(nodes_values, freq, mode_n, ndv=3):
+    """A 2414 normal mode written by hand after the I-DEAS layout (records 1-15)."""
+    lines = ["    -1", "  2414", f"{mode_n:10d}", f"MODE {mode_n}", "         1",
+             "hand-written", "NONE", "NONE", "NONE", "NONE",
+             f"{1:10d}{2:10d}{3 if ndv == 6 else 2:10d}{8:10d}{2:10d}{ndv:10d}",
+             f"{0:10d}{0:10d}{1:10d}{0:10d}{1:10d}{mode_n:10d}{0:10d}{0:10d}",
+             f"{0:10d}{0:10d}",
+             "  0.00000e+00  " + f"{freq:.5e}" + "  0.00000e+00  1.00000e+00  2.50000e-02"
+             "  0.00000e+00",
+             "  0.00000e+00  0.00000e+00  0.00000e+00  0.00000e+00  0.00000e+00  0.00000e+00"]
+    for n, vals in nodes_values:
+        lines.append(f"{n:10d}")
+        lines.append("".join(f"{v:13.5e}" for v in vals))
+    lines.append("    -1")
+    return "\n".join(lines) + "\n"
+
+
+def _three_node_dofs():
+    return DofMap(tuple((n, lab) for n in (1, 2, 3) for lab in ("ux", "uy", "uz")))
+
+
+def test_a_hand_written_2414_reads_its_frequency_mode_number_and_shape(tmp_path):
+    shape = [(1, (0.1, -0.2, 0.3)), (2, (0.5, 0.0, -0.7)), (3, (1.0, 0.25, 0.0))]
+    path = tmp_path / "hand.unv"
+    path.write_text(_hand_2414(shape, 12.345, 3) + _hand_2414(shape[::-1], 45.678, 4))
+    back = read_uff_modes(path, _three_node_dofs())
+    np.testing.assert_allclose(back.frequencies_hz, [12.345, 45.678], rtol=1e-15)
+    assert back.meta["mode_numbers"] == [3, 4]
+    assert back.meta["damping"] == [0.025, 0.025] and back.meta["modal_mass"] == [1.0, 1.0]
+    dofs = _three_node_dofs()
+    got = {dofs.pair(k): v for k, v in zip(back.dofs, back.shapes[:, 0])}
+    for n, vals in shape:
+        for lab, v in zip(("ux", "uy", "uz"), vals):
+            assert got.get((n, lab), 0.0) == v
+
+
+def test_local_displacement_systems_are_refused_in_one_line(tmp_path, truss):
+    # A 2411 node whose displacement coordinate system is local (a TestLab file with
+    # 90-degree rotated systems): its values are not global components; refused, never
+    # read as if global.
+    pm, test = truss
+    path = tmp_path / "local.uff"
+    write_uff_modes(path, test, pm.dofs)
+    nodes = sorted({pm.dofs.pair(k)[0] for k in test.dofs})
+    cs = np.zeros(len(nodes), dtype=int)
+    cs[1] = 7
+    local = pyuff.prepare_2411(node_nums=np.array(nodes), def_cs=np.zeros_like(cs),
+                               disp_cs=cs, color=np.zeros_like(cs),
+                               x=np.zeros(len(nodes)), y=np.zeros(len(nodes)),
+                               z=np.zeros(len(nodes)))
+    pyuff.UFF(str(path)).write_sets([local], mode="add")
+    with pytest.raises(TestDataError) as info:
+        read_uff_modes(path, pm.dofs)
+    text = str(info.value)
+    assert "\n" not in text and "local.uff" in text
+    assert f"test node {nodes[1]} has its displacements in local coordinate system 7" in text
+
+
+def test_free_text_between_data_sets_is_skipped_as_pyuff_does(tmp_path, truss):
+    pm, test = truss
+    path = tmp_path / "simufact.uff"
+    write_uff_modes(path, test, pm.dofs)
+    text = path.read_text()
+    first_end = text.index("    -1\n", text.index("    -1\n") + 1) + len("    -1\n")
+    path.write_text(text[:first_end] + "Simufact free text\n  between data sets\n"
+                    + text[first_end:])
+    back = read_uff_modes(path, pm.dofs)
+    plain = tmp_path / "plain.uff"
+    plain.write_text(text)
+    np.testing.assert_array_equal(back.shapes, read_uff_modes(plain, pm.dofs).shapes)
+    np.testing.assert_array_equal(back.frequencies_hz, read_uff_modes(plain, pm.dofs)
+                                  .frequencies_hz)
+    assert back.meta["text_between"] == [text[:first_end].count("\n") + 1]

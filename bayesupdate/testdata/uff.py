@@ -14,12 +14,21 @@ Data sets read
     (data characteristic 3), ``r4 r5 r6`` (rotations → ``rx ry rz``).  Data
     sets 55 of other analysis types (static, transient, frequency response)
     are not modes and are skipped (listed in ``meta["skipped_sets"]``).
+``2414`` (analysis data at nodes, as NX/Simcenter write normal modes)
+    Read as data set 55 is: analysis type 2 (normal mode, frequency from record
+    12 field 2, mode number record 10 field 6) or 3 and 7 (complex, eigenvalue
+    from record 13), data characteristic 2 or 3 (3 or 6 values per node), data
+    at nodes only (other locations are skipped and listed).
 ``15`` and ``2411`` (nodes)
     Node coordinates, kept in ``meta["nodes"]`` as ``{node: ndarray (3,)}``.
+    A measured node whose displacement coordinate system (``disp_cs``) is not
+    the global one is refused in one line: its values are components along
+    local axes (data sets 18, 2420), which are not transformed here.
 ``58`` (functions at nodal DOFs, e.g. FRFs)
     Kept as the pyuff dictionaries in ``meta["frf"]`` (with ``read_frf``).
 
-Other data set types are skipped.
+Other data set types are skipped.  Free text between data sets is skipped, as
+pyuff skips it (its first lines are kept in ``meta["text_between"]``).
 
 Which DOFs were measured
 ------------------------
@@ -141,8 +150,12 @@ def _line(data: bytes, offset: int) -> int:
     return data.count(b"\n", 0, offset) + 1
 
 
-def _check_layout(data: bytes) -> None:
-    """Empty, not a UFF, truncated: what pyuff would silently accept."""
+def _check_layout(data: bytes) -> list[int]:
+    """Empty, not a UFF, truncated: what pyuff would silently accept.
+
+    Free text between data sets (Simufact writes some) is skipped by pyuff and
+    here too; the lines where it starts are returned (``meta["text_between"]``).
+    """
     if not data.strip():
         raise _Problem("empty file")
     tags = _delimiters(data)
@@ -159,11 +172,8 @@ def _check_layout(data: bytes) -> None:
     if tail.strip():
         raise _Problem(f"unexpected text after the last data set (line {_line(data, tags[-1])}); "
                        "truncated or corrupted file")
-    for a, b in zip(tags[1:-1:2], tags[2::2]):
-        between = data[a + 6:b]
-        if between.strip():
-            raise _Problem(f"text between data sets at line {_line(data, a) + 1}; "
-                           "truncated or corrupted file")
+    return [_line(data, a) + 1 for a, b in zip(tags[1:-1:2], tags[2::2])
+            if data[a + 6:b].strip()]
 
 
 # ------------------------------------------------------------------ reading
@@ -187,6 +197,49 @@ def _nodes_of(d: dict, where: str) -> dict[int, np.ndarray]:
             and np.all(nums == np.round(nums))):
         raise _Problem(f"{where} has a non-finite coordinate or a non-integer node label")
     return {int(n): xyz[i].copy() for i, n in enumerate(nums)}
+
+
+def _displacement_systems(d: dict) -> dict[int, int]:
+    """Node → displacement coordinate system of a data set 15 or 2411 (0: global)."""
+    nums = np.asarray(d.get("node_nums", []), dtype=float).astype(int)
+    cs = np.asarray(d.get("disp_cs", np.zeros(nums.size)), dtype=float).astype(int)
+    if cs.shape != nums.shape:
+        return {}
+    return {int(n): int(c) for n, c in zip(nums, cs) if c != 0}
+
+
+def _as_dataset55(d: dict, where: str) -> dict:
+    """A data set 2414 (analysis data at nodes) in the keys of a data set 55.
+
+    Record 9 gives the analysis type (2 normal mode, 3 and 7 complex), the data
+    characteristic (2: 3-DOF, 3: 6-DOF vector) and the data type (2, 4 real; 5,
+    6 complex: re, im pairs); record 10 field 5 the load set, field 6 the mode
+    number; record 12 the frequency (field 2, Hz), modal mass (4) and viscous
+    damping (5); record 13 fields 1, 2 the complex eigenvalue (rad/s).
+    """
+    ndv = {2: 3, 3: 6}.get(d.get("data_characteristic"))
+    if ndv is None:
+        raise _Problem(f"{where}: data characteristic {d.get('data_characteristic')} is not a "
+                       "3- or 6-DOF vector")
+    complex_ = d.get("data_type") in (5, 6)
+    width = 2 * ndv if complex_ else ndv
+    rows = d.get("data_at_node", [])
+    nodes = np.asarray(d.get("node_nums", []))
+    if len(rows) != nodes.size or any(np.size(r) != width for r in rows):
+        raise _Problem(f"{where} is malformed: {nodes.size} nodes but not {width} values at "
+                       "each (truncated?)")
+    values = np.array(rows, dtype=float).reshape(nodes.size, width)
+    if complex_:
+        values = values[:, 0::2] + 1j * values[:, 1::2]
+    out = {"analysis_type": d.get("analysis_type"), "n_data_per_node": ndv,
+           "data_ch": d.get("data_characteristic"), "node_nums": nodes,
+           "freq": d.get("record12_field2", math.nan),
+           "eig": complex(d.get("record13_field1", math.nan), d.get("record13_field2", 0.0)),
+           "mode_n": d.get("record10_field6", 0), "load_case": d.get("record10_field5", 0),
+           "modal_m": d.get("record12_field4", 0.0),
+           "modal_damp_vis": d.get("record12_field5", 0.0)}
+    out.update({k: values[:, j] for j, k in enumerate(_R_KEYS[:ndv])})
+    return out
 
 
 def _mode_of(d: dict, where: str) -> dict:
@@ -241,7 +294,7 @@ def _mode_of(d: dict, where: str) -> dict:
 
 def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
     data = path.read_bytes()
-    _check_layout(data)
+    text_between = _check_layout(data)
     pyuff = _pyuff()
     try:
         uff = rec(pyuff.UFF, str(path))
@@ -253,11 +306,12 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
     nodes: dict[int, np.ndarray] = {}
     frf: list[dict] = []
     skipped: list[str] = []
+    systems: dict[int, int] = {}
     n55 = 0
     for i, kind in enumerate(types):
         line = _line(data, starts[i]) if i < len(starts) else "?"
         where = f"data set {i + 1} (type {kind}, line {line})"
-        wanted = kind in (15, 55, 2411) or (kind == 58 and read_frf)
+        wanted = kind in (15, 55, 2411, 2414) or (kind == 58 and read_frf)
         if not wanted:
             skipped.append(f"{i + 1}:{kind}")
             continue
@@ -269,22 +323,44 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
             raise _Problem(f"{where} is malformed (pyuff cannot parse it)")
         if kind in (15, 2411):
             nodes.update(_nodes_of(d, where))
+            systems.update(_displacement_systems(d))
         elif kind == 58:
             frf.append(d)
         else:
             n55 += 1
-            if d.get("analysis_type") not in _MODAL_TYPES:
-                skipped.append(f"{i + 1}:55(analysis type {d.get('analysis_type')})")
+            if kind == 2414 and d.get("dataset_location") != 1:
+                skipped.append(f"{i + 1}:2414(location {d.get('dataset_location')})")
                 continue
-            m = _mode_of(d, where)
+            if d.get("analysis_type") not in _MODAL_TYPES:
+                skipped.append(f"{i + 1}:{kind}(analysis type {d.get('analysis_type')})")
+                continue
+            m = _mode_of(_as_dataset55(d, where) if kind == 2414 else d, where)
             m["set"] = i + 1
             modes.append(m)
     if not modes:
         if n55:
-            raise _Problem(f"no mode shapes: {n55} data sets 55 but none holds a mode "
+            raise _Problem(f"no mode shapes: {n55} data sets 55 or 2414 but none holds a mode "
                            "(analysis type 2, 3 or 7)")
-        raise _Problem("no mode shapes: the file has no data set 55")
-    return {"modes": modes, "nodes": nodes, "frf": frf, "skipped": skipped}
+        raise _Problem("no mode shapes: the file has no data set 55 or 2414")
+    _refuse_local_systems(modes, systems)
+    return {"modes": modes, "nodes": nodes, "frf": frf, "skipped": skipped,
+            "text_between": text_between}
+
+
+def _refuse_local_systems(modes: list[dict], systems: dict[int, int]) -> None:
+    """A measured node whose displacements are in a local system (15/2411) is refused.
+
+    Its values are components along that system's axes (data set 18 or 2420);
+    read as global they would be wrong, and they are not transformed here.
+    """
+    local = sorted({n for m in modes for (n, _), v in m["shape"].items()
+                    if v != 0 and n in systems})
+    if local:
+        n = local[0]
+        more = f" (and {len(local) - 1} more nodes)" if len(local) > 1 else ""
+        raise _Problem(f"test node {n}{more} has its displacements in local coordinate system "
+                       f"{systems[n]} (data set 15/2411 field disp_cs): transforming them to "
+                       "global axes is not supported; export the shapes in global components")
 
 
 def _dominant_phase(psi: np.ndarray) -> tuple[np.ndarray, float]:
@@ -514,6 +590,8 @@ def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> 
         "modal_mass": [all_modes[i]["modal_mass"] for i in picked],
         "skipped_sets": content["skipped"],
     }
+    if content.get("text_between"):
+        meta["text_between"] = content["text_between"]
     if content["frf"]:
         meta["frf"] = content["frf"]
     return TestModes(
@@ -541,7 +619,31 @@ def _modes_to_write(obj, dofmap: DofMap) -> tuple[np.ndarray, np.ndarray, np.nda
     return f, s, np.arange(dofmap.n_dof)
 
 
-def _datasets(freqs, shapes, dofs, dofmap: DofMap, node_coords, pyuff) -> list[dict]:
+def _mode_set(pyuff, dataset: int, i: int, freq: float, nodes: list[int], r: np.ndarray) -> dict:
+    """Mode ``i`` (0-based) as a data set 55 or 2414 (normal mode, real displacement)."""
+    ndv = r.shape[0]
+    ids = dict(id1="bayesupdate mode shapes", id2="NONE", id3="NONE", id4=f"mode {i + 1}",
+               id5="NONE", model_type=1, analysis_type=2)
+    if dataset == 55:
+        kwargs = {k: r[j].copy() for j, k in enumerate(_R_KEYS[:ndv])}
+        return pyuff.prepare_55(
+            **ids, data_ch=3 if ndv == 6 else 2, spec_data_type=8, data_type=2,
+            n_data_per_node=ndv, load_case=1, mode_n=i + 1, freq=float(freq), modal_m=0.0,
+            modal_damp_vis=0.0, modal_damp_his=0.0, node_nums=np.array(nodes, dtype=int),
+            **kwargs)
+    # 2414: record 10 field 5 load set, field 6 mode number; record 12 field 2 Hz
+    out = pyuff.prepare_2414(
+        analysis_dataset_label=i + 1, analysis_dataset_name=f"mode {i + 1}", dataset_location=1,
+        **ids, data_characteristic=3 if ndv == 6 else 2, result_type=8, data_type=2,
+        number_of_data_values_for_the_data_component=ndv, node_nums=np.array(nodes, dtype=int))
+    out.update(record10_field5=1, record10_field6=i + 1, record11_field1=0,
+               record12_field2=float(freq), data_at_node=[r[:, k].copy() for k in
+                                                          range(len(nodes))])
+    return out
+
+
+def _datasets(freqs, shapes, dofs, dofmap: DofMap, node_coords, pyuff,
+              dataset: int = 55) -> list[dict]:
     if not (np.all(np.isfinite(freqs)) and np.all(freqs > 0)):
         raise _Problem("every frequency must be finite and positive")
     if not np.all(np.isfinite(shapes)):
@@ -561,13 +663,7 @@ def _datasets(freqs, shapes, dofs, dofmap: DofMap, node_coords, pyuff) -> list[d
         r = np.zeros((ndv, len(nodes)))
         for (n, lab), v in zip(pairs, shapes[:, i]):
             r[label_index(lab), where[n]] = v
-        kwargs = {k: r[j].copy() for j, k in enumerate(_R_KEYS[:ndv])}
-        out.append(pyuff.prepare_55(
-            id1="bayesupdate mode shapes", id2="NONE", id3="NONE", id4=f"mode {i + 1}",
-            id5="NONE", model_type=1, analysis_type=2, data_ch=3 if ndv == 6 else 2,
-            spec_data_type=8, data_type=2, n_data_per_node=ndv, load_case=1, mode_n=i + 1,
-            freq=float(freqs[i]), modal_m=0.0, modal_damp_vis=0.0, modal_damp_his=0.0,
-            node_nums=np.array(nodes, dtype=int), **kwargs))
+        out.append(_mode_set(pyuff, dataset, i, float(freqs[i]), nodes, r))
     if node_coords is not None:
         ids = sorted(int(n) for n in node_coords)
         try:
@@ -589,8 +685,9 @@ def write_uff_modes(
     dofmap: DofMap,
     *,
     node_coords: Mapping[int, Sequence[float]] | None = None,
+    dataset: int = 55,
 ) -> list[str]:
-    """Write test or model modes as data sets 55 (plus 2411 nodes), atomically.
+    """Write test or model modes as data sets 55 or 2414 (plus 2411 nodes), atomically.
 
     Each mode is one data set 55 (normal mode, displacement, 3 values per node
     when only translations occur, 6 otherwise); DOFs not in the set are written
@@ -616,6 +713,9 @@ def write_uff_modes(
         Gives the ``(node, label)`` of every DOF index.
     node_coords : mapping, optional
         ``{node: (x, y, z)}``, written as data set 2411 (double precision).
+    dataset : {55, 2414}
+        Data set of the modes: 55 (data at nodes) or 2414 (analysis data at nodes,
+        as NX/Simcenter write normal modes); both keep six significant digits.
 
     Returns
     -------
@@ -632,11 +732,13 @@ def write_uff_modes(
     rec = _Recorder()
     tmp = None
     try:
+        if dataset not in (55, 2414):
+            raise _Problem(f"dataset={dataset!r}: modes are written as data set 55 or 2414")
         freqs, shapes, dofs = _modes_to_write(test_or_modes, dofmap)
         pyuff = _pyuff()
         try:
             sets = rec(_datasets, np.asarray(freqs, float), np.asarray(shapes, float),
-                       np.asarray(dofs, int), dofmap, node_coords, pyuff)
+                       np.asarray(dofs, int), dofmap, node_coords, pyuff, dataset)
         except (TypeError, ValueError) as err:  # prepare_* argument checks
             raise _Problem(f"cannot prepare the data sets ({err})") from None
         if not path.parent.is_dir():
