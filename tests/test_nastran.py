@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg as sla
 
 from bayesupdate.errors import InputError
-from bayesupdate.fem import Bar, Beam3D, LumpedMass, Model, ScalarSpring, Spring6
+from bayesupdate.fem import Bar, Beam3D, LumpedMass, Model, ScalarMass, ScalarSpring, Spring6
 from bayesupdate.fem.examples import example
 from bayesupdate.nastran import (
     LADDER_BDF_PARAMETERS,
@@ -411,3 +411,38 @@ def test_missing_file_bad_parameter_and_begin_bulk_without_cend(tmp_path):
     loose.write_text("TITLE = x\nBEGIN BULK\nGRID,1,,0.,0.,0.\nENDDATA\n")
     with pytest.raises(InputError, match="loose.bdf: BEGIN BULK without CEND"):
         read_bdf_model(loose)
+
+
+def test_write_model_bdf_round_trips_nastran_conventions(tmp_path):
+    # A lumped CBAR-like beam (translations only, no torsional inertia, shear factors),
+    # a lumped CBEAM-like beam (torsional inertia), a CROD with torsion, a CELAS between
+    # different components and a CMASS2: written and read back to the same K and M.
+    model = Model(name="conventions")
+    for nid, xyz in ((1, (0, 0, 0)), (2, (100, 0, 0)), (3, (200, 0, 0)), (4, (200, 50, 0))):
+        model.add_node(nid, *xyz)
+    sec = dict(E=7.0e4, nu=0.33, A=10.0, I1=20.0, I2=30.0, J=40.0, rho=2.7e-9)
+    model.add(Beam3D(1, (1, 2), dict(sec), v=(0, 0, 1), lumped=True, lumped_rotations=False,
+                     torsional_inertia=False, shear=(0.8, 0.7), group="bar"))
+    model.add(Beam3D(2, (2, 3), dict(sec), v=(0, 0, 1), lumped=True, lumped_rotations=False,
+                     group="beam"))
+    model.add(Bar(3, (3, 4), {"E": 7.0e4, "A": 5.0, "J": 8.0, "nu": 0.33, "rho": 2.7e-9},
+                  lumped=True, group="rod"))
+    model.add(ScalarSpring(4, (4, 1), {"k": 25.0}, label=("uz", "ux")))
+    model.add(ScalarMass(5, (4,), {"m": 3.0e-6}, label="uy"))
+    model.fix(1)
+    model.fix(4, ["ux", "rx", "rz"])  # no stiffness there: NASTRAN's AUTOSPC would remove them
+    d = read_bdf_deck(write_model_bdf(model, tmp_path / "conv.bdf"))
+    assert not any("AUTOSPC" in note for note in d.notes)
+    assert not d.coupled_mass
+    assert [d.model.elements[e].kind for e in (1, 2)] == ["beam3d", "beam3d"]
+    assert d.model.elements[1].shear == (0.8, 0.7) and not d.model.elements[1].torsional_inertia
+    a, b = d.model.assemble(), model.assemble()
+    assert a.dofs.free == b.dofs.free
+    assert rel(a.stiffness(dense=True), b.stiffness(dense=True)) < 1e-12
+    assert rel(a.mass(dense=True), b.mass(dense=True)) < 1e-12
+    hrz = Model()
+    hrz.add_node(1, 0.0)
+    hrz.add_node(2, 1.0)
+    hrz.add(Beam3D(1, (1, 2), dict(sec), v=(0, 0, 1), lumped=True))
+    with pytest.raises(InputError, match="HRZ lumped rotary mass has no NASTRAN counterpart"):
+        write_model_bdf(hrz, tmp_path / "hrz.bdf")

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..fem.dofs import DOF_LABELS
-from ..fem.elements import Bar, Beam3D, LumpedMass, ScalarSpring, Spring6
+from ..fem.elements import Bar, Beam3D, LumpedMass, ScalarMass, ScalarSpring, Spring6
 from ..fem.elements.spring import SPRING_RATES
 from ..fem.model import Model
 from .read import _FIELDS, _card_object, _coerce_all, _load, _pynastran_call, _quiet_bdf
@@ -153,10 +153,12 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
     """Write a Model of Beam3D, Bar, Spring6, ScalarSpring and LumpedMass as a BDF.
 
     A SOL 103 deck: MAT1 per material (G blank when it follows from ν),
-    PBEAM (K1 = K2 = 0.0: no shear flexibility) or PROD per element group and
+    PBEAM/CBEAM for a Beam3D with torsional inertia, PBAR/CBAR without (K1, K2
+    its shear factors), PROD/CROD (with J for torsion) per element group and
     section, PBUSH per group and rates with a CORD2R for non-basic spring
-    axes, CELAS2, CONM2, RBE2, SPC1 set 1 selected in case control, and
-    PARAM,COUPMASS,1 when the element mass is consistent.
+    axes, CELAS2, CMASS2, CONM2, RBE2, SPC1 set 1 selected in case control, and
+    PARAM,COUPMASS,1 when the element mass is consistent.  A lumped Beam3D with
+    HRZ rotary mass (NASTRAN has none) and linear constraints are refused.
 
     Parameters
     ----------
@@ -201,21 +203,37 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
             if isinstance(el, Beam3D):
                 if "Ip" in p:
                     raise InputError(f"beam3d element {eid}: a given Ip has no PBEAM field")
-                key = ("PBEAM", el.group, mid, p["A"], p["I1"], p["I2"], p["J"], p.get("nsm", 0))
-                if key not in props:
-                    props[key] = len(props) + 1
-                    bdf.add_pbeam(props[key], mid, [0.0], ["YES"], [p["A"]], [p["I1"]],
-                                  [p["I2"]], [0.0], [p["J"]], nsm=[p.get("nsm", 0.0)],
-                                  k1=0.0, k2=0.0, comment=f"group {el.group}")
-                bdf.add_cbeam(eid, props[key], list(el.nodes), list(el.v), None)
+                if el.lumped and el.lumped_rotations:
+                    raise InputError(f"beam3d element {eid}: the HRZ lumped rotary mass has no "
+                                     "NASTRAN counterpart (NASTRAN lumps translations only); "
+                                     "use lumped_rotations=False or the consistent mass")
+                k1, k2 = el.shear
+                if el.torsional_inertia:  # CBEAM: torsional inertia in both mass forms
+                    key = ("PBEAM", el.group, mid, p["A"], p["I1"], p["I2"], p["J"],
+                           p.get("nsm", 0), k1, k2)
+                    if key not in props:
+                        props[key] = len(props) + 1
+                        bdf.add_pbeam(props[key], mid, [0.0], ["YES"], [p["A"]], [p["I1"]],
+                                      [p["I2"]], [0.0], [p["J"]], nsm=[p.get("nsm", 0.0)],
+                                      k1=k1, k2=k2, comment=f"group {el.group}")
+                    bdf.add_cbeam(eid, props[key], list(el.nodes), list(el.v), None)
+                else:  # CBAR: no torsional inertia; K blank = no shear flexibility
+                    key = ("PBAR", el.group, mid, p["A"], p["I1"], p["I2"], p["J"],
+                           p.get("nsm", 0), k1, k2)
+                    if key not in props:
+                        props[key] = len(props) + 1
+                        bdf.add_pbar(props[key], mid, A=p["A"], i1=p["I1"], i2=p["I2"],
+                                     j=p["J"], nsm=p.get("nsm", 0.0), k1=k1 or 1e8,
+                                     k2=k2 or 1e8, comment=f"group {el.group}")
+                    bdf.add_cbar(eid, props[key], list(el.nodes), list(el.v), None)
             else:
                 if el.dim != 3:
                     raise InputError(f"bar element {eid}: only 3D bars have a CROD")
-                key = ("PROD", el.group, mid, p["A"], p.get("nsm", 0.0))
+                key = ("PROD", el.group, mid, p["A"], p.get("J", 0.0), p.get("nsm", 0.0))
                 if key not in props:
                     props[key] = len(props) + 1
-                    bdf.add_prod(props[key], mid, p["A"], nsm=p.get("nsm", 0.0),
-                                 comment=f"group {el.group}")
+                    bdf.add_prod(props[key], mid, p["A"], j=p.get("J", 0.0),
+                                 nsm=p.get("nsm", 0.0), comment=f"group {el.group}")
                 bdf.add_crod(eid, props[key], list(el.nodes))
         elif isinstance(el, Spring6):
             rates = tuple(p.get(r, 0.0) for r in SPRING_RATES)
@@ -234,10 +252,11 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
                 cid = coords[akey]
             bdf.add_cbush(eid, props[key], list(el.nodes) + [None] * (2 - len(el.nodes)),
                           None, None, cid=cid)
-        elif isinstance(el, ScalarSpring):
-            comp = DOF_LABELS.index(el.label) + 1
+        elif isinstance(el, (ScalarSpring, ScalarMass)):
+            comps = [DOF_LABELS.index(lab) + 1 for lab in el.labels] + [0]
             nodes = list(el.nodes) + [None] * (2 - len(el.nodes))
-            bdf.add_celas2(eid, p["k"], nodes, c1=comp, c2=comp if len(el.nodes) == 2 else 0)
+            add = bdf.add_celas2 if isinstance(el, ScalarSpring) else bdf.add_cmass2
+            add(eid, p["k" if isinstance(el, ScalarSpring) else "m"], nodes, comps[0], comps[1])
         elif isinstance(el, LumpedMass):
             if el.dim != 3:
                 raise InputError(f"lumped mass element {eid}: only dim=3 masses have a CONM2")
@@ -247,6 +266,8 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
             raise InputError(f"{el.kind} element {eid} has no NASTRAN card in this writer")
     if len(lumped) > 1:
         raise InputError("elements mix lumped and consistent mass; NASTRAN's COUPMASS is global")
+    if model.constraints:
+        raise InputError("linear constraints (RBE3) are not written; this writer has RBE2 only")
     next_eid = max(model.elements, default=0)
     for k, link in enumerate(model.rigid_links, start=1):
         cm = "".join(str(DOF_LABELS.index(lab) + 1) for lab in link.labels)
