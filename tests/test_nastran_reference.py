@@ -318,3 +318,87 @@ def test_massless_stick_model_updates_by_gauss_newton(tmp_path):
     assert doc["converged"]
     for name, value in truth.items():
         assert abs(doc["estimate"][name] - value) < 1e-4, doc["estimate"]
+
+
+# ------------------------------------------------------------- PBARL / PBEAML
+def _polygon(points):
+    """A and centroidal ∫y², ∫z², ∫yz of a polygon (z, y) by Green's theorem (shoelace)."""
+    z, y = np.array(points, dtype=float).T
+    z1, y1 = np.roll(z, -1), np.roll(y, -1)
+    a = z * y1 - z1 * y
+    A = a.sum() / 2
+    zc, yc = ((z + z1) * a).sum() / (6 * A), ((y + y1) * a).sum() / (6 * A)
+    iyy = ((y * y + y * y1 + y1 * y1) * a).sum() / 12 - A * yc * yc
+    izz = ((z * z + z * z1 + z1 * z1) * a).sum() / 12 - A * zc * zc
+    iyz = ((z * y1 + 2 * z * y + 2 * z1 * y1 + z1 * y) * a).sum() / 24 - A * yc * zc
+    return A, iyy, izz, iyz
+
+
+SECTIONS = {  # type: (DIMi, outline (z, y) counter-clockwise after the QRG figures, J by hand)
+    "BAR": ([3.0, 5.0], [(0, 0), (3, 0), (3, 5), (0, 5)],
+            5 * 27 * (1 / 3 - 0.21 * 3 / 5 * (1 - 81 / (12 * 625)))),
+    "BOX": ([4.0, 6.0, 0.5, 0.3], None,
+            2 * 0.3 * 0.5 * 3.7**2 * 5.5**2 / (4 * 0.3 + 6 * 0.5 - 0.09 - 0.25)),
+    "I": ([10.0, 6.0, 4.0, 0.5, 0.8, 0.6],
+          [(-3, 0), (3, 0), (3, 0.8), (0.25, 0.8), (0.25, 9.4), (2, 9.4), (2, 10), (-2, 10),
+           (-2, 9.4), (-0.25, 9.4), (-0.25, 0.8), (-3, 0.8)],
+          (4 * 0.6**3 + 6 * 0.8**3 + 9.3 * 0.5**3) / 3),
+    "CHAN": ([5.0, 8.0, 0.6, 0.7],
+             [(0, 0), (5, 0), (5, 0.7), (0.6, 0.7), (0.6, 7.3), (5, 7.3), (5, 8), (0, 8)],
+             (2 * 4.7 * 0.7**3 + 7.3 * 0.6**3) / 3),
+    "T": ([6.0, 8.0, 1.0, 0.5], [(-0.25, 0), (0.25, 0), (0.25, 7), (3, 7), (3, 8), (-3, 8),
+                                 (-3, 7), (-0.25, 7)],
+          (6 * 1.0 + 7.5 * 0.125) / 3),
+    "L": ([5.0, 7.0, 0.6, 0.4], [(0, 0), (5, 0), (5, 0.6), (0.4, 0.6), (0.4, 7), (0, 7)],
+          (4.8 * 0.6**3 + 6.7 * 0.4**3) / 3),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(SECTIONS))
+def test_pbarl_section_properties_against_the_outline(tmp_path, kind):
+    # A, I1 = ∫y², I2 = ∫z², I12 = ∫yz of the outline by Green's theorem (an
+    # independent computation); J by hand from the library formula (module docstring
+    # of bayesupdate.nastran.sections).  ROD and TUBE: πr⁴/4, πr⁴/2.
+    from bayesupdate.nastran.sections import section_properties
+
+    dims, outline, j = SECTIONS[kind]
+    if outline is None:  # BOX: outer minus inner rectangle
+        b, h, t1, t2 = dims
+        exact = (b * h - (b - 2 * t2) * (h - 2 * t1), (b * h**3 - (b - 2 * t2) * (h - 2 * t1)**3)
+                 / 12, (h * b**3 - (h - 2 * t1) * (b - 2 * t2)**3) / 12, 0.0)
+    else:
+        exact = _polygon(outline)
+    got = section_properties(kind, dims)
+    np.testing.assert_allclose(got[:3], exact[:3], rtol=1e-12)
+    assert abs(got[3] - exact[3]) <= 1e-12 * got[1]
+    assert got[4] == pytest.approx(j, rel=1e-12)
+    r = section_properties("ROD", [2.0])
+    np.testing.assert_allclose(r, [4 * np.pi, 4 * np.pi, 4 * np.pi, 0.0, 8 * np.pi], rtol=1e-15)
+    t = section_properties("TUBE", [2.0, 1.5])
+    np.testing.assert_allclose(t[1], np.pi * (16 - 1.5**4) / 4, rtol=1e-15)
+
+
+def test_pbarl_angle_cantilever_bends_about_its_principal_axes(tmp_path):
+    # One lumped CBAR, PBARL L (I12 != 0), tip CONM2 mass m, clamped: the tip compliance
+    # in (y, z) is L³/(3E(I1 I2 - I12²)) [[I2, -I12], [-I12, I1]] (unsymmetric bending,
+    # ε = -y v'' - z w''), so λ = 1/(m μ) for its eigenvalues μ; axial λ = EA/(L m).
+    # The PBEAML form gives the same (plus the torsion it carries).
+    from bayesupdate.nastran.sections import section_properties
+
+    dims = [5.0, 7.0, 0.6, 0.4]
+    A_, i1, i2, i12, _ = section_properties("L", dims)
+    m = 0.05
+    bulk = (f"GRID,1,,0.,0.,0.\nGRID,2,,{L},0.,0.\nCBAR,1,10,1,2,0.,1.,0.\n"
+            f"PBARL,10,1,,L\n,{','.join(map(str, dims))}\nMAT1,1,{E},,{NU}\n"
+            f"SPC1,1,123456,1\nCONM2,2,2,,{m}\n")
+    d = read_bdf_deck(deck(tmp_path, bulk))
+    assert any("PBARL/PBEAML" in note for note in d.notes)
+    pm = d.model.assemble()
+    sol = solve_modes(pm.stiffness(), pm.mass(), 3)
+    C = L**3 / (3 * E * (i1 * i2 - i12**2)) * np.array([[i2, -i12], [-i12, i1]])
+    exact = np.sort([*(1 / (m * np.linalg.eigvalsh(C))), E * A_ / (L * m)])
+    np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-10)
+    beam = bulk.replace("CBAR", "CBEAM").replace("PBARL,10,1,,L", "PBEAML,10,1,,L")
+    pm = read_bdf_model(deck(tmp_path, beam, "beaml.bdf")).assemble()
+    sol = solve_modes(pm.stiffness(), pm.mass(), 3)
+    np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-10)

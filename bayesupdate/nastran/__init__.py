@@ -16,7 +16,10 @@ Cards and their semantics (MSC/NX Quick Reference Guide):
 * ``CBAR``/``PBAR``, ``CBEAM``/``PBEAM`` (constant section) →
   :class:`~bayesupdate.fem.elements.Beam3D` with v from X1..X3 or from G0
   (``v = x(G0) - x(GA)``).  I1 bends in plane 1 (element x–y, about z), as in
-  Beam3D.  Refused: offsets WA/WB, pin flags, I12 ≠ 0, tapered PBEAM, warping,
+  Beam3D.  ``PBARL``/``PBEAML`` for BAR, ROD, TUBE, I, BOX, CHAN, T, L
+  (:mod:`.sections`).  I12 ≠ 0 (PBAR, or an L section) turns the section to its
+  principal axes (exact for Euler–Bernoulli bending; K1/K2 then ignored, as
+  NASTRAN does).  Refused: offsets WA/WB, pin flags, tapered PBEAM, warping,
   NSI, NSM or neutral-axis offsets.  Shear flexibility as NASTRAN means it:
   PBAR K1/K2 blank (or 0.0) is none, a value is the Timoshenko shear factor;
   PBEAM K1/K2 blank is 1.0 (QRG Remark 12), 0.0 none.  ``shear="neglect"``

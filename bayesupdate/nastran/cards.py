@@ -16,6 +16,7 @@ import numpy as np
 from ..errors import InputError
 from ..fem.dofs import DOF_LABELS
 from ..fem.elements import Bar, Beam3D, LumpedMass, ScalarMass, ScalarSpring, Spring6
+from ..fem.elements.beam3d import beam_axes
 from ..fem.elements.spring import SPRING_RATES
 from ..fem.model import Model
 from .sections import beam_section
@@ -238,8 +239,7 @@ class CardReader:
         section = beam_section(prop, self)
         mat = self.material(prop.mid_ref)
         if section["I12"] != 0.0:
-            raise InputError(f"{prop.type} {prop.pid}: product of inertia I12 = "
-                             f"{section['I12']:.6g} is not supported (principal axes only)")
+            v = self.principal_axes(section, el, v)
         if mat["G"] <= 0.0:
             raise InputError(f"MAT1 {prop.mid}: shear modulus G is 0 (G and NU blank); give G "
                              "or NU")
@@ -256,6 +256,28 @@ class CardReader:
                               lumped=not self.coupled, lumped_rotations=False,
                               torsional_inertia=el.type == "CBEAM", shear=shear))
         self.material_of[el.eid] = prop.mid
+
+    def principal_axes(self, section: dict, el, v: np.ndarray) -> np.ndarray:
+        """Turn a section with I12 ≠ 0 to its principal axes; the new orientation vector.
+
+        The bending energy E/2 (I1 v''² + 2 I12 v'' w'' + I2 w''²) (ε = −y v'' − z w'')
+        is diagonal in axes turned by α about x, tan 2α = 2 I12 / (I1 − I2): y' = cos α
+        y + sin α z, I1' = c² I1 + 2 s c I12 + s² I2, I2' = s² I1 − 2 s c I12 + c² I2,
+        exact for Euler–Bernoulli bending (the mass is unchanged: I1' + I2' = I1 + I2).
+        NASTRAN ignores K1, K2 when I12 ≠ 0 (PBAR Remark 5); so does this.
+        """
+        i1, i2, i12 = section["I1"], section["I2"], section["I12"]
+        alpha = 0.5 * np.arctan2(2 * i12, i1 - i2)
+        c, s = np.cos(alpha), np.sin(alpha)
+        section["I1"] = c * c * i1 + 2 * s * c * i12 + s * s * i2
+        section["I2"] = s * s * i1 - 2 * s * c * i12 + c * c * i2
+        section["I12"] = 0.0
+        if any(section["K"]):
+            self.note_once(f"{el.pid_ref.type} {el.pid}: K1/K2 ignored (I12 is not 0, as in "
+                           "NASTRAN)")
+        section["K"] = (0.0, 0.0)
+        axes = beam_axes(self.model.coords(el.nodes), v, f"{el.type} {el.eid}")
+        return c * axes[1] + s * axes[2]
 
     def _terminals(self, el, what: str) -> tuple[tuple[int, ...], tuple[str, ...]]:
         """The grids and components of a scalar element (CELAS, CMASS), grounded ends dropped."""
