@@ -21,7 +21,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..dofs import DOF_LABELS, ModelError
-from .base import Element, Term, check_positive, element_length
+from .base import Element, Term, check_positive, element_length, set_shear_modulus
 
 __all__ = ["Bar"]
 
@@ -63,13 +63,7 @@ class Bar(Element):
         check_positive(self, "rho", "nsm", allow_zero=True)
         if torsion:
             check_positive(self, "J")
-            if "G" not in self.props:
-                nu = self.props.get("nu", 0.3)
-                if not -1.0 < nu < 0.5:
-                    raise ModelError(f"bar element {self.id}: Poisson ratio nu = {nu} "
-                                     "must lie in (-1, 0.5)")
-                self.props["G"] = self.props["E"] / (2.0 * (1.0 + nu))
-            check_positive(self, "G")
+            set_shear_modulus(self)
 
     def property_names(self) -> set[str]:
         """Properties named by this element's terms (``nu`` only sets the default G)."""

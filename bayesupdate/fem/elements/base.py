@@ -18,7 +18,7 @@ import numpy as np
 
 from ..dofs import DOF_LABELS, ModelError
 
-__all__ = ["Term", "Element", "check_positive", "element_length"]
+__all__ = ["Term", "Element", "check_positive", "element_length", "set_shear_modulus"]
 
 
 @dataclass(frozen=True)
@@ -115,6 +115,21 @@ def check_positive(element: Element, *names: str, allow_zero: bool = False) -> N
                 f"{element.kind} element {element.id}: property {name} = {value!r} "
                 f"must be {'non-negative' if allow_zero else 'positive'}"
             )
+
+
+def set_shear_modulus(element: Element) -> None:
+    """Give ``props["G"]`` its default ``E / (2 (1 + nu))`` (``nu`` default 0.3) and check it.
+
+    A given ``G`` wins over ``nu``; ``G`` is stored in ``props`` so that terms name it.
+    """
+    p = element.props
+    if "G" not in p:
+        nu = p.get("nu", 0.3)
+        if not -1.0 < nu < 0.5:
+            raise ModelError(f"{element.kind} element {element.id}: Poisson ratio nu = {nu} "
+                             "must lie in (-1, 0.5)")
+        p["G"] = p["E"] / (2.0 * (1.0 + nu))
+    check_positive(element, "G")
 
 
 def element_length(element: Element, coords: np.ndarray) -> float:

@@ -51,7 +51,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..dofs import ModelError
-from .base import Element, Term, check_positive, element_length
+from .base import Element, Term, check_positive, element_length, set_shear_modulus
 from .beam2d import embed, hermite_mass, hermite_stiffness, rod_mass, rod_stiffness
 
 __all__ = ["Beam3D", "beam_axes"]
@@ -154,13 +154,7 @@ class Beam3D(Element):
                              "must be three finite numbers, not all zero")
         self.v = tuple(v.tolist())
         check_positive(self, "E", "A", "I1", "I2", "J")
-        if "G" not in self.props:
-            nu = self.props.get("nu", 0.3)
-            if not -1.0 < nu < 0.5:
-                raise ModelError(f"beam3d element {self.id}: Poisson ratio nu = {nu} "
-                                 "must lie in (-1, 0.5)")
-            self.props["G"] = self.props["E"] / (2.0 * (1.0 + nu))
-        check_positive(self, "G")
+        set_shear_modulus(self)
         if "Ip" in self.props:
             check_positive(self, "Ip")
         check_positive(self, "rho", "nsm", allow_zero=True)

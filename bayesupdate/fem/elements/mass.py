@@ -16,7 +16,7 @@ import numpy as np
 
 from ..dofs import ModelError
 from .base import Element, Term, check_positive
-from .spring import scalar_dofs, scalar_pair
+from .spring import ScalarElement
 
 __all__ = ["LumpedMass", "ScalarMass"]
 
@@ -103,39 +103,17 @@ class LumpedMass(Element):
 
 
 @dataclass
-class ScalarMass(Element):
+class ScalarMass(ScalarElement):
     """Scalar mass ``m`` on one DOF of a node, or between one DOF each of two nodes.
 
     NASTRAN CMASS1/CMASS2: grounded, ``[m]`` on the DOF; between two terminals,
     ``m (e_a − e_b)(e_a − e_b)ᵀ`` (MSC QRG, CMASS1 Remark 7: M on the diagonal, −M
-    off it).  Property ``m``; term ``("m",)``; no stiffness.
-
-    Parameters
-    ----------
-    label : str or tuple of str
-        The DOF label at every node, or one per node (NASTRAN C1, C2).
+    off it).  Property ``m``; term ``("m",)``; no stiffness.  ``label`` as for
+    :class:`~bayesupdate.fem.elements.spring.ScalarElement`.
     """
-
-    label: str | tuple[str, ...] = "ux"
 
     kind: ClassVar[str] = "scalar mass"
     required: ClassVar[tuple[str, ...]] = ("m",)
-
-    def __post_init__(self) -> None:
-        self.nodes = tuple(int(n) for n in self.nodes)
-        labels, self.dofs = scalar_dofs(self, self.label, self.kind)
-        self.label = labels[0] if len(set(labels)) == 1 else labels
-        super().__post_init__()
-        check_positive(self, "m")
-
-    @property
-    def labels(self) -> tuple[str, ...]:
-        """The label at each node."""
-        return (self.label,) * len(self.nodes) if isinstance(self.label, str) else self.label
-
-    def property_names(self) -> set[str]:
-        """``{"m"}``."""
-        return {"m"}
 
     def terms(self, coords: np.ndarray) -> tuple[list[Term], list[Term]]:
         """No stiffness; mass term ``("m",)``.
@@ -149,4 +127,4 @@ class ScalarMass(Element):
         -------
         stiffness, mass : list of Term
         """
-        return [], [Term(("m",), scalar_pair(self.props["m"], self.labels, self.dofs))]
+        return [], [Term(("m",), self.matrix())]

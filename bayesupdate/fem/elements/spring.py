@@ -28,7 +28,8 @@ import numpy as np
 from ..dofs import DOF_LABELS, ModelError, label_index
 from .base import Element, Term, check_positive
 
-__all__ = ["Spring6", "ScalarSpring", "SPRING_RATES", "scalar_dofs", "scalar_pair"]
+__all__ = ["Spring6", "ScalarElement", "ScalarSpring", "SPRING_RATES", "scalar_dofs",
+           "scalar_pair"]
 
 SPRING_RATES: tuple[str, ...] = ("k_ux", "k_uy", "k_uz", "k_rx", "k_ry", "k_rz")
 
@@ -162,16 +163,44 @@ class Spring6(Element):
 
 
 @dataclass
-class ScalarSpring(Element):
-    """Scalar spring ``k`` between one DOF of each of two nodes, or from one node to ground.
-
-    Properties: ``k`` (N/mm for a translation, N·mm/rad for a rotation).
+class ScalarElement(Element):
+    """Base of the scalar (two-terminal) elements: one DOF at each of one or two nodes.
 
     Parameters
     ----------
     label : str or tuple of str
         The DOF label (``ux .. rz``, or NASTRAN component 1..6) at every node, or
         one per node ``(label_a, label_b)`` (NASTRAN C1, C2, which may differ).
+    """
+
+    label: str | tuple[str, ...] = "ux"
+
+    def __post_init__(self) -> None:
+        self.nodes = tuple(int(n) for n in self.nodes)
+        labels, self.dofs = scalar_dofs(self, self.label, self.kind)
+        self.label = labels[0] if len(set(labels)) == 1 else labels
+        super().__post_init__()
+        check_positive(self, *self.required)
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The label at each node."""
+        return (self.label,) * len(self.nodes) if isinstance(self.label, str) else self.label
+
+    def property_names(self) -> set[str]:
+        """The one property (``k`` or ``m``)."""
+        return set(self.required)
+
+    def matrix(self) -> np.ndarray:
+        """``value (e_a − e_b)(e_a − e_b)ᵀ`` (or ``[value]`` grounded) on the element's DOFs."""
+        return scalar_pair(self.props[self.required[0]], self.labels, self.dofs)
+
+
+@dataclass
+class ScalarSpring(ScalarElement):
+    """Scalar spring ``k`` between one DOF of each of two nodes, or from one node to ground.
+
+    Properties: ``k`` (N/mm for a translation, N·mm/rad for a rotation).
 
     Notes
     -----
@@ -182,26 +211,8 @@ class ScalarSpring(Element):
     its element set (the model's ``k`` alias).
     """
 
-    label: str | tuple[str, ...] = "ux"
-
     kind: ClassVar[str] = "scalar spring"
     required: ClassVar[tuple[str, ...]] = ("k",)
-
-    def __post_init__(self) -> None:
-        self.nodes = tuple(int(n) for n in self.nodes)
-        labels, self.dofs = scalar_dofs(self, self.label, self.kind)
-        self.label = labels[0] if len(set(labels)) == 1 else labels
-        super().__post_init__()
-        check_positive(self, "k")
-
-    @property
-    def labels(self) -> tuple[str, ...]:
-        """The label at each node."""
-        return (self.label,) * len(self.nodes) if isinstance(self.label, str) else self.label
-
-    def property_names(self) -> set[str]:
-        """``{"k"}``."""
-        return {"k"}
 
     def terms(self, coords: np.ndarray) -> tuple[list[Term], list[Term]]:
         """Stiffness term ``("k",)``; no mass.
@@ -216,4 +227,4 @@ class ScalarSpring(Element):
         stiffness, mass : list of Term
             Matrices of shape ``(n_nodes * n_labels, n_nodes * n_labels)``.
         """
-        return [Term(("k",), scalar_pair(self.props["k"], self.labels, self.dofs))], []
+        return [Term(("k",), self.matrix())], []
