@@ -402,3 +402,16 @@ def test_pbarl_angle_cantilever_bends_about_its_principal_axes(tmp_path):
     pm = read_bdf_model(deck(tmp_path, beam, "beaml.bdf")).assemble()
     sol = solve_modes(pm.stiffness(), pm.mass(), 3)
     np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-10)
+
+
+def test_an_oblique_massless_mechanism_is_named_by_grid_and_component(tmp_path):
+    # A torsion rod at 45 degrees in x-y: grid 2's rotations have no mass, rz no stiffness
+    # (AUTOSPC removes it) and rx, ry only the torsion about (1, 1, 0)/√2, so the rotation
+    # about (1, -1, 0)/√2 has neither: refused naming GRID 2, components 45 and the file.
+    bulk = (f"GRID,1,,0.,0.,0.\nGRID,2,,100.,100.,0.\nCROD,1,5,1,2\nPROD,5,1,{A},{J}\n"
+            f"MAT1,1,{E},,{NU},{RHO}\nSPC1,1,123456,1\n")
+    with pytest.raises(Exception) as info:
+        read_bdf_model(deck(tmp_path, bulk, "oblique.bdf"))
+    text = str(info.value)
+    assert "oblique.bdf" in text and "GRID 2: components 45 have no mass and no stiffness" in text
+    assert "\n" not in text

@@ -132,6 +132,8 @@ class CardReader:
         if self.autospc:
             self.guarded("AUTOSPC", self.auto_spc)
             self.fail()
+        self.guarded("massless DOFs", self.check_massless)
+        self.fail()
         if self.shear_flexible:
             self.notes.append("transverse shear flexibility (Timoshenko beam) from K1/K2 of "
                               + ", ".join(self.shear_flexible))
@@ -479,6 +481,37 @@ class CardReader:
                                          f"{node} is not a grid DOF 1..6")
                     self.model.fix(int(node), labels)
         self.spc_sets = tuple(sorted(set(sets)))
+
+    def check_massless(self) -> None:
+        """Refuse a grid whose massless components have a singular stiffness, by name.
+
+        Massless DOFs are legal (the eigen-solution condenses them), but a motion
+        with neither mass nor stiffness has no eigenvalue; NASTRAN's AUTOSPC
+        removes such motions only along coordinate axes (as :meth:`auto_spc`
+        does), so an oblique one (torsion-only rods meeting at an angle) is
+        refused here, naming the grid and its components.
+        """
+        pm = self.model.assemble()
+        K, M = pm.stiffness(), pm.mass()
+        massless = np.flatnonzero(M.diagonal() == 0.0)
+        by_node: dict[int, list[int]] = {}
+        for k in massless:
+            by_node.setdefault(pm.dofs.pair(int(k))[0], []).append(int(k))
+        for node, idx in sorted(by_node.items()):
+            if len(idx) < 2:
+                continue  # a single DOF: AUTOSPC has removed it if it had no stiffness
+            block = K[idx][:, idx].toarray()
+            w, v = np.linalg.eigh(0.5 * (block + block.T))
+            if w[0] > 1e-10 * max(w[-1], 0.0):
+                continue
+            labels = [pm.dofs.pair(k)[1] for k in idx]
+            comps = "".join(str(DOF_LABELS.index(lab) + 1) for lab in labels)
+            direction = ", ".join(f"{lab} {c:.3g}" for lab, c in zip(labels, v[:, 0])
+                                  if abs(c) > 1e-9)
+            raise InputError(f"GRID {node}: components {comps} have no mass and no stiffness "
+                             f"along ({direction}), a direction that is not a coordinate axis "
+                             "(AUTOSPC cannot remove it); give it stiffness or mass, or "
+                             "constrain it")
 
     def auto_spc(self) -> None:
         """NASTRAN's PARAM,AUTOSPC,YES (the SOL 103 default): constrain DOFs without stiffness.
