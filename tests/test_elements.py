@@ -18,6 +18,7 @@ from bayesupdate.fem import (
     Beam3D,
     LumpedMass,
     Model,
+    ScalarMass,
     ScalarSpring,
     Spring6,
 )
@@ -344,3 +345,49 @@ def test_lumped_mass_dofs_and_terms():
     np.testing.assert_array_equal(terms[0].matrix, np.diag([1.0, 1, 1, 0]))
     np.testing.assert_array_equal(terms[1].matrix, np.diag([0.0, 0, 0, 2]))
     assert [t.props for t in terms] == [("m",), ("Iyy",)]
+
+
+def test_scalar_spring_and_mass_between_different_components():
+    # NASTRAN CELAS/CMASS with C1 != C2: k (u_a - u_b)^2 and m (u_a - u_b)^2 on the two
+    # DOFs; grounded: k u_a^2, m u_a^2.  Two nodes, spring uz(1)-ux(2) k, grounded springs
+    # k0 on both, grounded masses m1 on uz(1), m2 on ux(2): K = [[k0+k, -k], [-k, k0+k]],
+    # M = diag(m1, m2) (+ the coupled CMASS mc: M += mc [[1, -1], [-1, 1]]).
+    k, k0, m1, m2, mc = 50.0, 20.0, 2.0, 3.0, 0.5
+    m = Model()
+    m.add_node(1, 0.0)
+    m.add_node(2, 1.0)
+    m.add(ScalarSpring(1, (1, 2), {"k": k}, label=("uz", "ux")))
+    m.add(ScalarSpring(2, (1,), {"k": k0}, label="uz"))
+    m.add(ScalarSpring(3, (2,), {"k": k0}, label="ux"))
+    m.add(ScalarMass(4, (1,), {"m": m1}, label="uz"))
+    m.add(ScalarMass(5, (2,), {"m": m2}, label="ux"))
+    m.add(ScalarMass(6, (1, 2), {"m": mc}, label=("3", "1")))
+    m.fix(1, ["ux"])
+    m.fix(2, ["uz"])
+    pm = m.assemble()
+    assert pm.dofs.free == ((1, "uz"), (2, "ux"))
+    K = np.array([[k0 + k, -k], [-k, k0 + k]])
+    M = np.diag([m1, m2]) + mc * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    np.testing.assert_allclose(pm.stiffness(dense=True), K, rtol=1e-15)
+    np.testing.assert_allclose(pm.mass(dense=True), M, rtol=1e-15)
+    np.testing.assert_allclose(eigenvalues(m), sla.eigh(K, M, eigvals_only=True), rtol=1e-12)
+
+
+def test_timoshenko_cantilever_tip_flexibility_is_exact():
+    # One shear-flexible Beam3D (k1, k2), clamped: the tip flexibility of the stiffness
+    # matrix is that of the Timoshenko beam, L³/(3EI) + L/(kGA), in each plane (exact for
+    # end loads; Przemieniecki Eq. 5.115); k = 0 gives Euler-Bernoulli L³/(3EI).
+    E, G, A, I1, I2, J, L = 2.0e5, 8.0e4, 50.0, 400.0, 900.0, 300.0, 120.0
+    for shear in ((5 / 6, 0.9), (0.0, 0.0)):
+        m = Model()
+        m.add_node(1, 0.0)
+        m.add_node(2, L)
+        m.add(Beam3D(1, (1, 2), dict(E=E, G=G, A=A, I1=I1, I2=I2, J=J), v=(0, 1, 0),
+                     shear=shear))
+        m.fix(1)
+        pm = m.assemble()
+        F = np.linalg.inv(pm.stiffness(dense=True))
+        for label, inertia, k in (("uy", I1, shear[0]), ("uz", I2, shear[1])):
+            i = pm.dofs.index(2, label)
+            exact = L**3 / (3 * E * inertia) + (L / (k * G * A) if k else 0.0)
+            assert F[i, i] == pytest.approx(exact, rel=1e-12)
