@@ -445,3 +445,28 @@ def test_free_text_between_data_sets_is_skipped_as_pyuff_does(tmp_path, truss):
     np.testing.assert_array_equal(back.frequencies_hz, read_uff_modes(plain, pm.dofs)
                                   .frequencies_hz)
     assert back.meta["text_between"] == [text[:first_end].count("\n") + 1]
+
+
+def test_a_rotated_data_set_18_system_is_transformed_like_a_hand_rotation(tmp_path):
+    # Node 2 measures in system 5 of a data set 18: origin 0, +x point (0, 1, 0), +xz point
+    # (0, 0, 1), so e_x = global y, e_z = global z, e_y = e_z x e_x = -global x (a 90-degree
+    # turn about z).  Local values (a, b, c) are the global (-b, a, c): write the global
+    # shape turned by hand into node 2's system and read back the global shape.
+    glob = {1: (0.1, -0.2, 0.3), 2: (0.5, 0.25, -0.7), 3: (1.0, 0.4, 0.2)}
+    written = {n: ((v[1], -v[0], v[2]) if n == 2 else v) for n, v in glob.items()}
+    r = np.array([written[n] for n in (1, 2, 3)]).T
+    cs = pyuff.prepare_18(cs_num=[5], cs_type=[0], ref_cs_num=[0], color=[8], method=[1],
+                          cs_name=["turned"], ref_o=np.zeros((1, 3)),
+                          x_point=np.array([[0.0, 1.0, 0.0]]),
+                          xz_point=np.array([[0.0, 0.0, 1.0]]))
+    nodes = pyuff.prepare_2411(node_nums=np.array([1, 2, 3]), def_cs=np.zeros(3, int),
+                               disp_cs=np.array([0, 5, 0]), color=np.zeros(3, int),
+                               x=np.zeros(3), y=np.zeros(3), z=np.zeros(3))
+    path = _write(tmp_path / "turned.uff", [cs, nodes, _dataset55([1, 2, 3], r, 10.0, 1)])
+    back = read_uff_modes(path, _three_node_dofs())
+    dofs = _three_node_dofs()
+    got = {dofs.pair(k): v for k, v in zip(back.dofs, back.shapes[:, 0])}
+    for n, vals in glob.items():
+        for lab, v in zip(("ux", "uy", "uz"), vals):
+            assert got[(n, lab)] == pytest.approx(v, rel=1e-12, abs=1e-15)
+    assert back.meta["rotated_to_global"] == [2]

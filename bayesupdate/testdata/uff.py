@@ -21,9 +21,11 @@ Data sets read
     at nodes only (other locations are skipped and listed).
 ``15`` and ``2411`` (nodes)
     Node coordinates, kept in ``meta["nodes"]`` as ``{node: ndarray (3,)}``.
-    A measured node whose displacement coordinate system (``disp_cs``) is not
-    the global one is refused in one line: its values are components along
-    local axes (data sets 18, 2420), which are not transformed here.
+    A measured node whose displacement coordinate system (``disp_cs``) is a
+    rectangular system of a data set 18 (origin, +x point, +xz point, defined
+    in the global system) has its values rotated to global axes (listed in
+    ``meta["rotated_to_global"]``); any other local system (data set 2420,
+    cylindrical, undefined) is refused in one line, never read as global.
 ``58`` (functions at nodal DOFs, e.g. FRFs)
     Kept as the pyuff dictionaries in ``meta["frf"]`` (with ``read_frf``).
 
@@ -307,11 +309,12 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
     frf: list[dict] = []
     skipped: list[str] = []
     systems: dict[int, int] = {}
+    defined: dict[int, np.ndarray | str] = {}
     n55 = 0
     for i, kind in enumerate(types):
         line = _line(data, starts[i]) if i < len(starts) else "?"
         where = f"data set {i + 1} (type {kind}, line {line})"
-        wanted = kind in (15, 55, 2411, 2414) or (kind == 58 and read_frf)
+        wanted = kind in (15, 18, 55, 2411, 2414) or (kind == 58 and read_frf)
         if not wanted:
             skipped.append(f"{i + 1}:{kind}")
             continue
@@ -324,6 +327,8 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
         if kind in (15, 2411):
             nodes.update(_nodes_of(d, where))
             systems.update(_displacement_systems(d))
+        elif kind == 18:
+            defined.update(_cartesian_systems(d, where))
         elif kind == 58:
             frf.append(d)
         else:
@@ -342,25 +347,65 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
             raise _Problem(f"no mode shapes: {n55} data sets 55 or 2414 but none holds a mode "
                            "(analysis type 2, 3 or 7)")
         raise _Problem("no mode shapes: the file has no data set 55 or 2414")
-    _refuse_local_systems(modes, systems)
-    return {"modes": modes, "nodes": nodes, "frf": frf, "skipped": skipped,
+    rotated = _to_global(modes, systems, defined)
+    return {"rotated": rotated, "modes": modes, "nodes": nodes, "frf": frf, "skipped": skipped,
             "text_between": text_between}
 
 
-def _refuse_local_systems(modes: list[dict], systems: dict[int, int]) -> None:
-    """A measured node whose displacements are in a local system (15/2411) is refused.
+def _cartesian_systems(d: dict, where: str) -> dict[int, np.ndarray | str]:
+    """The systems of a data set 18: system → R (global = R @ local), or why not usable.
 
-    Its values are components along that system's axes (data set 18 or 2420);
-    read as global they would be wrong, and they are not transformed here.
+    Data set 18 defines each system by its origin, a point on its +x axis and a
+    point in its +xz plane, in a reference system: e_x along the first, e_z the
+    part of the second orthogonal to e_x, e_y = e_z × e_x.  Only rectangular
+    systems (type 0) defined in the global system (reference 0) are used.
     """
-    local = sorted({n for m in modes for (n, _), v in m["shape"].items()
-                    if v != 0 and n in systems})
-    if local:
-        n = local[0]
-        more = f" (and {len(local) - 1} more nodes)" if len(local) > 1 else ""
-        raise _Problem(f"test node {n}{more} has its displacements in local coordinate system "
-                       f"{systems[n]} (data set 15/2411 field disp_cs): transforming them to "
-                       "global axes is not supported; export the shapes in global components")
+    out: dict[int, np.ndarray | str] = {}
+    try:
+        rows = zip(d["cs_num"], d["cs_type"], d["ref_cs_num"], d["ref_o"], d["x_point"],
+                   d["xz_point"])
+        for num, kind, ref, o, px, pxz in rows:
+            if int(kind) != 0 or int(ref) != 0:
+                out[int(num)] = (f"type {int(kind)}, reference {int(ref)} (only rectangular "
+                                 "systems defined in the global one are used)")
+                continue
+            ex = np.asarray(px, float) - np.asarray(o, float)
+            w = np.asarray(pxz, float) - np.asarray(o, float)
+            ex = ex / np.linalg.norm(ex)
+            ez = w - (w @ ex) * ex
+            if not np.linalg.norm(ez) > 1e-9 * np.linalg.norm(w):
+                raise ValueError("the +xz point lies on the x axis")
+            ez = ez / np.linalg.norm(ez)
+            out[int(num)] = np.column_stack([ex, np.cross(ez, ex), ez])
+    except (KeyError, ValueError, TypeError) as err:
+        raise _Problem(f"{where} is malformed ({err})") from None
+    return out
+
+
+def _to_global(modes: list[dict], systems: dict[int, int], defined: dict) -> list[int]:
+    """Rotate the values of nodes with a local displacement system to global axes.
+
+    A node's values along a rectangular data set 18 system become R @ (x, y, z)
+    and R @ (rx, ry, rz); a system not defined by a data set 18 (for example by
+    a data set 2420) or not rectangular is refused in one line, never read as
+    global.  Returns the rotated nodes.
+    """
+    local = sorted({n for m in modes for (n, _) in m["shape"] if n in systems})
+    for n in local:
+        R = defined.get(systems[n])
+        if not isinstance(R, np.ndarray):
+            why = R if isinstance(R, str) else "not defined in a data set 18 of the file"
+            raise _Problem(f"test node {n} has its displacements in local coordinate system "
+                           f"{systems[n]} (data set 15/2411 disp_cs), {why}: it cannot be "
+                           "transformed to global axes; export the shapes in global "
+                           "components")
+        for m in modes:
+            for block in (0, 3):
+                keys = [(n, block + j) for j in range(3)]
+                if any(k in m["shape"] for k in keys):
+                    v = R @ np.array([m["shape"].get(k, 0.0) for k in keys], dtype=complex)
+                    m["shape"].update(zip(keys, v))
+    return local
 
 
 def _dominant_phase(psi: np.ndarray) -> tuple[np.ndarray, float]:
@@ -592,6 +637,8 @@ def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> 
     }
     if content.get("text_between"):
         meta["text_between"] = content["text_between"]
+    if content.get("rotated"):
+        meta["rotated_to_global"] = content["rotated"]
     if content["frf"]:
         meta["frf"] = content["frf"]
     return TestModes(
