@@ -415,3 +415,27 @@ def test_an_oblique_massless_mechanism_is_named_by_grid_and_component(tmp_path):
     text = str(info.value)
     assert "oblique.bdf" in text and "GRID 2: components 45 have no mass and no stiffness" in text
     assert "\n" not in text
+
+
+def test_rbe3_reference_grid_follows_the_weighted_average(tmp_path):
+    # RBE3: reference grid 4 at the centroid of grids 1-3 (an equilateral triangle), equal
+    # weights on components 123: the least-squares rigid fit moves the reference point
+    # with the mean translation of the three grids (Σ r_i = 0).  Each grid has springs k to
+    # ground in x, y, z; grid 4 carries a CONM2 of mass m: λ = 3k/m three times, the rest
+    # massless.
+    k, m, a = 50.0, 2.0, 100.0
+    c, s = -a / 2, a * np.sqrt(3) / 2
+    grids = f"GRID,1,,{a},0.,0.\nGRID,2,,{c},{s},0.\nGRID,3,,{c},{-s},0.\nGRID,4,,0.,0.,0.\n"
+    springs = "".join(f"CELAS2,{10 * g + d},{k},{g},{d}\n" for g in (1, 2, 3) for d in (1, 2, 3))
+    bulk = grids + springs + f"RBE3,20,,4,123456,1.,123,1,2\n,3\nCONM2,30,4,,{m}\n"
+    d = read_bdf_deck(deck(tmp_path, bulk + "SPC1,1,456,1\n", "rbe3.bdf"))
+    pm = d.model.assemble()
+    assert pm.dofs.n_dof == 9  # grids 1-3 translations; grid 4 is dependent
+    sol = solve_modes(pm.stiffness(), pm.mass(), 3)
+    np.testing.assert_allclose(sol.eigenvalues, [3 * k / m] * 3, rtol=1e-12)
+    assert sol.n_massless == 6
+    # grid 4 follows the mean: its uz row of T is (1/3, 1/3, 1/3) on the grids' uz
+    con = [cn for cn in d.model.constraints if cn.dependent == (4, "uz")][0]
+    weights = {dof: coef for dof, coef in con.terms}
+    for g in (1, 2, 3):
+        assert weights[(g, "uz")] == pytest.approx(1 / 3, rel=1e-12)
