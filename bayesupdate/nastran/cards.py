@@ -16,6 +16,7 @@ import numpy as np
 from ..errors import InputError
 from ..fem.dofs import DOF_LABELS
 from ..fem.elements import Bar, Beam3D, LumpedMass, ScalarMass, ScalarSpring, Spring6
+from ..fem.elements.beam3d import beam_axes
 from ..fem.elements.spring import SPRING_RATES
 from ..fem.model import Model
 from .sections import beam_section
@@ -131,6 +132,8 @@ class CardReader:
         if self.autospc:
             self.guarded("AUTOSPC", self.auto_spc)
             self.fail()
+        self.guarded("massless DOFs", self.check_massless)
+        self.fail()
         if self.shear_flexible:
             self.notes.append("transverse shear flexibility (Timoshenko beam) from K1/K2 of "
                               + ", ".join(self.shear_flexible))
@@ -238,8 +241,7 @@ class CardReader:
         section = beam_section(prop, self)
         mat = self.material(prop.mid_ref)
         if section["I12"] != 0.0:
-            raise InputError(f"{prop.type} {prop.pid}: product of inertia I12 = "
-                             f"{section['I12']:.6g} is not supported (principal axes only)")
+            v = self.principal_axes(section, el, v)
         if mat["G"] <= 0.0:
             raise InputError(f"MAT1 {prop.mid}: shear modulus G is 0 (G and NU blank); give G "
                              "or NU")
@@ -256,6 +258,28 @@ class CardReader:
                               lumped=not self.coupled, lumped_rotations=False,
                               torsional_inertia=el.type == "CBEAM", shear=shear))
         self.material_of[el.eid] = prop.mid
+
+    def principal_axes(self, section: dict, el, v: np.ndarray) -> np.ndarray:
+        """Turn a section with I12 ≠ 0 to its principal axes; the new orientation vector.
+
+        The bending energy E/2 (I1 v''² + 2 I12 v'' w'' + I2 w''²) (ε = −y v'' − z w'')
+        is diagonal in axes turned by α about x, tan 2α = 2 I12 / (I1 − I2): y' = cos α
+        y + sin α z, I1' = c² I1 + 2 s c I12 + s² I2, I2' = s² I1 − 2 s c I12 + c² I2,
+        exact for Euler–Bernoulli bending (the mass is unchanged: I1' + I2' = I1 + I2).
+        NASTRAN ignores K1, K2 when I12 ≠ 0 (PBAR Remark 5); so does this.
+        """
+        i1, i2, i12 = section["I1"], section["I2"], section["I12"]
+        alpha = 0.5 * np.arctan2(2 * i12, i1 - i2)
+        c, s = np.cos(alpha), np.sin(alpha)
+        section["I1"] = c * c * i1 + 2 * s * c * i12 + s * s * i2
+        section["I2"] = s * s * i1 - 2 * s * c * i12 + c * c * i2
+        section["I12"] = 0.0
+        if any(section["K"]):
+            self.note_once(f"{el.pid_ref.type} {el.pid}: K1/K2 ignored (I12 is not 0, as in "
+                           "NASTRAN)")
+        section["K"] = (0.0, 0.0)
+        axes = beam_axes(self.model.coords(el.nodes), v, f"{el.type} {el.eid}")
+        return c * axes[1] + s * axes[2]
 
     def _terminals(self, el, what: str) -> tuple[tuple[int, ...], tuple[str, ...]]:
         """The grids and components of a scalar element (CELAS, CMASS), grounded ends dropped."""
@@ -457,6 +481,37 @@ class CardReader:
                                          f"{node} is not a grid DOF 1..6")
                     self.model.fix(int(node), labels)
         self.spc_sets = tuple(sorted(set(sets)))
+
+    def check_massless(self) -> None:
+        """Refuse a grid whose massless components have a singular stiffness, by name.
+
+        Massless DOFs are legal (the eigen-solution condenses them), but a motion
+        with neither mass nor stiffness has no eigenvalue; NASTRAN's AUTOSPC
+        removes such motions only along coordinate axes (as :meth:`auto_spc`
+        does), so an oblique one (torsion-only rods meeting at an angle) is
+        refused here, naming the grid and its components.
+        """
+        pm = self.model.assemble()
+        K, M = pm.stiffness(), pm.mass()
+        massless = np.flatnonzero(M.diagonal() == 0.0)
+        by_node: dict[int, list[int]] = {}
+        for k in massless:
+            by_node.setdefault(pm.dofs.pair(int(k))[0], []).append(int(k))
+        for node, idx in sorted(by_node.items()):
+            if len(idx) < 2:
+                continue  # a single DOF: AUTOSPC has removed it if it had no stiffness
+            block = K[idx][:, idx].toarray()
+            w, v = np.linalg.eigh(0.5 * (block + block.T))
+            if w[0] > 1e-10 * max(w[-1], 0.0):
+                continue
+            labels = [pm.dofs.pair(k)[1] for k in idx]
+            comps = "".join(str(DOF_LABELS.index(lab) + 1) for lab in labels)
+            direction = ", ".join(f"{lab} {c:.3g}" for lab, c in zip(labels, v[:, 0])
+                                  if abs(c) > 1e-9)
+            raise InputError(f"GRID {node}: components {comps} have no mass and no stiffness "
+                             f"along ({direction}), a direction that is not a coordinate axis "
+                             "(AUTOSPC cannot remove it); give it stiffness or mass, or "
+                             "constrain it")
 
     def auto_spc(self) -> None:
         """NASTRAN's PARAM,AUTOSPC,YES (the SOL 103 default): constrain DOFs without stiffness.

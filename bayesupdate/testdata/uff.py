@@ -14,12 +14,23 @@ Data sets read
     (data characteristic 3), ``r4 r5 r6`` (rotations → ``rx ry rz``).  Data
     sets 55 of other analysis types (static, transient, frequency response)
     are not modes and are skipped (listed in ``meta["skipped_sets"]``).
+``2414`` (analysis data at nodes, as NX/Simcenter write normal modes)
+    Read as data set 55 is: analysis type 2 (normal mode, frequency from record
+    12 field 2, mode number record 10 field 6) or 3 and 7 (complex, eigenvalue
+    from record 13), data characteristic 2 or 3 (3 or 6 values per node), data
+    at nodes only (other locations are skipped and listed).
 ``15`` and ``2411`` (nodes)
     Node coordinates, kept in ``meta["nodes"]`` as ``{node: ndarray (3,)}``.
+    A measured node whose displacement coordinate system (``disp_cs``) is a
+    rectangular system of a data set 18 (origin, +x point, +xz point, defined
+    in the global system) has its values rotated to global axes (listed in
+    ``meta["rotated_to_global"]``); any other local system (data set 2420,
+    cylindrical, undefined) is refused in one line, never read as global.
 ``58`` (functions at nodal DOFs, e.g. FRFs)
     Kept as the pyuff dictionaries in ``meta["frf"]`` (with ``read_frf``).
 
-Other data set types are skipped.
+Other data set types are skipped.  Free text between data sets is skipped, as
+pyuff skips it (its first lines are kept in ``meta["text_between"]``).
 
 Which DOFs were measured
 ------------------------
@@ -75,6 +86,8 @@ import numpy as np
 
 from ..fem.dofs import DOF_LABELS, DofMap, ModelError, label_index
 from .modes import TestDataError, TestModes
+from .uff_sets import R_KEYS, as_dataset55, cartesian_systems, displacement_systems, to_global
+from .uff_sets import UffProblem as _Problem
 
 __all__ = ["read_uff_modes", "write_uff_modes", "UFF_SIGNIFICANT_DIGITS"]
 
@@ -82,12 +95,8 @@ __all__ = ["read_uff_modes", "write_uff_modes", "UFF_SIGNIFICANT_DIGITS"]
 UFF_SIGNIFICANT_DIGITS = 6
 #: Analysis types of dataset 55 that hold modes.
 _MODAL_TYPES = (2, 3, 7)
-_R_KEYS = ("r1", "r2", "r3", "r4", "r5", "r6")
+_R_KEYS = R_KEYS  # the pyuff data set 55 response keys
 _NEW_FILE_MODE = 0o644
-
-
-class _Problem(Exception):
-    """A problem in the file's content (wrapped with the file name)."""
 
 
 def _pyuff():
@@ -141,8 +150,12 @@ def _line(data: bytes, offset: int) -> int:
     return data.count(b"\n", 0, offset) + 1
 
 
-def _check_layout(data: bytes) -> None:
-    """Empty, not a UFF, truncated: what pyuff would silently accept."""
+def _check_layout(data: bytes) -> list[int]:
+    """Empty, not a UFF, truncated: what pyuff would silently accept.
+
+    Free text between data sets (Simufact writes some) is skipped by pyuff and
+    here too; the lines where it starts are returned (``meta["text_between"]``).
+    """
     if not data.strip():
         raise _Problem("empty file")
     tags = _delimiters(data)
@@ -159,11 +172,8 @@ def _check_layout(data: bytes) -> None:
     if tail.strip():
         raise _Problem(f"unexpected text after the last data set (line {_line(data, tags[-1])}); "
                        "truncated or corrupted file")
-    for a, b in zip(tags[1:-1:2], tags[2::2]):
-        between = data[a + 6:b]
-        if between.strip():
-            raise _Problem(f"text between data sets at line {_line(data, a) + 1}; "
-                           "truncated or corrupted file")
+    return [_line(data, a) + 1 for a, b in zip(tags[1:-1:2], tags[2::2])
+            if data[a + 6:b].strip()]
 
 
 # ------------------------------------------------------------------ reading
@@ -241,7 +251,7 @@ def _mode_of(d: dict, where: str) -> dict:
 
 def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
     data = path.read_bytes()
-    _check_layout(data)
+    text_between = _check_layout(data)
     pyuff = _pyuff()
     try:
         uff = rec(pyuff.UFF, str(path))
@@ -253,11 +263,13 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
     nodes: dict[int, np.ndarray] = {}
     frf: list[dict] = []
     skipped: list[str] = []
+    systems: dict[int, int] = {}
+    defined: dict[int, np.ndarray | str] = {}
     n55 = 0
     for i, kind in enumerate(types):
         line = _line(data, starts[i]) if i < len(starts) else "?"
         where = f"data set {i + 1} (type {kind}, line {line})"
-        wanted = kind in (15, 55, 2411) or (kind == 58 and read_frf)
+        wanted = kind in (15, 18, 55, 2411, 2414) or (kind == 58 and read_frf)
         if not wanted:
             skipped.append(f"{i + 1}:{kind}")
             continue
@@ -269,22 +281,30 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
             raise _Problem(f"{where} is malformed (pyuff cannot parse it)")
         if kind in (15, 2411):
             nodes.update(_nodes_of(d, where))
+            systems.update(displacement_systems(d))
+        elif kind == 18:
+            defined.update(cartesian_systems(d, where))
         elif kind == 58:
             frf.append(d)
         else:
             n55 += 1
-            if d.get("analysis_type") not in _MODAL_TYPES:
-                skipped.append(f"{i + 1}:55(analysis type {d.get('analysis_type')})")
+            if kind == 2414 and d.get("dataset_location") != 1:
+                skipped.append(f"{i + 1}:2414(location {d.get('dataset_location')})")
                 continue
-            m = _mode_of(d, where)
+            if d.get("analysis_type") not in _MODAL_TYPES:
+                skipped.append(f"{i + 1}:{kind}(analysis type {d.get('analysis_type')})")
+                continue
+            m = _mode_of(as_dataset55(d, where) if kind == 2414 else d, where)
             m["set"] = i + 1
             modes.append(m)
     if not modes:
         if n55:
-            raise _Problem(f"no mode shapes: {n55} data sets 55 but none holds a mode "
+            raise _Problem(f"no mode shapes: {n55} data sets 55 or 2414 but none holds a mode "
                            "(analysis type 2, 3 or 7)")
-        raise _Problem("no mode shapes: the file has no data set 55")
-    return {"modes": modes, "nodes": nodes, "frf": frf, "skipped": skipped}
+        raise _Problem("no mode shapes: the file has no data set 55 or 2414")
+    rotated = to_global(modes, systems, defined)
+    return {"rotated": rotated, "modes": modes, "nodes": nodes, "frf": frf, "skipped": skipped,
+            "text_between": text_between}
 
 
 def _dominant_phase(psi: np.ndarray) -> tuple[np.ndarray, float]:
@@ -514,6 +534,10 @@ def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> 
         "modal_mass": [all_modes[i]["modal_mass"] for i in picked],
         "skipped_sets": content["skipped"],
     }
+    if content.get("text_between"):
+        meta["text_between"] = content["text_between"]
+    if content.get("rotated"):
+        meta["rotated_to_global"] = content["rotated"]
     if content["frf"]:
         meta["frf"] = content["frf"]
     return TestModes(
@@ -541,7 +565,31 @@ def _modes_to_write(obj, dofmap: DofMap) -> tuple[np.ndarray, np.ndarray, np.nda
     return f, s, np.arange(dofmap.n_dof)
 
 
-def _datasets(freqs, shapes, dofs, dofmap: DofMap, node_coords, pyuff) -> list[dict]:
+def _mode_set(pyuff, dataset: int, i: int, freq: float, nodes: list[int], r: np.ndarray) -> dict:
+    """Mode ``i`` (0-based) as a data set 55 or 2414 (normal mode, real displacement)."""
+    ndv = r.shape[0]
+    ids = dict(id1="bayesupdate mode shapes", id2="NONE", id3="NONE", id4=f"mode {i + 1}",
+               id5="NONE", model_type=1, analysis_type=2)
+    if dataset == 55:
+        kwargs = {k: r[j].copy() for j, k in enumerate(_R_KEYS[:ndv])}
+        return pyuff.prepare_55(
+            **ids, data_ch=3 if ndv == 6 else 2, spec_data_type=8, data_type=2,
+            n_data_per_node=ndv, load_case=1, mode_n=i + 1, freq=float(freq), modal_m=0.0,
+            modal_damp_vis=0.0, modal_damp_his=0.0, node_nums=np.array(nodes, dtype=int),
+            **kwargs)
+    # 2414: record 10 field 5 load set, field 6 mode number; record 12 field 2 Hz
+    out = pyuff.prepare_2414(
+        analysis_dataset_label=i + 1, analysis_dataset_name=f"mode {i + 1}", dataset_location=1,
+        **ids, data_characteristic=3 if ndv == 6 else 2, result_type=8, data_type=2,
+        number_of_data_values_for_the_data_component=ndv, node_nums=np.array(nodes, dtype=int))
+    out.update(record10_field5=1, record10_field6=i + 1, record11_field1=0,
+               record12_field2=float(freq), data_at_node=[r[:, k].copy() for k in
+                                                          range(len(nodes))])
+    return out
+
+
+def _datasets(freqs, shapes, dofs, dofmap: DofMap, node_coords, pyuff,
+              dataset: int = 55) -> list[dict]:
     if not (np.all(np.isfinite(freqs)) and np.all(freqs > 0)):
         raise _Problem("every frequency must be finite and positive")
     if not np.all(np.isfinite(shapes)):
@@ -561,13 +609,7 @@ def _datasets(freqs, shapes, dofs, dofmap: DofMap, node_coords, pyuff) -> list[d
         r = np.zeros((ndv, len(nodes)))
         for (n, lab), v in zip(pairs, shapes[:, i]):
             r[label_index(lab), where[n]] = v
-        kwargs = {k: r[j].copy() for j, k in enumerate(_R_KEYS[:ndv])}
-        out.append(pyuff.prepare_55(
-            id1="bayesupdate mode shapes", id2="NONE", id3="NONE", id4=f"mode {i + 1}",
-            id5="NONE", model_type=1, analysis_type=2, data_ch=3 if ndv == 6 else 2,
-            spec_data_type=8, data_type=2, n_data_per_node=ndv, load_case=1, mode_n=i + 1,
-            freq=float(freqs[i]), modal_m=0.0, modal_damp_vis=0.0, modal_damp_his=0.0,
-            node_nums=np.array(nodes, dtype=int), **kwargs))
+        out.append(_mode_set(pyuff, dataset, i, float(freqs[i]), nodes, r))
     if node_coords is not None:
         ids = sorted(int(n) for n in node_coords)
         try:
@@ -589,8 +631,9 @@ def write_uff_modes(
     dofmap: DofMap,
     *,
     node_coords: Mapping[int, Sequence[float]] | None = None,
+    dataset: int = 55,
 ) -> list[str]:
-    """Write test or model modes as data sets 55 (plus 2411 nodes), atomically.
+    """Write test or model modes as data sets 55 or 2414 (plus 2411 nodes), atomically.
 
     Each mode is one data set 55 (normal mode, displacement, 3 values per node
     when only translations occur, 6 otherwise); DOFs not in the set are written
@@ -616,6 +659,9 @@ def write_uff_modes(
         Gives the ``(node, label)`` of every DOF index.
     node_coords : mapping, optional
         ``{node: (x, y, z)}``, written as data set 2411 (double precision).
+    dataset : {55, 2414}
+        Data set of the modes: 55 (data at nodes) or 2414 (analysis data at nodes,
+        as NX/Simcenter write normal modes); both keep six significant digits.
 
     Returns
     -------
@@ -632,11 +678,13 @@ def write_uff_modes(
     rec = _Recorder()
     tmp = None
     try:
+        if dataset not in (55, 2414):
+            raise _Problem(f"dataset={dataset!r}: modes are written as data set 55 or 2414")
         freqs, shapes, dofs = _modes_to_write(test_or_modes, dofmap)
         pyuff = _pyuff()
         try:
             sets = rec(_datasets, np.asarray(freqs, float), np.asarray(shapes, float),
-                       np.asarray(dofs, int), dofmap, node_coords, pyuff)
+                       np.asarray(dofs, int), dofmap, node_coords, pyuff, dataset)
         except (TypeError, ValueError) as err:  # prepare_* argument checks
             raise _Problem(f"cannot prepare the data sets ({err})") from None
         if not path.parent.is_dir():
