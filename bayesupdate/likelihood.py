@@ -1,9 +1,19 @@
 """Log-posterior densities for sampling the updated parameters (DESIGN.md §4).
 
-Every density is written in the parameters p themselves: **sampling is done in p
-directly, with no transform**, so there is no Jacobian term.  Positive
-parameters (``Parameter.positive``) get log π = −inf at p_j ≤ 0: the Gaussian
-prior of the paper is truncated to the physical support, nothing else.
+Every density of :class:`LogPosterior` is written in the parameters p
+themselves, with no Jacobian term.  Positive parameters (``Parameter.positive``)
+get log π = −inf at p_j ≤ 0: the Gaussian prior of the paper is truncated to the
+physical support, nothing else.
+
+The samplers do not move in p but in the unconstrained coordinates of
+:class:`LogTransform`, z_j = log p_j for a positive parameter and z_j = p_j for
+the others, and sample the density of z, :class:`Unconstrained`,
+
+    log π_z(z) = log π(p(z)) + Σ_{j positive} z_j,
+
+the second term being log |det ∂p/∂z| (∂p_j/∂z_j = p_j = e^{z_j}): the same
+distribution of p, with positivity no longer a boundary and a weakly identified
+stiffness (a one-sided ridge in p) a gentler ridge in log p.
 
 All densities share the prior of Eq. 34 (diagonal, from the parameters' prior
 COVs; a parameter without a prior gets a flat one),
@@ -96,7 +106,7 @@ from .testdata.covariance import frequency_covariance
 from .testdata.modes import TestModes
 from .update import prior_precision
 
-__all__ = ["KINDS", "Prior", "LogPosterior"]
+__all__ = ["KINDS", "Prior", "LogPosterior", "LogTransform", "Unconstrained"]
 
 KINDS = ("residual", "residual-marginal", "modal")
 _Q_CHOICES = ("eq34", "map")
@@ -322,12 +332,22 @@ class LogPosterior:
             shape = float(self._shape_weight * np.sum(1.0 - macs))
         return {"frequency": freq, "shape": shape}
 
+    @property
+    def positive(self) -> np.ndarray:
+        """Parameters that must stay positive, shape (n_p,) of bool (the prior's support)."""
+        return self.prior.positive
+
+    def unconstrained(self) -> Unconstrained:
+        """This density in the coordinates z of :class:`LogTransform` (log p where positive)."""
+        return Unconstrained(self, LogTransform(self.positive))
+
     # ------------------------------------------------------------- reports
     def describe(self) -> dict[str, str]:
         """The density and its options as strings (stored with the samples)."""
         out = {
             "kind": self.kind,
-            "parameterization": "p directly (no transform, no Jacobian)",
+            "parameterization": "density of p (no Jacobian); samplers add it in log p "
+                                "(Unconstrained)",
             "support": "positive parameters > 0",
             "weighting": self.problem.weighting,
         }
@@ -339,4 +359,147 @@ class LogPosterior:
             out["logdet_q"] = str(self.logdet_q)
             if self.q_at is not None:
                 out["q_at"] = " ".join(f"{v:.17g}" for v in self.q_at)
+        return out
+
+
+# ------------------------------------------------------ unconstrained coordinates
+class LogTransform:
+    """z = log p for the positive parameters, z = p for the others.
+
+    Parameters
+    ----------
+    positive : array_like of bool, shape (n_p,)
+        The parameters that are log-transformed.
+    """
+
+    def __init__(self, positive):
+        self.positive = np.array(positive, dtype=bool).ravel()
+
+    @property
+    def n_params(self) -> int:
+        """Number of parameters."""
+        return int(self.positive.size)
+
+    @property
+    def is_identity(self) -> bool:
+        """True when no parameter is transformed."""
+        return not bool(self.positive.any())
+
+    def to_z(self, p) -> np.ndarray:
+        """z of p (any leading shape, last axis n_p); NaN where a positive p_j ≤ 0."""
+        p = np.asarray(p, dtype=float)
+        z = p.copy()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            pos = p[..., self.positive]
+            z[..., self.positive] = np.where(pos > 0, np.log(np.where(pos > 0, pos, 1.0)),
+                                             np.nan)
+        return z
+
+    def to_p(self, z) -> np.ndarray:
+        """p of z (any leading shape, last axis n_p)."""
+        z = np.asarray(z, dtype=float)
+        p = z.copy()
+        p[..., self.positive] = np.exp(z[..., self.positive])
+        return p
+
+    def log_jacobian(self, z) -> np.ndarray | float:
+        """log |det ∂p/∂z| = Σ_{j positive} z_j (any leading shape)."""
+        z = np.asarray(z, dtype=float)
+        out = np.sum(z[..., self.positive], axis=-1)
+        return float(out) if np.ndim(out) == 0 else out
+
+    def gaussian_to_z(self, mean, cov) -> tuple[np.ndarray, np.ndarray]:
+        """N(mean, cov) in p carried to z to first order (delta method).
+
+        z̄ = z(mean), Σ_z = D Σ D with D = diag(1/mean_j where positive, 1 else).
+
+        Raises
+        ------
+        ValueError
+            If a positive parameter's mean is not > 0 (outside the support).
+        """
+        mean = np.asarray(mean, dtype=float).ravel()
+        cov = np.asarray(cov, dtype=float)
+        zbar = self.to_z(mean)
+        if not np.all(np.isfinite(zbar)):
+            raise ValueError("the start (Laplace) mean is outside the support: a positive "
+                             "parameter is not > 0")
+        d = np.where(self.positive, 1.0 / np.where(self.positive, mean, 1.0), 1.0)
+        return zbar, cov * d[:, None] * d[None, :]
+
+    def gaussian_to_p(self, mean_z, cov_z) -> tuple[np.ndarray, np.ndarray]:
+        """The inverse of :meth:`gaussian_to_z` (first order): p(z̄), D⁻¹ Σ_z D⁻¹."""
+        mean = self.to_p(mean_z)
+        d = np.where(self.positive, mean, 1.0)
+        return mean, np.asarray(cov_z, dtype=float) * d[:, None] * d[None, :]
+
+    def describe(self, names=None) -> str:
+        """Which parameters are sampled in log p (text)."""
+        if self.is_identity:
+            return "p (no transform)"
+        names = list(names) if names is not None else [f"p{j}" for j in range(self.n_params)]
+        logs = [n for n, pos in zip(names, self.positive) if pos]
+        rest = [n for n, pos in zip(names, self.positive) if not pos]
+        text = f"log p for {', '.join(logs)}"
+        return text + (f"; p for {', '.join(rest)}" if rest else "") + \
+            " (log-Jacobian sum log p included)"
+
+
+class Unconstrained:
+    """A log density of p as a density of z (:class:`LogTransform`), Jacobian included.
+
+    log π_z(z) = log π(p(z)) + Σ_{j positive} z_j.  Picklable when the density
+    is (pool workers get it once).
+
+    Parameters
+    ----------
+    logpost : callable
+        p (n_p,) → log π(p); a ``batch`` method (n, n_p) → (n,) is used by
+        :meth:`batch` when present.
+    transform : LogTransform
+    """
+
+    def __init__(self, logpost, transform: LogTransform):
+        self.logpost = logpost
+        self.transform = transform
+        n_p = transform.n_params
+        self.names = list(getattr(logpost, "names", [f"p{j}" for j in range(n_p)]))
+
+    def __call__(self, z) -> float:
+        """log π_z(z); −inf where log π is −inf or not finite."""
+        z = np.asarray(z, dtype=float)
+        if not np.all(np.isfinite(z)):
+            return -np.inf
+        out = float(self.logpost(self.transform.to_p(z))) + self.transform.log_jacobian(z)
+        return out if np.isfinite(out) else -np.inf
+
+    def batch(self, Z) -> np.ndarray:
+        """log π_z at every row of ``Z``, (n, n_p) → (n,)."""
+        Z = np.atleast_2d(np.asarray(Z, dtype=float))
+        fn = getattr(self.logpost, "batch", None)
+        if fn is None:
+            return np.array([self(z) for z in Z], dtype=float)
+        ok = np.all(np.isfinite(Z), axis=1)
+        out = np.full(Z.shape[0], -np.inf)
+        if ok.any():
+            vals = np.asarray(fn(self.transform.to_p(Z[ok])), dtype=float)
+            vals = vals + self.transform.log_jacobian(Z[ok])
+            out[ok] = np.where(np.isfinite(vals), vals, -np.inf)
+        return out
+
+    @property
+    def n_failed(self) -> int:
+        """Failed evaluations of the wrapped density (0 when it does not count them)."""
+        return int(getattr(self.logpost, "n_failed", 0))
+
+    @property
+    def last_error(self) -> str:
+        """The wrapped density's last failure message (empty when none)."""
+        return str(getattr(self.logpost, "last_error", ""))
+
+    def describe(self) -> dict[str, str]:
+        """The wrapped density's description, with the sampled coordinates."""
+        inner = getattr(self.logpost, "describe", None)
+        out = dict(inner()) if inner is not None else {}
+        out["parameterization"] = self.transform.describe(self.names)
         return out

@@ -149,7 +149,9 @@ def test_conjugate_linear_gaussian_ks(rng):
     res = sample(lp, start_mean=mean + 0.3, start_cov=4 * cov, walkers=16, steps=6000,
                  seed=int(rng.integers(2**31)), vectorize=True, progress=False)
     assert res.converged
-    thin = math.ceil(np.max(res.tau))
+    # KS assumes independent draws: thin at 4 tau (at 1 tau the Metropolis chains of the
+    # default scheme keep enough correlation to give p ~ 1e-4 on correct samples; measured)
+    thin = math.ceil(4 * np.max(res.tau))
     s = res.samples(thin=thin)
     sd = np.sqrt(np.diag(cov))
     for j in range(2):
@@ -193,9 +195,10 @@ def test_convergence_flag_and_max_steps(rng):
     kw = dict(start_mean=TOY_MEAN, start_cov=TOY_COV, walkers=16, seed=int(rng.integers(2**31)),
               vectorize=True, progress=False)
     short = sample(g, steps=200, **kw)
-    assert not short.converged and "raise steps" in short.reason
-    capped = sample(g, steps=200, max_steps=400, **kw)
-    assert not capped.converged and capped.n_steps == 400 and "max_steps" in capped.reason
+    assert not short.converged and "requested 200 steps" in short.reason
+    assert short.needed_steps > 200
+    capped = sample(g, steps=100, max_steps=150, **kw)  # 50 tau is about 340 steps here
+    assert not capped.converged and capped.n_steps == 150 and "max_steps" in capped.reason
     grown = sample(g, steps=200, max_steps=20000, **kw)
     assert grown.converged and grown.n_steps >= 50 * np.max(grown.tau)
     assert grown.n_steps < 20000
