@@ -338,7 +338,7 @@ class LogPosterior:
         return self.prior.positive
 
     def unconstrained(self) -> Unconstrained:
-        """This density in the coordinates z of :class:`LogTransform` (log p where positive)."""
+        """The density in the coordinates z of :class:`LogTransform` (log p where positive)."""
         return Unconstrained(self, LogTransform(self.positive))
 
     # ------------------------------------------------------------- reports

@@ -14,8 +14,9 @@ Coordinates
     a gentle ridge in log p.  ``transform="none"`` samples p itself.  Chains are
     returned and diagnosed in p (:class:`SampleResult`).
 Moves (``moves=``)
-    ``"laplace"`` (the default): a Metropolis ``emcee.moves.GaussianMove`` whose
-    proposal covariance is (2.38²/d) Σ_z, Σ_z the start (Laplace) covariance
+    ``"laplace"`` (the default): a Metropolis Gaussian move (:class:`GaussianMove`,
+    emcee's corrected: an independent draw for every walker) whose proposal
+    covariance is (2.38²/d) Σ_z, Σ_z the start (Laplace) covariance
     carried to z (delta method: D Q̂_p D, D = diag(1/p̂_j) for logged p_j), the
     Roberts–Gelman–Gilks scale that is optimal for a Gaussian target of
     dimension d; mixed with emcee's differential-evolution moves (``DEMove``,
@@ -105,8 +106,8 @@ import numpy as np
 
 from .likelihood import LogTransform, Unconstrained
 
-__all__ = ["LAPLACE_WEIGHTS", "MOVES", "SampleResult", "SnookerMove", "sample", "chain_diagnostics",
-           "laplace_at_mode", "laplace_moves", "to_inference_data"]
+__all__ = ["LAPLACE_WEIGHTS", "MOVES", "GaussianMove", "SampleResult", "SnookerMove", "sample",
+           "chain_diagnostics", "laplace_at_mode", "laplace_moves", "to_inference_data"]
 
 #: Rounds of redrawing the starting walkers that fall outside the support.
 _REDRAW_ROUNDS = 100
@@ -359,6 +360,37 @@ def _resolve_transform(logpost, transform, n_p: int) -> LogTransform:
     return out
 
 
+class _GaussianProposal:
+    """x* = x + L ξ with an independent ξ ~ N(0, I) for every walker (symmetric)."""
+
+    def __init__(self, cov: np.ndarray):
+        self.chol = _chol(np.asarray(cov, dtype=float), "the proposal covariance")
+
+    def __call__(self, x0, random):
+        return x0 + random.randn(*x0.shape) @ self.chol.T, np.zeros(len(x0))
+
+
+class GaussianMove(emcee.moves.MHMove):
+    """A Metropolis move with a Gaussian proposal N(x, Σ), drawn for each walker separately.
+
+    emcee 3.1.6's ``GaussianMove`` with a full covariance matrix draws ONE
+    displacement per step and adds it to every walker (``multivariate_normal``
+    without a size): each walker is still a valid Metropolis chain, but the
+    walkers move together, so the draws of one step are correlated and an ESS
+    or R̂ that takes the walkers as independent chains is wrong (measured: KS
+    p-values of 1e-4 on correct marginals, against 0.1–0.5 with this move).
+
+    Parameters
+    ----------
+    cov : ndarray, shape (d, d)
+        Σ, positive definite.
+    """
+
+    def __init__(self, cov: np.ndarray):
+        cov = np.asarray(cov, dtype=float)
+        super().__init__(_GaussianProposal(cov), ndim=cov.shape[0])
+
+
 class SnookerMove(emcee.moves.DESnookerMove):
     """emcee's DESnookerMove with the snooker update of ter Braak & Vrugt (2008) corrected.
 
@@ -395,7 +427,8 @@ class SnookerMove(emcee.moves.DESnookerMove):
 def laplace_moves(cov_z: np.ndarray, weights=LAPLACE_WEIGHTS) -> list:
     """The ``"laplace"`` moves: GaussianMove((2.38²/d) Σ_z), DEMove, a snooker move.
 
-    The snooker move is emcee's ``DESnookerMove`` corrected (:class:`SnookerMove`).
+    The Gaussian and snooker moves are emcee's, corrected (:class:`GaussianMove`,
+    :class:`SnookerMove`).
 
     Parameters
     ----------
@@ -410,7 +443,7 @@ def laplace_moves(cov_z: np.ndarray, weights=LAPLACE_WEIGHTS) -> list:
     """
     cov_z = np.asarray(cov_z, dtype=float)
     d = cov_z.shape[0]
-    made = [emcee.moves.GaussianMove(_RGG / d * 0.5 * (cov_z + cov_z.T)),
+    made = [GaussianMove(_RGG / d * 0.5 * (cov_z + cov_z.T)),
             emcee.moves.DEMove(), SnookerMove()]
     return [(m, float(w)) for m, w in zip(made, weights) if w > 0]
 

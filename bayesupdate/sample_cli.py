@@ -2,24 +2,34 @@
 
 ::
 
-    bayesupdate sample CASE --out OUT --walkers W --steps S --seed N
+    bayesupdate sample CASE [--out OUT] [--walkers W] [--steps S] [--max-steps M] [--seed N]
         [--likelihood residual|residual-marginal|modal] [--q map|eq34] [--logdet-q]
+        [--weighting W] [--moves laplace|stretch] [--max-rhat 1.01] [--min-ess 1000]
         [--resume] [--workers N] [--quiet]
+
+Without ``--steps`` the run goes on until it is converged (at least 50 τ long,
+every split R̂ ≤ ``--max-rhat``, every bulk ESS ≥ ``--min-ess``), up to
+``--max-steps`` (default 100,000).  A case without a noise model (neither
+σ_ω nor E[MAC] < 1) is refused: with perfect data the density is improper.
 
 CASE is a matrix case directory or a ``.toml`` case file
 (:func:`bayesupdate.casefile.load_case_any`).  The command
 
 1. runs the update (:func:`bayesupdate.update.update`) with the case's
-   ``[solver]`` options, over all the case's parameters and selected test
-   modes on the full model (``[[stage]]`` tables, if any, are not used: the
-   posterior sampled is the joint one; a note says so);
+   ``[solver]`` options; a staged case (``[[stage]]``) runs its stages and the
+   posterior sampled is that of the LAST stage on the full model: its free
+   parameters and test modes, the other parameters held at the staged
+   estimates (for the LADDER case: stage 3, the six parameters on modes 1–12,
+   K_uy held); a note says so;
 2. takes the Laplace approximation N(p̂, Q̂_p) with the Eq. 36 covariance, or,
    where Eq. 36 is not positive definite (NaN), the Gauss–Newton covariance,
    with a printed note;
 3. samples the chosen log posterior (:class:`bayesupdate.likelihood.LogPosterior`,
    same W as the update) with emcee from walkers drawn around the Laplace
-   approximation (:func:`bayesupdate.sample.sample`), with a tqdm progress bar
-   unless ``--quiet``;
+   approximation (:func:`bayesupdate.sample.sample`: in log p, Laplace-informed
+   Gaussian and differential-evolution moves; for a density other than the
+   residual one with Q_i held, from the mode and Hessian of that density),
+   with a tqdm progress bar unless ``--quiet``;
 4. writes ``OUT/posterior.nc`` (arviz NetCDF, the Laplace approximation in its
    ``laplace`` group), ``OUT/comparison.json`` and ``OUT/pairs.png``, and prints
    the Laplace-versus-MCMC table (:mod:`bayesupdate.compare`).
@@ -97,9 +107,13 @@ MANIFEST = "run.json"
 #: The products written together at the end.
 PRODUCTS = ("posterior.nc", "comparison.json", "pairs.png")
 #: Settings that a resumed run must repeat.
-_RESUME_KEYS = ("likelihood", "q", "logdet_q", "walkers", "seed", "parameter_names", "weighting")
+_RESUME_KEYS = ("likelihood", "q", "logdet_q", "walkers", "seed", "parameter_names", "weighting",
+                "moves")
 #: Largest estimate change, in Laplace standard deviations, accepted on resume.
 _RESUME_ESTIMATE_TOL = 1e-3
+#: Without --steps: the first run length, then extensions up to this total.
+_AUTO_FIRST_STEPS = 1000
+_AUTO_MAX_STEPS = 100000
 
 
 def _note(args, text: str) -> None:
@@ -153,10 +167,16 @@ def laplace_approximation(result) -> tuple[np.ndarray, np.ndarray, str, str]:
 # ---------------------------------------------------------------- checks
 def _check_options(args) -> tuple[str, str | None, bool]:
     """(kind, q, logdet_q) from the options, or an InputError."""
-    if args.steps < 1:
+    if args.steps is not None and args.steps < 1:
         raise InputError(f"--steps {args.steps}: must be at least 1")
-    if args.walkers < 1:
+    if args.max_steps is not None and args.max_steps < max(args.steps or 1, 1):
+        raise InputError(f"--max-steps {args.max_steps}: must be at least --steps")
+    if args.walkers is not None and args.walkers < 1:
         raise InputError(f"--walkers {args.walkers}: must be at least 1")
+    if not args.max_rhat > 1.0:
+        raise InputError(f"--max-rhat {args.max_rhat}: must be above 1")
+    if not args.min_ess >= 0.0:
+        raise InputError(f"--min-ess {args.min_ess}: must be non-negative")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     kind = args.likelihood
@@ -196,9 +216,10 @@ def _read_manifest(out: Path) -> dict:
 
 def _check_resume(manifest: dict, settings: dict, out: Path) -> None:
     for key in _RESUME_KEYS:
-        if manifest.get(key) != settings[key]:
+        if manifest.get(key, "stretch" if key == "moves" else None) != settings[key]:
             option = {"likelihood": "--likelihood", "q": "--q", "logdet_q": "--logdet-q",
-                      "walkers": "--walkers", "seed": "--seed"}.get(key, f"the case's {key}")
+                      "walkers": "--walkers", "seed": "--seed", "moves": "--moves",
+                      "weighting": "--weighting"}.get(key, f"the case's {key}")
             raise InputError(f"--resume: {option} = {settings[key]!r} differs from the "
                              f"interrupted run's {manifest.get(key)!r} ({out / MANIFEST})")
 
@@ -209,18 +230,65 @@ def _write_json_atomic(path: Path, doc: dict) -> None:
     os.replace(tmp, path)
 
 
+def _final_stage(spec):
+    """The model and test of the density sampled: the case's last stage, full model.
+
+    Returns ``(model, test, note, held, run_update)``: the stage's free
+    parameters (the others, ``held``, at the staged estimates), its test modes,
+    a note for the user (empty for a single all-parameter stage) and a function of the
+    :class:`ResidualProblem` that gives the update whose Laplace approximation
+    starts the walkers (the last stage's own result when it is unreduced).
+    """
+    from .casefile import run_stages
+    from .update import update
+
+    last = spec.stages[-1]
+    numbers = tuple(spec.mode_numbers)
+    if len(spec.stages) == 1 and last.reduction == "none" \
+            and set(last.parameters) == set(spec.model.names) and tuple(last.modes) == numbers:
+        return spec.model, spec.test, "", {}, lambda problem: update(
+            spec.model, spec.test, problem=problem, **last.solver.as_kwargs())
+    results = run_stages(spec)
+    current = dict(zip(spec.model.names, spec.model.initial.tolist()))
+    for _, r in results:
+        current.update(zip(r.names, r.estimate.tolist()))
+    held = {n: current[n] for n in spec.model.names if n not in last.parameters}
+    model = spec.model.fixed(held) if held else spec.model
+    test = spec.test.select([numbers.index(m) for m in last.modes])
+    start = np.array([current[n] for n in model.names])
+    note = (f"sampling the posterior of the case's last stage ({last.name}: "
+            f"{', '.join(last.parameters)}; modes {last.modes[0]}-{last.modes[-1]}; full "
+            f"model) after its {len(spec.stages)} stages"
+            + (f"; held at the staged values: {', '.join(held)}" if held else ""))
+
+    def run_update(problem):
+        if last.reduction == "none":
+            return results[-1][1]
+        return update(model, test, start=start, problem=problem, **last.solver.as_kwargs())
+
+    return model, test, note, held, run_update
+
+
 # --------------------------------------------------------------- command
 def cmd_sample(args) -> int:
     """``sample CASE --out OUT --walkers W --steps S --seed N ...`` (module docstring)."""
     from .casefile import load_case_any
     from .likelihood import LogPosterior
     from .residual import ResidualProblem
-    from .update import update
 
     kind, q, logdet_q = _check_options(args)
     spec = load_case_any(args.case)
-    model, test = spec.model, spec.test
+    if args.weighting is not None:
+        spec = spec.with_solver(weighting=args.weighting)
+    if not (spec.test.sigma_omega or 0.0) > 0.0 and not (
+            spec.test.expected_mac is not None and spec.test.expected_mac < 1.0):
+        raise InputError(f"{args.case}: sampling needs a noise model, and the case gives "
+                         "neither sigma_omega (Eq. A1) nor expected_mac < 1 (Eq. A2): with "
+                         "perfect data the density is improper")
+    model, test, stage_note, held, run_update = _final_stage(spec)
     n_p = model.n_params
+    if args.walkers is None:
+        args.walkers = max(2 * n_p, 12)
     if args.walkers < 2 * n_p:
         raise InputError(f"--walkers {args.walkers}: emcee needs at least 2 n_p = {2 * n_p} "
                          f"walkers for the case's {n_p} parameters")
@@ -239,16 +307,12 @@ def cmd_sample(args) -> int:
     else:
         manifest = None
 
-    solver = spec.solver
-    first = spec.stages[0]
-    if (len(spec.stages) > 1 or first.reduction != "none"
-            or set(first.parameters) != set(model.names)
-            or tuple(first.modes) != tuple(spec.mode_numbers)):
-        _note(args, f"the case's {len(spec.stages)} stage(s) are not used: the update and the "
-                    "sampling are over all its parameters and selected modes, full model")
+    solver = spec.stages[-1].solver
+    if stage_note:
+        _note(args, stage_note)
     problem = ResidualProblem(model, test, weighting=solver.weighting)
     try:
-        res = update(model, test, problem=problem, **solver.as_kwargs())
+        res = run_update(problem)
     except ValueError as err:
         raise InputError(f"{args.case}: the update failed: {err}") from None
     if not res.converged:
@@ -260,7 +324,7 @@ def cmd_sample(args) -> int:
     settings = {
         "likelihood": kind, "q": q, "logdet_q": logdet_q, "walkers": int(args.walkers),
         "seed": int(args.seed), "parameter_names": list(model.names),
-        "weighting": solver.weighting,
+        "weighting": solver.weighting, "moves": args.moves,
     }
     q_at = mean
     if manifest is not None:
@@ -296,17 +360,28 @@ def cmd_sample(args) -> int:
         _say(args, f"{chain_path} already holds {done} steps (>= --steps {args.steps}): "
                    "analysing it without sampling")
     result = _run_sampler(args, logpost, mean, cov, chain_path, created, out, manifest is None)
-    return _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings)
+    return _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings,
+                           held)
 
 
 def _run_sampler(args, logpost, mean, cov, chain_path, created, out, new_run):
     from .sample import sample
 
     workers = args.workers if args.workers and args.workers > 1 else None
+    if args.steps is None:  # run until the criteria are met, up to --max-steps
+        steps, max_steps = _AUTO_FIRST_STEPS, args.max_steps or _AUTO_MAX_STEPS
+    else:
+        steps, max_steps = args.steps, args.max_steps
+    steps = min(steps, max_steps) if max_steps is not None else steps
+    # the update's Laplace approximation is of the residual density with Q_i held at the
+    # estimate; any other density gets the mode and Hessian of its own (refine_start)
+    refine = not (logpost.kind == "residual" and logpost.q == "map")
     try:
         return sample(logpost, start_mean=mean, start_cov=cov, walkers=args.walkers,
-                      steps=args.steps, seed=args.seed, backend_path=chain_path,
-                      resume=not new_run, pool=workers, progress=not args.quiet)
+                      steps=steps, max_steps=max_steps, seed=args.seed,
+                      backend_path=chain_path, resume=not new_run, pool=workers,
+                      progress=not args.quiet, moves=args.moves, refine_start=refine,
+                      max_rhat=args.max_rhat, min_ess=args.min_ess or None)
     except KeyboardInterrupt:
         n = _chain_steps(chain_path) if chain_path.exists() else 0
         if n == 0 and new_run:
@@ -340,7 +415,8 @@ def _discard_empty_run(out: Path, chain_path: Path, created: bool) -> None:
         out.rmdir()
 
 
-def _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings) -> int:
+def _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings,
+                    held) -> int:
     from .compare import compare, format_comparison_table
     from .outputs import staged_output
     from .plots_mcmc import pair_plot
@@ -360,6 +436,13 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
         "reason": result.reason,
         "acceptance_fraction_mean": float(np.mean(result.acceptance_fraction)),
         "wall_time_s": float(result.wall_time),
+        "cpu_time_s": float(result.cpu_time),
+        "ess_per_cpu_second": [float(v) for v in result.ess_per_cpu_second],
+        "needed_steps": int(result.needed_steps),
+        "criteria": {"tau_factor": float(result.tau_factor), "max_rhat": result.max_rhat,
+                     "min_ess": result.min_ess},
+        "sampler": {k: v for k, v in result.scheme.items() if k != "proposal_cov"},
+        "held": {k: float(v) for k, v in held.items()},
         "failed_evaluations_in_process": int(logpost.n_failed),
         "update": {"converged": bool(res.converged), "reason": res.reason,
                    "iterations": int(res.iterations), "method": res.method,
@@ -381,7 +464,14 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
     _say(args, format_comparison_table(
         comparison, f"Laplace ({laplace}) vs MCMC ({title}; {result.n_steps} steps x "
                     f"{result.n_walkers} walkers, burn-in {result.burn_in})"))
-    _say(args, f"{result.reason}; wrote {args.out}/posterior.nc, comparison.json, pairs.png")
+    _say(args, "tau [" + " ".join(f"{t:.1f}" for t in result.tau) + "] steps; ESS per "
+               "CPU-second [" + " ".join(f"{e:.2f}" for e in result.ess_per_cpu_second)
+               + f"]; max R-hat {np.max(result.rhat):.4f}; acceptance "
+               f"{np.mean(result.acceptance_fraction):.3f}; {result.cpu_time:.0f} CPU-s")
+    advice = "" if result.converged else (
+        f" (continue with the same command, --resume and --steps {result.needed_steps})")
+    _say(args, f"{result.reason}{advice}; wrote {args.out}/posterior.nc, comparison.json, "
+               "pairs.png")
     return 0 if result.converged else 1
 
 
@@ -389,16 +479,33 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
 def add_subcommands(sub) -> None:
     """Add the ``sample`` subcommand to an argparse subparsers action."""
     from .likelihood import KINDS
+    from .sample import MOVES
+    from .weighting import WEIGHTINGS
 
     p = sub.add_parser("sample", help="MCMC of a case's posterior against its Laplace "
                                       "approximation (Eq. 36)")
     p.add_argument("case", help="matrix case directory or .toml case file")
-    p.add_argument("--out", required=True, help="output directory (chain.h5, posterior.nc, "
-                                                "comparison.json, pairs.png)")
-    p.add_argument("--walkers", type=int, required=True, help="emcee walkers (>= 2 n_p)")
-    p.add_argument("--steps", type=int, required=True,
-                   help="total steps per walker (with --resume: including those done)")
-    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out", default="bayesupdate-sample",
+                   help="output directory (chain.h5, posterior.nc, comparison.json, pairs.png; "
+                        "default ./bayesupdate-sample)")
+    p.add_argument("--walkers", type=int, default=None,
+                   help="emcee walkers (>= 2 n_p; default max(2 n_p, 12))")
+    p.add_argument("--steps", type=int, default=None,
+                   help="total steps per walker (with --resume: including those done); "
+                        "default: run until converged, up to --max-steps")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help=f"extend an unconverged run up to this many steps in total (default "
+                        f"{_AUTO_MAX_STEPS} without --steps; none with --steps)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the walkers (default 1)")
+    p.add_argument("--moves", choices=MOVES, default="laplace",
+                   help="proposal: laplace (Gaussian from the Laplace covariance with "
+                        "differential evolution, in log p; default) or stretch")
+    p.add_argument("--max-rhat", type=float, default=1.01,
+                   help="converged needs every split R-hat <= this (default 1.01)")
+    p.add_argument("--min-ess", type=float, default=1000.0,
+                   help="converged needs every bulk ESS >= this (default 1000; 0: no target)")
+    p.add_argument("--weighting", choices=WEIGHTINGS, default=None,
+                   help="W of Eq. 32 for the update and the density (default: the case's)")
     p.add_argument("--likelihood", choices=KINDS, default="residual",
                    help="log posterior sampled (default residual)")
     p.add_argument("--q", choices=("map", "eq34"), default=None,
