@@ -354,8 +354,8 @@ def cmd_sample(args) -> int:
             "laplace_mean": [float(v) for v in mean], "laplace_covariance": form,
             "note": "settings of the run whose chain is chain.h5 (bayesupdate sample)",
         })
-    elif args.steps > done:
-        _say(args, f"resuming {chain_path} at step {done} of {args.steps}")
+    elif args.steps is None or args.steps > done:
+        _say(args, f"resuming {chain_path} at step {done} of {args.steps or 'until converged'}")
     else:
         _say(args, f"{chain_path} already holds {done} steps (>= --steps {args.steps}): "
                    "analysing it without sampling")
@@ -430,7 +430,7 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
         "laplace_covariance": form,
         "notes": [why] if why else [],
         "n_steps": int(result.n_steps),
-        "requested_steps": int(args.steps),
+        "requested_steps": None if args.steps is None else int(args.steps),
         "burn_in": int(result.burn_in),
         "resumed_from": int(result.resumed_from),
         "reason": result.reason,

@@ -121,6 +121,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--before-steps", type=int, default=1500)
     ap.add_argument("--variants", action="store_true")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--schemes", default=None,
+                    help="comma-separated subset of before,stretch-log,gauss-log,after")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (CPU times "
           "are per process; a loaded machine still slows them)")
@@ -128,6 +130,8 @@ def main(argv=None) -> dict:
     print(f"LADDER, {args.likelihood} density: {note}; update {t_update:.1f} CPU-s")
     refine = args.likelihood == "modal"
     names = ["before"] + (["stretch-log", "gauss-log"] if args.variants else []) + ["after"]
+    if args.schemes:
+        names = [n.strip() for n in args.schemes.split(",") if n.strip()]
     rows = []
     for name in names:
         r = run_scheme(name, logpost, mean, cov, seed=args.seed,

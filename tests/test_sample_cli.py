@@ -186,3 +186,72 @@ def test_wired_command_line_exits_2_with_one_line(case, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--steps 0" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_case_without_a_noise_model_is_refused_in_one_line(tmp_path):
+    """Perfect data (no sigma_omega, no E[MAC]): Q_i = I, an improper density (issue 13)."""
+    clean = tmp_path / "clean"
+    assert main(["export-case", "planar-truss", str(clean), "--quiet"]) == 0
+    out = tmp_path / "out"
+    with pytest.raises(InputError, match="needs a noise model") as err:
+        run(sample_args(clean, out, 20))
+    assert "\n" not in str(err.value) and "max_steps" not in str(err.value)
+    assert not out.exists()
+
+
+def test_weighting_option_overrides_the_case(case, tmp_path):
+    out = tmp_path / "w"
+    run(sample_args(case, out, 20, "--weighting", "identity"))
+    doc = json.loads((out / "comparison.json").read_text())
+    assert doc["weighting"] == "identity" and doc["logpost"]["weighting"] == "identity"
+    spec = load_case_any(case)
+    res = update(spec.model, spec.test, **{**spec.solver.as_kwargs(), "weighting": "identity"})
+    np.testing.assert_allclose([p["laplace_mean"] for p in doc["parameters"]], res.estimate,
+                               rtol=1e-12)
+    with pytest.raises(InputError, match="--weighting"):
+        run(sample_args(case, out, 40, "--resume"))  # the chain was sampled with identity
+
+
+def _default_run(case, tmp_path, capsys, max_rhat, min_ess):
+    out = tmp_path / "auto"
+    rc = run(["sample", str(case), "--out", str(out), "--min-ess", str(min_ess), "--max-rhat",
+              str(max_rhat)])
+    text = capsys.readouterr().out
+    doc = json.loads((out / "comparison.json").read_text())
+    assert rc == 0 and doc["converged"], doc["reason"]
+    assert doc["walkers"] == 12 and doc["sampler"]["moves"] == "laplace"
+    assert doc["n_steps"] >= 50 * max(doc["tau"])
+    assert all(p["rhat"] <= max_rhat and p["ess"] >= min_ess for p in doc["parameters"])
+    assert "ESS per CPU-second" in text and "max_steps" not in text
+
+
+@pytest.mark.slow
+def test_default_run_goes_on_until_the_criteria_are_met(case, tmp_path, capsys):
+    """No --steps: extended until 50 tau and the R-hat/ESS targets (reduced targets, ~1 min)."""
+    _default_run(case, tmp_path, capsys, 1.05, 200)
+
+
+@pytest.mark.slow
+def test_default_run_meets_the_default_criteria(case, tmp_path, capsys):
+    _default_run(case, tmp_path, capsys, 1.01, 1000)
+
+
+def test_short_run_advises_an_existing_option(case, tmp_path, capsys):
+    out = tmp_path / "short"
+    assert run(sample_args(case, out, 30)[:-1]) == 1
+    text = capsys.readouterr().out
+    assert "--resume and --steps" in text and "max_steps" not in text
+
+
+def test_staged_case_samples_its_last_stage(case, tmp_path, capsys):
+    shutil.copytree(case, tmp_path / "truss")
+    toml = tmp_path / "staged.toml"
+    toml.write_text('matrices = "truss"\n'
+                    '[[stage]]\nparameters = ["E1", "E2"]\nmodes = [1, 2, 3]\n'
+                    '[[stage]]\nparameters = ["E2"]\nmodes = [1, 2, 3, 4, 5]\n')
+    out = tmp_path / "out"
+    run(sample_args(toml, out, 20))
+    assert "last stage" in capsys.readouterr().err
+    doc = json.loads((out / "comparison.json").read_text())
+    assert [p["name"] for p in doc["parameters"]] == ["E2"]
+    assert set(doc["held"]) == {"E1"}
