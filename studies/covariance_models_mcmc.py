@@ -1,0 +1,216 @@
+"""The Appendix covariance models under MCMC: A1, A1 + A2, A1 + A3 and the modal posterior.
+
+Problem.  The residual variances Q_i of Eq. 34 come from the Appendix noise
+models: A1 (σ_ω, frequencies only), A1 + A2 (with an assumed E[MAC]) or A1 + A3
+(E[MAC] estimated from replicate shape estimates).  Each gives another
+residual posterior; the ``modal`` posterior (eigen-solution likelihood with the
+A1/A2 error model on ω² and the shapes) is the reference for what the data say.
+This study samples each with the sampler of :mod:`bayesupdate.sample` (log p,
+Laplace-informed moves, run until 50 τ, R̂ ≤ ``max_rhat``, ESS ≥ ``min_ess``)
+and tabulates, per parameter, the posterior mean and standard deviation with
+their Monte Carlo errors (σ/√ESS, σ/√(2 ESS)), beside the Laplace values
+(Eq. 36, the update's) and the truth.
+
+Data.  ``replicates`` synthetic tests at the truth with the Appendix noise
+(σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999, :func:`bayesupdate.testdata.simulate`);
+the first is the test that is updated, and A3 is Eq. A3 on the shapes of all of
+them (:func:`bayesupdate.testdata.covariance.expected_mac`, the paper's form,
+averaged over the modes).  Eq. A3 compares with the replicates' mean, so it
+reads 1 − E[MAC] low by the factor (1 − 1/k) (see that module).
+
+Models.  ``planar-truss``: 44 DOFs, 7 measured, 5 modes, E1, E2 at (0.6, 1.4),
+no prior.  ``ladder``: the shipped LADDER case (``bayesupdate/data/ladder.toml``)
+as ``bayesupdate sample`` poses it, its last stage: K_θx, K_θy, K_θz, I1, I2, J
+on modes 1–12, K_uy held at 1 (its truth 0.425 is not updated: a model error
+the paper's staging also has); the replicates are drawn from the case's model at
+its ``[truth]``, at the case's sensor DOFs, in model units.
+
+Run ``python studies/covariance_models_mcmc.py [--models planar-truss ladder]
+[--min-ess 1000] [--plot]``; with ``--plot`` the table and the JSON go to
+``studies/results/covariance_models_mcmc.*``.  The LADDER takes about 3 CPU
+minutes per residual density and 8 for the modal one (one core).
+"""
+
+from __future__ import annotations
+
+import os
+
+if __name__ == "__main__":  # one BLAS thread: small dense products, shared cores
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
+from bayesupdate.likelihood import LogPosterior  # noqa: E402
+from bayesupdate.residual import ResidualProblem  # noqa: E402
+from bayesupdate.sample import sample  # noqa: E402
+from bayesupdate.sample_cli import laplace_approximation  # noqa: E402
+from bayesupdate.testdata import simulate  # noqa: E402
+from bayesupdate.testdata.covariance import expected_mac  # noqa: E402
+from bayesupdate.update import update  # noqa: E402
+
+SIGMA_OMEGA = float(np.sqrt(0.1140))  # rad/s, Eq. A1
+EXPECTED_MAC = 0.999  # Eq. A2
+NOISE_MODELS = ("A1", "A1+A2", "A1+A3", "modal")
+RESULTS = Path(__file__).resolve().parent / "results"
+LADDER_CASE = Path(__file__).resolve().parents[1] / "bayesupdate" / "data" / "ladder.toml"
+
+
+def setup(name: str) -> dict:
+    """The set-up of one study model.
+
+    Returns ``model`` (updated), ``truth`` (of its parameters), ``sim_model`` and
+    ``sim_truth`` (what the replicates are drawn from), ``dofs``, ``n_modes``
+    and ``weighting``.
+    """
+    if name == "planar-truss":
+        pm = example(name).assemble()
+        truth = np.array([0.6, 1.4])
+        return {"model": pm, "truth": truth, "sim_model": pm, "sim_truth": truth,
+                "dofs": pm.dofs.indices(measured_dofs(name)), "n_modes": 5,
+                "weighting": "flexibility"}
+    if name == "ladder":
+        from bayesupdate.casefile import load_case_any
+
+        spec = load_case_any(LADDER_CASE)
+        last = spec.stages[-1]
+        held = {n: 1.0 for n in spec.model.names if n not in last.parameters}
+        full_truth = np.array([spec.truth.get(n, 1.0) for n in spec.model.names])
+        sub = spec.model.fixed(held)
+        return {"model": sub, "truth": np.array([spec.truth[n] for n in sub.names]),
+                "sim_model": spec.model, "sim_truth": full_truth,
+                "dofs": np.asarray(spec.test.dofs), "n_modes": len(last.modes),
+                "weighting": last.solver.weighting, "held": held}
+    raise ValueError(f"no study set-up for {name!r} (planar-truss, ladder)")
+
+
+def noise_models(cfg: dict, replicates: int, seed: int) -> tuple[dict, float]:
+    """The test under each noise model (``{name: TestModes}``) and the A3 E[MAC]."""
+    tests = simulate(cfg["sim_model"], cfg["dofs"], cfg["n_modes"], truth=cfg["sim_truth"],
+                     sigma_omega=SIGMA_OMEGA, expected_mac=EXPECTED_MAC,
+                     replicates=replicates, rng=np.random.default_rng(seed))
+    a3 = float(np.mean(expected_mac(np.stack([t.shapes for t in tests]))))
+    test = tests[0]
+    return {"A1": test.with_noise(SIGMA_OMEGA, None),
+            "A1+A2": test.with_noise(SIGMA_OMEGA, EXPECTED_MAC),
+            "A1+A3": test.with_noise(SIGMA_OMEGA, a3),
+            "modal": test.with_noise(SIGMA_OMEGA, EXPECTED_MAC)}, a3
+
+
+def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float = 1000.0,
+              max_rhat: float = 1.01, steps: int = 1000, max_steps: int = 100000,
+              models: Sequence[str] = NOISE_MODELS) -> dict:
+    """Sample every noise model of one study model; returns its rows and run facts."""
+    cfg = setup(name)
+    pm = cfg["model"]
+    tests, a3 = noise_models(cfg, replicates, seed)
+    out = {"parameters": list(pm.names), "truth": cfg["truth"].tolist(), "a3_expected_mac": a3,
+           "replicates": replicates, "runs": {}}
+    for label in models:
+        test = tests[label]
+        problem = ResidualProblem(pm, test, weighting=cfg["weighting"])
+        # the Laplace approximation is the update's with the same noise model (modal: A1+A2)
+        res = update(pm, test, problem=problem, weighting=cfg["weighting"])
+        mean, cov, form, _ = laplace_approximation(res)
+        if label == "modal":
+            logpost = LogPosterior(problem, "modal")
+        else:
+            logpost = LogPosterior(problem, "residual", q="map", q_at=mean)
+        r = sample(logpost, start_mean=mean, start_cov=cov, walkers=max(2 * pm.n_params, 12),
+                   steps=steps, max_steps=max_steps, seed=seed + 1, progress=False,
+                   refine_start=label == "modal", max_rhat=max_rhat,
+                   min_ess=min_ess or None)
+        s = r.samples()
+        m, sd = s.mean(axis=0), s.std(axis=0, ddof=1)
+        out["runs"][label] = {
+            "laplace_mean": mean.tolist(), "laplace_std": np.sqrt(np.diag(cov)).tolist(),
+            "laplace_covariance": form, "mcmc_mean": m.tolist(), "mcmc_std": sd.tolist(),
+            "se_mean": (sd / np.sqrt(r.ess)).tolist(),
+            "se_std": (sd / np.sqrt(2 * r.ess)).tolist(), "ess": r.ess.tolist(),
+            "rhat": r.rhat.tolist(), "tau": r.tau.tolist(), "converged": bool(r.converged),
+            "reason": r.reason, "n_steps": int(r.n_steps), "cpu_s": float(r.cpu_time),
+            "acceptance": float(np.mean(r.acceptance_fraction)),
+        }
+    return out
+
+
+def main(models: Sequence[str] = ("planar-truss", "ladder"), *, replicates: int = 5,
+         seed: int = 0, min_ess: float = 1000.0, max_rhat: float = 1.01, steps: int = 1000,
+         max_steps: int = 100000, noise: Sequence[str] = NOISE_MODELS, plot: bool = False,
+         out: str | Path | None = None) -> dict:
+    """Run the study; returns ``{"models": {name: run_model(...)}, "table": rows, "wall_s"}``.
+
+    A row: ``model, noise, parameter, truth, laplace_mean, laplace_std, mcmc_mean,
+    se_mean, mcmc_std, se_std, ess, rhat, converged``, and ``std_vs_modal`` (the
+    ratio of this posterior's std to the modal posterior's) and
+    ``shift_vs_modal`` (the mean difference in modal stds) when the modal run is
+    in the study.
+    """
+    t0 = time.perf_counter()
+    doc: dict = {"models": {}, "table": [], "seed": seed, "replicates": replicates}
+    for name in models:
+        entry = run_model(name, replicates=replicates, seed=seed, min_ess=min_ess,
+                          max_rhat=max_rhat, steps=steps, max_steps=max_steps, models=noise)
+        doc["models"][name] = entry
+        ref = entry["runs"].get("modal")
+        for label, run in entry["runs"].items():
+            for j, pname in enumerate(entry["parameters"]):
+                row = {"model": name, "noise": label, "parameter": pname,
+                       "truth": entry["truth"][j],
+                       **{k: run[k][j] for k in ("laplace_mean", "laplace_std", "mcmc_mean",
+                                                 "se_mean", "mcmc_std", "se_std", "ess",
+                                                 "rhat")},
+                       "converged": run["converged"]}
+                if ref is not None:
+                    row["std_vs_modal"] = run["mcmc_std"][j] / ref["mcmc_std"][j]
+                    row["shift_vs_modal"] = ((run["mcmc_mean"][j] - ref["mcmc_mean"][j])
+                                             / ref["mcmc_std"][j])
+                doc["table"].append(row)
+    doc["wall_s"] = time.perf_counter() - t0
+    if plot:
+        out_dir = Path(out) if out is not None else RESULTS
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "covariance_models_mcmc.json").write_text(json.dumps(doc, indent=1))
+        (out_dir / "covariance_models_mcmc.txt").write_text(format_table(doc) + "\n")
+    return doc
+
+
+def format_table(doc: dict) -> str:
+    """The study table as text, one row per model, noise model and parameter."""
+    head = (f"{'model':<13}{'noise':<7}{'param':<7}{'truth':>8}{'Lap.mean':>10}{'Lap.std':>10}"
+            f"{'MCMC mean':>11}{'+-':>9}{'MCMC std':>10}{'+-':>9}{'std/modal':>10}"
+            f"{'shift/modal':>12}{'ESS':>7}{'Rhat':>7} conv")
+    lines = [head, "-" * len(head)]
+    for r in doc["table"]:
+        lines.append(
+            f"{r['model']:<13}{r['noise']:<7}{r['parameter']:<7}{r['truth']:>8.4g}"
+            f"{r['laplace_mean']:>10.5g}{r['laplace_std']:>10.3g}{r['mcmc_mean']:>11.5g}"
+            f"{r['se_mean']:>9.2g}{r['mcmc_std']:>10.3g}{r['se_std']:>9.2g}"
+            f"{r.get('std_vs_modal', float('nan')):>10.3f}"
+            f"{r.get('shift_vs_modal', float('nan')):>12.2f}{r['ess']:>7.0f}{r['rhat']:>7.3f} "
+            f"{'yes' if r['converged'] else 'no'}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", nargs="*", default=["planar-truss", "ladder"])
+    ap.add_argument("--noise", nargs="*", default=list(NOISE_MODELS))
+    ap.add_argument("--replicates", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--min-ess", type=float, default=1000.0)
+    ap.add_argument("--max-rhat", type=float, default=1.01)
+    ap.add_argument("--plot", action="store_true", help="write the table and the JSON")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    result = main(a.models, replicates=a.replicates, seed=a.seed, min_ess=a.min_ess,
+                  max_rhat=a.max_rhat, noise=a.noise, plot=a.plot, out=a.out)
+    print(format_table(result))
+    print(f"wall time {result['wall_s']:.0f} s")

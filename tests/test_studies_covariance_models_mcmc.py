@@ -1,0 +1,50 @@
+"""Smoke test of studies/covariance_models_mcmc.py: the truss, short chains, in this process.
+
+Checked: the four noise models are sampled, the A3 E[MAC] from 5 replicates is
+the Eq. A3 value of those replicates (recomputed here), the Laplace values are
+the update's, and the table carries the truth and the Monte Carlo errors.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bayesupdate.testdata import simulate
+from bayesupdate.testdata.covariance import expected_mac
+from bayesupdate.update import update
+
+STUDY = Path(__file__).resolve().parents[1] / "studies" / "covariance_models_mcmc.py"
+
+
+@pytest.fixture(scope="module")
+def study():
+    spec = importlib.util.spec_from_file_location("covariance_models_mcmc", STUDY)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_small_truss_run(study, tmp_path):
+    doc = study.main(("planar-truss",), min_ess=0, max_rhat=1.5, steps=80, max_steps=80,
+                     plot=True, out=tmp_path)
+    assert (tmp_path / "covariance_models_mcmc.txt").is_file()
+    entry = doc["models"]["planar-truss"]
+    assert set(entry["runs"]) == {"A1", "A1+A2", "A1+A3", "modal"}
+    assert len(doc["table"]) == 8 and all(r["truth"] in (0.6, 1.4) for r in doc["table"])
+    cfg = study.setup("planar-truss")
+    tests = simulate(cfg["model"], cfg["dofs"], 5, truth=cfg["truth"],
+                     sigma_omega=study.SIGMA_OMEGA, expected_mac=study.EXPECTED_MAC,
+                     replicates=5, rng=np.random.default_rng(0))
+    a3 = float(np.mean(expected_mac(np.stack([t.shapes for t in tests]))))
+    assert entry["a3_expected_mac"] == pytest.approx(a3, rel=1e-12)
+    res = update(cfg["model"], tests[0].with_noise(study.SIGMA_OMEGA, a3),
+                 weighting="flexibility")
+    np.testing.assert_allclose(entry["runs"]["A1+A3"]["laplace_mean"], res.estimate,
+                               rtol=1e-10)
+    for r in doc["table"]:
+        assert r["se_mean"] > 0 and r["se_std"] > 0 and np.isfinite(r["std_vs_modal"])
+    assert all(r["std_vs_modal"] == 1.0 for r in doc["table"] if r["noise"] == "modal")
