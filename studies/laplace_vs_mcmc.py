@@ -155,8 +155,9 @@ def run_level(cfg: dict, factor: float, *, walkers: int, steps: int, seed: int,
         opts = {"q": "map", "q_at": res.estimate} if kind != "modal" else {}
         logpost = LogPosterior(problem, kind, **opts)
         t0 = time.perf_counter()
+        # the modal density starts from its own mode and Hessian (bayesupdate.sample)
         result = sample(logpost, start_mean=mean, start_cov=cov, walkers=walkers, steps=steps,
-                        seed=seed + 1, progress=progress)
+                        seed=seed + 1, progress=progress, refine_start=kind == "modal")
         cmp = compare(result, mean, cov)
         doc = cmp.as_dict()
         for pc, row in zip(cmp.parameters, doc["parameters"]):

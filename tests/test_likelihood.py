@@ -278,5 +278,7 @@ def test_prior_from_model_and_describe(rng):
     assert pr.penalty(np.array([1.1, 1.0])) == pytest.approx(1.0)
     lp = LogPosterior.build(pm, chain_test(rng), "residual", weighting="identity")
     d = lp.describe()
-    assert d["kind"] == "residual" and "no transform" in d["parameterization"]
+    assert d["kind"] == "residual" and "no Jacobian" in d["parameterization"]
+    u = lp.unconstrained().describe()
+    assert "log p for k_a, k_b" in u["parameterization"] and u["kind"] == "residual"
     assert d["q"] == "eq34" and d["logdet_q"] == "True"
