@@ -65,7 +65,11 @@ The output directory
     settings (``likelihood``, ``q``, ``logdet_q``, ``walkers``, ``seed``,
     ``weighting``), ``laplace_covariance`` (``"eq36"`` or ``"gauss-newton"``),
     ``notes``, ``n_steps``, ``requested_steps``, ``burn_in``, ``resumed_from``,
-    ``reason``, ``acceptance_fraction_mean``, ``wall_time_s``, the update's
+    ``reason``, ``acceptance_fraction_mean``, ``wall_time_s``, ``cpu_time_s`` and
+    ``ess_per_cpu_second`` (of this call only: a resumed run counts its own
+    time), ``needed_steps``, ``criteria`` (50 τ, R̂, ESS targets), ``sampler``
+    (moves, sampled coordinates, how the start was obtained), ``held`` (the
+    parameters a staged case holds at its staged values), the update's
     outcome (``update``), the density's description (``logpost``), the case's
     ``truth`` when it records one, and ``failed_evaluations_in_process``
     (evaluations that returned −inf on a kernel failure, counted in this
