@@ -273,6 +273,24 @@ def _final_stage(spec):
     return model, test, note, held, run_update
 
 
+def _start_method(spec, kind: str) -> str:
+    """The estimator whose Laplace approximation starts the walkers.
+
+    The modal density's maximum is the default (constrained) estimate when
+    both noise models are given (DESIGN §4c: the same objective); a residual
+    density's is the paper's estimate (the case's residual method, else
+    Gauss–Newton), whose Laplace approximation is Eq. 36.
+    """
+    from .update import RESIDUAL_METHODS
+
+    test = spec.test
+    both = bool(test.sigma_omega) and test.expected_mac is not None and test.expected_mac < 1
+    if kind == "modal" and both:
+        return "constrained"
+    method = spec.stages[-1].solver.method
+    return method if method in RESIDUAL_METHODS else "gauss-newton"
+
+
 # --------------------------------------------------------------- command
 def cmd_sample(args) -> int:
     """``sample CASE --out OUT --walkers W --steps S --seed N ...`` (module docstring)."""
@@ -289,6 +307,7 @@ def cmd_sample(args) -> int:
         raise InputError(f"{args.case}: sampling needs a noise model, and the case gives "
                          "neither sigma_omega (Eq. A1) nor expected_mac < 1 (Eq. A2): with "
                          "perfect data the density is improper")
+    spec = spec.with_solver(method=_start_method(spec, kind))
     model, test, stage_note, held, run_update = _final_stage(spec)
     n_p = model.n_params
     if args.walkers is None:

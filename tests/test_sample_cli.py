@@ -72,9 +72,10 @@ def test_writes_the_three_products_with_the_laplace_approximation(case, tmp_path
     assert doc["laplace_covariance"] == "eq36" and doc["n_steps"] == 300
     assert doc["truth"] == {"E1": 0.6, "E2": 1.4}
 
-    # the Laplace approximation is the update's estimate with the Eq. 36 covariance
+    # the Laplace approximation is the paper's estimate with the Eq. 36 covariance (a residual
+    # density starts from the paper's estimator; the modal one from the default, constrained)
     spec = load_case_any(case)
-    res = update(spec.model, spec.test, **spec.solver.as_kwargs())
+    res = update(spec.model, spec.test, **{**spec.solver.as_kwargs(), "method": "gauss-newton"})
     lap_mean = [p["laplace_mean"] for p in doc["parameters"]]
     lap_std = [p["laplace_std"] for p in doc["parameters"]]
     np.testing.assert_allclose(lap_mean, res.estimate, rtol=1e-12)
@@ -173,7 +174,7 @@ def test_toml_case_uses_its_solver_options(case, tmp_path):
     doc = json.loads((out / "comparison.json").read_text())
     assert doc["weighting"] == "identity"
     spec = load_case_any(toml)
-    res = update(spec.model, spec.test, **spec.solver.as_kwargs())
+    res = update(spec.model, spec.test, **{**spec.solver.as_kwargs(), "method": "gauss-newton"})
     np.testing.assert_allclose([p["laplace_mean"] for p in doc["parameters"]], res.estimate,
                                rtol=1e-12)
 
@@ -205,7 +206,8 @@ def test_weighting_option_overrides_the_case(case, tmp_path):
     doc = json.loads((out / "comparison.json").read_text())
     assert doc["weighting"] == "identity" and doc["logpost"]["weighting"] == "identity"
     spec = load_case_any(case)
-    res = update(spec.model, spec.test, **{**spec.solver.as_kwargs(), "weighting": "identity"})
+    res = update(spec.model, spec.test, **{**spec.solver.as_kwargs(), "weighting": "identity",
+                                           "method": "gauss-newton"})
     np.testing.assert_allclose([p["laplace_mean"] for p in doc["parameters"]], res.estimate,
                                rtol=1e-12)
     with pytest.raises(InputError, match="--weighting"):
