@@ -72,7 +72,15 @@ def localize(model: ParametricModel, evaluation: KernelEvaluation, *,
     dof = dof / total
     nodes = model.dofs.nodes()
     node: dict[int, float] = {}
+    owner: dict[int, int] = {}
     for n, v in zip(nodes.tolist(), dof):
+        if n < 0:  # the coordinates of a released joint count at its grid
+            if n not in owner:
+                from .effects import pseudo_owner
+
+                found = pseudo_owner(model, n)
+                owner[n] = n if found is None else found[1]
+            n = owner[n]
         node[n] = node.get(n, 0.0) + float(v)
     element = {eid: float(dof[idx].sum()) for eid, idx in model.element_dofs.items()}
     return Localization(dof, node, element)

@@ -24,10 +24,12 @@ from bayesupdate.discover import (
     APPENDIX_SIGMA_OMEGA,
     add_subcommands,
     discover,
+    format_report,
     modal_objective,
     modal_state,
     parse_hide,
 )
+from bayesupdate.evidence import ModalData, ModalProblem
 from bayesupdate.eigensens import update_eigensensitivity
 from bayesupdate.errors import InputError
 from bayesupdate.fem.examples import example, measured_dofs
@@ -67,7 +69,16 @@ def test_modal_objective_is_the_eigensensitivity_objective(ladder, rng):
     test = _test_data(ladder, rng, "added_mass:1006:2e-4")
     p = np.array([0.99, 1.01, 1.02])
     res = update_eigensensitivity(model, test, start=p, max_iter=0, keep_evaluation=True)
-    assert modal_objective(model, test, p) == pytest.approx(res.objective, rel=1e-10)
+    fit = ModalProblem(model, ModalData(test)).fit(p)
+    prior = res.objective - res.misfit
+    # every mode's χ² is the peer's; the robust objective caps each at the cost c_u
+    assert np.sum(fit.chi2) + prior == pytest.approx(res.objective, rel=1e-10)
+    capped = np.sum(np.minimum(fit.chi2, fit.c_u)) + prior
+    assert modal_objective(model, test, p) == pytest.approx(capped, rel=1e-10)
+    # at the truth no mode is outside the noise model: the two objectives agree
+    clean = _test_data(ladder, np.random.default_rng(5))
+    res = update_eigensensitivity(model, clean, start=model.initial, max_iter=0)
+    assert modal_objective(model, clean, model.initial) == pytest.approx(res.objective, rel=1e-10)
 
 
 def test_fit_statistic_has_its_chi2_dof(ladder, rng):
@@ -91,7 +102,8 @@ def test_finds_the_hidden_effect_and_closes_the_gap(ladder, rng, hide, kind, whe
     model = ladder[0]
     test = _test_data(ladder, rng, hide)
     res = discover(model, test, **FAST)
-    assert res.states[0].test.pvalue < 1e-6  # something is missing
+    t0 = res.states[0].test  # something is missing: a bad χ², or modes outside the noise
+    assert not t0.passed and (t0.pvalue < 1e-6 or t0.outliers)
     assert res.found, res.stop_reason
     first = res.found[0].candidate
     assert first.kind == kind
@@ -105,9 +117,9 @@ def test_finds_the_hidden_effect_and_closes_the_gap(ladder, rng, hide, kind, whe
     assert set(entry) >= {"kind", "node", "element", "dof", "value", "description",
                           "log_evidence_gain"}
     assert entry["kind"] == kind and entry["log_evidence_gain"] > 3.0
-    if kind == "added_mass":  # nearly linear in the mass: the score test predicts the fit
+    if kind == "added_mass":  # nearly linear in the mass: the secant screen predicts the fit
         best = res.found[0].score
-        assert best.linear_gain == pytest.approx(best.log_evidence_gain, rel=0.1)
+        assert best.secant_value == pytest.approx(best.estimate, rel=0.3)
     assert [g["step"] for g in doc["gap"]] == [0, 1]
     assert set(doc["gap"][0]) >= {"step", "max_freq_err_pct", "mean_mac", "objective",
                                   "chi2_pvalue"}
@@ -121,7 +133,10 @@ def test_nothing_hidden_reports_nothing_missing(ladder, rng):
     model = ladder[0]
     res = discover(model, _test_data(ladder, rng), **FAST)
     assert res.nothing_missing and res.states[0].test.passed
-    assert "nothing missing" in res.stop_reason
+    assert "passes at step 0" in res.stop_reason
+    assert res.verdict["agrees"] and res.verdict["message"].startswith("nothing missing")
+    text = format_report(res)
+    assert text.lower().count("nothing missing") == 1
     assert res.as_dict()["found"] == [] and len(res.gaps) == 1
 
 

@@ -74,9 +74,17 @@ def test_candidates_at_a_joint_node(ladder):
     cands = generate_candidates(ladder, Locations(nodes=(1002,)))
     names = [c.name for c in cands]
     assert len(names) == len(set(names))
-    joint = [c for c in cands if c.kind == "joint_spring"]
+    joint = [c for c in cands if c.kind == "joint_spring" and c.release is None]
     assert [c.dof for c in joint] == ["ux", "uy", "uz", "rx", "ry", "rz"]
     assert all(c.element == 45 and c.nodes == (1002, 3000) for c in joint)
+    # and the rail members meeting there may be semi-rigid: every component set of each end
+    released = [c for c in cands if c.kind == "joint_spring" and c.release is not None]
+    rails = sorted(e.id for e in ladder.geometry.elements.values()
+                   if 1002 in e.nodes and e.kind == "beam3d")
+    assert sorted({c.element for c in released}) == rails
+    assert sorted(c.dof for c in released if c.element == rails[0]) == sorted(
+        ["456", "4", "5", "6", "123"])
+    assert all(c.upper == math.inf and c.lower == 0.0 and not c.multiplier for c in released)
     rz = next(c for c in joint if c.dof == "rz")
     assert "rotational joint spring about z at node 1002" in rz.description
     assert rz.initial == rz.zero == 1.0 and rz.prior_std == 1.0 and rz.multiplier
@@ -109,12 +117,12 @@ def test_added_mass_candidate(ladder):
     assert c.log_prior_normalizer() == pytest.approx(math.log(2.0), abs=1e-3)
     assert c.value(0.1) == pytest.approx(0.1 * m_s)
     text = c.describe(0.1, 0.01)
-    assert "node 1006" in text and "% of the node's local mass" in text
+    assert "GRID 1006" in text and "% of the local mass" in text
 
 
 def test_attach_leaves_the_model_unchanged_at_the_no_effect_value(ladder):
     cands = generate_candidates(ladder, Locations(nodes=(1002, 1006), elements=(3,)))
-    for c in cands[::5]:
+    for c in [c for c in cands if c.release is None][::5]:
         new = c.attach(ladder)
         assert new.names[-1] == c.name and new.initial[-1] == c.initial
         p = np.append(ladder.initial, c.zero)
@@ -126,17 +134,43 @@ def test_attach_leaves_the_model_unchanged_at_the_no_effect_value(ladder):
 
 
 def test_missing_element_only_between_unconnected_neighbours(ladder):
+    """On a frame the missing member is a beam of the section of the most parallel member."""
     cands = generate_candidates(ladder, Locations(nodes=(1002,)), kinds=["missing_element"])
     pairs = {c.nodes for c in cands}
     # 3001 is 100 mm up the rung, 1001/1003 are rail neighbours already joined
     assert (1002, 3001) in pairs
     assert all(1001 not in p and 1003 not in p and 3000 not in p for p in pairs)
     c = next(c for c in cands if c.nodes == (1002, 3001))
-    e = np.array([0.0, 1.0, 0.0])
     i = [ladder.dofs.index(n, lab) for n in (1002, 3001) for lab in ("ux", "uy", "uz")]
-    k = c.scale / 100.0
-    expected = k * np.block([[np.outer(e, e), -np.outer(e, e)], [-np.outer(e, e), np.outer(e, e)]])
-    assert np.allclose(_dense(c.dK)[np.ix_(i, i)], expected)
+    K = _dense(c.dK)
+    # axial stiffness along y of a 100 mm rung-section member, p = 1 a full member
+    rung = next(e for e in ladder.geometry.elements.values() if e.kind == "beam3d" and abs(
+        ladder.geometry.nodes[e.nodes[1]][1] - ladder.geometry.nodes[e.nodes[0]][1]) > 0)
+    ea = rung.props["E"] * rung.props["A"] / 100.0
+    assert K[i[1], i[1]] == pytest.approx(ea) and K[i[1], i[4]] == pytest.approx(-ea)
+    assert c.dM is not None and c.zero == 0.0 and c.prior_std == 1.0
+    assert str(rung.id) in c.quantity
+    # a rigid translation strains nothing
+    e = np.zeros(ladder.n_dof)
+    e[[ladder.dofs.index(n, "uy") for n in ladder.geometry.nodes]] = 1.0
+    assert np.abs(c.dK @ e).max() <= 1e-9 * np.abs(K).max()
+
+
+def test_missing_bar_on_a_truss():
+    pm = example("planar-truss").assemble()
+    cands = generate_candidates(pm, Locations(nodes=tuple(pm.geometry.nodes)),
+                                kinds=["missing_element"])
+    assert cands and all(c.quantity == "EA" and c.dM is None for c in cands)
+    c = cands[0]
+    a, b = c.nodes
+    geo = pm.geometry
+    length = float(np.linalg.norm(geo.nodes[b] - geo.nodes[a]))
+    ee = np.outer(*(2 * [(geo.nodes[b] - geo.nodes[a]) / length]))
+    labs = [lab for lab in ("ux", "uy", "uz") if (a, lab) in pm.dofs._index]
+    i = [pm.dofs.index(n, lab) for n in (a, b) for lab in labs]
+    k = c.scale / length
+    sub = ee[: len(labs), : len(labs)]
+    assert np.allclose(_dense(c.dK)[np.ix_(i, i)], k * np.block([[sub, -sub], [-sub, sub]]))
 
 
 def _two_groups() -> Model:
@@ -150,14 +184,29 @@ def _two_groups() -> Model:
     return model
 
 
-def test_rigid_connection_candidate_where_groups_meet():
+def test_whole_joint_release_where_three_members_meet():
+    """At a grid of three members the whole joint is a candidate: all but the stiffest released."""
     pm = _two_groups().assemble()
     cands = generate_candidates(pm, Locations(nodes=(2, 1)), kinds=["joint_spring"])
-    assert [c.name for c in cands] == ["joint_spring:2"]  # node 1: one element, one group
-    c = cands[0]
-    expected = sum(element_matrix(pm, e) for e in (1, 2, 3))
-    assert abs(c.dK - expected).max() == 0.0 and c.dof is None
-    assert "rigid connection at node 2" in c.description
+    names = {c.name for c in cands}
+    # node 1 holds one member only: releasing it would leave GRID 1 without mass
+    assert not any(c.node == 1 for c in cands)
+    assert {"joint_spring:2:456", "joint_spring:2:123"} <= names
+    whole = next(c for c in cands if c.name == "joint_spring:2:456")
+    assert len(whole.release.ends) == 2 and whole.element is None
+    assert "semi-rigid joint at GRID 2" in whole.description
+    # the released model at a stiff spring approaches the rigid one
+    new = whole.attach(pm)
+    assert new.n_dof == pm.n_dof + 6
+    from bayesupdate.modal.eigen import solve_modes
+
+    f0 = solve_modes(pm.stiffness(), pm.mass(), 4).frequencies_hz
+    f_stiff = solve_modes(new.stiffness(np.append(pm.initial, 1e6)),
+                          new.mass(np.append(pm.initial, 1e6)), 4).frequencies_hz
+    f_soft = solve_modes(new.stiffness(np.append(pm.initial, 0.1)),
+                         new.mass(np.append(pm.initial, 0.1)), 4).frequencies_hz
+    np.testing.assert_allclose(f_stiff, f0, rtol=1e-4)
+    assert np.all(f_soft < f0 * (1 + 1e-9))
 
 
 def test_rigid_link_dofs_are_refused():
