@@ -468,7 +468,7 @@ def _build(base: ParametricModel, effects: Sequence[Candidate]) -> ParametricMod
 
 
 def _extras(effects: Sequence[Candidate]) -> dict:
-    return {c.name: c.evidence_term for c in effects}
+    return {c.name: c for c in effects}
 
 
 def _where(result_maps: Localization, score_map: dict | None, k: int = 6) -> dict:

@@ -44,7 +44,9 @@ DOFs (below).  Kinds (the registry :data:`EFFECTS`; add one with
 ``support_spring``
     A spring to ground on one DOF of a node: dK = k_s e_d e_dᵀ, with
     k_s = 10⁻³ K_dd (a fraction of the diagonal of K at that DOF), p = k / k_s
-    ≥ 0, the same half-normal prior.
+    ≥ 0; the prior is uniform in the spring's share k/(k + K_dd) of the
+    stiffness there (from a soft suspension to a support as stiff as the
+    structure; a half-normal of scale k_s would forbid a stiff support).
 ``stiffness_loss``
     A local stiffness loss of one element (two-node joint springs are left to
     ``joint_spring``): dK = the element's nominal stiffness, multiplier in
@@ -286,6 +288,11 @@ class Candidate:
     parts : tuple
         A release's member-end blocks for :meth:`local_change` (rows, B, A,
         k_ref, P, C_eᵀM_eC_e).
+    share_unit : float or None
+        With a value: the prior is uniform in the share ζ = κ/(1 + κ),
+        κ = p / share_unit (the fixity of a release, share_unit 1; a support
+        spring's k/(k + K_dd), share_unit K_dd/k_s), π(p) = (1/share_unit)/(1 + κ)²;
+        None: the truncated normal of ``initial`` and ``prior_std``.
     """
 
     kind: str
@@ -310,6 +317,7 @@ class Candidate:
     dofs: DofMap | None = None
     fixed: Mapping[str, float] = field(default_factory=dict)
     parts: tuple = ()
+    share_unit: float | None = None
 
     # ------------------------------------------------------------ semantics
     @property
@@ -324,8 +332,8 @@ class Candidate:
 
     @property
     def gaussian_prior(self) -> bool:
-        """Whether the prior is a (truncated) normal on the parameter (not a release)."""
-        return self.release is None
+        """Whether the prior is a (truncated) normal on the parameter (not a share prior)."""
+        return self.share_unit is None
 
     @property
     def neutral(self) -> float:
@@ -343,6 +351,8 @@ class Candidate:
         """The new :class:`Parameter` (prior mean ``initial``; a release has no Gaussian prior)."""
         if self.release is not None:
             return Parameter(self.name, 1.0, None, self.description, True)
+        if self.share_unit is not None:
+            return Parameter(self.name, float(self.initial), None, self.description, True)
         return Parameter(self.name, float(self.initial), self.prior_cov, self.description,
                          self.positive)
 
@@ -390,12 +400,14 @@ class Candidate:
         return step < 0 if self.upper <= 1.0 else True
 
     def screen_log_prior(self, q: float) -> float:
-        """Release: log π(q) + ½ log 2π of the compliance q at the linearized step."""
-        return -2.0 * math.log1p(max(q, 0.0)) + _HALF_LOG_2PI
+        """Share prior: log π + ½ log 2π at the linearized step q (a release's compliance)."""
+        if self.release is not None:
+            return -2.0 * math.log1p(max(q, 0.0)) + _HALF_LOG_2PI
+        return self.evidence_term(self.zero + q)
 
     def log_prior_normalizer(self) -> float:
         """log of 1/P(range) under the untruncated normal prior (log 2 for a half-normal)."""
-        if self.release is not None:
+        if self.share_unit is not None:
             return 0.0
         s, mu = float(self.prior_std), float(self.initial)
         lo = 0.0 if self.positive else self.lower
@@ -408,9 +420,24 @@ class Candidate:
         A truncated normal: its normalizer; a release (κ, no Gaussian prior):
         log π_κ(κ) + ½ log 2π with π_κ(κ) = 1/(1 + κ)², the uniform fixity prior.
         """
-        if self.release is not None:
-            return -2.0 * math.log1p(max(float(p), 0.0)) + _HALF_LOG_2PI
+        if self.share_unit is not None:
+            u = float(self.share_unit)
+            return -math.log(u) - 2.0 * math.log1p(max(float(p), 0.0) / u) + _HALF_LOG_2PI
         return self.log_prior_normalizer()
+
+    def evidence_precision(self, p: float) -> float:
+        """A share prior's width as a precision on p (0 for a normal prior).
+
+        The uniform prior on ζ ∈ (0, 1) has variance 1/12; in p it is
+        12 (dζ/dp)² = 12 / (u² (1 + p/u)⁴).  Added to the Laplace curvature, it
+        keeps the Occam factor of a parameter the data do not constrain at
+        the prior's width (a flat direction would otherwise look infinitely
+        probable).
+        """
+        if self.share_unit is None:
+            return 0.0
+        u = float(self.share_unit)
+        return 12.0 / (u * u * (1.0 + max(float(p), 0.0) / u) ** 4)
 
     def trial_values(self, step: float, lift: float | None = None) -> list[float]:
         """Values of the parameter tried before its fit (a grid and the linearized step)."""
@@ -422,8 +449,11 @@ class Candidate:
             hi = min(self.upper, 1.0) if np.isfinite(self.upper) else 1.6
             vals = [v for v in _GRID_MULT if v <= hi]
             return vals + [float(np.clip(self.zero + step, 0.05, min(0.98, hi)))]
+        top = 5.0 * self.prior_std if self.share_unit is None else self.share_unit
         vals = [self.prior_std * v for v in _GRID_ADD] + [
-            float(np.clip(self.zero + step, self.initial, 5.0 * self.prior_std))]
+            float(np.clip(self.zero + step, self.initial, top))]
+        if self.share_unit is not None:  # a broad prior: stiff supports too
+            vals += [self.share_unit * k for k in (0.003, 0.01, 0.03, 0.1, 0.3, 1.0)]
         if lift is not None and np.isfinite(lift) and lift > 0:
             vals += [lift * f for f in (0.7, 1.0, 1.4)]
         return vals
@@ -436,6 +466,8 @@ class Candidate:
             return [0.3, 0.6, 0.85]
         base = float(step) if np.isfinite(step) and step > 0 else 0.3 * self.prior_std
         vals = [self.zero + base * f for f in (0.3, 1.0, 3.0)]
+        if self.share_unit is not None:
+            vals += [self.share_unit * k for k in (0.01, 0.1, 1.0)]
         if lift is not None and np.isfinite(lift) and lift > 0:
             # a lifted rigid-body mode must land within a few σ of its test frequency:
             # a fine grid about the first-order value (steps of 7 %)
@@ -1093,7 +1125,7 @@ class JointSpring(EffectKind):
                     quantity="fixity factor", node=int(node), element=int(el.id), dof=comps,
                     nodes=(int(node),), reference=float(np.mean(end.k_ref)), lower=0.0,
                     upper=math.inf, release=Release((end,), comps, int(node)), dofs=model.dofs,
-                    fixed=dict(fixed), parts=blocks))
+                    fixed=dict(fixed), parts=blocks, share_unit=1.0))
         if len(members) >= 3:
             out += self._whole(model, geo, node, members, cache, Mdiag, fixed)
         return out
@@ -1125,7 +1157,7 @@ class JointSpring(EffectKind):
                 reference=float(np.mean([k for p in free_parts for k in p[0].k_ref])),
                 lower=0.0, upper=math.inf,
                 release=Release(tuple(p[0] for p in free_parts), comps, int(node)),
-                dofs=model.dofs, fixed=dict(fixed), parts=blocks))
+                dofs=model.dofs, fixed=dict(fixed), parts=blocks, share_unit=1.0))
         return out
 
 
@@ -1190,7 +1222,8 @@ class SupportSpring(EffectKind):
                     dK=node_dof_matrix(model, node, (lab,), k_s), dM=None,
                     initial=ADDITIVE_START, prior_std=1.0, zero=0.0, scale=k_s,
                     quantity="stiffness", node=int(node), dof=lab, nodes=(int(node),),
-                    reference=float(diag[i]), dofs=model.dofs))
+                    reference=float(diag[i]), dofs=model.dofs,
+                    share_unit=1.0 / SUPPORT_FRACTION))
         return out
 
 

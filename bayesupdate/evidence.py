@@ -70,7 +70,7 @@ a different effect.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,6 +97,7 @@ from .update import UpdateResult, prior_precision
 __all__ = [
     "DENSE_LIMIT",
     "OUTLIER_PROBABILITY",
+    "PAIRING_WINDOW",
     "CandidateScore",
     "FitTest",
     "ModalData",
@@ -114,6 +115,11 @@ DENSE_LIMIT = 1500
 OUTLIER_PROBABILITY = 0.01
 #: Smallest MAC for which a test mode's residual informs the score test.
 SCREEN_MAC = 0.5
+#: Relative frequency gap below which two model modes count as close (score test).
+CLOSE_GAP = 0.01
+#: Model modes up to this multiple of the highest test frequency are pairing
+#: candidates: a model may have modes the sensors hardly see between test modes.
+PAIRING_WINDOW = 1.3
 #: Relative rigid-body tolerance of :func:`bayesupdate.modal.solve_modes`.
 _RIGID_TOL = 1e-6
 #: Bounds of a refinement's starting value (multipliers; additive in prior stds).
@@ -140,6 +146,9 @@ class ModalData:
         self.m = np.asarray(test.dofs, dtype=int)
         self.lam_t = test.eigenvalues
         self.c_u = outlier_cost(test, self.s_lambda, self.s_phi, outlier_probability)
+        #: Model modes up to this eigenvalue are pairing candidates (besides the
+        #: n_test + n_extra lowest): (PAIRING_WINDOW × highest test ω)².
+        self.window_lambda = (PAIRING_WINDOW * float(np.max(test.omega))) ** 2
 
     @property
     def n_modes(self) -> int:
@@ -332,31 +341,39 @@ class ModalProblem:
         return lam, vec, n_rigid
 
     def _flexible(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """The flexible modes up to the pairing window (at least ``n_solve``)."""
         K, M = self._matrices(p)
         self.n_evaluations += 1
+        cut = self.data.window_lambda
         if self.dense:
-            lam, vec, n_rigid = self._dense_modes(K, M, self.n_solve + 6 + 4)
-            lam, vec = lam[n_rigid:], vec[:, n_rigid:]
-            if lam.size < min(self.n_solve, self.n - n_rigid):
-                lam, vec, n_rigid = self._dense_modes(K, M, self.n)
-                lam, vec = lam[n_rigid:], vec[:, n_rigid:]
-            return lam[:self.n_solve], vec[:, :self.n_solve]
+            k = self.n_solve + 10
+            while True:
+                lam, vec, n_rigid = self._dense_modes(K, M, k)
+                flex = lam[n_rigid:]
+                if k >= self.n or (flex.size > self.n_solve and flex[-1] > cut):
+                    break
+                k = min(self.n, 2 * k)
+            keep = max(self.n_solve, int(np.count_nonzero(flex <= cut)) + 1)
+            return flex[:keep], vec[:, n_rigid:][:, :keep]
         n_solve = self.n_solve
         while True:
             try:
                 sol = solve_modes(K, M, n_solve)
-                return sol.eigenvalues, sol.shapes
             except ModalError:
                 if n_solve <= self.data.n_modes:
                     raise
                 n_solve -= 1
+                continue
+            if sol.eigenvalues[-1] > cut or n_solve >= self.n - 12:
+                return sol.eigenvalues, sol.shapes
+            n_solve = min(2 * n_solve, self.n - 12)
 
     def fit(self, p) -> RobustFit:
         """Model modes at ``p``, every test mode paired by MAC, per-mode χ² and inliers."""
         p = np.array(p, dtype=float)
         lam, shapes = self._flexible(p)
-        return _paired_fit(self.data, p, lam, shapes, shapes[self.data.m],
-                           self.n_candidates)
+        nc = max(self.n_candidates, int(np.count_nonzero(lam <= self.data.window_lambda)))
+        return _paired_fit(self.data, p, lam, shapes, shapes[self.data.m], nc)
 
     # ------------------------------------------------------- derivatives
     def _parameter_derivatives(self, p):
@@ -510,8 +527,8 @@ class ModalState:
     test : FitTest
     log_evidence : float
     extras : dict
-        ``{parameter name: callable(value) -> float}``: evidence terms of
-        parameters with a non-Gaussian or truncated prior (:func:`log_evidence`).
+        ``{parameter name: candidate}``: the added effects, whose priors enter
+        the evidence (:func:`log_evidence`).
     data : ModalData
     """
 
@@ -545,7 +562,7 @@ def _curvature(model: ParametricModel, fit: RobustFit) -> tuple[np.ndarray, np.n
 
 
 def log_evidence(model: ParametricModel, result: UpdateResult,
-                 extras: Mapping[str, Callable[[float], float]] | None = None) -> float:
+                 extras: Mapping[str, object] | None = None) -> float:
     """Laplace log evidence of a modal fit (module docstring), up to a data constant.
 
     Parameters
@@ -554,11 +571,13 @@ def log_evidence(model: ParametricModel, result: UpdateResult,
     result : UpdateResult
         With ``extra["fit"]`` (a :class:`RobustFit` with its Jacobian).
     extras : dict, optional
-        ``{name: f}``: for these parameters ``f(value)`` replaces the default
-        truncation normalizer (a half-normal's log 2 for a positive
-        parameter); for a parameter without a Gaussian prior it is its log
-        prior density plus ½ log 2π.  Other parameters without a prior get a
-        flat, improper prior (equal in models that share them).
+        ``{name: candidate}`` (:class:`~bayesupdate.effects.Candidate`): for
+        these parameters ``candidate.evidence_term(value)`` replaces the
+        default truncation normalizer (a half-normal's log 2 for a positive
+        parameter) — for a share prior it is the log prior density plus
+        ½ log 2π — and ``candidate.evidence_precision(value)`` adds the
+        prior's width to the curvature.  Other parameters without a prior get
+        a flat, improper prior (equal in models that share them).
 
     Returns
     -------
@@ -568,8 +587,10 @@ def log_evidence(model: ParametricModel, result: UpdateResult,
     extras = dict(extras or {})
     H, prec = _curvature(model, result.extra["fit"])
     _, std = prior_precision(model)
+    width = np.array([float(extras[q.name].evidence_precision(float(v))) if q.name in extras
+                      else 0.0 for q, v in zip(model.parameters, result.estimate)])
     try:
-        L = np.linalg.cholesky(H + np.diag(prec))
+        L = np.linalg.cholesky(H + np.diag(prec + width))
     except np.linalg.LinAlgError:
         return -math.inf
     const = 0.0
@@ -577,7 +598,7 @@ def log_evidence(model: ParametricModel, result: UpdateResult,
         if pr > 0:
             const += 0.5 * math.log(pr)
         if q.name in extras:
-            const += float(extras[q.name](float(v)))
+            const += float(extras[q.name].evidence_term(float(v)))
         elif pr > 0 and q.positive:
             const += float(-stats.norm.logcdf(q.initial / s))
     return float(-0.5 * result.objective - np.sum(np.log(np.diag(L))) + const)
@@ -586,7 +607,7 @@ def log_evidence(model: ParametricModel, result: UpdateResult,
 def modal_state(model: ParametricModel, test: TestModes | ModalData,
                 start: np.ndarray | None = None, *, alpha: float = 0.01, max_iter: int = 20,
                 n_extra_modes: int = 4, tol: float = 1e-6,
-                extras: Mapping[str, Callable[[float], float]] | None = None) -> ModalState:
+                extras: Mapping[str, object] | None = None) -> ModalState:
     """Fit the modal data from ``start`` and test the fit (module docstring).
 
     Parameters
@@ -603,7 +624,7 @@ def modal_state(model: ParametricModel, test: TestModes | ModalData,
     tol : float
         Convergence threshold on the relative parameter step.
     extras : dict, optional
-        Evidence terms of non-Gaussian priors (:func:`log_evidence`).
+        The added effects by parameter name, for their priors (:func:`log_evidence`).
 
     Returns
     -------
@@ -733,21 +754,42 @@ class CandidateScore:
                 and np.isfinite(self.log_evidence_gain))
 
 
+def _screen_mask(fit: RobustFit, data: ModalData) -> np.ndarray:
+    """Rows of the stacked residual kept by the score test (close modes: eigenvalue only)."""
+    n_t, n_m = data.n_modes, data.m.size
+    keep = np.ones((n_t, 1 + n_m))
+    f = np.sqrt(np.maximum(fit.eigenvalues, 0.0))
+    for i, j in enumerate(fit.pairing):
+        if j < 0:
+            continue
+        others = np.delete(f, j)
+        if others.size and np.min(np.abs(others - f[j])) < CLOSE_GAP * f[j]:
+            keep[i, 1:] = 0.0
+    return keep.ravel()
+
+
 def _screen(state: ModalState, candidates: Sequence[Candidate],
             problem: ModalProblem | None = None) -> list[CandidateScore]:
-    """Score test of every candidate: Schur-complement Gauss–Newton gain at the current fit."""
+    """Score test of every candidate: Schur-complement Gauss–Newton gain at the current fit.
+
+    The shape rows of a test mode whose model partner lies within
+    :data:`CLOSE_GAP` (relative frequency) of another model mode are left
+    out: there a tiny change rotates the pair, and those derivatives would
+    swamp every candidate's column (the eigenvalue rows stay).
+    """
     model, fit = state.model, state.fit
     data = state.data
     problem = problem or ModalProblem(model, data)
     if fit.jac is None:
         problem.jacobian(fit)
-    r, J = fit.residual, fit.jac
+    keep = _screen_mask(fit, data)
+    r, J = fit.residual * keep, fit.jac * keep[:, None]
     prec, _ = prior_precision(model)
     p = state.estimate
     A = J.T @ J + np.diag(prec)
     g = J.T @ r + prec * (p - model.initial)
     Jc = problem.columns(fit, [c.screen_dK for c in candidates],
-                         [c.screen_dM for c in candidates])
+                         [c.screen_dM for c in candidates]) * keep[:, None]
     try:
         Ainv_h = np.linalg.solve(A, J.T @ Jc)
         Ainv_g = np.linalg.solve(A, g)
@@ -773,8 +815,9 @@ def _screen(state: ModalState, candidates: Sequence[Candidate],
             continue
         if gauss:
             gain = 0.5 * gt**2 / s + 0.5 * math.log(pc / s) + c.log_prior_normalizer()
-        else:
-            gain = 0.5 * gt**2 / s - 0.5 * math.log(s) + c.screen_log_prior(step)
+        else:  # a share prior: its density and its width (as for a release's compliance)
+            gain = (0.5 * gt**2 / s - 0.5 * math.log(s + c.evidence_precision(step))
+                    + c.screen_log_prior(step))
         out.append(CandidateScore(c, float(gain), float(step), magnitude=mag))
     return out
 
@@ -861,7 +904,9 @@ class _Reanalysis:
         ref = lam[:min(lam.size, self.n_solve + 10)]
         self.thresh = _RIGID_TOL * float(np.max(np.abs(ref)))
         n_rigid = int(np.count_nonzero(np.abs(ref) < self.thresh))
-        m = min(lam.size, n_rigid + self.n_solve + n_more)
+        self.cut = data.window_lambda
+        n_win = int(np.count_nonzero(lam[n_rigid:] <= 1.3 * self.cut))
+        m = min(lam.size, n_rigid + max(self.n_solve, n_win) + n_more)
         self.lam, self.phi = lam[:m], phi[:, :m]
         flex = lam[n_rigid:]
         sigma = -0.5 * float(flex[0]) if flex.size and flex[0] > 0 else -1.0
@@ -912,14 +957,17 @@ class _Reanalysis:
         if lam[0] < -thresh:
             return None
         flex = np.abs(lam) >= thresh
-        return lam[flex][:self.n_solve], V_m @ y[:, flex][:, :self.n_solve]
+        lam_f = lam[flex]
+        keep = max(self.n_solve, int(np.count_nonzero(lam_f <= self.cut)) + 1)
+        return lam_f[:keep], V_m @ y[:, flex][:, :keep]
 
     def misfit(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray) -> float:
         """Σ min(χ², c_u) of the changed model (the base parameters held)."""
         out = self.modes(V_m, V_r, Kr, dk, dm)
         if out is None:
             return math.inf
-        fit = _paired_fit(self.data, None, out[0], None, out[1], self.n_candidates)
+        nc = max(self.n_candidates, int(np.count_nonzero(out[0] <= self.cut)))
+        fit = _paired_fit(self.data, None, out[0], None, out[1], nc)
         return fit.misfit
 
     def match(self, cand, V_m, V_r, Kr, modes: Sequence[int]) -> list[float]:
@@ -932,7 +980,8 @@ class _Reanalysis:
         frequency, a basin a coarse search misses.
         """
         data = self.data
-        grid = cand.prior_std * np.logspace(-3, 3, 37)
+        top = 3 if cand.share_unit is None else 3 + math.log10(cand.share_unit)
+        grid = cand.prior_std * np.logspace(-3, top, int(6 * (top + 3)) + 1)
 
         def track(v, i):
             _, dk, dm = cand.local_change(v)
@@ -1008,8 +1057,8 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
             except np.linalg.LinAlgError:
                 continue
             j = re.misfit(V_m, V_r, Kr, dk, dm)
-            if c.release is not None:
-                prior = 4.0 * math.log1p(v)
+            if not c.gaussian_prior:
+                prior = -2.0 * c.evidence_term(v)
             else:
                 prior = ((v - c.initial) / c.prior_std) ** 2
             g = 0.5 * (base - j - prior)
@@ -1047,7 +1096,7 @@ def _refine(state: ModalState, score: CandidateScore, lines: Sequence, max_iter:
                               note="the model cannot be solved at any trial value")
     best = min(trials, key=lambda t: (t[0], t[1]))
     extras = dict(state.extras)
-    extras[c.name] = c.evidence_term
+    extras[c.name] = c
     try:
         st = modal_state(new, data, best[2], alpha=state.test.alpha, max_iter=max_iter,
                          tol=tol, extras=extras)

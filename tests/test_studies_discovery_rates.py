@@ -1,0 +1,66 @@
+"""Smoke test of studies/discovery_rates.py: a tiny run returns the documented numbers.
+
+One hidden semi-rigid joint and one clean data set on the grillage (the
+structure and its truth written as NASTRAN decks by the study); the full
+study (20 trials per kind and structure) is run by
+``python studies/discovery_rates.py``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+STUDY = Path(__file__).resolve().parents[1] / "studies" / "discovery_rates.py"
+
+
+@pytest.fixture(scope="module")
+def study():
+    spec = importlib.util.spec_from_file_location("discovery_rates", STUDY)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["discovery_rates"] = mod  # dataclasses resolve their module by name
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_small_run(study):
+    out = study.main(trials=1, kinds=("joint_spring",), structures=("grillage",),
+                     null_trials=1, seed=1)
+    assert set(out) == {"structures", "settings", "elapsed_s"}
+    res = out["structures"]["grillage"]
+    s = res["kinds"]["joint_spring"]
+    for key in ("trials", "right_rate", "right_strict_rate", "component_rate",
+                "ratio_ge5_rate", "success_rate", "ratio_median", "extra_effects_rate",
+                "elapsed_median_s", "size_range", "misses"):
+        assert key in s
+    assert s["trials"] == 1 and s["right_rate"] == 1.0 and s["ratio_median"] >= 5.0
+    lo, hi = s["size_range"]  # κ = k/k_ref with the fixity in [0.05, 0.95]
+    assert 0.05 / 0.95 <= lo <= hi <= 0.95 / 0.05
+    n = res["null"]
+    assert n["trials"] == 1 and n["false_alarms"] == 0 and n["false_alarm_rate"] == 0.0
+    assert out["settings"]["sigma_omega"] == pytest.approx(math.sqrt(0.1140))
+    assert "grillage" in study.format_table(out)
+
+
+def test_decks_and_sizes(study):
+    """The truth deck's effect at size 0 is the updating model; sizes are bisected to s."""
+    st = study.grillage()
+    work = Path(tempfile.mkdtemp())
+    model = study.updating_model(st, work)
+    f0, phi0 = study._visible_modes(model, model.initial, st, st.n_modes)
+    assert f0.size == st.n_modes and np.all(np.diff(f0) >= 0)
+    hidden = {"kind": "added_mass", "grid": 8, "m_ref": 1e-3}
+    truth = study.truth_model(st, work, hidden)
+    assert truth.names == ["E", "size"]
+    assert study._effect(truth, 1e-9, st, f0, phi0) < 1e-6
+    size = study._bisect(lambda v: study._effect(truth, v, st, f0, phi0), 1e-2, 1e3, 0.02,
+                         increasing=True)
+    assert study._effect(truth, size, st, f0, phi0) == pytest.approx(0.02, rel=1e-3)
+    with pytest.raises(ValueError, match="unknown hidden kinds"):
+        study.main(trials=1, kinds=("gremlin",), null_trials=0)
