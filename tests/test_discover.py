@@ -29,9 +29,9 @@ from bayesupdate.discover import (
     modal_state,
     parse_hide,
 )
-from bayesupdate.evidence import ModalData, ModalProblem
 from bayesupdate.eigensens import update_eigensensitivity
 from bayesupdate.errors import InputError
+from bayesupdate.evidence import ModalData, ModalProblem
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.testdata import simulate, write_test_json
