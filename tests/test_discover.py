@@ -200,3 +200,31 @@ def test_flags_a_test_mode_the_model_cannot_produce(rng):
     assert res.initial_update is None and res.found == []
     assert 1 in res.suspect_modes and "suspect_modes" in res.as_dict()
     assert not res.states[0].test.passed
+
+
+def test_repeated_eigenvalues_end_in_one_input_error():
+    """Issue 13: a model with a repeated eigenvalue is refused with one line, not a traceback."""
+    from bayesupdate.fem.parametric import Parameter, ParametricModel
+    from bayesupdate.testdata.modes import TestModes
+
+    K = np.diag([1.0e4, 1.0e4, 4.0e4, 9.0e4])  # λ = 1e4 twice: ω = 100 rad/s repeated
+    pm = ParametricModel.from_matrices(K, np.eye(4), [Parameter("k", 1.0, 0.05)],
+                                       dK={"k": K})
+    test = TestModes(np.sqrt([1e4, 1e4 * 1.0001, 4e4]) / (2 * np.pi),
+                     np.eye(4)[:, :3], np.arange(4), APPENDIX_SIGMA_OMEGA,
+                     APPENDIX_EXPECTED_MAC)
+    with pytest.raises(InputError, match="repeated") as err:
+        discover(pm, test, **FAST)
+    assert "\n" not in str(err.value)
+
+
+def test_hide_names_a_dof_on_a_matrix_case_and_a_grid_with_geometry(ladder):
+    """Issue 13: a matrix case's NODE is a DOF; a model with geometry names GRID and components."""
+    from bayesupdate.fem.parametric import ParametricModel
+
+    pm = ParametricModel.from_matrices(np.diag([2.0, 2.0]), np.eye(2))
+    assert parse_hide("added_mass:1:0.5", pm)[2] == "a mass of 0.5 at DOF 1"
+    text = parse_hide("added_mass:1006:1e-4", ladder[0])[2]
+    assert text == "a mass of 0.0001 at GRID 1006 (components 1, 2, 3)"
+    assert "GRID 1005 component 3 (uz)" in parse_hide("support_spring:1005:uz:100",
+                                                       ladder[0])[2]
