@@ -24,12 +24,14 @@ from bayesupdate.discover import (
     APPENDIX_SIGMA_OMEGA,
     add_subcommands,
     discover,
+    format_report,
     modal_objective,
     modal_state,
     parse_hide,
 )
 from bayesupdate.eigensens import update_eigensensitivity
 from bayesupdate.errors import InputError
+from bayesupdate.evidence import ModalData, ModalProblem
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.testdata import simulate, write_test_json
@@ -67,7 +69,16 @@ def test_modal_objective_is_the_eigensensitivity_objective(ladder, rng):
     test = _test_data(ladder, rng, "added_mass:1006:2e-4")
     p = np.array([0.99, 1.01, 1.02])
     res = update_eigensensitivity(model, test, start=p, max_iter=0, keep_evaluation=True)
-    assert modal_objective(model, test, p) == pytest.approx(res.objective, rel=1e-10)
+    fit = ModalProblem(model, ModalData(test)).fit(p)
+    prior = res.objective - res.misfit
+    # every mode's χ² is the peer's; the robust objective caps each at the cost c_u
+    assert np.sum(fit.chi2) + prior == pytest.approx(res.objective, rel=1e-10)
+    capped = np.sum(np.minimum(fit.chi2, fit.c_u)) + prior
+    assert modal_objective(model, test, p) == pytest.approx(capped, rel=1e-10)
+    # at the truth no mode is outside the noise model: the two objectives agree
+    clean = _test_data(ladder, np.random.default_rng(5))
+    res = update_eigensensitivity(model, clean, start=model.initial, max_iter=0)
+    assert modal_objective(model, clean, model.initial) == pytest.approx(res.objective, rel=1e-10)
 
 
 def test_fit_statistic_has_its_chi2_dof(ladder, rng):
@@ -91,7 +102,8 @@ def test_finds_the_hidden_effect_and_closes_the_gap(ladder, rng, hide, kind, whe
     model = ladder[0]
     test = _test_data(ladder, rng, hide)
     res = discover(model, test, **FAST)
-    assert res.states[0].test.pvalue < 1e-6  # something is missing
+    t0 = res.states[0].test  # something is missing: a bad χ², or modes outside the noise
+    assert not t0.passed and (t0.pvalue < 1e-6 or t0.outliers)
     assert res.found, res.stop_reason
     first = res.found[0].candidate
     assert first.kind == kind
@@ -105,9 +117,9 @@ def test_finds_the_hidden_effect_and_closes_the_gap(ladder, rng, hide, kind, whe
     assert set(entry) >= {"kind", "node", "element", "dof", "value", "description",
                           "log_evidence_gain"}
     assert entry["kind"] == kind and entry["log_evidence_gain"] > 3.0
-    if kind == "added_mass":  # nearly linear in the mass: the score test predicts the fit
+    if kind == "added_mass":  # nearly linear in the mass: the secant screen predicts the fit
         best = res.found[0].score
-        assert best.linear_gain == pytest.approx(best.log_evidence_gain, rel=0.1)
+        assert best.secant_value == pytest.approx(best.estimate, rel=0.3)
     assert [g["step"] for g in doc["gap"]] == [0, 1]
     assert set(doc["gap"][0]) >= {"step", "max_freq_err_pct", "mean_mac", "objective",
                                   "chi2_pvalue"}
@@ -121,7 +133,10 @@ def test_nothing_hidden_reports_nothing_missing(ladder, rng):
     model = ladder[0]
     res = discover(model, _test_data(ladder, rng), **FAST)
     assert res.nothing_missing and res.states[0].test.passed
-    assert "nothing missing" in res.stop_reason
+    assert "passes at step 0" in res.stop_reason
+    assert res.verdict["agrees"] and res.verdict["message"].startswith("nothing missing")
+    text = format_report(res)
+    assert text.lower().count("nothing missing") == 1
     assert res.as_dict()["found"] == [] and len(res.gaps) == 1
 
 
@@ -185,3 +200,31 @@ def test_flags_a_test_mode_the_model_cannot_produce(rng):
     assert res.initial_update is None and res.found == []
     assert 1 in res.suspect_modes and "suspect_modes" in res.as_dict()
     assert not res.states[0].test.passed
+
+
+def test_repeated_eigenvalues_end_in_one_input_error():
+    """Issue 13: a model with a repeated eigenvalue is refused with one line, not a traceback."""
+    from bayesupdate.fem.parametric import Parameter, ParametricModel
+    from bayesupdate.testdata.modes import TestModes
+
+    K = np.diag([1.0e4, 1.0e4, 4.0e4, 9.0e4])  # λ = 1e4 twice: ω = 100 rad/s repeated
+    pm = ParametricModel.from_matrices(K, np.eye(4), [Parameter("k", 1.0, 0.05)],
+                                       dK={"k": K})
+    test = TestModes(np.sqrt([1e4, 1e4 * 1.0001, 4e4]) / (2 * np.pi),
+                     np.eye(4)[:, :3], np.arange(4), APPENDIX_SIGMA_OMEGA,
+                     APPENDIX_EXPECTED_MAC)
+    with pytest.raises(InputError, match="repeated") as err:
+        discover(pm, test, **FAST)
+    assert "\n" not in str(err.value)
+
+
+def test_hide_names_a_dof_on_a_matrix_case_and_a_grid_with_geometry(ladder):
+    """Issue 13: a matrix case's NODE is a DOF; a model with geometry names GRID and components."""
+    from bayesupdate.fem.parametric import ParametricModel
+
+    pm = ParametricModel.from_matrices(np.diag([2.0, 2.0]), np.eye(2))
+    assert parse_hide("added_mass:1:0.5", pm)[2] == "a mass of 0.5 at DOF 1"
+    text = parse_hide("added_mass:1006:1e-4", ladder[0])[2]
+    assert text == "a mass of 0.0001 at GRID 1006 (components 1, 2, 3)"
+    assert "GRID 1005 component 3 (uz)" in parse_hide("support_spring:1005:uz:100",
+                                                       ladder[0])[2]
