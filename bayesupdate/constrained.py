@@ -94,8 +94,10 @@ from .weighting import splu_symmetric
 __all__ = ["ConstrainedError", "LatentFit", "latent_modes",
            "modal_fit_test", "update_constrained"]
 
-#: Relative constraint residual ‖(K − λ̃M)χ‖ / (‖Kχ‖ + |λ̃| ‖Mχ‖) accepted as converged.
-CONSTRAINT_TOL = 1e-10
+#: Backward error of the constraint, ‖(K − λ̃M)χ‖ / (‖|K||χ|‖ + |λ̃| ‖|M||χ|‖), accepted as
+#: converged.  (Relative to ‖Kχ‖ instead, the floor the arithmetic allows grows with the
+#: conditioning: 1e-9 on a 10^4-DOF tower, above 1e-7 on 10^5 DOFs and a 256-bay mast.)
+CONSTRAINT_TOL = 1e-12
 #: Newton steps allowed on the constraint at a trial point (and at the start).
 MAX_NEWTON = 8
 MAX_NEWTON_START = 30
@@ -112,9 +114,9 @@ DERIVATIVE_RTOL = 1e-6
 FINAL_RTOL = 1e-10
 #: Relative residual of a linear solve at which stalled refinement is accepted as rounding.
 FLOOR = 1e-10
-#: Largest relative constraint residual of an accepted latent mode (a stalled Newton
-#: iteration ends at the floor of the arithmetic, about 1e-9 for stiff towers).
-ACCEPT_TOL = 1e-7
+#: Largest constraint backward error of an accepted latent mode (a stalled Newton
+#: iteration ends at the floor of the arithmetic, a few times 1e-16).
+ACCEPT_TOL = 1e-9
 
 
 class ConstrainedError(EigensensitivityError):
@@ -234,7 +236,8 @@ def _relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.n
     Kchi = np.asarray(K @ chi).ravel()
     Mchi = np.asarray(M @ chi).ravel()
     r = Kchi - lam * Mchi
-    scale = np.linalg.norm(Kchi) + abs(lam) * np.linalg.norm(Mchi)
+    a = np.abs(chi)
+    scale = (np.linalg.norm(abs(K) @ a) + abs(lam) * np.linalg.norm(abs(M) @ a))
     return float(np.linalg.norm(r) / max(scale, 1e-300)), r, Mchi
 
 
