@@ -341,7 +341,8 @@ reduction = "guyan"
     ('example = "planar-truss"\n', r"missing key 'test'"),
     ('example = "planar-truss"\ntest = "t.csv"\n', r"test = 't\.csv': file not found"),
     ('example = "planar-truss"\ntest = "t.json"\n[solver]\nmethod = "newton"\n',
-     r"\[solver\] method = 'newton' \(use one of basic, consistent, gauss-newton\)"),
+     r"\[solver\] method = 'newton' \(use one of constrained, basic, consistent, "
+     r"gauss-newton, eigensensitivity\)"),
     ('example = "planar-truss"\ntest = "t.json"\n[solver]\nbeta = 1.5\n',
      r"\[solver\] beta = 1\.5 must lie in \[0, 1\]"),
     ('example = "planar-truss"\ntest = "t.json"\n[solver]\nmax_iter = 0\n',
@@ -439,7 +440,8 @@ parameters = ["E2"]
 """))
     new = spec.with_solver(weighting="identity", method=None, tol=None)
     assert new.solver == SolverOptions(max_iter=40, weighting="identity")
-    assert [s.solver.method for s in new.stages] == ["basic", "gauss-newton"]
+    # a stage without a method takes the default estimator (constrained, issue 16)
+    assert [s.solver.method for s in new.stages] == ["basic", "constrained"]
     assert {s.solver.weighting for s in new.stages} == {"identity"}
     assert spec.solver.weighting == "flexibility"  # the original is unchanged
     with pytest.raises(TypeError, match="unknown solver options"):

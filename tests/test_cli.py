@@ -35,7 +35,7 @@ def test_export_case_then_update_recovers_truth(tmp_path, capsys):
     est = {p["name"]: p["estimate"] for p in doc["parameters"]}
     assert est["E1"] == pytest.approx(0.6, rel=1e-6)
     assert est["E2"] == pytest.approx(1.4, rel=1e-6)
-    assert doc["converged"] and doc["method"] == "gauss-newton"
+    assert doc["converged"] and doc["method"] == "constrained"  # the default (issue 16)
     assert {"test_mode", "test_hz", "model_mode", "model_hz", "diff_pct", "mac"} <= set(
         doc["correlation"][0])
     assert max(abs(r["diff_pct"]) for r in doc["correlation"]) < 1e-4
