@@ -439,3 +439,28 @@ def test_rbe3_reference_grid_follows_the_weighted_average(tmp_path):
     weights = {dof: coef for dof, coef in con.terms}
     for g in (1, 2, 3):
         assert weights[(g, "uz")] == pytest.approx(1 / 3, rel=1e-12)
+
+
+def test_massless_stick_model_default_update_with_noise(tmp_path):
+    # The same massless stick with Appendix-like noise through the default (constrained)
+    # update: consistent where the residual estimator was ~3 sigma off (test above).
+    from bayesupdate.update import update
+
+    path = deck(tmp_path, stick_bulk(12), "stick.bdf")
+    specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]
+    pm = read_bdf_model(path, parameters=specs).assemble()
+    meas = pm.dofs.indices([(g, lab) for g in range(2, 14, 2) for lab in ("uy", "uz")])
+    truth = np.array([0.8, 1.15])
+    from bayesupdate.testdata.synthetic import simulate
+
+    z = []
+    for seed in range(8):
+        test = simulate(pm, meas, 4, truth=truth, sigma_omega=2e-3, expected_mac=0.999,
+                        rng=seed)[0]
+        res = update(pm, test)
+        assert res.method == "constrained" and res.converged
+        z.append((res.estimate - truth) / res.std)
+    z = np.array(z)
+    # 8 replicates: mean z within 3 standard errors (1/sqrt(8)) of 0, no |z| beyond 4
+    assert np.all(np.abs(z.mean(axis=0)) < 3 / np.sqrt(8)), z
+    assert np.abs(z).max() < 4.0, z
