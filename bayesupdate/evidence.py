@@ -120,6 +120,16 @@ CLOSE_GAP = 0.01
 #: Model modes up to this multiple of the highest test frequency are pairing
 #: candidates: a model may have modes the sensors hardly see between test modes.
 PAIRING_WINDOW = 1.3
+def _dense_ok(model: ParametricModel) -> bool:
+    """Dense modal expansion: a small model whose every DOF carries mass.
+
+    The complete modal basis of the dense path needs M positive definite; massless
+    DOFs (NASTRAN's lumped CBAR rotations) go to the sparse path, whose eigen-solution
+    condenses them.
+    """
+    return model.n_dof <= DENSE_LIMIT and float(model.mass().diagonal().min()) > 0.0
+
+
 #: Relative rigid-body tolerance of :func:`bayesupdate.modal.solve_modes`.
 _RIGID_TOL = 1e-6
 #: Bounds of a refinement's starting value (multipliers; additive in prior stds).
@@ -304,7 +314,7 @@ class ModalProblem:
         self.model, self.data = model, data
         n_t = data.n_modes
         self.n = model.n_dof
-        self.dense = self.n <= DENSE_LIMIT
+        self.dense = _dense_ok(model)
         self.n_candidates = n_t + int(n_extra_modes)
         self.n_solve = self.n_candidates + 1
         self.n_evaluations = 0
@@ -891,7 +901,7 @@ class _Reanalysis:
         self.data = data
         self.n_candidates = data.n_modes + n_extra_modes
         self.n_solve = self.n_candidates + 1
-        self.dense = model.n_dof <= DENSE_LIMIT
+        self.dense = _dense_ok(model)
         n = model.n_dof
         if self.dense:
             K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
