@@ -249,7 +249,9 @@ def _final_localization(spec, results, estimate):
     ev = res.evaluation if stage.reduction == "none" else None
     if ev is None:
         test = spec.test.select([spec.mode_numbers.index(m) for m in stage.modes])
-        problem = ResidualProblem(spec.model, test, weighting=res.weighting)
+        # the modal-data estimators have no W: localize with the case's (Eq. 7 on W Z φ)
+        weighting = res.weighting if res.weighting != "n/a" else stage.solver.weighting
+        problem = ResidualProblem(spec.model, test, weighting=weighting)
         ev = problem.evaluate(spec.model.check_p(estimate), jacobian=False)
     return localize(spec.model, ev)
 

@@ -117,7 +117,7 @@ def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float =
         test = tests[label]
         problem = ResidualProblem(pm, test, weighting=cfg["weighting"])
         # the Laplace approximation is the update's with the same noise model (modal: A1+A2)
-        res = update(pm, test, problem=problem, weighting=cfg["weighting"])
+        res = update(pm, test, method="gauss-newton", problem=problem, weighting=cfg["weighting"])
         mean, cov, form, _ = laplace_approximation(res)
         if label == "modal":
             logpost = LogPosterior(problem, "modal")

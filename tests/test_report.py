@@ -44,7 +44,8 @@ def report(tmp_path_factory):
                     rng=np.random.default_rng(7))[0]
     write_test_json(root / "test.json", test)
     (root / "case.toml").write_text(CASE)
-    spec = read_case_file(root / "case.toml")
+    # the paper's estimator: the reduced-stage localization test reads its kernel evaluation
+    spec = read_case_file(root / "case.toml").with_solver(method="gauss-newton")
     results = run_stages(spec)
     estimate = staged_estimate(spec, results)
     before, after = correlate(spec.model, None, spec.test), correlate(spec.model, estimate,

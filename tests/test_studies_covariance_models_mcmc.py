@@ -42,7 +42,7 @@ def test_small_truss_run(study, tmp_path):
     a3 = float(np.mean(expected_mac(np.stack([t.shapes for t in tests]))))
     assert entry["a3_expected_mac"] == pytest.approx(a3, rel=1e-12)
     res = update(cfg["model"], tests[0].with_noise(study.SIGMA_OMEGA, a3),
-                 weighting="flexibility")
+                 method="gauss-newton", weighting="flexibility")
     np.testing.assert_allclose(entry["runs"]["A1+A3"]["laplace_mean"], res.estimate,
                                rtol=1e-10)
     for r in doc["table"]:
