@@ -437,7 +437,8 @@ class Candidate:
         if self.share_unit is None:
             return 0.0
         u = float(self.share_unit)
-        return 12.0 / (u * u * (1.0 + max(float(p), 0.0) / u) ** 4)
+        # (1 + p/u)^-4 through log1p: a run-away p (1e80) would overflow the power
+        return 12.0 / (u * u) * math.exp(-4.0 * math.log1p(max(float(p), 0.0) / u))
 
     def trial_values(self, step: float, lift: float | None = None) -> list[float]:
         """Values of the parameter tried before its fit (a grid and the linearized step)."""
