@@ -22,7 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesupdate.discover import APPENDIX_EXPECTED_MAC, APPENDIX_SIGMA_OMEGA, discover, parse_hide
+from bayesupdate.discovery.discover import (
+    APPENDIX_EXPECTED_MAC,
+    APPENDIX_SIGMA_OMEGA,
+    discover,
+    parse_hide,
+)
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.testdata import simulate

@@ -26,8 +26,8 @@ import tracemalloc
 import numpy as np
 
 from bayesupdate.fem import Beam3D, Model
+from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.residual import ResidualProblem
 from bayesupdate.testdata import TestModes
 
 TUBE = {"E": 2.0e5, "A": 1.16e4, "I1": 1.6e8, "I2": 1.0e8, "J": 2.4e8, "rho": 7.85e-9}

@@ -4,13 +4,13 @@ Models: the planar truss (44 DOFs, 7 measured, 5 modes, 2 moduli) and the
 ladder frame (288 DOFs, 96 measured, 14 modes, 9 parameters) of
 ``bayesupdate.fem.examples``, with synthetic data at a known truth and the
 Appendix noise (σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999).  Each density of
-``bayesupdate.likelihood`` is timed over points drawn from the Laplace
+``bayesupdate.sampling.likelihood`` is timed over points drawn from the Laplace
 approximation at the estimate, W = K⁺ held (the estimator's default).
 
 Targets: ≥ 5,000 evaluations/s for the truss, ≥ 200/s for the ladder, checked
 on the density that ``bayesupdate sample`` uses by default (``residual`` with
 Q_i held at the estimate, ``q=map``; recomputing Q_i(p) with its log det
-shifts the posterior, see ``bayesupdate.likelihood``), and reported for the
+shifts the posterior, see ``bayesupdate.sampling.likelihood``), and reported for the
 Eq. 34 variant (Q_i(p) recomputed at every p) beside it.
 
 Usage::
@@ -44,13 +44,13 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from bayesupdate.compare import compare, format_comparison_table  # noqa: E402
+from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
-from bayesupdate.likelihood import LogPosterior  # noqa: E402
-from bayesupdate.residual import ResidualProblem  # noqa: E402
-from bayesupdate.sample import sample  # noqa: E402
+from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.sampling.compare import compare, format_comparison_table  # noqa: E402
+from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
+from bayesupdate.sampling.sample import sample  # noqa: E402
 from bayesupdate.testdata import simulate  # noqa: E402
-from bayesupdate.update import update  # noqa: E402
 
 SIGMA_OMEGA = float(np.sqrt(0.1140))  # rad/s (Appendix)
 EXPECTED_MAC = 0.999

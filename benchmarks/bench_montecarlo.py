@@ -26,8 +26,14 @@ import time
 
 import numpy as np
 
+from bayesupdate.experiments.montecarlo import (
+    FORMS,
+    _Chunk,
+    _run_chunk,
+    replicate_seeds,
+    run_montecarlo,
+)
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.montecarlo import FORMS, _Chunk, _run_chunk, replicate_seeds, run_montecarlo
 
 TRUTH = (0.6, 1.4)
 SIGMA_OMEGA = float(np.sqrt(0.1140))  # rad/s

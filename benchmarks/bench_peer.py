@@ -62,14 +62,14 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesupdate.constrained import update_constrained
-from bayesupdate.eigensens import update_eigensensitivity
+from bayesupdate.estimate.constrained import update_constrained
+from bayesupdate.estimate.eigensens import update_eigensensitivity
+from bayesupdate.estimate.update import update
 from bayesupdate.fem import Model
 from bayesupdate.fem.examples import TOWER_NX, TOWER_NY, frame_tower, measured_dofs
+from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.modal import solve_modes
-from bayesupdate.residual import ResidualProblem
 from bayesupdate.testdata import TestModes, draw_noisy_modes
-from bayesupdate.update import update
 
 N_MODES = 12
 SENSOR_LEVELS = 8  # 8 levels x 4 corners x 3 translations = 96 sensor DOFs

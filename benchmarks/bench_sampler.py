@@ -6,7 +6,7 @@ stage on the full model (K_θx, K_θy, K_θz, I1, I2, J on modes 1–12, K_uy he
 the Appendix noise), ``residual`` with Q_i held at the estimate (the command's
 default) or, with ``--likelihood modal``, the eigen-solution likelihood.
 
-Schemes (:func:`bayesupdate.sample.sample`):
+Schemes (:func:`bayesupdate.sampling.sample.sample`):
 
 ``before``
     emcee's stretch move in p, 4 n_p walkers, started from the Laplace
@@ -48,11 +48,11 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from bayesupdate.casefile import load_case_any  # noqa: E402
-from bayesupdate.likelihood import LogPosterior  # noqa: E402
-from bayesupdate.residual import ResidualProblem  # noqa: E402
-from bayesupdate.sample import laplace_moves, sample  # noqa: E402
-from bayesupdate.sample_cli import _final_stage, laplace_approximation  # noqa: E402
+from bayesupdate.cli.sample import _final_stage, laplace_approximation  # noqa: E402
+from bayesupdate.io.casefile import load_case_any  # noqa: E402
+from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
+from bayesupdate.sampling.sample import laplace_moves, sample  # noqa: E402
 
 CASE = Path(__file__).resolve().parents[1] / "bayesupdate" / "data" / "ladder.toml"
 
@@ -82,7 +82,7 @@ def run_scheme(name, logpost, mean, cov, *, seed=1, before_steps=1500, refine=Fa
         return sample(logpost, walkers=4 * n_p, steps=before_steps, moves="stretch", **common)
     walkers = max(2 * n_p, 12)
     if name == "gauss-log":
-        from bayesupdate.likelihood import LogTransform
+        from bayesupdate.sampling.likelihood import LogTransform
 
         zbar, cov_z = LogTransform(logpost.positive).gaussian_to_z(mean, cov)
         return sample(logpost, walkers=walkers, steps=before_steps,

@@ -5,7 +5,7 @@ building and the ladder frame, the truth is drawn within ±50 % of nominal for
 every parameter, the measured-DOF set is drawn at random, and the test data
 carry Appendix-level noise (σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999).  The
 ladder measures rotations beside translations, so its problems are posed in
-sensor units (rotations × 50 mm, :mod:`bayesupdate.units`), where the isotropic
+sensor units (rotations × 50 mm, :mod:`bayesupdate.testdata.units`), where the isotropic
 A2 noise is the physical one.  Every
 method is run on every problem; the suite counts crashes (exceptions),
 non-finite estimates, converged runs, and the reasons given by the others.
@@ -38,7 +38,7 @@ METHODS = (
     ("consistent b=0.95", {"method": "consistent", "beta": 0.95}),
     ("consistent b=1", {"method": "consistent", "beta": 1.0}),
     ("basic", {"method": "basic"}),
-    ("eigensensitivity", {}),  # the peer (bayesupdate.eigensens), same prior and data
+    ("eigensensitivity", {}),  # the peer (bayesupdate.estimate.eigensens), same prior and data
 )
 
 #: model: (number of test modes, max_iter, methods run)
@@ -57,8 +57,8 @@ def problem(model_name: str, seed: int):
 
     pm = example(model_name).assemble()
     if model_name == "ladder-frame":
-        from bayesupdate.demo import ROTATION_LENGTH
-        from bayesupdate.units import scale_rotations
+        from bayesupdate.cli.demo import ROTATION_LENGTH
+        from bayesupdate.testdata.units import scale_rotations
 
         pm = scale_rotations(pm, ROTATION_LENGTH)
     rng = np.random.default_rng(seed)
@@ -81,8 +81,8 @@ def problem(model_name: str, seed: int):
 
 def run_one(args: tuple[str, int, str]) -> dict:
     """Run one method on one problem; never raises (a crash is recorded)."""
-    from bayesupdate.eigensens import update_eigensensitivity
-    from bayesupdate.update import update
+    from bayesupdate.estimate.eigensens import update_eigensensitivity
+    from bayesupdate.estimate.update import update
 
     model_name, seed, label = args
     kwargs = dict(METHODS)[label]

@@ -40,12 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
+from bayesupdate.estimate.update import update
 from bayesupdate.fem.elements import Bar
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.fem.model import Model
 from bayesupdate.modal import solve_modes
 from bayesupdate.testdata import simulate
-from bayesupdate.update import update
 
 EXPECTED_MAC = 0.999
 SIGMA_OMEGA_REL = 0.002

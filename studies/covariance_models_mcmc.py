@@ -5,7 +5,7 @@ models: A1 (σ_ω, frequencies only), A1 + A2 (with an assumed E[MAC]) or A1 + A
 (E[MAC] estimated from replicate shape estimates).  Each gives another
 residual posterior; the ``modal`` posterior (eigen-solution likelihood with the
 A1/A2 error model on ω² and the shapes) is the reference for what the data say.
-This study samples each with the sampler of :mod:`bayesupdate.sample` (log p,
+This study samples each with the sampler of :mod:`bayesupdate.sampling.sample` (log p,
 Laplace-informed moves, run until 50 τ, R̂ ≤ ``max_rhat``, ESS ≥ ``min_ess``)
 and tabulates, per parameter, the posterior mean and standard deviation with
 their Monte Carlo errors (σ/√ESS, σ/√(2 ESS)), beside the Laplace values
@@ -47,14 +47,14 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from bayesupdate.cli.sample import laplace_approximation  # noqa: E402
+from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
-from bayesupdate.likelihood import LogPosterior  # noqa: E402
-from bayesupdate.residual import ResidualProblem  # noqa: E402
-from bayesupdate.sample import sample  # noqa: E402
-from bayesupdate.sample_cli import laplace_approximation  # noqa: E402
+from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
+from bayesupdate.sampling.sample import sample  # noqa: E402
 from bayesupdate.testdata import simulate  # noqa: E402
 from bayesupdate.testdata.covariance import expected_mac  # noqa: E402
-from bayesupdate.update import update  # noqa: E402
 
 SIGMA_OMEGA = float(np.sqrt(0.1140))  # rad/s, Eq. A1
 EXPECTED_MAC = 0.999  # Eq. A2
@@ -77,7 +77,7 @@ def setup(name: str) -> dict:
                 "dofs": pm.dofs.indices(measured_dofs(name)), "n_modes": 5,
                 "weighting": "flexibility"}
     if name == "ladder":
-        from bayesupdate.casefile import load_case_any
+        from bayesupdate.io.casefile import load_case_any
 
         spec = load_case_any(LADDER_CASE)
         last = spec.stages[-1]

@@ -1,6 +1,6 @@
 """Study: does discovery find a hidden effect on structures it was not developed on.
 
-Problem.  The discovery workflow (:func:`bayesupdate.discover.discover`) was
+Problem.  The discovery workflow (:func:`bayesupdate.discovery.discover.discover`) was
 tuned on the LADDER frame (``studies/hidden_effect.py``).  Here it meets two
 other structures, written by this study as NASTRAN bulk data and read by the
 project's reader:
@@ -92,10 +92,10 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from bayesupdate.discover import discover  # noqa: E402
+from bayesupdate.discovery.discover import discover  # noqa: E402
+from bayesupdate.io.nastran import read_bdf_model  # noqa: E402
 from bayesupdate.modal.correlation import mac as mac_matrix  # noqa: E402
 from bayesupdate.modal.eigen import solve_modes  # noqa: E402
-from bayesupdate.nastran import read_bdf_model  # noqa: E402
 from bayesupdate.testdata import draw_noisy_modes  # noqa: E402
 from bayesupdate.testdata.modes import TestModes  # noqa: E402
 
@@ -587,7 +587,7 @@ def main(trials: int = 20, null_trials: int | None = None,
     progress : bool
         One line per trial on stderr.
     **options
-        Passed to :func:`bayesupdate.discover.discover`.
+        Passed to :func:`bayesupdate.discovery.discover.discover`.
 
     Returns
     -------

@@ -10,7 +10,7 @@ updating model lacks, with the Appendix noise (σ_ω² = 0.1140 (rad/s)², i.e.
 σ_ω = 0.3376 rad/s, and E[MAC] = 0.999).  The model updated is the nominal
 ladder with the tube section properties I1, I2, J free (prior COV 3 %, Table
 3; truth 1) and the joint rates held at nominal (truth nominal, except for
-the hidden joint).  :func:`bayesupdate.discover.discover` runs with every
+the hidden joint).  :func:`bayesupdate.discovery.discover.discover` runs with every
 registered effect kind as a candidate (joint_spring, added_mass,
 support_spring, stiffness_loss, missing_element) and the default settings.
 
@@ -68,8 +68,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesupdate.discover import discover, parse_hide
-from bayesupdate.effects import local_mass
+from bayesupdate.discovery.discover import discover, parse_hide
+from bayesupdate.discovery.effects import local_mass
 from bayesupdate.fem.examples import _ladder_sensor_nodes, example, measured_dofs
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.testdata import simulate
@@ -291,7 +291,7 @@ def main(trials: int = 50, kinds: Sequence[str] = KINDS, seed: int = 0, plot: bo
         "I2", "J")``); the others are held at nominal, and the truth of all
         of them is nominal.
     **options
-        Passed to :func:`bayesupdate.discover.discover`.
+        Passed to :func:`bayesupdate.discovery.discover.discover`.
 
     Returns
     -------

@@ -10,7 +10,7 @@ I1, I2, J on modes 1–9, then with K_uy on modes 1–12 with projection — and
 brought the largest frequency error from 43 % to below 4 %, with updated COVs
 far below the prior ones and modes 13, 14 (not used) improved.
 
-Here the test is synthetic (:func:`bayesupdate.demo.make_ladder_demo_data`):
+Here the test is synthetic (:func:`bayesupdate.cli.demo.make_ladder_demo_data`):
 the shipped ``ladder.bdf`` at the Table 5 ratios (K_uy 0.425, K_θx 0.258,
 K_θy 104, K_θz 1.46, I1 0.9415, I2 0.9178, J 1.0091), Appendix noise (σ_ω² =
 0.1140 (rad/s)², E[MAC] = 0.999, isotropic in sensor units), and the case
@@ -25,7 +25,7 @@ a seed (seed 0 gives the shipped files), runs the stages and returns:
   frequency information sqrt(Σ_i (∂ω_i/∂ln p / σ_ω)²) of modes 1–12 at the
   initial model, per parameter of Table 3.
 
-What it shows (seed 0; see :mod:`bayesupdate.demo` for the reasons of the
+What it shows (seed 0; see :mod:`bayesupdate.cli.demo` for the reasons of the
 method choices): the max error falls from 14.7 % (mode 4; our initial model
 is closer to its truth than the paper's was) to 0.23 %, the withheld modes
 from 1.27 % and 2.16 % to 0.25 % and 0.16 % (MAC of mode 14 from 0.81 to
@@ -50,15 +50,15 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesupdate.demo import (
+from bayesupdate.cli.demo import (
     LADDER_SIGMA_OMEGA,
     LADDER_TRUTH,
     make_ladder_demo_data,
     run_ladder,
 )
+from bayesupdate.io.nastran import LADDER_BDF_PARAMETERS, ladder_bdf_path, read_bdf_model
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.nastran import LADDER_BDF_PARAMETERS, ladder_bdf_path, read_bdf_model
-from bayesupdate.report import withheld_modes
+from bayesupdate.report.document import withheld_modes
 
 UPDATING = tuple(range(1, 13))
 WITHHELD = (13, 14)
@@ -128,7 +128,7 @@ def main(out: str | Path | None = None, plot: bool = False, seed: int = 0) -> di
         run = run_ladder(case)
         spec = run.spec
         if plot:
-            from bayesupdate.report import write_update_report
+            from bayesupdate.report.document import write_update_report
 
             target = Path(out) if out is not None else \
                 Path(__file__).resolve().parent / "results" / "ladder"

@@ -20,7 +20,7 @@ one synthetic test per noise level,
 Per parameter: the std ratio σ_MCMC/σ_Laplace (> 1: Eq. 36 too narrow) with its
 Monte Carlo standard error, the mean shift in Laplace σ, and the divergences of
 the 1-D Gaussian moment-matched to the samples from the Laplace marginal, KL
-(nats) and W₂ (units of p) (:mod:`bayesupdate.compare`); per run also the joint
+(nats) and W₂ (units of p) (:mod:`bayesupdate.sampling.compare`); per run also the joint
 KL.  R̂, ESS and the 50 τ convergence flag of every chain are kept.
 
 Noise.  Factor f multiplies the Appendix variances: σ_ω² = f · 0.1140 (rad/s)²
@@ -67,14 +67,14 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from bayesupdate.compare import compare, gaussian_kl  # noqa: E402
+from bayesupdate.cli.sample import laplace_approximation  # noqa: E402
+from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
-from bayesupdate.likelihood import LogPosterior  # noqa: E402
-from bayesupdate.residual import ResidualProblem  # noqa: E402
-from bayesupdate.sample import sample  # noqa: E402
-from bayesupdate.sample_cli import laplace_approximation  # noqa: E402
+from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.sampling.compare import compare, gaussian_kl  # noqa: E402
+from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
+from bayesupdate.sampling.sample import sample  # noqa: E402
 from bayesupdate.testdata import simulate  # noqa: E402
-from bayesupdate.update import update  # noqa: E402
 
 APPENDIX_SIGMA2 = 0.1140  # (rad/s)^2, Eq. A1
 APPENDIX_EMAC = 0.999  # Eq. A2
@@ -134,7 +134,7 @@ def run_level(cfg: dict, factor: float, *, walkers: int, steps: int, seed: int,
     dict
         ``sigma_omega``, ``expected_mac``, the update (``estimate``,
         ``converged``, ``laplace_covariance`` form), and per likelihood the
-        comparison (:meth:`bayesupdate.compare.Comparison.as_dict`) with the
+        comparison (:meth:`bayesupdate.sampling.compare.Comparison.as_dict`) with the
         chain's ``n_steps``, ``burn_in``, ``reason``, ``acceptance``, ``wall_s``.
     """
     pm = cfg["model"]
@@ -155,7 +155,7 @@ def run_level(cfg: dict, factor: float, *, walkers: int, steps: int, seed: int,
         opts = {"q": "map", "q_at": res.estimate} if kind != "modal" else {}
         logpost = LogPosterior(problem, kind, **opts)
         t0 = time.perf_counter()
-        # the modal density starts from its own mode and Hessian (bayesupdate.sample)
+        # the modal density starts from its own mode and Hessian (bayesupdate.sampling.sample)
         result = sample(logpost, start_mean=mean, start_cov=cov, walkers=walkers, steps=steps,
                         seed=seed + 1, progress=progress, refine_start=kind == "modal")
         cmp = compare(result, mean, cov)

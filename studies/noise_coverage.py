@@ -13,7 +13,7 @@ coverage of three interval forms per parameter:
 * ``laplace`` — the paper's Eq. 36 (Newton curvature, β = 1);
 * ``gauss_newton`` — (JᵀJ + Q_p⁻¹)⁻¹;
 * ``calibrated`` — the sandwich H⁻¹ (∂g/∂y) Σ_y (∂g/∂y)ᵀ H⁻¹ of
-  :mod:`bayesupdate.calibrated`, which propagates Σ_y of A1/A2 through the
+  :mod:`bayesupdate.estimate.calibrated`, which propagates Σ_y of A1/A2 through the
   estimator's stationarity condition.
 
 Noise levels multiply the Appendix variances: σ_ω² = f · 0.1140 (rad/s)² and
@@ -45,7 +45,7 @@ the causes: frequency noise only, shape noise only, and the calibrated form
 with Q_i recomputed from the perturbed data and a finite-difference H (instead
 of Q_i held and the Newton H), and ``diagnostics`` reports, for the first
 replicate of every run, how far Eq. 34's diagonal Q_i is from the covariance
-of the residual (:func:`bayesupdate.calibrated.residual_covariance_check`).
+of the residual (:func:`bayesupdate.estimate.calibrated.residual_covariance_check`).
 
 Run ``python studies/noise_coverage.py [--replicates N] [--plot]``; results go
 to ``studies/results/noise_coverage.json`` (and figures with ``--plot``).
@@ -61,11 +61,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesupdate.calibrated import residual_covariance_check, sandwich_parts
+from bayesupdate.estimate.calibrated import residual_covariance_check, sandwich_parts
+from bayesupdate.estimate.update import RESIDUAL_METHODS, update
+from bayesupdate.experiments.montecarlo import FORMS, replicate_seeds, run_montecarlo
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.montecarlo import FORMS, replicate_seeds, run_montecarlo
 from bayesupdate.testdata import simulate
-from bayesupdate.update import RESIDUAL_METHODS, update
 
 APPENDIX_SIGMA2 = 0.1140  # (rad/s)^2
 APPENDIX_EMAC = 0.999
@@ -92,7 +92,7 @@ def setup(name: str) -> dict:
             pairs = [(node, lab) for node, lab in pairs if lab in ("ux", "uy", "uz")]
         dofs = pm.dofs.indices(pairs)
         # forward differences halve the 2 x 97 kernel evaluations of the sandwich
-        # (relative truncation error 3e-5 here, see bayesupdate.calibrated)
+        # (relative truncation error 3e-5 here, see bayesupdate.estimate.calibrated)
         return {"model": pm, "truth": np.array([LADDER_TRUTH[n] for n in pm.names]),
                 "dofs": dofs, "n_modes": 12, "calibrated_options": {"scheme": "forward"}}
     raise ValueError(f"no study set-up for {name!r}")
@@ -268,7 +268,7 @@ def _plot(doc: dict, runs: dict, out_dir: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from bayesupdate.plots_montecarlo import plot_montecarlo
+    from bayesupdate.report.plots_montecarlo import plot_montecarlo
 
     for (name, level), res in runs.items():
         sub = out_dir / f"noise_coverage_{name}_x{level:g}"

@@ -37,13 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesupdate.constrained import update_constrained
-from bayesupdate.eigensens import update_eigensensitivity
+from bayesupdate.estimate.constrained import update_constrained
+from bayesupdate.estimate.eigensens import update_eigensensitivity
+from bayesupdate.estimate.update import prior_precision, update
 from bayesupdate.fem.examples import example, measured_dofs
+from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.modal import solve_modes
-from bayesupdate.residual import ResidualProblem
 from bayesupdate.testdata import simulate
-from bayesupdate.update import prior_precision, update
 
 N_MODES = 12
 EXPECTED_MAC = 0.999

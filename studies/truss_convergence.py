@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.testdata import simulate
-from bayesupdate.update import update
 
 TRUTH = (0.6, 1.4)
 

@@ -79,8 +79,8 @@ def write_case(folder: Path, *, free: bool = False, comps: str = "ux,uy,uz",
 
     Returns the case file.
     """
-    from bayesupdate.casefile import read_case_file
-    from bayesupdate.testdata.jsonio import write_test_json
+    from bayesupdate.io.casefile import read_case_file
+    from bayesupdate.io.jsonio import write_test_json
     from bayesupdate.testdata.synthetic import simulate
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -106,7 +106,7 @@ def write_case(folder: Path, *, free: bool = False, comps: str = "ux,uy,uz",
 
 def model_and_test(folder: Path, **kwargs):
     """(ParametricModel, TestModes) of :func:`write_case`."""
-    from bayesupdate.casefile import read_case_file
+    from bayesupdate.io.casefile import read_case_file
 
     spec = read_case_file(write_case(folder, **kwargs))
     return spec.model, spec.test

@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bayesupdate.case import read_matrix_case, write_matrix_case
-from bayesupdate.casefile import read_case_file
 from bayesupdate.cli import main
 from bayesupdate.errors import InputError
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.testdata import read_test_json, write_test_json
+from bayesupdate.io.casefile import read_case_file
+from bayesupdate.io.jsonio import read_test_json, write_test_json
+from bayesupdate.io.matrixcase import read_matrix_case, write_matrix_case
+from bayesupdate.io.uff import read_uff_modes, write_uff_modes
 from bayesupdate.testdata.synthetic import simulate
-from bayesupdate.testdata.uff import read_uff_modes, write_uff_modes
 
 
 @pytest.fixture(scope="module")
@@ -396,7 +396,7 @@ def test_cli_update_exits_2_with_one_line_and_no_output(tmp_path, truss, buildin
 
 
 def test_bulk_data_with_an_unsupported_card(tmp_path, truss):
-    nastran = pytest.importorskip("bayesupdate.nastran")
+    nastran = pytest.importorskip("bayesupdate.io.nastran")
     bdf = tmp_path / "solid.bdf"
     grids = "".join(f"GRID,{i},,{x}.,{y}.,{z}.\n" for i, (x, y, z) in enumerate(
         [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1),

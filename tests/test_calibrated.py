@@ -1,4 +1,4 @@
-"""The calibrated (sandwich) covariance of bayesupdate.calibrated.
+"""The calibrated (sandwich) covariance of bayesupdate.estimate.calibrated.
 
 References: Alvin (1997) Eqs. 34, 36 and A1–A2; the sandwich is the delta
 method through the stationarity condition g(p̂, y) = 0 (implicit function
@@ -13,18 +13,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayesupdate.calibrated import (
+from bayesupdate.estimate.calibrated import (
     data_variances,
     rebind_problem,
     residual_covariance_check,
     sandwich_covariance,
     sandwich_parts,
 )
+from bayesupdate.estimate.update import update
+from bayesupdate.experiments.montecarlo import replicate_seeds
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.montecarlo import replicate_seeds
-from bayesupdate.residual import ResidualProblem
+from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.testdata import simulate
-from bayesupdate.update import update
 
 TRUTH = np.array([0.6, 1.4])
 SIGMA_OMEGA = 0.3376  # rad/s, sqrt(0.1140) (Appendix)

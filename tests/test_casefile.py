@@ -7,10 +7,11 @@ import re
 import numpy as np
 import pytest
 
-import bayesupdate.reduced
-import bayesupdate.update
-from bayesupdate.case import write_matrix_case
-from bayesupdate.casefile import (
+import bayesupdate.estimate.update
+import bayesupdate.kernel.reduced
+from bayesupdate.errors import InputError
+from bayesupdate.fem.examples import example, measured_dofs
+from bayesupdate.io.casefile import (
     CaseFileError,
     SolverOptions,
     load_case_any,
@@ -18,11 +19,11 @@ from bayesupdate.casefile import (
     run_stages,
     staged_estimate,
 )
-from bayesupdate.errors import InputError
-from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.testdata import TestModes, write_test_json
+from bayesupdate.io.jsonio import write_test_json
+from bayesupdate.io.matrixcase import write_matrix_case
+from bayesupdate.io.uff import write_uff_modes
+from bayesupdate.testdata import TestModes
 from bayesupdate.testdata.synthetic import simulate
-from bayesupdate.testdata.uff import write_uff_modes
 
 TRUTH = {"E1": 0.6, "E2": 1.4}
 
@@ -226,7 +227,7 @@ n_modes = 3
 parameters = ["E1", "E2"]
 """))
     calls = []
-    real = bayesupdate.update.update
+    real = bayesupdate.estimate.update.update
 
     def spy(model, t, **kwargs):
         calls.append({"names": model.names, "n_dof": model.n_dof, "start": kwargs["start"],
@@ -234,7 +235,7 @@ parameters = ["E1", "E2"]
                       "K": model.stiffness(kwargs["start"]).toarray(), "n_modes": t.n_modes})
         return real(model, t, **kwargs)
 
-    monkeypatch.setattr(bayesupdate.update, "update", spy)
+    monkeypatch.setattr(bayesupdate.estimate.update, "update", spy)
     seen = []
     results = run_stages(spec, progress=lambda k, stage, r: seen.append((k, stage.name)))
     assert seen == [(1, "stage 1"), (2, "stage 2"), (3, "stage 3")]
@@ -262,7 +263,7 @@ def test_default_stage_matches_a_plain_update(tmp_path, truss):
     write_test_json(tmp_path / "t.json", test)
     spec = read_case_file(_case(tmp_path, 'example = "planar-truss"\ntest = "t.json"\n'))
     ((stage, result),) = run_stages(spec)
-    plain = bayesupdate.update.update(pm, test)
+    plain = bayesupdate.estimate.update.update(pm, test)
     np.testing.assert_allclose(result.estimate, plain.estimate, rtol=1e-12)
     np.testing.assert_allclose(result.estimate, [0.6, 1.4], rtol=1e-6)
 
@@ -325,7 +326,7 @@ reduction = "guyan"
     def singular(*args, **kwargs):
         raise InputError("K_oo is singular")
 
-    monkeypatch.setattr(bayesupdate.reduced, "reduce_for_update", singular)
+    monkeypatch.setattr(bayesupdate.kernel.reduced, "reduce_for_update", singular)
     with pytest.raises(CaseFileError, match=r"case\.toml: stage 1 \(reduced\): K_oo is singular"):
         run_stages(spec)
 
@@ -397,7 +398,7 @@ def test_errors_name_the_case_file_and_the_value(tmp_path, truss, body, message)
 
 
 def test_bulk_data_parameters_are_passed_to_the_nastran_reader(tmp_path, rng):
-    nastran = pytest.importorskip("bayesupdate.nastran")
+    nastran = pytest.importorskip("bayesupdate.io.nastran")
     bdf = nastran.ladder_bdf_path()
     specs = [{"name": "Kr", "card": "PBUSH", "id": 2, "field": "K4", "prior_cov": 1.0},
              {"name": "I1", "card": "PBEAM", "id": 1, "field": "I1", "prior_cov": 0.03}]

@@ -1,4 +1,4 @@
-"""Laplace-versus-MCMC metrics (bayesupdate.compare) and the pair plot."""
+"""Laplace-versus-MCMC metrics (bayesupdate.sampling.compare) and the pair plot."""
 
 from __future__ import annotations
 
@@ -7,15 +7,15 @@ import json
 import numpy as np
 import pytest
 
-from bayesupdate.compare import (
+from bayesupdate.report.plots_mcmc import pair_plot
+from bayesupdate.sampling.compare import (
     compare,
     compare_laplace_mcmc,
     format_comparison_table,
     gaussian_kl,
     gaussian_w2,
 )
-from bayesupdate.plots_mcmc import pair_plot
-from bayesupdate.sample import sample
+from bayesupdate.sampling.sample import sample
 from tests.test_sample import TOY_COV, TOY_MEAN, Gauss
 
 

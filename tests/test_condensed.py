@@ -1,9 +1,9 @@
-"""The condensed projection (bayesupdate.condensed) against the dense normal-equation path.
+"""The condensed projection (bayesupdate.kernel.condensed) against the dense normal-equation path.
 
 Reference: the dense path of ``ResidualProblem`` (``backend="dense"``), which
 solves Eq. 12 through N = Ẑ_oᵀẐ_o; the condensed path solves the same least
 squares through the Schur complement of Z_oo and a saddle system of the
-measured size (module docstring of bayesupdate.condensed).  Both are exact
+measured size (module docstring of bayesupdate.kernel.condensed).  Both are exact
 algorithms, so they must agree to rounding: misfit, Eq. 34 variances Q_i,
 expanded shapes and log det N to ~1e-10 relative on the three built-in
 examples, four weightings, perfect and noisy data.  Where the dense path itself
@@ -23,10 +23,10 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from bayesupdate.condensed import CondensedStack
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.likelihood import LogPosterior
-from bayesupdate.residual import ResidualProblem
+from bayesupdate.kernel.condensed import CondensedStack
+from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.sampling.likelihood import LogPosterior
 from bayesupdate.testdata import TestModes, simulate
 
 SIGMA_OMEGA = float(np.sqrt(0.1140))  # rad/s (Appendix)

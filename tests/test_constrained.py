@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from bayesupdate.constrained import ConstrainedError, latent_modes, update_constrained
-from bayesupdate.eigensens import update_eigensensitivity
+from bayesupdate.estimate.constrained import ConstrainedError, latent_modes, update_constrained
+from bayesupdate.estimate.eigensens import update_eigensensitivity
+from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.modal import solve_modes
 from bayesupdate.testdata import TestModes, simulate
 from bayesupdate.testdata.covariance import frequency_covariance
-from bayesupdate.update import update
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
 from consistency_at_scale import Structure, run_structure  # noqa: E402

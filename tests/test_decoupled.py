@@ -21,10 +21,10 @@ import json
 import numpy as np
 import pytest
 
-from bayesupdate.casefile import read_case_file, run_stages
 from bayesupdate.cli import main
-from bayesupdate.residual import ResidualProblem
-from bayesupdate.update import update
+from bayesupdate.estimate.update import update
+from bayesupdate.io.casefile import read_case_file, run_stages
+from bayesupdate.kernel.residual import ResidualProblem
 from tests.cantilever import TRUTH, model_and_test, rx_dofs, write_case
 from tests.test_condensed import _reference
 

@@ -8,8 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from bayesupdate.casefile import read_case_file
-from bayesupdate.demo import (
+from bayesupdate.cli.demo import (
     LADDER_TRUTH,
     add_subcommands,
     cmd_demo,
@@ -19,8 +18,9 @@ from bayesupdate.demo import (
     run_demo,
     sensor_units,
 )
+from bayesupdate.io.casefile import read_case_file
+from bayesupdate.io.nastran import LADDER_BDF_PARAMETERS, read_bdf_model
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.nastran import LADDER_BDF_PARAMETERS, read_bdf_model
 
 
 def test_regenerated_data_equal_the_shipped_files(tmp_path):
@@ -32,7 +32,7 @@ def test_regenerated_data_equal_the_shipped_files(tmp_path):
     with another BLAS thread count.  The UFF must give the same frequencies to
     1e-6 and the same shapes to MAC > 1 − 1e-9.
     """
-    from bayesupdate.testdata.uff import read_uff_modes
+    from bayesupdate.io.uff import read_uff_modes
 
     paths = make_ladder_demo_data(tmp_path, seed=0)
     for key in ("case", "model"):

@@ -19,22 +19,23 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bayesupdate.discover import (
+from bayesupdate.cli.discover import add_subcommands
+from bayesupdate.discovery.discover import (
     APPENDIX_EXPECTED_MAC,
     APPENDIX_SIGMA_OMEGA,
-    add_subcommands,
     discover,
     format_report,
     modal_objective,
     modal_state,
     parse_hide,
 )
-from bayesupdate.eigensens import update_eigensensitivity
+from bayesupdate.discovery.evidence import ModalData, ModalProblem
 from bayesupdate.errors import InputError
-from bayesupdate.evidence import ModalData, ModalProblem
+from bayesupdate.estimate.eigensens import update_eigensensitivity
 from bayesupdate.fem.examples import example, measured_dofs
+from bayesupdate.io.jsonio import write_test_json
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.testdata import simulate, write_test_json
+from bayesupdate.testdata import simulate
 
 N_MODES = 14
 FAST = {"n_refine": 2, "max_iter": 10}

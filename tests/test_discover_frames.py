@@ -30,16 +30,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bayesupdate.discover import (
+from bayesupdate.discovery.discover import (
     APPENDIX_EXPECTED_MAC,
     APPENDIX_SIGMA_OMEGA,
     discover,
     format_report,
 )
-from bayesupdate.effects import Locations, generate_candidates
-from bayesupdate.evidence import ModalData, modal_state, score_candidates
+from bayesupdate.discovery.effects import Locations, generate_candidates
+from bayesupdate.discovery.evidence import ModalData, modal_state, score_candidates
+from bayesupdate.io.nastran import read_bdf_model
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.nastran import read_bdf_model
 from bayesupdate.testdata import draw_noisy_modes
 from bayesupdate.testdata.modes import TestModes
 
@@ -231,8 +231,8 @@ def test_a_spurious_first_pick_is_pruned(tmp_path, rng):
     wrong_set = generate_candidates(model, Locations(nodes=others), ["support_spring"])
     wrong = next(r for r in score_candidates(st, data, wrong_set, **FAST) if r.qualified)
     assert wrong.log_evidence_gain > 3.0 and wrong.candidate.node != 8
-    from bayesupdate import discover as dmod
-    from bayesupdate.discover import Step
+    import bayesupdate.discovery.discover as dmod
+    from bayesupdate.discovery.discover import Step
 
     found = [Step(1, wrong, [wrong])]
     springs = generate_candidates(wrong.state.model, Locations(nodes=(8,)), ["support_spring"])

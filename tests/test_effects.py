@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from bayesupdate.effects import (
+from bayesupdate.discovery.effects import (
     ADDITIVE_START,
     EFFECTS,
     MASS_FRACTION,

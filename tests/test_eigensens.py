@@ -17,18 +17,18 @@ import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from bayesupdate.eigensens import (
+from bayesupdate.estimate.eigensens import (
     EigensensitivityError,
     _ModalProblem,
     eigenvalue_derivatives,
     nelson_derivatives,
     update_eigensensitivity,
 )
+from bayesupdate.estimate.update import update
 from bayesupdate.fem import Beam3D, Model
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.modal import solve_modes
 from bayesupdate.testdata import TestModes, frequency_covariance, simulate
-from bayesupdate.update import update
 
 from .kernel_models import exact_modes, small_truss
 

@@ -7,7 +7,8 @@ import stat
 import numpy as np
 import pytest
 
-from bayesupdate.testdata import TestDataError, TestModes, read_test_json, write_test_json
+from bayesupdate.io.jsonio import read_test_json, write_test_json
+from bayesupdate.testdata import TestDataError, TestModes
 
 GOOD = {
     "dofs": [0, 3, 7],

@@ -1,10 +1,10 @@
-"""The paper's estimator judged beside the default (bayesupdate.judge)."""
+"""The paper's estimator judged beside the default (bayesupdate.estimate.judge)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from bayesupdate.judge import FLAG_SIGMA, compare_estimators
+from bayesupdate.estimate.judge import FLAG_SIGMA, compare_estimators
 
 
 def test_distance_flags_and_truth_misses():

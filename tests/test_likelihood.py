@@ -1,4 +1,4 @@
-"""Log-posterior densities (bayesupdate.likelihood) against hand computations."""
+"""Log-posterior densities (bayesupdate.sampling.likelihood) against hand computations."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import pytest
 import scipy.linalg as sla
 from scipy import integrate
 
+from bayesupdate.estimate.update import prior_precision, update
 from bayesupdate.fem.parametric import Parameter, ParametricModel
-from bayesupdate.likelihood import LogPosterior, Prior
-from bayesupdate.residual import ResidualProblem
+from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.sampling.likelihood import LogPosterior, Prior
 from bayesupdate.testdata.covariance import frequency_covariance
 from bayesupdate.testdata.modes import TestModes
-from bayesupdate.update import prior_precision, update
 
 # ----------------------------------------------------------------- models
 SPRINGS = np.array([1000.0, 800.0, 600.0, 400.0])  # N/m, ground-1, 1-2, 2-3, 3-4

@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bayesupdate.discovery.localize import localize, rank_parameters
+from bayesupdate.estimate.update import prior_precision
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.localize import localize, rank_parameters
-from bayesupdate.residual import ResidualProblem
+from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.testdata import simulate
-from bayesupdate.update import prior_precision
 
 
 @pytest.fixture(scope="module")

@@ -15,17 +15,18 @@ import json
 import numpy as np
 import pytest
 
-from bayesupdate.case import read_matrix_case, write_matrix_case
+from bayesupdate.cli.montecarlo import add_subcommands
 from bayesupdate.errors import InputError
-from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.montecarlo import (
+from bayesupdate.experiments.montecarlo import (
     FORMS,
-    add_subcommands,
     replicate_seeds,
     run_montecarlo,
     summarize,
 )
-from bayesupdate.testdata import read_test_json, simulate
+from bayesupdate.fem.examples import example, measured_dofs
+from bayesupdate.io.jsonio import read_test_json
+from bayesupdate.io.matrixcase import read_matrix_case, write_matrix_case
+from bayesupdate.testdata import simulate
 
 TRUTH = np.array([0.6, 1.4])
 SIGMA_OMEGA = 0.3376  # rad/s: sqrt(0.1140), Appendix
@@ -81,7 +82,7 @@ def test_dask_local_cluster_gives_identical_numbers(truss, serial_run):
 
 def test_unreachable_dask_scheduler_is_an_input_error(truss, monkeypatch):
     pytest.importorskip("distributed")
-    import bayesupdate.montecarlo as mc
+    import bayesupdate.experiments.montecarlo as mc
 
     monkeypatch.setattr(mc, "DASK_CONNECT_TIMEOUT", 1)
     with pytest.raises(InputError, match="cannot connect"):
@@ -92,7 +93,7 @@ def test_replicate_data_come_from_spawned_seeds(truss, serial_run):
     """Replicate r is simulate(..., rng=default_rng(SeedSequence(seed).spawn(N)[r]))."""
     pm, dofs = truss
     s = replicate_seeds(5, 12)[3]
-    from bayesupdate.update import update
+    from bayesupdate.estimate.update import update
 
     test = simulate(pm, dofs, 5, truth=TRUTH, sigma_omega=SIGMA_OMEGA, expected_mac=EMAC,
                     rng=np.random.default_rng(s))[0]
@@ -186,7 +187,7 @@ def test_bad_options_are_refused(truss):
 
 
 def test_summarize_on_handmade_outcomes():
-    from bayesupdate.montecarlo import ReplicateOutcome
+    from bayesupdate.experiments.montecarlo import ReplicateOutcome
 
     rng = np.random.default_rng(0)
     outs = []

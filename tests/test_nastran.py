@@ -9,7 +9,7 @@ import scipy.linalg as sla
 from bayesupdate.errors import InputError
 from bayesupdate.fem import Bar, Beam3D, LumpedMass, Model, ScalarMass, ScalarSpring, Spring6
 from bayesupdate.fem.examples import example
-from bayesupdate.nastran import (
+from bayesupdate.io.nastran import (
     LADDER_BDF_PARAMETERS,
     ladder_bdf_path,
     read_bdf_deck,

@@ -23,8 +23,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bayesupdate.cli import main
+from bayesupdate.io.nastran import read_bdf_deck, read_bdf_model
 from bayesupdate.modal import solve_modes
-from bayesupdate.nastran import read_bdf_deck, read_bdf_model
 
 E, NU, RHO = 7.0e4, 0.3, 2.7e-9          # N, mm, t (aluminium)
 G = E / (2 * (1 + NU))
@@ -294,7 +294,7 @@ def test_massless_stick_model_updates_by_gauss_newton(tmp_path):
     # gauss-newton update recovers the truth to 1e-4.  (With σ_ω = 2e-3 rad/s the estimate
     # is 0.8019 ± 0.0006, 1.1481 ± 0.0007 for this model and for the same stick with a
     # coupled, definite mass alike: the residual estimator's own bias, DESIGN.md 4c.)
-    from bayesupdate.testdata import write_test_json
+    from bayesupdate.io.jsonio import write_test_json
     from bayesupdate.testdata.synthetic import simulate
 
     path = deck(tmp_path, stick_bulk(12), "stick.bdf")
@@ -358,8 +358,8 @@ SECTIONS = {  # type: (DIMi, outline (z, y) counter-clockwise after the QRG figu
 def test_pbarl_section_properties_against_the_outline(tmp_path, kind):
     # A, I1 = ∫y², I2 = ∫z², I12 = ∫yz of the outline by Green's theorem (an
     # independent computation); J by hand from the library formula (module docstring
-    # of bayesupdate.nastran.sections).  ROD and TUBE: πr⁴/4, πr⁴/2.
-    from bayesupdate.nastran.sections import section_properties
+    # of bayesupdate.io.nastran.sections).  ROD and TUBE: πr⁴/4, πr⁴/2.
+    from bayesupdate.io.nastran.sections import section_properties
 
     dims, outline, j = SECTIONS[kind]
     if outline is None:  # BOX: outer minus inner rectangle
@@ -383,7 +383,7 @@ def test_pbarl_angle_cantilever_bends_about_its_principal_axes(tmp_path):
     # in (y, z) is L³/(3E(I1 I2 - I12²)) [[I2, -I12], [-I12, I1]] (unsymmetric bending,
     # ε = -y v'' - z w''), so λ = 1/(m μ) for its eigenvalues μ; axial λ = EA/(L m).
     # The PBEAML form gives the same (plus the torsion it carries).
-    from bayesupdate.nastran.sections import section_properties
+    from bayesupdate.io.nastran.sections import section_properties
 
     dims = [5.0, 7.0, 0.6, 0.4]
     A_, i1, i2, i12, _ = section_properties("L", dims)
@@ -444,7 +444,7 @@ def test_rbe3_reference_grid_follows_the_weighted_average(tmp_path):
 def test_massless_stick_model_default_update_with_noise(tmp_path):
     # The same massless stick with Appendix-like noise through the default (constrained)
     # update: consistent where the residual estimator was ~3 sigma off (test above).
-    from bayesupdate.update import update
+    from bayesupdate.estimate.update import update
 
     path = deck(tmp_path, stick_bulk(12), "stick.bdf")
     specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]

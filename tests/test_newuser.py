@@ -166,8 +166,8 @@ def test_gitignore_covers_the_demo_output():
 
 def test_ladder_case_file_carries_the_sensor_units():
     """`update ladder.toml` is the demo: the case file itself says rotation_length = 50."""
-    from bayesupdate.casefile import read_case_file
-    from bayesupdate.demo import ROTATION_LENGTH, ladder_case_path, run_ladder, sensor_units
+    from bayesupdate.cli.demo import ROTATION_LENGTH, ladder_case_path, run_ladder, sensor_units
+    from bayesupdate.io.casefile import read_case_file
 
     spec = read_case_file(ladder_case_path())
     assert spec.rotation_length == ROTATION_LENGTH
@@ -187,7 +187,7 @@ def test_ladder_case_file_carries_the_sensor_units():
 
 
 def test_rotation_length_must_be_positive_in_a_case_file(tmp_path):
-    from bayesupdate.casefile import CaseFileError, read_case_file
+    from bayesupdate.io.casefile import CaseFileError, read_case_file
 
     case = write_case(tmp_path, extra="")
     text = case.read_text().replace('test = "test.json"', 'test = "test.json"\n'
@@ -198,7 +198,7 @@ def test_rotation_length_must_be_positive_in_a_case_file(tmp_path):
 
 
 def test_cantilever_case_in_sensor_units_keeps_frequencies(tmp_path):
-    from bayesupdate.casefile import read_case_file
+    from bayesupdate.io.casefile import read_case_file
     from bayesupdate.modal.eigen import solve_modes
 
     case = write_case(tmp_path)

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.reduced import reduce_for_update
+from bayesupdate.kernel.reduced import reduce_for_update
 from bayesupdate.testdata import simulate
-from bayesupdate.update import update
 
 
 def _case():

@@ -7,11 +7,12 @@ import io
 import numpy as np
 import pytest
 
-from bayesupdate.casefile import read_case_file, run_stages, staged_estimate
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.report import markdown_to_html, withheld_modes, write_update_report
-from bayesupdate.tables import correlate
-from bayesupdate.testdata import simulate, write_test_json
+from bayesupdate.io.casefile import read_case_file, run_stages, staged_estimate
+from bayesupdate.io.jsonio import write_test_json
+from bayesupdate.modal.tables import correlate
+from bayesupdate.report.document import markdown_to_html, withheld_modes, write_update_report
+from bayesupdate.testdata import simulate
 
 CASE = """
 example = "planar-truss"
@@ -125,7 +126,7 @@ def test_markdown_subset():
 
 
 def test_localization_of_a_reduced_last_stage_is_on_the_full_model(report):
-    from bayesupdate.report import _final_localization
+    from bayesupdate.report.document import _final_localization
 
     spec, _, _, results, estimate = report
     assert results[-1][0].reduction == "guyan"

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayesupdate.residual import ResidualProblem
+from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.testdata import TestModes
 
 from .kernel_models import exact_modes, small_truss

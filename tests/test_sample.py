@@ -1,4 +1,4 @@
-"""The emcee layer (bayesupdate.sample): exactness, KS, resume after a kill, NetCDF."""
+"""The emcee layer (bayesupdate.sampling.sample): exactness, KS, resume after a kill, NetCDF."""
 
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bayesupdate.likelihood import LogPosterior
-from bayesupdate.residual import ResidualProblem
-from bayesupdate.sample import sample, to_inference_data
-from bayesupdate.update import update
+from bayesupdate.estimate.update import update
+from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.sampling.likelihood import LogPosterior
+from bayesupdate.sampling.sample import sample, to_inference_data
 from tests.test_likelihood import chain_model, chain_test, closed_form_posterior
 
 REPO = Path(__file__).resolve().parents[1]
@@ -231,7 +231,7 @@ def test_resume_continues_to_the_total_and_keeps_the_written_steps(tmp_path, rng
 _CHILD = """
 import sys
 import numpy as np
-from bayesupdate.sample import sample
+from bayesupdate.sampling.sample import sample
 from tests.test_sample import StallingGauss, TOY_MEAN, TOY_COV
 path, stall_at, seed, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 sample(StallingGauss(TOY_MEAN, TOY_COV, stall_at), start_mean=TOY_MEAN, start_cov=TOY_COV,
@@ -281,9 +281,9 @@ def test_run_killed_with_sigkill_resumes_without_loss(tmp_path, rng):
 _CHILD_LP = """
 import sys
 import numpy as np
-from bayesupdate.likelihood import LogPosterior
-from bayesupdate.residual import ResidualProblem
-from bayesupdate.sample import sample
+from bayesupdate.sampling.likelihood import LogPosterior
+from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.sampling.sample import sample
 from tests.test_likelihood import chain_model, chain_test
 path, seed, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 pm, test = chain_model(), chain_test(np.random.default_rng(7))

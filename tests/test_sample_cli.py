@@ -1,4 +1,4 @@
-"""The ``sample`` command (bayesupdate.sample_cli) on a matrix case of the planar truss.
+"""The ``sample`` command (bayesupdate.cli.sample) on a matrix case of the planar truss.
 
 The case is the planar truss exported with the Appendix noise (σ_ω = 0.3376 rad/s,
 E[MAC] = 0.999) at E1 = 0.6, E2 = 1.4; runs are short (a few hundred steps of
@@ -16,11 +16,11 @@ import emcee
 import numpy as np
 import pytest
 
-from bayesupdate.casefile import load_case_any
 from bayesupdate.cli import build_parser, main
+from bayesupdate.cli.sample import CHAIN, MANIFEST, PRODUCTS, add_subcommands
 from bayesupdate.errors import InputError
-from bayesupdate.sample_cli import CHAIN, MANIFEST, PRODUCTS, add_subcommands
-from bayesupdate.update import update
+from bayesupdate.estimate.update import update
+from bayesupdate.io.casefile import load_case_any
 
 PARAM_KEYS = {"name", "laplace_mean", "laplace_std", "mcmc_mean", "mcmc_std", "mcmc_q025",
               "mcmc_q975", "rhat", "ess"}

@@ -1,4 +1,4 @@
-"""The Laplace-informed scheme of bayesupdate.sample against closed forms.
+"""The Laplace-informed scheme of bayesupdate.sampling.sample against closed forms.
 
 References: the conjugate linear-Gaussian posterior (exact mean and
 covariance), a Gamma density on a positive parameter (exact CDF: checks the
@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bayesupdate.likelihood import LogTransform, Unconstrained
-from bayesupdate.sample import GaussianMove, SnookerMove, laplace_at_mode, sample
+from bayesupdate.sampling.likelihood import LogTransform, Unconstrained
+from bayesupdate.sampling.sample import GaussianMove, SnookerMove, laplace_at_mode, sample
 from tests.test_sample import Gauss, LinearGaussianLogPost
 
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bayesupdate.estimate.update import update
 from bayesupdate.testdata import simulate
 from bayesupdate.testdata.covariance import expected_mac
-from bayesupdate.update import update
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "covariance_models_mcmc.py"
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bayesupdate.estimate.update import update
 from bayesupdate.testdata import simulate
-from bayesupdate.update import update
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "laplace_vs_mcmc.py"
 

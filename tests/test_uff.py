@@ -18,10 +18,10 @@ from bayesupdate.fem.dofs import DofMap
 from bayesupdate.fem.elements import LumpedMass, ScalarSpring
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.fem.model import Model
+from bayesupdate.io.uff import read_uff_modes, write_uff_modes
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.testdata import TestDataError, TestModes
 from bayesupdate.testdata.synthetic import simulate
-from bayesupdate.testdata.uff import read_uff_modes, write_uff_modes
 
 #: Relative precision of a dataset 55 value: six significant digits (E13.5).
 UFF_RTOL = 5e-6

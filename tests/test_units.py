@@ -7,7 +7,7 @@ import pytest
 
 from bayesupdate.fem.examples import example
 from bayesupdate.modal import solve_modes
-from bayesupdate.units import rotation_scale, scale_rotations
+from bayesupdate.testdata.units import rotation_scale, scale_rotations
 
 
 def test_scaled_model_has_the_same_eigenvalues_and_scaled_shapes():

@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bayesupdate.estimate.update import update
 from bayesupdate.fem.parametric import Parameter
-from bayesupdate.residual import ResidualProblem
+from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.testdata import TestModes
-from bayesupdate.update import update
 
 from .kernel_models import exact_modes, small_truss
 

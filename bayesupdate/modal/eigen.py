@@ -52,7 +52,9 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..errors import InputError
+from .pencil import ModalError
+from .pencil import dense_lowest as _dense_lowest
+from .pencil import is_definite as _is_definite
 
 __all__ = ["ModalError", "ModalSolution", "mass_normalize", "solve_modes"]
 
@@ -62,16 +64,10 @@ _MAX_RIGID = 6
 _EXTRA = 4
 #: Relative asymmetry above which K or M is refused.
 _SYM_TOL = 1e-8
-#: Smallest pivot of the Jacobi-scaled mass matrix accepted as positive.
-_PIVOT_TOL = 1e-12
 #: Backward error of a sparse-path mode above which it is recomputed about a better shift.
 _BACKWARD_TOL = 1e-14
 #: Default rigid-body tolerance: |φᵀKφ| / (|φ|ᵀ|K||φ|) below it is a rigid mode.
 RIGID_TOL = 1e-12
-
-
-class ModalError(InputError):
-    """Matrices or arguments that the modal tools cannot use (one clear message)."""
 
 
 @dataclass(frozen=True)
@@ -173,55 +169,6 @@ def _check_pair(K: object, M: object) -> tuple[np.ndarray | sp.csr_matrix, ...]:
     return Kc, Mc
 
 
-def _check_positive_definite(M: np.ndarray | sp.csr_matrix) -> None:
-    """Raise ModalError("M is not positive definite") unless M is numerically SPD.
-
-    M is scaled to unit diagonal (Jacobi) and factorized, densely by Cholesky or
-    sparsely by LDLᵀ-like LU with symmetric pivoting only; a failed factorization,
-    a row interchange or a scaled pivot below 1e-12 means M is not positive definite.
-    """
-    d = M.diagonal()
-    if np.any(d <= 0.0):
-        bad = int(np.flatnonzero(d <= 0.0)[0])
-        raise ModalError(
-            f"M is not positive definite (diagonal entry {bad} is {d[bad]:.3g}; "
-            "every DOF needs mass for this eigen-solution)"
-        )
-    s = 1.0 / np.sqrt(d)
-    if sp.issparse(M):
-        Ms = sp.csc_matrix(sp.diags(s) @ M @ sp.diags(s))
-        try:
-            lu = spla.splu(
-                Ms,
-                permc_spec="MMD_AT_PLUS_A",
-                diag_pivot_thresh=0.0,
-                options={"SymmetricMode": True},
-            )
-        except RuntimeError as err:
-            raise ModalError("M is not positive definite (singular factorization)") from err
-        ok = np.array_equal(lu.perm_r, lu.perm_c)
-        piv = lu.U.diagonal()
-    else:
-        Ms = M * s[:, None] * s[None, :]
-        try:
-            L = sla.cholesky(Ms, lower=True, check_finite=False)
-        except np.linalg.LinAlgError as err:
-            raise ModalError("M is not positive definite (Cholesky factorization failed)") from err
-        ok = True
-        piv = np.diag(L) ** 2
-    if not ok or np.min(piv) <= _PIVOT_TOL:
-        raise ModalError("M is not positive definite (factorization has a non-positive pivot)")
-
-
-def _is_definite(M: np.ndarray | sp.csr_matrix) -> bool:
-    """True when M is numerically positive definite (see :func:`_check_positive_definite`)."""
-    try:
-        _check_positive_definite(M)
-    except ModalError:
-        return False
-    return True
-
-
 # ---------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------
@@ -293,13 +240,6 @@ def _default_shift(K: np.ndarray | sp.csr_matrix, M: np.ndarray | sp.csr_matrix)
     ok = (kd > 0.0) & (md > 0.0)
     base = float(np.min(kd[ok] / md[ok])) if np.any(ok) else _spectral_scale(K, M)
     return -1e-10 * base
-
-
-def _dense_lowest(K: np.ndarray, M: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Lowest ``k`` eigenpairs of a dense pencil (LAPACK, subset by index)."""
-    n = K.shape[0]
-    k = min(k, n)
-    return sla.eigh(K, M, subset_by_index=[0, k - 1], check_finite=False)
 
 
 def _sparse_lowest(

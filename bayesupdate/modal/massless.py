@@ -36,7 +36,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import connected_components
 
-from .eigen import _PIVOT_TOL, ModalError, _check_positive_definite, _dense_lowest
+from .pencil import PIVOT_TOL as _PIVOT_TOL
+from .pencil import ModalError
+from .pencil import check_positive_definite as _check_positive_definite
+from .pencil import dense_lowest as _dense_lowest
 
 __all__ = ["MAX_BLOCK", "MassSplit", "check_mass_diagonal", "dense_condensed", "dof_name",
            "sparse_condensed", "split_mass"]

@@ -31,11 +31,11 @@ import scipy.sparse.linalg as spla
 from .eigen import (
     ModalError,
     _check_pair,
-    _check_positive_definite,
     _sign_convention,
     _sparse_lowest,
     mass_normalize,
 )
+from .pencil import check_positive_definite as _check_positive_definite
 
 __all__ = ["ReducedModel", "craig_bampton", "guyan"]
 

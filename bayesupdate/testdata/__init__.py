@@ -8,7 +8,6 @@ from .covariance import (
     shape_variance,
     sigma_omega_from_estimators,
 )
-from .jsonio import read_test_json, write_test_json
 from .modes import TestDataError, TestModes
 from .synthetic import draw_noisy_modes, simulate
 
@@ -20,9 +19,7 @@ __all__ = [
     "expected_mac",
     "frequency_covariance",
     "mac_expectation",
-    "read_test_json",
     "shape_variance",
     "sigma_omega_from_estimators",
     "simulate",
-    "write_test_json",
 ]

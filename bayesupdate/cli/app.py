@@ -1,0 +1,353 @@
+"""The ``bayesupdate`` command line.
+
+Every command validates its input first and exits with status 2 and one line
+naming the file and the problem when something is wrong; output directories
+are written through :func:`bayesupdate.io.outputs.staged_output`, so that they
+are complete or untouched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from .document import update_document
+
+__all__ = ["main", "build_parser"]
+
+#: Test modes used by ``export-case`` for each built-in example.
+DEFAULT_MODES = {"planar-truss": 5, "ladder-frame": 14, "shear-building": 3}
+
+
+def _truth_args(values: Sequence[str] | None) -> dict[str, float]:
+    from ..io.loaders import parse_truth_args
+
+    return parse_truth_args(values)
+
+
+def _truth_vector(model, truth: dict[str, float]) -> np.ndarray:
+    unknown = set(truth) - set(model.names)
+    if unknown:
+        raise InputError(f"--truth names unknown parameters {sorted(unknown)}; "
+                         f"the model has {model.names}")
+    p = model.initial.copy()
+    for name, val in truth.items():
+        p[model.names.index(name)] = val
+    return p
+
+
+def _print(args, text: str) -> None:
+    if not getattr(args, "quiet", False):
+        print(text)
+
+
+def check_noise_options(sigma_omega: float | None, expected_mac: float | None) -> None:
+    """--sigma-omega (finite, ≥ 0 rad/s) and --expected-mac (in (0, 1]), or one InputError."""
+    import math
+
+    if sigma_omega is not None and not (math.isfinite(sigma_omega) and sigma_omega >= 0):
+        raise InputError(f"--sigma-omega {sigma_omega:g}: must be a finite, non-negative "
+                         "frequency noise in rad/s")
+    if expected_mac is not None and not (0 < expected_mac <= 1):
+        raise InputError(f"--expected-mac {expected_mac:g}: an expected MAC must lie in (0, 1]")
+
+
+def say(args, text: str) -> None:
+    """A progress line on stderr (silenced by --quiet)."""
+    if not getattr(args, "quiet", False):
+        print(text, file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------ commands
+def cmd_modes(args) -> int:
+    """``bayesupdate modes MODEL [--n N] [--json]``."""
+    from ..io.loaders import load_model
+    from ..modal.eigen import solve_modes
+
+    model = load_model(args.model)
+    sol = solve_modes(model.stiffness(), model.mass(), args.n)
+    if args.json:
+        print(json.dumps({"n_dof": model.n_dof, "rigid_body_modes": int(sol.n_rigid),
+                          "frequencies_hz": [float(f) for f in sol.frequencies_hz]}))
+    else:
+        print(f"{model.name or args.model}: {model.n_dof} DOFs, {sol.n_rigid} rigid-body modes")
+        for k, f in enumerate(sol.frequencies_hz, start=1):
+            print(f"  mode {k:3d}  {f:12.4f} Hz")
+    return 0
+
+
+def cmd_export_case(args) -> int:
+    """``bayesupdate export-case EXAMPLE OUT [--truth name=value ...]``."""
+    from ..fem.examples import measured_dofs
+    from ..io.loaders import example_names, load_model
+    from ..io.matrixcase import write_matrix_case
+    from ..testdata.synthetic import simulate
+
+    if args.example not in example_names():
+        raise InputError(f"{args.example}: not a built-in example ({', '.join(example_names())})")
+    check_noise_options(args.sigma_omega, args.expected_mac)
+    if args.modes is not None and args.modes < 1:
+        raise InputError(f"--modes {args.modes}: must be at least 1")
+    model = load_model(args.example)
+    truth = _truth_vector(model, _truth_args(args.truth))
+    dofs = model.dofs.indices(measured_dofs(args.example))
+    n_modes = args.modes or DEFAULT_MODES.get(args.example, 5)
+    rng = np.random.default_rng(args.seed)
+    test = simulate(model, dofs, n_modes, truth=truth, sigma_omega=args.sigma_omega,
+                    expected_mac=args.expected_mac, replicates=1, rng=rng)[0]
+    write_matrix_case(args.out, model, test)
+    _print(args, f"wrote matrix case {args.out} ({model.n_dof} DOFs, {len(dofs)} measured, "
+                 f"{n_modes} modes, truth {dict(zip(model.names, truth.tolist()))})")
+    return 0
+
+
+def cmd_update(args) -> int:
+    """``bayesupdate update CASE --out OUT [options]``: the estimator (staged if the case says)."""
+    from ..io.casefile import load_case_any, run_stages, staged_estimate
+    from ..io.outputs import check_output_dir, staged_output
+    from ..modal.tables import correlate, format_correlation_table, parameter_table
+
+    if args.beta is not None and not 0 < args.beta <= 1:
+        raise InputError(f"--beta {args.beta:g}: beta of Eq. 35 must lie in (0, 1]")
+    if args.max_iter is not None and args.max_iter < 1:
+        raise InputError(f"--max-iter {args.max_iter}: must be at least 1")
+    if args.tol is not None and not args.tol > 0:
+        raise InputError(f"--tol {args.tol:g}: must be positive")
+    check_output_dir(args.out, args.force)
+    spec = load_case_any(args.case).with_solver(
+        method=args.method, beta=args.beta, weighting=args.weighting, max_iter=args.max_iter,
+        tol=args.tol)
+    before = correlate(spec.model, None, spec.test)
+    from ..io.loaders import check_model_test
+
+    check_model_test(before, str(args.case))
+
+    def progress(number, stage, result):
+        _print(args, f"stage {number} ({stage.name}): {result.method}, {result.reason} "
+                     f"after {result.iterations} iterations")
+
+    say(args, f"{spec.model.n_dof} DOFs, {spec.test.n_meas} measured, {spec.test.n_modes} "
+              f"modes, {len(spec.stages)} stage(s)")
+    results = run_stages(spec, progress=progress if len(spec.stages) > 1 else None,
+                         **_iteration_progress(args))
+    estimate = staged_estimate(spec, results)
+    after = correlate(spec.model, estimate, spec.test)
+    doc = update_document(spec, results, estimate, before, after)
+    sections = []
+    if not args.no_compare:
+        from ..estimate.judge import judge_case
+
+        say(args, "the paper's estimator beside the default (--no-compare skips it)")
+        comparison = judge_case(spec, results)
+        doc["paper_comparison"] = comparison.as_dict()
+        sections.append(("The paper's estimator beside the default", comparison.markdown(), []))
+        for line in comparison.warnings():
+            print(line, file=sys.stderr)
+    from ..estimate.judge import fit_test_lines
+
+    fit_lines = fit_test_lines(results)
+    if fit_lines:
+        sections.append(("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), []))
+    for line in fit_lines:
+        if line.startswith("warning"):
+            print(line, file=sys.stderr)
+    with staged_output(args.out, force=args.force) as tmp:
+        (tmp / "result.json").write_text(json.dumps(doc, indent=2))
+        if not args.no_report:
+            from ..report.document import write_update_report
+
+            write_update_report(tmp, spec=spec, results=results, estimate=estimate,
+                                before=before, after=after, extra_sections=sections)
+    _print(args, format_correlation_table(before, "Initial model-test comparison (Table 4 form)"))
+    _print(args, "")
+    for st, res in results:
+        title = "Parameter update results (Table 5 form)"
+        if len(results) > 1:
+            title += f", stage {st.name}"
+        _print(args, parameter_table(res, title))
+        _print(args, "")
+    _print(args, format_correlation_table(after, "Final model-test comparison (Table 6 form)"))
+    _print(args, "")
+    converged = all(r.converged for _, r in results)
+    reasons = "; ".join(_strip_status(r.reason) for _, r in results)
+    _print(args, f"{'converged' if converged else 'NOT converged'}: {reasons}; "
+                 f"wrote {args.out}/result.json")
+    return 0 if converged else 1
+
+
+def _strip_status(reason: str) -> str:
+    """A stop reason without its leading "converged: " (the summary line says it once)."""
+    return reason.split(": ", 1)[1] if reason.startswith("converged: ") else reason
+
+
+def _iteration_progress(args) -> dict:
+    """``run_stages`` keyword arguments for per-iteration progress lines, where supported."""
+    import inspect
+
+    from ..io.casefile import run_stages
+
+    if getattr(args, "quiet", False) or "callback" not in inspect.signature(run_stages).parameters:
+        return {}
+
+    def callback(state) -> None:
+        it = getattr(state, "iteration", None)
+        J = getattr(state, "objective", None)
+        if it is not None and J is not None:
+            say(args, f"  iteration {it}: J = {J:.6g}")
+
+    return {"callback": callback}
+
+
+# -------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    from .. import __version__
+    from ..estimate.update import METHODS
+    from ..io.loaders import example_names
+    from ..kernel.weighting import WEIGHTINGS
+
+    parser = argparse.ArgumentParser(
+        prog="bayesupdate",
+        description="Finite element model updating from modal test data by Bayesian "
+                    "minimization of dynamic residuals (Alvin 1997).")
+    parser.add_argument("--version", action="version", version=f"bayesupdate {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    examples = ", ".join(example_names())
+
+    p = sub.add_parser("modes", help="rigid-body count and flexible frequencies of a model",
+                       description="Rigid-body count and flexible frequencies of a model. "
+                                   f"Built-in examples: {examples}.")
+    p.add_argument("model", help=f"built-in example ({examples}), matrix case directory or "
+                                 "NASTRAN .bdf file")
+    p.add_argument("--n", type=int, default=10, help="number of flexible modes (default 10)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_modes)
+
+    p = sub.add_parser("export-case", help="write a built-in example as a matrix case",
+                       description="Write a built-in example as a matrix case with synthetic "
+                                   f"test data. Built-in examples: {examples}.")
+    p.add_argument("example", help=f"built-in example ({examples})")
+    p.add_argument("out", help="output directory of the matrix case (must not exist or be "
+                               "empty)")
+    p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
+                   help="true parameter values of the synthetic test data (recorded in "
+                        "test.json; simulate and montecarlo use them)")
+    p.add_argument("--modes", type=int, default=None,
+                   help="number of test modes (default: the example's)")
+    p.add_argument("--sigma-omega", type=float, default=None,
+                   help="frequency noise, rad/s, >= 0 (Eq. A1; default: none)")
+    p.add_argument("--expected-mac", type=float, default=None,
+                   help="shape noise as E[MAC] in (0, 1] (Eq. A2; default: none)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the noise (default 0)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=cmd_export_case)
+
+    p = sub.add_parser("update", help="update a case's parameters from its test data")
+    p.add_argument("case", help="matrix case directory or .toml case file")
+    p.add_argument("--out", required=True,
+                   help="output directory for result.json and the report (refused if "
+                        "non-empty, unless --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the files of a non-empty --out")
+    p.add_argument("--method", choices=METHODS, default=None,
+                   help="estimator (default: the case's, else constrained, the latent-mode "
+                        "estimator; gauss-newton, consistent and basic are the paper's, "
+                        "eigensensitivity the classical peer)")
+    p.add_argument("--beta", type=float, default=None,
+                   help="beta of Eq. 35 for the consistent method, in (0, 1] (default 0.95)")
+    p.add_argument("--weighting", choices=WEIGHTINGS, default=None,
+                   help="W of Eq. 32 (default: the case's, else flexibility)")
+    p.add_argument("--max-iter", type=int, default=None,
+                   help="iteration limit per stage (default: the case's, else 200)")
+    p.add_argument("--tol", type=float, default=None,
+                   help="convergence threshold on the relative parameter step "
+                        "(default: the case's, else 1e-8)")
+    p.add_argument("--no-report", action="store_true", help="write result.json only")
+    p.add_argument("--no-compare", action="store_true",
+                   help="skip the second run that puts the paper's residual estimator beside "
+                        "the default (or the default beside a residual method)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no tables and no progress lines on stderr")
+    p.set_defaults(func=cmd_update)
+
+    # commands that live beside their subject: simulate / montecarlo, sample, discover, demo
+    from . import demo, discover, montecarlo, sample
+
+    for module in (montecarlo, sample, discover, demo):
+        module.add_subcommands(sub)
+    return parser
+
+
+def _one_line_warnings(command: str):
+    """A ``warnings.showwarning`` that prints one clean line (no source line, no path)."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = " ".join(str(message).split())
+        print(f"bayesupdate {command}: warning: {text}", file=sys.stderr if file is None
+              else file)
+
+    return show
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``bayesupdate`` console script.
+
+    Bad input ends with exit status 2 and one line; warnings are shown as one
+    line each; Ctrl-C (SIGINT) ends with status 130 and SIGTERM with 143,
+    without a traceback (output directories are staged, so they are complete
+    or untouched).
+    """
+    import signal
+    import warnings
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    previous = warnings.showwarning
+    warnings.showwarning = _one_line_warnings(args.command)
+    term = sigint = None
+    if threading_is_main():
+        term = signal.signal(signal.SIGTERM, _raise_terminated)
+        # Ctrl-C stops the command even when it was started with SIGINT ignored
+        sigint = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return int(args.func(args) or 0)
+    except (InputError, FileNotFoundError, IsADirectoryError, PermissionError,
+            NotADirectoryError, FileExistsError) as exc:
+        print(f"bayesupdate {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"bayesupdate {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print(f"bayesupdate {args.command}: terminated", file=sys.stderr)
+        return 143
+    finally:
+        warnings.showwarning = previous
+        if term is not None:
+            signal.signal(signal.SIGTERM, term)
+            signal.signal(signal.SIGINT, sigint)
+
+
+class Terminated(BaseException):
+    """Raised in the main thread on SIGTERM (a BaseException, like KeyboardInterrupt)."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def threading_is_main() -> bool:
+    """True in the main thread (where signal handlers can be installed)."""
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

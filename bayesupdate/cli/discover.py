@@ -1,0 +1,122 @@
+"""``bayesupdate discover``: find, name and add the effect a model lacks.
+
+The search is :func:`bayesupdate.discovery.discover.discover`; this module
+reads the model and the test data, checks the options, and writes the files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+from ..discovery.discover import (
+    APPENDIX_EXPECTED_MAC,
+    APPENDIX_SIGMA_OMEGA,
+    discover,
+    format_report,
+)
+from ..discovery.effects import EFFECTS
+from ..errors import InputError
+from ..fem.parametric import ParametricModel
+from ..testdata.modes import TestModes
+
+__all__ = ["add_subcommands", "cmd_discover"]
+
+
+def _mode_list(text: str | None, n: int) -> list[int] | None:
+    """1-based list "1,2,5-8" -> 0-based positions."""
+    if not text:
+        return None
+    out: list[int] = []
+    for part in text.split(","):
+        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part.strip())
+        if not m:
+            raise InputError(f"--modes {text!r}: expected a list such as 1,2,5-8")
+        lo, hi = int(m.group(1)), int(m.group(2) or m.group(1))
+        if lo < 1 or hi < lo or hi > n:
+            raise InputError(f"--modes {text!r}: mode numbers must lie in 1..{n}")
+        out += list(range(lo - 1, hi))
+    if len(set(out)) != len(out):
+        raise InputError(f"--modes {text!r}: a mode is listed twice")
+    return out
+
+
+def _read_test(path: str, model: ParametricModel) -> TestModes:
+    from pathlib import Path
+
+    if Path(path).suffix.lower() in (".uff", ".unv"):
+        from ..io.uff import read_uff_modes
+
+        return read_uff_modes(path, model.dofs)
+    from ..io.jsonio import read_test_json
+
+    return read_test_json(path)
+
+
+def cmd_discover(args) -> int:
+    """``discover MODEL --test TEST --out OUT [...]``: discovery.json, report.md, figures."""
+    from ..io.loaders import load_model
+    from ..io.outputs import staged_output
+    from ..report.plots_discover import plot_discovery
+
+    model = load_model(args.model)
+    test = _read_test(args.test, model)
+    test.check_against(model.n_dof)
+    modes = _mode_list(args.modes, test.n_modes)
+    if modes is not None:
+        test = test.select(modes)
+    sigma = args.sigma_omega if args.sigma_omega is not None else (
+        test.sigma_omega if test.sigma_omega else APPENDIX_SIGMA_OMEGA)
+    emac = args.expected_mac if args.expected_mac is not None else (
+        test.expected_mac if test.expected_mac is not None and test.expected_mac < 1
+        else APPENDIX_EXPECTED_MAC)
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise InputError(f"--sigma-omega {sigma}: must be a positive rad/s value")
+    if not (0 < emac < 1):
+        raise InputError(f"--expected-mac {emac}: must lie in (0, 1)")
+    test = test.with_noise(sigma, emac)
+    kinds = [k.strip() for k in args.kinds.split(",") if k.strip()] if args.kinds else None
+    fixed: dict[str, float] = {}
+    for item in args.fix or ():
+        name, sep, val = item.partition("=")
+        if name not in model.names:
+            raise InputError(f"--fix {item!r}: unknown parameter; the model has "
+                             f"{', '.join(model.names)}")
+        try:
+            fixed[name] = float(val) if sep else float(model.initial[model.names.index(name)])
+        except ValueError:
+            raise InputError(f"--fix {item!r}: expected NAME or NAME=VALUE") from None
+    result = discover(model, test, kinds=kinds, fixed=fixed or None, alpha=args.alpha)
+    doc = result.as_dict()
+    doc["model"], doc["test"] = str(args.model), str(args.test)
+    doc["noise"] = {"sigma_omega": sigma, "expected_mac": emac}
+    report = format_report(result, doc)
+    with staged_output(args.out) as tmp:
+        (tmp / "discovery.json").write_text(json.dumps(doc, indent=2))
+        (tmp / "report.md").write_text(report)
+        plot_discovery(result, tmp)
+    if not args.quiet:
+        print(report)
+        print(f"wrote {args.out}/discovery.json, report.md and figures")
+    return 0
+
+
+def add_subcommands(sub) -> None:
+    """Add the ``discover`` subcommand to an argparse subparsers action."""
+    p = sub.add_parser("discover", help="find, name and add the effect a model lacks")
+    p.add_argument("model", help="built-in example name or NASTRAN .bdf (or matrix case dir)")
+    p.add_argument("--test", required=True, help="test.json or a universal file (.uff/.unv)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--sigma-omega", type=float, default=None,
+                   help="frequency noise, rad/s (A1; default: the test file's, else the "
+                        f"Appendix's {APPENDIX_SIGMA_OMEGA:.4f})")
+    p.add_argument("--expected-mac", type=float, default=None,
+                   help="shape noise as E[MAC] (A2; default: the test file's, else 0.999)")
+    p.add_argument("--modes", default=None, help="test modes to use, 1-based (e.g. 1-8,10)")
+    p.add_argument("--kinds", default=None,
+                   help=f"comma list of effect kinds (default all: {', '.join(EFFECTS)})")
+    p.add_argument("--fix", nargs="*", metavar="NAME[=VALUE]", help="parameters held fixed")
+    p.add_argument("--alpha", type=float, default=0.01, help="level of the fit test")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_discover)

@@ -1,0 +1,48 @@
+"""The ``result.json`` document of ``bayesupdate update`` (and of the demo)."""
+
+from __future__ import annotations
+
+__all__ = ["update_document"]
+
+
+def update_document(spec, results, estimate, before, after) -> dict:
+    """The ``result.json`` document of an update (one stage or several).
+
+    Every parameter of the case is listed; its std and updated COV come from
+    the last stage that freed it (Eq. 36 at that stage's estimate).
+    """
+    last = results[-1][1]
+    doc = last.as_dict()
+    rows = {}
+    for _, res in results:
+        for j, name in enumerate(res.names):
+            rows[name] = res.as_dict()["parameters"][j]
+    params = []
+    for j, name in enumerate(spec.model.names):
+        q = spec.model.parameters[j]
+        row = dict(rows.get(name, {"name": name, "std": None, "std_gauss_newton": None,
+                                   "cov_pct_updated": None}))
+        row["initial"] = float(q.initial)
+        row["estimate"] = float(estimate[j])
+        row["cov_pct_initial"] = None if q.prior_cov is None else 100.0 * float(q.prior_cov)
+        row["updated"] = name in rows
+        params.append(row)
+    doc["parameters"] = params
+    doc["converged"] = all(r.converged for _, r in results)
+    doc["iterations"] = int(sum(r.iterations for _, r in results))
+    doc["estimate"] = dict(zip(spec.model.names, [float(v) for v in estimate]))
+    if len(results) > 1:
+        doc["stages"] = [{"name": st.name, "parameters": list(st.parameters),
+                          "modes": list(st.modes), "reduction": st.reduction, **r.as_dict()}
+                         for st, r in results]
+    doc["correlation_initial"] = _rows(before)
+    doc["correlation"] = _rows(after)
+    if spec.truth:
+        doc["truth"] = spec.truth
+    return doc
+
+
+def _rows(rows):
+    from ..modal.tables import rows_as_dicts
+
+    return rows_as_dicts(rows)

@@ -1,0 +1,212 @@
+"""``bayesupdate simulate`` and ``bayesupdate montecarlo``: synthetic replicates and coverage.
+
+The numbers come from :mod:`bayesupdate.experiments.montecarlo`; this module
+reads the case, checks the options, and writes the files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from ..experiments.montecarlo import format_summary, replicate_seeds, run_montecarlo
+from ..fem.parametric import ParametricModel
+from ..testdata.synthetic import simulate
+
+__all__ = ["add_subcommands", "cmd_montecarlo", "cmd_simulate"]
+
+
+def _parse_truth(items: Sequence[str] | None) -> dict[str, float]:
+    from ..io.loaders import parse_truth_args
+
+    return parse_truth_args(items)
+
+
+def _truth_from(model: ParametricModel, truth: dict[str, float], where: str,
+                complete: bool) -> np.ndarray:
+    unknown = sorted(set(truth) - set(model.names))
+    if unknown:
+        raise InputError(f"{where} names unknown parameters {unknown}; the model has "
+                         f"{model.names}")
+    missing = [n for n in model.names if n not in truth]
+    if complete and missing:
+        raise InputError(f"{where} gives no value for {missing}")
+    p = model.initial.copy()
+    for j, name in enumerate(model.names):
+        if name in truth:
+            p[j] = float(truth[name])
+    try:
+        return model.check_p(p)
+    except ValueError as exc:
+        raise InputError(f"{where}: {exc}") from None
+
+
+def _noise_args(args, test) -> tuple[float | None, float | None]:
+    sigma = args.sigma_omega if args.sigma_omega is not None else test.sigma_omega
+    emac = args.expected_mac if args.expected_mac is not None else test.expected_mac
+    if sigma is None and emac is None:
+        raise InputError("no noise given: pass --sigma-omega and/or --expected-mac (the case's "
+                         "test.json has neither)")
+    if sigma is not None and not (math.isfinite(sigma) and sigma >= 0):
+        raise InputError(f"--sigma-omega {sigma}: must be a finite, non-negative rad/s value")
+    if emac is not None and not (0 < emac <= 1):
+        raise InputError(f"--expected-mac {emac}: must lie in (0, 1]")
+    return sigma, emac
+
+
+def _hidden_effect(args, model: ParametricModel):
+    """Extra stiffness and mass of the truth model only (``simulate --hide``).
+
+    Returns ``(extra_stiffness, extra_mass)``, sparse ``(n_dof, n_dof)`` or None.
+    Each ``--hide KIND:LOCATION:VALUE`` (syntax in
+    :func:`bayesupdate.discovery.effects.parse_hide`) adds an effect the case's model
+    lacks; without any the truth model is the case's model.
+    """
+    from ..discovery.effects import parse_hide
+
+    extra_k = extra_m = None
+    for text in getattr(args, "hide", None) or ():
+        dk, dm, description = parse_hide(text, model)
+        if not args.quiet:
+            print(f"hidden in the truth model: {description}")
+        if dk is not None:
+            extra_k = dk if extra_k is None else extra_k + dk
+        if dm is not None:
+            extra_m = dm if extra_m is None else extra_m + dm
+    return extra_k, extra_m
+
+
+def cmd_simulate(args) -> int:
+    """``simulate CASE --replicates K ... --out DIR``: K synthetic test.json files.
+
+    Replicate r is drawn with ``SeedSequence(seed).spawn(K)[r]``, the stream
+    ``montecarlo`` uses for its replicate r, around the modes of the case's
+    model at its parameters' initial values (or ``--truth``), at the case's
+    measured DOFs, with as many modes as the case's test.json.
+    """
+    from ..io.jsonio import write_test_json
+    from ..io.loaders import load_case
+    from ..io.outputs import check_output_dir, staged_output
+
+    case = load_case(args.case)
+    model, test = case.model, case.test
+    if args.replicates < 1:
+        raise InputError("--replicates must be at least 1")
+    sigma, emac = _noise_args(args, test)
+    # one rule with montecarlo: the truth the case records (export-case --truth), with
+    # --truth overriding single values; without either, the initial values
+    truth = _truth_from(model, {**(case.truth or {}), **_parse_truth(args.truth)}, "--truth",
+                        complete=False)
+    check_output_dir(args.out, args.force)
+    extra_k, extra_m = _hidden_effect(args, model)
+    width = max(3, len(str(args.replicates - 1)))
+    seeds = replicate_seeds(args.seed, args.replicates)
+    with staged_output(args.out, force=args.force) as tmp:
+        for r, s in enumerate(seeds):
+            try:
+                rep = simulate(model, test.dofs, test.n_modes, truth=truth, sigma_omega=sigma,
+                               expected_mac=emac, rng=np.random.default_rng(s),
+                               second_estimator=args.second_estimator,
+                               extra_stiffness=extra_k, extra_mass=extra_m)[0]
+            except ValueError as exc:
+                raise InputError(f"replicate {r}: {exc}") from None
+            write_test_json(tmp / f"test_{r:0{width}d}.json", rep)
+    if not args.quiet:
+        print(f"wrote {args.replicates} test files to {args.out} ({test.n_modes} modes, "
+              f"{test.n_meas} measured DOFs, truth {dict(zip(model.names, truth.tolist()))})")
+    return 0
+
+
+def cmd_montecarlo(args) -> int:
+    """``montecarlo CASE --replicates N ... --out OUT``: coverage.json and figures."""
+    from ..io.loaders import load_case
+    from ..io.outputs import check_output_dir, staged_output
+    from ..report.plots_montecarlo import plot_montecarlo
+
+    check_output_dir(args.out, args.force)
+    case = load_case(args.case)
+    model, test = case.model, case.test
+    if case.truth is None:
+        raise InputError(f"{args.case}: test.json records no truth; export the case with "
+                         "--truth name=value (bayesupdate export-case ... --truth ...)")
+    truth = _truth_from(model, case.truth, f"{args.case}: test.json truth", complete=True)
+    sigma, emac = _noise_args(args, test)
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    executor = args.scheduler if args.scheduler else (
+        "serial" if args.workers == 1 else "process")
+    result = run_montecarlo(
+        model, truth, test.dofs, test.n_modes, replicates=args.replicates, sigma_omega=sigma,
+        expected_mac=emac, seed=args.seed,
+        update_options={"method": args.method, "weighting": args.weighting},
+        executor=executor, workers=args.workers, progress=not args.quiet)
+    doc = result.as_dict()
+    doc["case"] = str(args.case)
+    with staged_output(args.out, force=args.force) as tmp:
+        (tmp / "coverage.json").write_text(json.dumps(doc, indent=2))
+        plot_montecarlo(result, tmp)
+    if not args.quiet:
+        print(format_summary(result))
+        print(f"wrote {args.out}/coverage.json")
+    return 0
+
+
+def add_subcommands(sub) -> None:
+    """Add the ``simulate`` and ``montecarlo`` subcommands to an argparse subparsers action."""
+    from ..estimate.update import METHODS
+    from ..kernel.weighting import WEIGHTINGS
+
+    p = sub.add_parser("simulate", help="synthetic noisy replicates of a case's test data",
+                       description="Synthetic noisy replicates of a case's test data, at the "
+                                   "truth the case records (export-case --truth), else at its "
+                                   "initial values; --truth overrides single values.")
+    p.add_argument("case", help="matrix case directory or .toml case file")
+    p.add_argument("--replicates", type=int, required=True, help="number of test files")
+    p.add_argument("--sigma-omega", type=float, default=None,
+                   help="frequency noise, rad/s (A1; default: the case's)")
+    p.add_argument("--expected-mac", type=float, default=None,
+                   help="shape noise as E[MAC] (A2; default: the case's)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="root seed; replicate r uses SeedSequence(seed).spawn(N)[r] (default 0)")
+    p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
+                   help="true parameter values (default: the case's recorded truth, else "
+                        "its initial values)")
+    p.add_argument("--second-estimator", action="store_true",
+                   help="also draw a second estimator's frequencies (Appendix)")
+    p.add_argument("--hide", action="append", default=[], metavar="KIND:LOCATION:VALUE",
+                   help="an effect in the truth model that the case's model lacks, e.g. "
+                        "joint_spring:1002:rz:0.1 or added_mass:7:0.5 (repeatable)")
+    p.add_argument("--out", required=True, help="output directory for test_000.json ... "
+                                                "(refused if non-empty, unless --force)")
+    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("montecarlo", help="coverage of the Eq. 36 intervals by Monte Carlo")
+    p.add_argument("case", help="matrix case directory or .toml case file that records a truth")
+    p.add_argument("--replicates", type=int, required=True,
+                   help="number of synthetic tests (at least 2)")
+    p.add_argument("--sigma-omega", type=float, default=None,
+                   help="frequency noise, rad/s (A1; default: the case's)")
+    p.add_argument("--expected-mac", type=float, default=None,
+                   help="shape noise as E[MAC] (A2; default: the case's)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="root seed; replicate r uses SeedSequence(seed).spawn(N)[r] (default 0)")
+    p.add_argument("--out", required=True, help="output directory for coverage.json and the "
+                                                "figures (refused if non-empty, unless --force)")
+    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: CPU count; 1 runs in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address (tcp://host:port) instead of local processes")
+    p.add_argument("--method", choices=METHODS, default="constrained",
+                   help="estimator (default constrained; gauss-newton, consistent and basic "
+                        "are the paper's, with the calibrated sandwich form)")
+    p.add_argument("--weighting", choices=WEIGHTINGS, default="flexibility",
+                   help="W of Eq. 32 (default flexibility)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.set_defaults(func=cmd_montecarlo)

@@ -1,0 +1,4 @@
+"""Finding the effect a model lacks.
+
+Effect kinds, localization (Eq. 7), evidence and the discovery workflow.
+"""

@@ -1,0 +1,659 @@
+"""The dynamic residual as an exact constraint: latent test modes (DESIGN §4c).
+
+The paper's estimators minimize the generalized dynamic residual
+W(K − λ_E M)[φ_m; φ_o] with the noisy test data inside the operator.  That is
+an *equation error*: its minimum is biased in the errors-in-variables sense,
+and more so as the share of measured DOFs falls.  The consistent estimator
+carries, for every test mode i, a latent eigenpair (λ̃_i, χ_i) of the model
+and holds the paper's residual at zero instead of minimizing it:
+
+    min over p, (λ̃_i, χ_i):
+        Σ_i [ (λ̃_i − λ_E,i)² / s²_λ,i + ‖α_i χ_i,m − t_i‖² / s²_φ,i ]
+        + (p − p₀)ᵀ Q_p⁻¹ (p − p₀)
+    subject to  (K(p) − λ̃_i M(p)) χ_i = 0,   χ_iᵀ M(p) χ_i = 1,
+
+with t_i the unit test shape, α_i the profiled modal scale factor and the
+whitening s_λ (Eq. A1), s_φ (Eq. A2) of :func:`bayesupdate.estimate.eigensens.modal_weights`.
+Its minimum is the maximum of the modal-data posterior (the density that
+``bayesupdate sample --likelihood modal`` samples with eigen-solutions), so
+the estimate equals the eigensensitivity peer's; what differs is the cost.
+
+Per mode and evaluation, one sparse LU of the bordered matrix
+
+    A_i = [[K − λ̃_i M,  −Mχ_i],
+           [−χ_iᵀM,       0   ]]
+
+(non-singular for a simple eigenvalue, also where K − λ̃M is singular) gives
+
+* the Newton step on the constraint, A_i [δχ; δλ] = −[(K − λ̃M)χ; ½(1 − χᵀMχ)];
+* the implicit-function derivatives (the algebraic method of Lee and Jung,
+  Comput. Struct. 62(3), 1997),
+  A_i [∂χ/∂p_j; ∂λ̃/∂p_j] = [−(∂K_j − λ̃ ∂M_j)χ; ½ χᵀ∂M_jχ],
+
+from 1 + n_p solves.  The parameters move by the damped Gauss–Newton loop of
+:mod:`bayesupdate.estimate.optimizer` on the reduced objective (the latent state
+eliminated through these derivatives).  A trial point starts its latent
+state from the first-order prediction χ + (∂χ/∂p)Δp, λ̃ + (∂λ̃/∂p)Δp and
+corrects it by Newton steps; near convergence one step (one LU) suffices.
+There is no eigen-solver and no MAC pairing: the latent modes are tracked by
+continuation.  A Newton correction that does not converge, or that lands on
+another mode (mass-weighted MAC below 0.9 with its prediction, or two latent
+modes on one eigenpair), rejects the trial and the step is damped.
+
+Start.  The test shapes, zero at the unmeasured DOFs, are expanded by a few
+sweeps of block inverse iteration about one shift below the lowest test
+eigenvalue (one sparse LU for all modes), X_k = (K − σM)⁻¹ M X_{k−1}; the
+Rayleigh–Ritz pairs of K and M on that small subspace, matched to the test
+modes by MAC at the sensors, start the latent modes, and Newton steps on the
+constraint polish them.  (One inverse-iteration step per mode at its own
+λ_E, as first tried, needed 6–30 Newton steps per mode on the frame tower.)
+If two latent modes reach the same eigenpair, or a latent mode correlates
+poorly with its test mode (MAC < 0.5), the start falls back to the model's
+eigen-solution at p₀ paired by MAC (reported in ``UpdateResult.extra``).
+
+Posterior covariance: the inverse Gauss–Newton curvature of the reduced
+objective, Q̂_p = (Q_p⁻¹ + Σ_i C_iᵀC_i)⁻¹ with C_i the whitened Jacobian of
+mode i (the analogue of Eq. 36), at the estimate.
+
+Repeated eigenvalues are not supported: a test mode whose model eigenvalue is
+repeated makes its A_i singular, and the trial is rejected (at the start, a
+clear error names the mode).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..fem.parametric import ParametricModel
+from ..kernel.weighting import splu_symmetric
+from ..modal.eigen import ModalError, solve_modes
+from ..testdata.modes import TestModes
+from .eigensens import (
+    EigensensitivityError,
+    ModalResiduals,
+    modal_jacobian,
+    modal_residuals,
+    modal_weights,
+)
+from .optimizer import inverse_or_nan, levenberg_marquardt
+from .results import (
+    GoodnessOfFit,
+    IterationRecord,
+    UpdateResult,
+    fix_parameters,
+    goodness_of_fit,
+    prior_precision,
+)
+
+__all__ = ["ConstrainedError", "LatentFit", "latent_modes",
+           "modal_fit_test", "update_constrained"]
+
+#: Backward error of the constraint, ‖(K − λ̃M)χ‖ / (‖|K||χ|‖ + |λ̃| ‖|M||χ|‖), accepted as
+#: converged.  (Relative to ‖Kχ‖ instead, the floor the arithmetic allows grows with the
+#: conditioning: 1e-9 on a 10^4-DOF tower, above 1e-7 on 10^5 DOFs and a 256-bay mast.)
+CONSTRAINT_TOL = 1e-12
+#: Newton steps allowed on the constraint at a trial point (and at the start).
+MAX_NEWTON = 8
+MAX_NEWTON_START = 30
+#: Steps shorter than this many posterior standard deviations end the iteration.
+SIGMA_TOL = 1e-4
+#: Block inverse-iteration sweeps that expand the test shapes for the start.
+START_SWEEPS = 3
+#: Iterative-refinement sweeps with an older factor before a new one is made.
+MAX_REFINE = 8
+#: Least contraction of the refinement residual per sweep that keeps the older factor.
+CONTRACTION = 0.25
+#: Relative residual of the derivative solves during the iteration, and at the estimate.
+DERIVATIVE_RTOL = 1e-6
+FINAL_RTOL = 1e-10
+#: Relative residual of a linear solve at which stalled refinement is accepted as rounding.
+FLOOR = 1e-10
+#: Largest constraint backward error of an accepted latent mode (a stalled Newton
+#: iteration ends at the floor of the arithmetic, a few times 1e-16).
+ACCEPT_TOL = 1e-9
+
+
+class ConstrainedError(EigensensitivityError):
+    """Data or modes that the constrained estimator cannot use (one clear message)."""
+
+
+@dataclass
+class LatentFit(ModalResiduals):
+    """Latent model modes tracking the test modes at one parameter vector.
+
+    Attributes
+    ----------
+    p : ndarray, shape (n_p,)
+    eigenvalues : ndarray, shape (n_test,)
+        Latent eigenvalues λ̃_i, (rad/s)².
+    shapes : ndarray, shape (n_dof, n_test)
+        Latent mass-normalized shapes χ_i.
+    msf, mac : ndarray, shape (n_test,)
+        Modal scale factors α_i and MAC of χ_i,m with the test shapes.
+    r_lambda : ndarray, shape (n_test,)
+    r_phi : ndarray, shape (n_meas, n_test)
+        Whitened residuals.
+    constraint : ndarray, shape (n_test,)
+        Relative constraint residual of each latent mode.
+    dlam : ndarray, shape (n_test, n_p)
+        ∂λ̃_i/∂p_j (filled by the Jacobian, for accepted fits).
+    dshapes : ndarray, shape (n_test, n_dof, n_p)
+        ∂χ_i/∂p_j.
+    jac : ndarray, shape (n_test (1 + n_meas), n_p)
+        ∂r/∂p of :attr:`residual`.
+    """
+
+    p: np.ndarray
+    eigenvalues: np.ndarray
+    shapes: np.ndarray
+    msf: np.ndarray
+    mac: np.ndarray
+    r_lambda: np.ndarray
+    r_phi: np.ndarray
+    constraint: np.ndarray
+    dlam: np.ndarray | None = field(repr=False, default=None)
+    dshapes: np.ndarray | None = field(repr=False, default=None)
+    jac: np.ndarray | None = field(repr=False, default=None)
+
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        """Latent natural frequencies √λ̃ / 2π, Hz, shape (n_test,)."""
+        return np.sqrt(np.maximum(self.eigenvalues, 0.0)) / (2.0 * np.pi)
+
+
+def _bordered(K, M, lam: float, Mchi: np.ndarray) -> sp.csc_matrix:
+    """A = [[K − λM, −Mχ], [−χᵀM, 0]], shape (n_dof + 1, n_dof + 1)."""
+    n = K.shape[0]
+    col = sp.csc_matrix(-Mchi.reshape(n, 1))
+    return sp.bmat([[sp.csc_matrix(K - lam * M), col], [col.T, None]], format="csc")
+
+
+class _ModeSolver:
+    """Solves with one mode's bordered matrix A, reusing an older factor while it serves.
+
+    A factor F of A at an earlier state (λ̃, χ, p) is an excellent
+    preconditioner of A at nearby states: iterative refinement
+    x ← x + F⁻¹(b − A x) contracts the error by about ‖F⁻¹(A − F)‖ per sweep,
+    which is small once the steps are.  A new sparse LU (SuperLU; COLAMD puts
+    the dense border last, where MMD on A + Aᵀ filled 3-D frames far more) is
+    made only when refinement contracts by less than :data:`CONTRACTION` per
+    sweep or has not converged after :data:`MAX_REFINE` sweeps.
+    """
+
+    def __init__(self, counter: list[int]):
+        self.lu = None
+        self.counter = counter
+
+    def solve(self, A: sp.csc_matrix, b: np.ndarray, rtol: float) -> np.ndarray:
+        """x with ‖b − A x‖ ≤ rtol ‖b‖ (or the best a fresh factor gives).
+
+        Raises
+        ------
+        RuntimeError
+            SuperLU: A is exactly singular (a repeated eigenvalue).
+        """
+        b = np.asfortranarray(b)
+        bnorm = max(float(np.linalg.norm(b)), 1e-300)
+        if self.lu is not None:
+            x = self.lu.solve(b)
+            prev = np.inf
+            for _ in range(MAX_REFINE):
+                res = b - A @ x
+                rel = float(np.linalg.norm(res)) / bnorm
+                if not np.isfinite(rel):
+                    break
+                if rel <= rtol:
+                    return x
+                if rel > CONTRACTION * prev:
+                    if rel < FLOOR:  # stalled at rounding: a new factor would do no better
+                        return x
+                    break
+                prev = rel
+                x = x + self.lu.solve(np.asfortranarray(res))
+        # symmetric ordering, static pivoting, probe-checked (weighting.splu_symmetric): on a
+        # 10^4-DOF tower 1.5x less fill than COLAMD and 2x faster solves; the accuracy a
+        # small pivot of a near-singular K - lam M costs is restored by the refinement
+        self.lu = splu_symmetric(A, backward_tol=1e-10)
+        self.counter[0] += 1
+        x = self.lu.solve(b)
+        for _ in range(3):
+            res = b - A @ x
+            if float(np.linalg.norm(res)) <= rtol * bnorm:
+                break
+            x = x + self.lu.solve(np.asfortranarray(res))
+        return x
+
+
+def _relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.ndarray,
+                                                                      np.ndarray]:
+    Kchi = np.asarray(K @ chi).ravel()
+    Mchi = np.asarray(M @ chi).ravel()
+    r = Kchi - lam * Mchi
+    a = np.abs(chi)
+    scale = (np.linalg.norm(abs(K) @ a) + abs(lam) * np.linalg.norm(abs(M) @ a))
+    return float(np.linalg.norm(r) / max(scale, 1e-300)), r, Mchi
+
+
+def _newton(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: _ModeSolver):
+    """Newton steps on (K − λ̃M)χ = 0, χᵀMχ = 1 from (λ̃, χ).
+
+    Each step solves A [δχ; δλ̃] = −[(K − λ̃M)χ; ½(1 − χᵀMχ)].  From the test
+    shape and λ_E the first step is one inverse-iteration step:
+    χ + δχ = δλ̃ (K − λ_E M)⁻¹ Mχ.
+
+    Returns
+    -------
+    lam : float
+    chi : ndarray, shape (n_dof,)
+    Mchi : ndarray, shape (n_dof,)
+    constraint : float
+        Relative constraint residual at the returned state.
+    steps : int
+    """
+    n = chi.size
+    steps = 0
+    prev = np.inf
+    while True:
+        rel, r, Mchi = _relative_constraint(K, M, lam, chi)
+        norm_err = 0.5 * (1.0 - float(chi @ Mchi))
+        if rel < CONSTRAINT_TOL and abs(norm_err) < CONSTRAINT_TOL:
+            return lam, chi, Mchi, rel, steps
+        if steps >= max_steps or rel > 0.5 * prev:
+            # out of steps, or stalled: the floor the arithmetic allows for this mode
+            # (the lowest modes of a tall 10^4-DOF tower stop near 1e-9)
+            return lam, chi, Mchi, rel, steps
+        prev = rel
+        A = _bordered(K, M, lam, Mchi)
+        d = solver.solve(A, -np.append(r, norm_err), max(1e-3 * min(1.0, rel), FLOOR))
+        chi = chi + d[:n]
+        lam = lam + float(d[n])
+        steps += 1
+
+
+def _mass_mac(M, x: np.ndarray, y: np.ndarray) -> float:
+    My = np.asarray(M @ y).ravel()
+    xy = float(x @ My)
+    return xy * xy / (float(x @ np.asarray(M @ x).ravel()) * float(y @ My))
+
+
+class _LatentProblem:
+    """A model, test modes and their weights: latent modes, residuals and their Jacobian."""
+
+    def __init__(self, model: ParametricModel, test: TestModes):
+        test.check_against(model.n_dof)
+        self.model, self.test = model, test
+        self.m = np.asarray(test.dofs, dtype=int)
+        self.lam_t = test.eigenvalues
+        try:
+            self.t, self.s_lambda, self.s_phi, self.weights = modal_weights(test)
+        except EigensensitivityError as exc:
+            raise ConstrainedError(
+                f"{exc}; or use a residual estimator (method='gauss-newton')") from None
+        self._factorizations = [0]
+        self.solvers = [_ModeSolver(self._factorizations) for _ in range(test.n_modes)]
+        self.n_newton = 0
+        self.start = ""
+
+    @property
+    def n_factorizations(self) -> int:
+        """Sparse LUs of bordered matrices made so far."""
+        return self._factorizations[0]
+
+    # ----------------------------------------------------------------- start
+    def start_fit(self, p: np.ndarray) -> LatentFit:
+        """Latent modes at ``p`` from the test shapes (block inverse iteration, Ritz, Newton).
+
+        The test shapes, zero at the unmeasured DOFs, X₀ = [φ_m; 0], are
+        expanded by :data:`START_SWEEPS` sweeps of inverse iteration with one
+        shift below the lowest test eigenvalue, X_k = (K − σM)⁻¹ M X_{k−1}
+        (one sparse LU for all modes); the Rayleigh–Ritz pairs of K and M on
+        span[X_1, …] are matched to the test modes by MAC at the sensors, and
+        Newton steps on the constraint polish each one.
+        """
+        K, M = self.model.stiffness(p), self.model.mass(p)
+        n, n_t = self.model.n_dof, self.test.n_modes
+        X = np.zeros((n, n_t))
+        X[self.m] = self.test.shapes
+        sigma = 0.5 * float(self.lam_t.min())
+        blocks = []
+        try:
+            lu = spla.splu(sp.csc_matrix(K - sigma * M))
+            self._factorizations[0] += 1
+            for _ in range(START_SWEEPS):
+                X = lu.solve(np.asfortranarray(M @ X))
+                X /= np.maximum(np.linalg.norm(X, axis=0), 1e-300)
+                blocks.append(X)
+            fit = self._ritz_start(p, K, M, np.hstack(blocks))
+        except (RuntimeError, np.linalg.LinAlgError):
+            fit = None
+        reason = self._start_problem(fit, M)
+        self.start = "Ritz vectors of inverse iteration from the test shapes"
+        if reason:
+            fit = self._eigen_start(p, K, M)
+            self.start = f"eigen-solution paired by MAC ({reason} from the test shapes)"
+        try:
+            self.jacobian(fit)
+        except RuntimeError:
+            raise ConstrainedError(
+                "the latent modes cannot be started: a model eigenvalue is repeated (its "
+                "bordered matrix is singular); drop one of the repeated test modes") from None
+        return fit
+
+    def _ritz_start(self, p, K, M, basis: np.ndarray) -> LatentFit | None:
+        Q, _ = np.linalg.qr(basis)
+        Kr = Q.T @ (K @ Q)
+        Mr = Q.T @ (M @ Q)
+        theta, V = sla.eigh(0.5 * (Kr + Kr.T), 0.5 * (Mr + Mr.T))
+        keep = theta > 0.0
+        theta, V = theta[keep], V[:, keep]
+        if theta.size < self.test.n_modes:
+            return None
+        shapes = Q @ V  # M-normalized: Vᵀ Mr V = I
+        pairing = _pair(self.t, shapes[self.m], self.test.frequencies_hz,
+                        np.sqrt(theta) / (2 * np.pi))
+        return self._fit(p, K, M, theta[pairing], shapes[:, pairing], MAX_NEWTON_START)
+
+    def _start_problem(self, fit: LatentFit | None, M) -> str:
+        if fit is None:
+            return "Newton on the constraint did not converge"
+        if np.any(fit.mac < 0.5):
+            return f"latent MAC {fit.mac.min():.2f} below 0.5"
+        if _duplicates(fit, M):
+            return "two latent modes reached one eigenpair"
+        return ""
+
+    def _eigen_start(self, p: np.ndarray, K, M) -> LatentFit:
+        n_t = self.test.n_modes
+        n_solve = min(n_t + 4, self.model.n_dof - 1)
+        try:
+            sol = solve_modes(K, M, n_solve)
+        except ModalError as exc:
+            raise ConstrainedError(f"cannot start the latent modes: {exc}") from None
+        nc = min(n_solve, sol.eigenvalues.size)
+        if nc < n_t:
+            raise ConstrainedError(
+                f"the model has {nc} flexible modes, fewer than the {n_t} test modes")
+        pairing = _pair(self.t, sol.shapes[self.m, :nc], self.test.frequencies_hz,
+                        sol.frequencies_hz[:nc])
+        fit = self._fit(p, K, M, sol.eigenvalues[pairing], sol.shapes[:, pairing],
+                        MAX_NEWTON_START)
+        if fit is None:
+            raise ConstrainedError(
+                "the latent modes cannot be started: a paired model eigenvalue is repeated "
+                "(its bordered matrix is singular); drop one of the repeated test modes")
+        return fit
+
+    # ------------------------------------------------------------ evaluation
+    def fit(self, p: np.ndarray, base: LatentFit) -> LatentFit | None:
+        """Latent modes at ``p`` continued from ``base`` (``None``: not tracked there)."""
+        dp = p - base.p
+        lam = base.eigenvalues + base.dlam @ dp
+        chi = base.shapes + np.einsum("inp,p->ni", base.dshapes, dp)
+        K, M = self.model.stiffness(p), self.model.mass(p)
+        fit = self._fit(p, K, M, lam, chi, MAX_NEWTON)
+        if fit is None:
+            return None
+        for i in range(fit.eigenvalues.size):
+            if _mass_mac(M, fit.shapes[:, i], chi[:, i]) < 0.9:
+                return None  # the Newton correction landed on another mode
+        if _duplicates(fit, M):
+            return None
+        return fit
+
+    def _fit(self, p, K, M, lam0, chi0, max_steps: int) -> LatentFit | None:
+        n_t = self.test.n_modes
+        lam = np.empty(n_t)
+        chi = np.empty((self.model.n_dof, n_t))
+        rel = np.empty(n_t)
+        for i in range(n_t):
+            try:
+                li, ci, _, rel[i], steps = _newton(K, M, float(lam0[i]), chi0[:, i].copy(),
+                                                   max_steps, self.solvers[i])
+            except RuntimeError:  # SuperLU: exactly singular (a repeated eigenvalue)
+                self.solvers[i].lu = None
+                return None
+            self.n_newton += steps
+            if not (np.isfinite(li) and np.all(np.isfinite(ci))) or rel[i] > ACCEPT_TOL:
+                return None
+            lam[i], chi[:, i] = li, ci
+        r_lambda, r_phi, msf, mac = modal_residuals(lam, chi[self.m], self.lam_t, self.t,
+                                                    self.s_lambda, self.s_phi)
+        return LatentFit(np.array(p, dtype=float), lam, chi, msf, mac, r_lambda, r_phi, rel)
+
+    def jacobian(self, fit: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
+        """Fill ``fit.dlam``, ``fit.dshapes`` and ``fit.jac`` (an accepted fit only).
+
+        ``rtol`` is the relative residual of the derivative solves: loose
+        during the iteration (Gauss–Newton needs no more), tight for the
+        final covariance.
+
+        Implicit-function derivatives of the latent modes,
+        A [∂χ/∂p_j; ∂λ̃/∂p_j] = [−(∂K_j − λ̃ ∂M_j)χ; ½ χᵀ∂M_jχ], then
+        :func:`~bayesupdate.estimate.eigensens.modal_jacobian`.
+
+        Raises
+        ------
+        RuntimeError
+            SuperLU: a bordered matrix is exactly singular (repeated eigenvalue).
+        """
+        if fit.jac is not None:
+            return
+        p = fit.p
+        n, n_t, n_m, n_p = self.model.n_dof, self.test.n_modes, self.m.size, self.model.n_params
+        K, M = self.model.stiffness(p), self.model.mass(p)
+        dK = self.model.stiffness_derivatives(p)
+        dM = self.model.mass_derivatives(p)
+        fit.dlam = np.zeros((n_t, n_p))
+        fit.dshapes = np.zeros((n_t, n, n_p))
+        jac = np.zeros((n_t, 1 + n_m, n_p))
+        for i in range(n_t):
+            li, ci = float(fit.eigenvalues[i]), fit.shapes[:, i]
+            if n_p:
+                dMc = [np.asarray(dM[j] @ ci).ravel() for j in range(n_p)]
+                top = np.column_stack([-(np.asarray(dK[j] @ ci).ravel() - li * dMc[j])
+                                       for j in range(n_p)])
+                bottom = np.array([0.5 * float(ci @ dMc[j]) for j in range(n_p)])
+                A = _bordered(K, M, li, np.asarray(M @ ci).ravel())
+                x = self.solvers[i].solve(A, np.vstack([top, bottom]), rtol)
+                fit.dshapes[i], fit.dlam[i] = x[:n], x[n]
+            jac[i] = modal_jacobian(fit.shapes[self.m, i], fit.dshapes[i][self.m], fit.dlam[i],
+                                    fit.msf[i], self.t[:, i], self.s_lambda[i], self.s_phi[i])
+        fit.jac = jac.reshape(n_t * (1 + n_m), n_p)
+
+
+def _pair(t: np.ndarray, a: np.ndarray, f_test: np.ndarray, f_model: np.ndarray) -> np.ndarray:
+    """Start partners: the assignment maximizing Σ (MAC − |f_model − f_test| / f_test).
+
+    MAC alone can pair the first bending mode of a tall tower with a much
+    higher one of the same direction (MAC 0.93 at 8 sensor levels, 6.6 times
+    the frequency); the relative frequency distance, weighted like a MAC
+    deficit, keeps the partners near in frequency.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n_meas, n_test)
+        Unit test shapes.
+    a : ndarray, shape (n_meas, n_model)
+        Model shapes at the sensors.
+    f_test : ndarray, shape (n_test,)
+    f_model : ndarray, shape (n_model,)
+
+    Returns
+    -------
+    ndarray of int, shape (n_test,)
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    mac = (t.T @ a) ** 2 / np.maximum(np.sum(a**2, axis=0), 1e-300)
+    score = mac - np.abs(f_model[None, :] - f_test[:, None]) / f_test[:, None]
+    rows, cols = linear_sum_assignment(-score)
+    pairing = np.empty(t.shape[1], dtype=int)
+    pairing[rows] = cols
+    return pairing
+
+
+def _duplicates(fit: LatentFit, M) -> bool:
+    lam = fit.eigenvalues
+    for i in range(lam.size):
+        for k in range(i + 1, lam.size):
+            if (abs(lam[i] - lam[k]) <= 1e-8 * max(abs(lam[i]), 1e-300)
+                    and _mass_mac(M, fit.shapes[:, i], fit.shapes[:, k]) > 0.99):
+                return True
+    return False
+
+
+def latent_modes(model: ParametricModel, test: TestModes, p: np.ndarray | None = None
+                 ) -> LatentFit:
+    """The latent model modes of ``test`` at ``p`` (default p₀), started from the test shapes.
+
+    Parameters
+    ----------
+    model : ParametricModel
+    test : TestModes
+    p : ndarray, shape (n_p,), optional
+
+    Returns
+    -------
+    LatentFit
+    """
+    problem = _LatentProblem(model, test)
+    return problem.start_fit(model.check_p(p))
+
+
+def modal_fit_test(model: ParametricModel, test: TestModes, p: np.ndarray
+                   ) -> GoodnessOfFit | None:
+    """The χ² test of :func:`goodness_of_fit` for the modal data at any estimate ``p``.
+
+    The latent modes are solved at ``p`` (as at the start of the constrained
+    estimator), so that the paper's residual estimators are judged by the
+    same data misfit.  ``None`` where they cannot be (an incomplete noise
+    model, a repeated eigenvalue).
+
+    Parameters
+    ----------
+    model : ParametricModel
+    test : TestModes
+    p : ndarray, shape (n_p,)
+
+    Returns
+    -------
+    GoodnessOfFit or None
+    """
+    try:
+        fit = latent_modes(model, test, p)
+    except (ConstrainedError, RuntimeError):
+        return None
+    prec, _ = prior_precision(model)
+    return goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec)
+
+
+def update_constrained(
+    model: ParametricModel,
+    test: TestModes,
+    *,
+    max_iter: int = 100,
+    tol: float = 1e-8,
+    fixed: Sequence[str] | dict | None = None,
+    start: np.ndarray | None = None,
+    keep_evaluation: bool = False,
+    callback: Callable[[IterationRecord], None] | None = None,
+    sigma_tol: float = SIGMA_TOL,
+) -> UpdateResult:
+    """Update ``model`` to ``test`` with the residual held as a constraint (module docstring).
+
+    Parameters
+    ----------
+    model : ParametricModel
+        Parameters' ``initial`` values are the prior mean p₀ and the starting
+        point; their ``prior_cov`` gives Q_p (diagonal).
+    test : TestModes
+        Test frequencies, shapes at the measured DOFs and the noise model (both
+        of A1/A2, or neither for perfect data with relative weights).
+    max_iter : int
+        Largest number of Gauss–Newton iterations.
+    tol : float
+        Convergence threshold on the relative parameter step.
+    fixed : sequence of str or dict, optional
+        Parameters held at their initial values (or at the given values).
+    start : ndarray, shape (n_p,), optional
+        Starting point (default p₀).
+    keep_evaluation : bool
+        Keep the final :class:`LatentFit` in ``extra["fit"]``.
+    callback : callable, optional
+        Called with every :class:`~bayesupdate.estimate.update.IterationRecord`.
+    sigma_tol : float
+        Also converged when a step is shorter than this many posterior
+        standard deviations (:func:`~bayesupdate.estimate.optimizer.levenberg_marquardt`).
+
+    Returns
+    -------
+    UpdateResult
+        ``method="constrained"``, ``weighting="n/a"``; ``covariance`` and
+        ``covariance_gn`` both hold the Laplace covariance of the reduced
+        objective; ``goodness_of_fit`` the χ² test; ``extra`` holds
+        ``model_frequencies_hz`` (latent), ``mac``, ``start`` (how the latent
+        modes were started), ``factorizations`` and ``newton_steps``
+        (counts), ``weights``.
+
+    Raises
+    ------
+    ConstrainedError
+        Incomplete noise model, or latent modes that cannot be started.
+    """
+    if fixed:
+        model = fix_parameters(model, fixed, start)
+    problem = _LatentProblem(model, test)
+    prec, prior_std = prior_precision(model)
+    p0 = model.initial
+    positive = np.array([q.positive for q in model.parameters])
+    p = p0.copy() if start is None else model.check_p(start).copy()
+    fit = problem.start_fit(p)
+    def jacobian(f: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
+        try:
+            problem.jacobian(f, rtol)
+        except RuntimeError:
+            raise ConstrainedError(
+                "a latent mode's eigenvalue became repeated during the update (its bordered "
+                "matrix is singular); drop one of the repeated test modes") from None
+
+    opt = levenberg_marquardt(fit, problem.fit, jacobian, precision=prec, p0=p0,
+                              positive=positive, max_iter=max_iter, tol=tol, callback=callback,
+                              sigma_tol=sigma_tol)
+    fit = opt.fit
+    fit.jac = None
+    jacobian(fit, FINAL_RTOL)  # the covariance from tight derivative solves
+    H = fit.jac.T @ fit.jac + np.diag(prec)
+    cov = inverse_or_nan(H)
+    note = "Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1"
+    if test.perfect:
+        note += "; perfect data: the weights are relative, not variances, so it is not calibrated"
+    if not np.all(np.isfinite(cov)):
+        note += "; the curvature is not positive definite at the estimate"
+    dp = fit.p - p0
+    J = fit.misfit + float(dp @ (prec * dp))
+    gof = (None if test.perfect
+           else goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec))
+    extra = {
+        "model_frequencies_hz": fit.frequencies_hz,
+        "mac": fit.mac.copy(),
+        "start": problem.start,
+        "factorizations": problem.n_factorizations,
+        "newton_steps": problem.n_newton,
+        "weights": problem.weights,
+    }
+    if keep_evaluation:
+        extra["fit"] = fit
+    return UpdateResult(
+        names=model.names, initial=p0, estimate=fit.p.copy(), prior_std=prior_std,
+        covariance=cov, covariance_gn=cov.copy(), converged=opt.converged, reason=opt.reason,
+        iterations=opt.iterations, method="constrained", weighting="n/a", beta=None,
+        history=opt.history, objective=J, misfit=fit.misfit, residual_norms=fit.residual_norms,
+        evaluation=None, covariance_note=note, extra=extra, goodness_of_fit=gof,
+    )

@@ -1,0 +1,273 @@
+"""What an estimator returns: the result, its iteration records and its fit test.
+
+Shared by every estimator (:mod:`.update`, :mod:`.constrained`,
+:mod:`.eigensens`) and by the optimizer, with the prior precision and the
+freezing of parameters they all use.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from ..fem.parametric import ParametricModel
+from ..kernel.residual import KernelEvaluation
+
+__all__ = ["GoodnessOfFit", "IterationRecord", "UpdateResult", "fix_parameters",
+           "goodness_of_fit", "prior_precision"]
+
+
+@dataclass(frozen=True)
+class GoodnessOfFit:
+    """χ² test of the whitened modal-data misfit at an estimate.
+
+    Attributes
+    ----------
+    chi2 : float
+        Σ_i (r_λ,i² + ‖r_φ,i‖²) at the estimate.
+    dof : float
+        Degrees of freedom: data count less the effective number of parameters.
+    p_value : float
+        P(χ²_dof ≥ chi2): small values say the model cannot fit the data.
+    """
+
+    chi2: float
+    dof: float
+    p_value: float
+
+    def as_dict(self) -> dict:
+        """JSON-ready fields."""
+        return {"chi2": self.chi2, "dof": self.dof, "p_value": self.p_value}
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One iteration of the estimator.
+
+    Attributes
+    ----------
+    iteration : int
+    p : ndarray, shape (n_p,)
+        Parameters after the iteration.
+    objective : float
+        J at ``p`` (Eq. 34).
+    step : float
+        Relative parameter step max_j |Δp_j| / max(|p_j|, scale_j).
+    beta : float or None
+        β used (``consistent``).
+    damping : float or None
+        Levenberg–Marquardt μ used (``gauss-newton``).
+    note : str
+        Curvature back-offs, positivity cuts, rejected steps.
+    """
+
+    iteration: int
+    p: np.ndarray
+    objective: float
+    step: float
+    beta: float | None = None
+    damping: float | None = None
+    note: str = ""
+
+
+@dataclass
+class UpdateResult:
+    """The outcome of :func:`update`.
+
+    Attributes
+    ----------
+    names : list of str
+    initial, estimate : ndarray, shape (n_p,)
+    prior_std : ndarray, shape (n_p,)
+        Prior standard deviations (``inf`` where there is no prior).
+    covariance : ndarray, shape (n_p, n_p)
+        Eq. 36 posterior covariance (Newton/Laplace form, Ḡ at β = 1 plus
+        Q_p⁻¹) at the estimate; NaN-filled if that curvature is not positive
+        definite there (``covariance_note`` says so).
+    covariance_gn : ndarray, shape (n_p, n_p)
+        The Gauss–Newton form (JᵀJ + Q_p⁻¹)⁻¹.
+    converged : bool
+    reason : str
+    iterations : int
+    method, weighting : str
+    beta : float or None
+    history : list of IterationRecord
+    objective, misfit : float
+        J and Σ R̂ᵀR̂ at the estimate.
+    residual_norms : ndarray, shape (n_modes,)
+        ‖R̂_i‖ per test mode at the estimate.
+    evaluation : KernelEvaluation
+        The kernel at the estimate (expanded shapes, residuals, Jacobians).
+    correlation_initial, correlation : list of CorrelationRow or None
+        Test–model comparison at the initial parameters and at the estimate
+        (Tables 4 and 6), when ``update(..., correlate=True)``.
+    """
+
+    names: list[str]
+    initial: np.ndarray
+    estimate: np.ndarray
+    prior_std: np.ndarray
+    covariance: np.ndarray
+    covariance_gn: np.ndarray
+    converged: bool
+    reason: str
+    iterations: int
+    method: str
+    weighting: str
+    beta: float | None
+    history: list[IterationRecord]
+    objective: float
+    misfit: float
+    residual_norms: np.ndarray
+    evaluation: KernelEvaluation | None = None
+    covariance_note: str = ""
+    correlation_initial: list | None = None
+    correlation: list | None = None
+    extra: dict = field(default_factory=dict)
+    goodness_of_fit: GoodnessOfFit | None = None
+
+    @property
+    def std(self) -> np.ndarray:
+        """Posterior standard deviations from Eq. 36, shape ``(n_p,)``."""
+        return np.sqrt(np.diag(self.covariance))
+
+    @property
+    def std_gn(self) -> np.ndarray:
+        """Posterior standard deviations, Gauss–Newton form."""
+        return np.sqrt(np.diag(self.covariance_gn))
+
+    @property
+    def cov_pct_initial(self) -> np.ndarray:
+        """Prior coefficient of variation, % (Table 5, 'Initial')."""
+        return 100.0 * self.prior_std / np.abs(self.initial)
+
+    @property
+    def cov_pct_updated(self) -> np.ndarray:
+        """Posterior coefficient of variation 100 σ/p, % (Table 5, 'Updated')."""
+        return 100.0 * self.std / np.abs(self.estimate)
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary (the ``result.json`` fields)."""
+
+        def fl(x):
+            x = float(x)
+            return x if np.isfinite(x) else None
+
+        return {
+            "converged": bool(self.converged),
+            "reason": self.reason,
+            "iterations": int(self.iterations),
+            "method": self.method,
+            "weighting": self.weighting,
+            "beta": self.beta,
+            "objective": fl(self.objective),
+            "parameters": [
+                {
+                    "name": n,
+                    "initial": fl(self.initial[j]),
+                    "estimate": fl(self.estimate[j]),
+                    "std": fl(self.std[j]),
+                    "std_gauss_newton": fl(self.std_gn[j]),
+                    "cov_pct_initial": fl(self.cov_pct_initial[j]),
+                    "cov_pct_updated": fl(self.cov_pct_updated[j]),
+                }
+                for j, n in enumerate(self.names)
+            ],
+            "posterior_covariance": [[fl(v) for v in row] for row in self.covariance],
+            "posterior_covariance_gauss_newton": [[fl(v) for v in row]
+                                                  for row in self.covariance_gn],
+            "covariance_note": self.covariance_note,
+            **({"goodness_of_fit": self.goodness_of_fit.as_dict()}
+               if self.goodness_of_fit is not None else {}),
+            "residual_norms": [fl(v) for v in self.residual_norms],
+            **({"correlation_initial": _rows(self.correlation_initial)}
+               if self.correlation_initial is not None else {}),
+            **({"correlation": _rows(self.correlation)} if self.correlation is not None else {}),
+            "history": [
+                {"iteration": h.iteration, "p": [fl(v) for v in h.p], "objective": fl(h.objective),
+                 "step": fl(h.step), "beta": h.beta, "damping": h.damping, "note": h.note}
+                for h in self.history
+            ],
+        }
+
+
+def _rows(rows) -> list[dict]:
+    from ..modal.tables import rows_as_dicts
+
+    return rows_as_dicts(rows)
+
+
+def goodness_of_fit(misfit: float, n_data: int, jac: np.ndarray, precision: np.ndarray,
+                    ) -> GoodnessOfFit:
+    """χ² test of the whitened data misfit at an estimate.
+
+    Under the data model (Eqs. A1, A2) the misfit Σ_i (r_λ,i² + ‖r_φ,i‖²) at the
+    maximum a posteriori is χ² with n_data − n_eff degrees of freedom, where
+    n_data = n_test · n_meas (one eigenvalue and n_meas − 1 shape components
+    per mode: the modal scale factor is profiled) and n_eff = tr(JᵀJ (JᵀJ +
+    Q_p⁻¹)⁻¹) the effective number of parameters the data determine.
+
+    Parameters
+    ----------
+    misfit : float
+    n_data : int
+    jac : ndarray, shape (n_r, n_p)
+        Whitened Jacobian at the estimate.
+    precision : ndarray, shape (n_p,)
+        Diagonal prior precision.
+
+    Returns
+    -------
+    GoodnessOfFit
+    """
+    JtJ = jac.T @ jac
+    try:
+        n_eff = float(np.trace(np.linalg.solve(JtJ + np.diag(precision), JtJ)))
+    except np.linalg.LinAlgError:
+        n_eff = float(jac.shape[1])
+    dof = max(float(n_data) - n_eff, 1.0)
+    return GoodnessOfFit(chi2=float(misfit), dof=dof, p_value=float(stats.chi2.sf(misfit, dof)))
+
+
+def prior_precision(model: ParametricModel) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal prior precision Q_p⁻¹ and prior std from the parameters' prior COVs.
+
+    Returns
+    -------
+    precision : ndarray, shape (n_p,)
+        1/σ_j² (0 where a parameter has no prior).
+    std : ndarray, shape (n_p,)
+        σ_j = COV_j |p₀_j| (``inf`` where there is no prior).
+    """
+    std = np.array([q.prior_std if q.prior_std is not None else np.inf
+                    for q in model.parameters], dtype=float)
+    if np.any(std <= 0):
+        bad = [q.name for q, s in zip(model.parameters, std) if s <= 0]
+        raise ValueError(f"prior COV must be positive (parameters {bad}); omit it for no prior")
+    with np.errstate(divide="ignore"):
+        precision = np.where(np.isfinite(std), 1.0 / std**2, 0.0)
+    return precision, std
+
+
+def fix_parameters(model: ParametricModel, fixed, start=None) -> ParametricModel:
+    """The model with the ``fixed`` parameters frozen (at their initial or given values).
+
+    Parameters
+    ----------
+    model : ParametricModel
+    fixed : sequence of str or dict
+        Names (held at their initial values) or ``{name: value}``.
+    start : ndarray, optional
+        Must be None: a start vector would be ambiguous with parameters removed.
+    """
+    values = fixed if isinstance(fixed, dict) else {
+        n: model.initial[model.names.index(n)] for n in fixed if n in model.names}
+    unknown = [n for n in (fixed if not isinstance(fixed, dict) else fixed.keys())
+               if n not in model.names]
+    if unknown:
+        raise ValueError(f"cannot fix unknown parameters {unknown}")
+    if start is not None:
+        raise ValueError("give start for the free parameters only, without fixed")
+    return model.fixed(values)

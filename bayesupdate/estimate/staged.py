@@ -1,0 +1,85 @@
+"""Running the stages of a case in order (Sec. V.B; rules: :mod:`bayesupdate.io.casefile`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from ..errors import one_line as _one_line
+from .stages import CaseFileError, CaseSpec, Stage
+
+__all__ = ["run_stages", "staged_estimate"]
+
+
+# ---------------------------------------------------------------------- run
+def run_stages(
+    spec: CaseSpec,
+    progress: Callable[[int, Stage, object], None] | None = None,
+    callback: Callable[[object], None] | None = None,
+) -> list[tuple[Stage, object]]:
+    """Run the stages of a case in order (Sec. V.B; rules in :mod:`bayesupdate.io.casefile`).
+
+    Parameters
+    ----------
+    spec : CaseSpec
+    progress : callable, optional
+        Called as ``progress(number, stage, result)`` (number from 1) after
+        each stage.
+    callback : callable, optional
+        Passed to :func:`bayesupdate.estimate.update.update` (called with every
+        iteration's record).
+
+    Returns
+    -------
+    list of (Stage, UpdateResult)
+        One per stage; a result's ``names`` are the stage's free parameters.
+
+    Raises
+    ------
+    CaseFileError
+        If a stage cannot be set up (e.g. a reduction with a singular K_oo),
+        naming the case and the stage.
+    """
+    from ..kernel.reduced import reduce_for_update
+    from .update import update
+
+    model = spec.model
+    current = dict(zip(model.names, model.initial.tolist()))
+    out: list[tuple[Stage, object]] = []
+    for number, stage in enumerate(spec.stages, start=1):
+        held = {n: current[n] for n in model.names if n not in stage.parameters}
+        sub = model.fixed(held) if held else model
+        start = np.array([current[n] for n in sub.names])
+        test = spec.test.select([spec.mode_numbers.index(m) for m in stage.modes])
+        try:
+            if stage.reduction == "none":
+                m, t = sub, test
+            else:
+                m, t = reduce_for_update(sub, test, method=stage.reduction,
+                                         extra_dofs=stage.extra_dofs, n_modes=stage.n_modes,
+                                         at=start)
+            extra = {} if callback is None else {"callback": callback}
+            result = update(m, t, start=start, **stage.solver.as_kwargs(), **extra)
+        except InputError as err:
+            raise CaseFileError(f"{spec.path}: stage {number} ({stage.name}): "
+                                f"{_one_line(err)}") from None
+        for name, value in zip(result.names, result.estimate.tolist()):
+            current[name] = float(value)
+        out.append((stage, result))
+        if progress is not None:
+            progress(number, stage, result)
+    return out
+
+
+def staged_estimate(spec: CaseSpec, results: Sequence[tuple[Stage, object]]) -> np.ndarray:
+    """Every parameter of ``spec.model`` after the stages, shape ``(n_p,)``.
+
+    A parameter keeps the estimate of the last stage that freed it, or its
+    initial value if no stage did.
+    """
+    current = dict(zip(spec.model.names, spec.model.initial.tolist()))
+    for _, result in results:
+        current.update(zip(result.names, result.estimate.tolist()))
+    return np.array([current[n] for n in spec.model.names])

@@ -1,0 +1,4 @@
+"""Monte Carlo noise experiments.
+
+Coverage of the intervals over replicated synthetic tests.
+"""

@@ -1,0 +1,681 @@
+"""Monte Carlo noise experiments: are the intervals of Eq. 36 honest.
+
+:func:`run_montecarlo` draws N independent synthetic tests around a known truth
+with the Appendix noise (ω ~ N(ω_true, σ_ω²) behind Eq. A1, isotropic shape
+noise of Eq. A2; :func:`bayesupdate.testdata.simulate`, one replicate each),
+updates the model on each (:func:`bayesupdate.estimate.update.update`) and compares the
+spread of the estimates with three covariance forms reported at every estimate:
+
+``laplace``
+    the paper's Eq. 36, (Ḡ(β = 1) + Q_p⁻¹)⁻¹;
+``gauss_newton``
+    (JᵀJ + Q_p⁻¹)⁻¹;
+``calibrated``
+    the sandwich of :mod:`bayesupdate.estimate.calibrated`, which propagates the data
+    covariance of A1/A2 through the estimator (the paper's residual methods
+    only: for the default ``constrained`` estimator, maximum likelihood of the
+    modal data, ``laplace`` and ``gauss_newton`` are its Laplace covariance
+    and the calibrated form is not computed).
+
+Per parameter: bias, empirical std, mean reported std and the ratio
+empirical/reported, coverage of the 68 % and 95 % intervals p̂ ± z σ̂ with its
+binomial standard error, and the KS test of the z-scores (p̂ − p_true)/σ̂
+against N(0, 1).  Statistics are over the converged runs; the others are
+counted with their reasons.
+
+Reproducibility.  Replicate r draws its data from
+``numpy.random.default_rng(SeedSequence(seed).spawn(N)[r])`` and its
+computation depends on nothing else, so the numbers are identical whatever the
+executor (in-process, a process pool of any size, a Dask cluster) and the
+chunking.  Worker processes are started with their BLAS limited to
+``cpu_count // workers`` threads (one per process on a machine filled with
+workers), the usual way to avoid oversubscription.
+
+The command-line functions :func:`cmd_simulate` and :func:`cmd_montecarlo` are
+added to a parser by :func:`add_subcommands`.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import math
+import multiprocessing
+import os
+import re
+import time
+from collections import Counter
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager, nullcontext
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from ..errors import InputError
+from ..estimate.calibrated import rebind_problem, sandwich_covariance
+from ..estimate.update import RESIDUAL_METHODS, update
+from ..fem.parametric import ParametricModel
+from ..kernel.residual import ResidualProblem
+from ..testdata.synthetic import simulate
+
+__all__ = [
+    "FORMS",
+    "IntervalSummary",
+    "ParameterSummary",
+    "ReplicateOutcome",
+    "MonteCarloResult",
+    "run_montecarlo",
+    "replicate_seeds",
+    "summarize",
+]
+
+#: The covariance forms compared, in report order.
+FORMS = ("laplace", "gauss_newton", "calibrated")
+#: Nominal levels of the reported intervals.
+LEVELS = (0.68, 0.95)
+#: Options of :func:`update` that the Monte Carlo manages itself.
+_MANAGED = ("problem", "keep_evaluation", "callback", "fixed")
+#: Seconds to wait for a Dask scheduler given by its address.
+DASK_CONNECT_TIMEOUT = 30
+#: Environment variables that set the thread count of the usual BLAS libraries.
+_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+# ----------------------------------------------------------------- results
+@dataclass(frozen=True)
+class ReplicateOutcome:
+    """One replicate: its estimate and the three covariance forms.
+
+    Attributes
+    ----------
+    index : int
+    estimate : ndarray, shape (n_p,)
+    covariance : dict of str to ndarray, shape (n_p, n_p)
+        One matrix per form of :data:`FORMS` (NaN-filled when unavailable).
+    converged : bool
+    reason : str
+        The estimator's reason, or the error that stopped the replicate.
+    iterations : int
+    misfit : float
+        Σ R̂ᵀR̂ at the estimate.
+    """
+
+    index: int
+    estimate: np.ndarray
+    covariance: dict
+    converged: bool
+    reason: str
+    iterations: int = 0
+    misfit: float = math.nan
+
+
+@dataclass(frozen=True)
+class IntervalSummary:
+    """Calibration of one covariance form for one parameter.
+
+    Attributes
+    ----------
+    n : int
+        Converged runs where this form is available.
+    mean_std : float
+        Mean reported standard deviation.
+    std_ratio : float
+        Empirical std of the estimates divided by ``mean_std`` (1 if calibrated;
+        above 1: the reported intervals are too narrow).
+    coverage_68, coverage_95 : float
+        Fraction of runs with |p̂ − p_true| ≤ z σ̂, z = 0.994, 1.960.
+    coverage_68_se, coverage_95_se : float
+        Binomial standard error of the coverage at the nominal level,
+        sqrt(L (1 − L) / n): the Monte Carlo error bar of a calibrated form.
+    ks_statistic, ks_pvalue : float
+        Kolmogorov–Smirnov test of the z-scores against N(0, 1).
+    z_mean, z_std : float
+        Mean and std of the z-scores.
+    """
+
+    n: int
+    mean_std: float
+    std_ratio: float
+    coverage_68: float
+    coverage_95: float
+    coverage_68_se: float
+    coverage_95_se: float
+    ks_statistic: float
+    ks_pvalue: float
+    z_mean: float
+    z_std: float
+
+
+@dataclass(frozen=True)
+class ParameterSummary:
+    """Monte Carlo statistics of one parameter.
+
+    Attributes
+    ----------
+    name : str
+    truth, mean_estimate, bias, empirical_std : float
+    bias_se : float
+        Standard error of the bias, empirical_std / sqrt(n).
+    forms : dict of str to IntervalSummary
+    """
+
+    name: str
+    truth: float
+    mean_estimate: float
+    bias: float
+    bias_se: float
+    empirical_std: float
+    forms: dict
+
+
+@dataclass
+class MonteCarloResult:
+    """The outcome of :func:`run_montecarlo`.
+
+    Attributes
+    ----------
+    names : list of str
+    truth : ndarray, shape (n_p,)
+    replicates : int
+    outcomes : list of ReplicateOutcome
+        In replicate order.
+    parameters : list of ParameterSummary
+    nonconverged : int
+    nonconverged_reasons : dict of str to int
+        Reasons (numbers replaced by ``#``) and their counts.
+    settings : dict
+        Noise, seed, update and calibration options (JSON-ready).
+    elapsed : float
+        Wall-clock seconds.
+    executor : str
+    workers : int
+    """
+
+    names: list[str]
+    truth: np.ndarray
+    replicates: int
+    outcomes: list[ReplicateOutcome]
+    parameters: list[ParameterSummary]
+    nonconverged: int
+    nonconverged_reasons: dict
+    settings: dict
+    elapsed: float = math.nan
+    executor: str = ""
+    workers: int = 1
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def converged(self) -> np.ndarray:
+        """Converged flag per replicate, shape ``(N,)``."""
+        return np.array([o.converged for o in self.outcomes], dtype=bool)
+
+    @property
+    def estimates(self) -> np.ndarray:
+        """Estimates, shape ``(N, n_p)``."""
+        return np.array([o.estimate for o in self.outcomes])
+
+    def std(self, form: str) -> np.ndarray:
+        """Reported standard deviations of ``form``, shape ``(N, n_p)``."""
+        return np.array([np.sqrt(np.diag(o.covariance[form])) for o in self.outcomes])
+
+    def z_scores(self, form: str) -> np.ndarray:
+        """(p̂ − p_true)/σ̂ of ``form`` over the converged runs, shape ``(n, n_p)``."""
+        ok = self.converged
+        return (self.estimates[ok] - self.truth) / self.std(form)[ok]
+
+    def coverage_curve(self, form: str, levels: Sequence[float]) -> np.ndarray:
+        """Coverage at each nominal level, shape ``(n_levels, n_p)`` (NaN runs excluded)."""
+        z = np.abs(self.z_scores(form))
+        valid = np.isfinite(z)
+        n = valid.sum(axis=0)
+        out = []
+        for level in levels:
+            crit = stats.norm.ppf(0.5 + 0.5 * float(level))
+            hits = np.sum(valid & (np.where(valid, z, np.inf) <= crit), axis=0)
+            out.append(np.where(n > 0, hits / np.maximum(n, 1), np.nan))
+        return np.array(out).reshape(len(levels), len(self.names))
+
+    def as_dict(self, curve_levels: Sequence[float] | None = None) -> dict:
+        """JSON-ready summary (the ``coverage.json`` document)."""
+        levels = list(curve_levels) if curve_levels is not None else [
+            round(x, 2) for x in np.arange(0.05, 1.0, 0.05)] + [0.99]
+        params = []
+        for p in self.parameters:
+            lap, cal, gn = p.forms["laplace"], p.forms["calibrated"], p.forms["gauss_newton"]
+            params.append({
+                "name": p.name, "truth": _fl(p.truth), "mean_estimate": _fl(p.mean_estimate),
+                "bias": _fl(p.bias), "bias_se": _fl(p.bias_se),
+                "empirical_std": _fl(p.empirical_std),
+                "mean_laplace_std": _fl(lap.mean_std), "std_ratio": _fl(lap.std_ratio),
+                "coverage_68": _fl(lap.coverage_68), "coverage_95": _fl(lap.coverage_95),
+                "coverage_68_se": _fl(lap.coverage_68_se),
+                "coverage_95_se": _fl(lap.coverage_95_se),
+                "coverage_95_gauss_newton": _fl(gn.coverage_95),
+                "coverage_68_calibrated": _fl(cal.coverage_68),
+                "coverage_95_calibrated": _fl(cal.coverage_95),
+                "forms": {name: {k: _fl(v) if isinstance(v, float) else v
+                                 for k, v in vars(s).items()} for name, s in p.forms.items()},
+            })
+        curve = {form: [[_fl(x) for x in row] for row in self.coverage_curve(form, levels)]
+                 for form in FORMS}
+        return {
+            "replicates": int(self.replicates),
+            "converged": int(self.converged.sum()),
+            "nonconverged": {"count": int(self.nonconverged),
+                             "reasons": dict(self.nonconverged_reasons)},
+            "parameters": params,
+            "coverage_curve": {"levels": levels, **curve},
+            "settings": self.settings,
+            "elapsed_s": _fl(self.elapsed),
+            "executor": self.executor,
+            "workers": int(self.workers),
+        }
+
+
+def _fl(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+# -------------------------------------------------------------- statistics
+def _form_summary(est: np.ndarray, std: np.ndarray, truth: float, emp_std: float
+                  ) -> IntervalSummary:
+    ok = np.isfinite(std) & (std > 0)
+    n = int(ok.sum())
+    if n == 0:
+        nan = math.nan
+        return IntervalSummary(0, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan)
+    z = (est[ok] - truth) / std[ok]
+    cov = {lv: float(np.mean(np.abs(z) <= stats.norm.ppf(0.5 + 0.5 * lv))) for lv in LEVELS}
+    se = {lv: math.sqrt(lv * (1 - lv) / n) for lv in LEVELS}
+    if n >= 2:
+        ks = stats.kstest(z, "norm")
+        ks_stat, ks_p = float(ks.statistic), float(ks.pvalue)
+    else:
+        ks_stat = ks_p = math.nan
+    mean_std = float(np.mean(std[ok]))
+    return IntervalSummary(
+        n=n, mean_std=mean_std, std_ratio=emp_std / mean_std,
+        coverage_68=cov[0.68], coverage_95=cov[0.95], coverage_68_se=se[0.68],
+        coverage_95_se=se[0.95], ks_statistic=ks_stat, ks_pvalue=ks_p,
+        z_mean=float(np.mean(z)), z_std=float(np.std(z, ddof=1)) if n >= 2 else math.nan,
+    )
+
+
+def summarize(names: Sequence[str], truth: np.ndarray,
+              outcomes: Sequence[ReplicateOutcome]) -> list[ParameterSummary]:
+    """Per-parameter statistics of the converged outcomes.
+
+    Parameters
+    ----------
+    names : sequence of str
+    truth : ndarray, shape (n_p,)
+    outcomes : sequence of ReplicateOutcome
+
+    Returns
+    -------
+    list of ParameterSummary
+    """
+    ok = [o for o in outcomes if o.converged]
+    n_p = len(names)
+    est = np.array([o.estimate for o in ok]).reshape(len(ok), n_p)
+    stds = {f: np.array([np.sqrt(np.diag(o.covariance[f])) for o in ok]).reshape(len(ok), n_p)
+            for f in FORMS}
+    out = []
+    for j, name in enumerate(names):
+        e = est[:, j]
+        n = e.size
+        emp = float(np.std(e, ddof=1)) if n >= 2 else math.nan
+        mean = float(np.mean(e)) if n else math.nan
+        out.append(ParameterSummary(
+            name=name, truth=float(truth[j]), mean_estimate=mean, bias=mean - float(truth[j]),
+            bias_se=emp / math.sqrt(n) if n >= 2 else math.nan, empirical_std=emp,
+            forms={f: _form_summary(e, stds[f][:, j], float(truth[j]), emp) for f in FORMS},
+        ))
+    return out
+
+
+def _reason_key(reason: str) -> str:
+    return re.sub(r"[-+]?\d+(\.\d*)?([eE][-+]?\d+)?", "#", reason)
+
+
+# ------------------------------------------------------------------ workers
+def replicate_seeds(seed: int, replicates: int) -> list[np.random.SeedSequence]:
+    """Independent seed sequences of the replicates: ``SeedSequence(seed).spawn(N)``."""
+    return np.random.SeedSequence(int(seed)).spawn(int(replicates))
+
+
+@dataclass(frozen=True)
+class _Chunk:
+    """A contiguous block of replicates, the unit of work sent to an executor."""
+
+    model: ParametricModel
+    truth: np.ndarray
+    dofs: np.ndarray
+    n_modes: int
+    sigma_omega: float | None
+    expected_mac: float | None
+    update_options: dict
+    calibrated_options: dict | None
+    indices: tuple
+    seeds: tuple
+
+
+def _nan_outcome(index: int, n_p: int, reason: str) -> ReplicateOutcome:
+    nan = np.full((n_p, n_p), np.nan)
+    return ReplicateOutcome(index, np.full(n_p, np.nan), {f: nan for f in FORMS}, False, reason)
+
+
+def _run_chunk(chunk: _Chunk) -> list[ReplicateOutcome]:
+    """Run the replicates of ``chunk`` (a picklable top-level function for executors).
+
+    The weighting operator W does not depend on the data, so it is built once
+    per chunk and shared by every replicate's kernel.
+    """
+    model, n_p = chunk.model, chunk.model.n_params
+    base: ResidualProblem | None = None
+    weighting = chunk.update_options.get("weighting", "flexibility")
+    # the paper's residual methods share one weighting operator and have a sandwich form;
+    # the modal-data methods (the default constrained one) are maximum likelihood, whose
+    # Laplace covariance is already the calibrated one under the data model
+    residual = chunk.update_options.get("method", "constrained") in RESIDUAL_METHODS
+    out = []
+    for index, seed in zip(chunk.indices, chunk.seeds):
+        problem = None
+        try:
+            test = simulate(model, chunk.dofs, chunk.n_modes, truth=chunk.truth,
+                            sigma_omega=chunk.sigma_omega, expected_mac=chunk.expected_mac,
+                            rng=np.random.default_rng(seed))[0]
+            if residual:
+                if base is None:
+                    base = ResidualProblem(model, test, weighting=weighting,
+                                           backend=chunk.update_options.get("backend", "auto"))
+                    base.weight(model.initial)
+                problem = rebind_problem(base, test)
+                res = update(model, test, problem=problem, keep_evaluation=False,
+                             fit_test=False, **chunk.update_options)
+            else:
+                res = update(model, test, keep_evaluation=False, **chunk.update_options)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            out.append(_nan_outcome(index, n_p, f"error: {exc}"))
+            continue
+        cov = {"laplace": res.covariance, "gauss_newton": res.covariance_gn,
+               "calibrated": np.full((n_p, n_p), np.nan)}
+        reason = res.reason
+        if (residual and chunk.calibrated_options is not None
+                and np.all(np.isfinite(res.estimate))):
+            try:
+                cov["calibrated"] = sandwich_covariance(
+                    model, test, res.estimate, weighting=weighting, problem=problem,
+                    **chunk.calibrated_options)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                reason += f"; calibrated covariance failed: {exc}"
+        out.append(ReplicateOutcome(index, res.estimate, cov, bool(res.converged), reason,
+                                    int(res.iterations), float(res.misfit)))
+    return out
+
+
+def _chunks(n: int, n_chunks: int) -> list[range]:
+    n_chunks = max(1, min(n, n_chunks))
+    edges = np.linspace(0, n, n_chunks + 1).round().astype(int)
+    return [range(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+@contextmanager
+def _worker_blas_threads(threads: int) -> Iterator[None]:
+    """Set the BLAS thread variables (where the user has not) while workers start."""
+    saved = {}
+    for var in _BLAS_THREAD_VARS:
+        if var not in os.environ:
+            saved[var] = None
+            os.environ[var] = str(threads)
+    try:
+        yield
+    finally:
+        for var in saved:
+            os.environ.pop(var, None)
+
+
+def _worker_signals() -> None:
+    """Make a worker ignore SIGINT.
+
+    Ctrl-C reaches the whole process group; the parent stops the workers
+    (:func:`_stop_pool`) instead of each printing a traceback.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in this process for the block: the disposition spawned children inherit.
+
+    The block is a loop of submits (milliseconds); the workers it starts keep
+    ignoring SIGINT while they import, before :func:`_worker_signals` runs.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _stop_pool(pool) -> None:
+    """Terminate the worker processes of a ProcessPoolExecutor now (Ctrl-C, SIGTERM).
+
+    ``shutdown(wait=True)`` would wait for the running chunks (minutes); the
+    workers are sent SIGTERM, then SIGKILL after 2 s, and reaped, so that no
+    process outlives the command.
+    """
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    deadline = time.monotonic() + 2.0
+    for proc in procs:
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join(1.0)
+    pool.shutdown(wait=True)
+
+
+def _open_executor(executor, workers: int | None):
+    """(executor or None, owned resources to close, description, worker count)."""
+    if workers is not None and int(workers) < 1:
+        raise InputError(f"workers must be at least 1, not {workers}")
+    if executor == "serial":
+        return None, [], "serial", 1
+    if executor is None or executor == "process":
+        n = int(workers or os.cpu_count() or 1)
+        pool = cf.ProcessPoolExecutor(max_workers=n,
+                                      mp_context=multiprocessing.get_context("spawn"),
+                                      initializer=_worker_signals)
+        return pool, [pool], f"process({n})", n
+    if isinstance(executor, str):
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise ImportError("a Dask scheduler address needs the 'distributed' package: "
+                              "pip install 'bayesupdate[dask]'") from exc
+        try:
+            client = Client(executor, timeout=DASK_CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot connect to the Dask scheduler at {executor!r} ({exc})"
+                             ) from None
+        n = int(workers or max(1, len(client.scheduler_info().get("workers", {}))))
+        return client.get_executor(pure=False), [client], f"dask({executor})", n
+    if hasattr(executor, "get_executor"):  # a distributed.Client
+        n = int(workers or max(1, len(executor.scheduler_info().get("workers", {}))))
+        return executor.get_executor(pure=False), [], "dask", n
+    if isinstance(executor, cf.Executor):
+        return executor, [], type(executor).__name__, int(workers or os.cpu_count() or 1)
+    raise InputError(f"executor must be None, 'process', 'serial', a Dask scheduler address "
+                     f"or an Executor, not {executor!r}")
+
+
+def run_montecarlo(
+    model: ParametricModel,
+    truth: np.ndarray,
+    measured_dofs: Sequence[int] | np.ndarray,
+    n_modes: int,
+    *,
+    replicates: int,
+    sigma_omega: float | None,
+    expected_mac: float | None,
+    seed: int,
+    update_options: dict | None = None,
+    calibrated_options: dict | None = None,
+    calibrated: bool = True,
+    executor=None,
+    workers: int | None = None,
+    chunks_per_worker: int = 4,
+    progress: bool = True,
+) -> MonteCarloResult:
+    """Update the model on N synthetic noisy tests and check its intervals.
+
+    Parameters
+    ----------
+    model : ParametricModel
+        The model; its ``initial`` values are the prior mean and starting point.
+        Fix parameters beforehand with :meth:`ParametricModel.fixed`.
+    truth : ndarray, shape (n_p,)
+        Parameters the data are simulated at.
+    measured_dofs : array of int, shape (n_meas,)
+        Global DOF indices of the sensors.
+    n_modes : int
+        Lowest flexible modes used.
+    replicates : int
+        N ≥ 2.
+    sigma_omega : float or None
+        Frequency noise σ_ω, rad/s (Eq. A1).
+    expected_mac : float or None
+        Shape noise as E[MAC] (Eq. A2).
+    seed : int
+        Root seed; replicate r uses ``SeedSequence(seed).spawn(N)[r]``.
+    update_options : dict, optional
+        Keyword arguments of :func:`bayesupdate.estimate.update.update` (``method``,
+        ``weighting``, ``tol``, ...; not ``problem``, ``fixed``, ``callback``).
+    calibrated_options : dict, optional
+        Keyword arguments of :func:`bayesupdate.estimate.calibrated.sandwich_covariance`
+        (``h``, ``hold_q``, ``curvature``, ``prior_term``); ``{}`` by default.
+    calibrated : bool
+        Compute the calibrated covariance (2 (N_m + 1) kernel evaluations per
+        replicate); without it that form is NaN.
+    executor : None, "process", "serial", str, Executor or distributed.Client
+        ``None``/``"process"``: a :class:`concurrent.futures.ProcessPoolExecutor`
+        (spawned workers); ``"serial"``: in this process; any other string: the
+        address of a Dask scheduler (``distributed.Client(address)``); or an
+        executor to use as is.
+    workers : int, optional
+        Number of processes (default: CPU count) or of Dask workers to plan for.
+    chunks_per_worker : int
+        Replicates are sent in ``workers × chunks_per_worker`` contiguous chunks.
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    MonteCarloResult
+    """
+    truth = model.check_p(truth)
+    dofs = np.asarray(measured_dofs, dtype=int)
+    n = int(replicates)
+    if n < 2:
+        raise InputError("replicates must be at least 2 (a spread needs two estimates)")
+    opts = dict(update_options or {})
+    bad = [k for k in _MANAGED if k in opts]
+    if bad:
+        raise InputError(f"update_options may not set {bad}: the Monte Carlo manages them "
+                         "(fix parameters on the model with model.fixed(...))")
+    cal_opts = {} if calibrated_options is None else dict(calibrated_options)
+    seeds = replicate_seeds(seed, n)
+
+    def chunk(r: range) -> _Chunk:
+        return _Chunk(model, truth, dofs, int(n_modes), sigma_omega, expected_mac, opts,
+                      cal_opts if calibrated else None, tuple(r), tuple(seeds[i] for i in r))
+
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    pool, owned, description, n_workers = _open_executor(executor, workers)
+    results: dict[int, ReplicateOutcome] = {}
+    bar = tqdm(total=n, disable=not progress, desc="Monte Carlo", unit="replicate")
+    try:
+        if pool is None:
+            for r in _chunks(n, n):
+                for o in _run_chunk(chunk(r)):
+                    results[o.index] = o
+                bar.update(len(r))
+        else:
+            blocks = _chunks(n, n_workers * max(1, int(chunks_per_worker)))
+            threads = max(1, (os.cpu_count() or 1) // n_workers)
+            # only processes started here can be given a thread limit
+            limit = isinstance(pool, cf.ProcessPoolExecutor) and pool in owned
+            # the workers start here (one per submit, up to n); SIGINT is ignored while
+            # they are spawned, so that a Ctrl-C reaching them during their imports
+            # (before _worker_signals runs) does not print a traceback from each
+            with _worker_blas_threads(threads) if limit else nullcontext(), \
+                    _sigint_ignored() if limit else nullcontext():
+                futures = [pool.submit(_run_chunk, chunk(r)) for r in blocks]
+            try:
+                for fut in cf.as_completed(futures):
+                    block = fut.result()
+                    for o in block:
+                        results[o.index] = o
+                    bar.update(len(block))
+            except BaseException:
+                if isinstance(pool, cf.ProcessPoolExecutor) and pool in owned:
+                    _stop_pool(pool)            # no cancel(): the broken pool fails them
+                    owned.remove(pool)
+                else:
+                    for fut in futures:
+                        fut.cancel()
+                raise
+    finally:
+        bar.close()
+        for res in owned:
+            if isinstance(res, cf.Executor):
+                res.shutdown(wait=True, cancel_futures=True)
+            else:
+                res.close()
+    outcomes = [results[i] for i in range(n)]
+    bad_runs = [o for o in outcomes if not o.converged]
+    reasons = Counter(_reason_key(o.reason) for o in bad_runs)
+    settings = {
+        "model": model.name, "truth": {k: float(v) for k, v in zip(model.names, truth)},
+        "measured_dofs": [int(d) for d in dofs], "n_modes": int(n_modes),
+        "sigma_omega": sigma_omega, "expected_mac": expected_mac, "seed": int(seed),
+        "update_options": {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                           for k, v in opts.items()},
+        "calibrated_options": cal_opts if calibrated else None,
+    }
+    return MonteCarloResult(
+        names=list(model.names), truth=truth, replicates=n, outcomes=outcomes,
+        parameters=summarize(model.names, truth, outcomes), nonconverged=len(bad_runs),
+        nonconverged_reasons=dict(reasons.most_common()), settings=settings,
+        elapsed=time.perf_counter() - t0, executor=description, workers=n_workers,
+    )
+
+
+def format_summary(result: MonteCarloResult) -> str:
+    """A plain-text coverage table (95 % intervals, with binomial error bars)."""
+    lines = [f"{result.replicates} replicates, {result.nonconverged} not converged, "
+             f"{result.elapsed:.1f} s on {result.executor}",
+             f"{'parameter':<10} {'truth':>10} {'mean':>10} {'emp. std':>10} "
+             f"{'Eq.36 std':>10} {'ratio':>6} {'cov95 Eq.36':>12} {'GN':>6} {'calibr.':>8}"]
+    for p in result.parameters:
+        lap, gn, cal = (p.forms[f] for f in FORMS)
+        lines.append(f"{p.name:<10} {p.truth:10.4g} {p.mean_estimate:10.4g} "
+                     f"{p.empirical_std:10.3g} {lap.mean_std:10.3g} {lap.std_ratio:6.2f} "
+                     f"{lap.coverage_95:12.3f} {gn.coverage_95:6.3f} {cal.coverage_95:8.3f}")
+    se = next(iter(result.parameters)).forms["calibrated"].coverage_95_se
+    lines.append(f"(binomial standard error of a calibrated 95 % coverage: {se:.3f})")
+    return "\n".join(lines)

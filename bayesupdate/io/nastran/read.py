@@ -1,0 +1,365 @@
+"""Reading NASTRAN bulk data through pyNastran (cards and semantics: :mod:`bayesupdate.io.nastran`).
+
+The pyNastran edge (loading, quiet logging, one-line errors), the card tables
+and the BDF → :class:`~bayesupdate.fem.model.Model` translation.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import re
+from collections import Counter
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...errors import InputError
+from ...fem.elements.spring import SPRING_RATES
+from ...fem.model import Model
+from .cards import IGNORED, SUPPORTED, CardReader
+
+__all__ = ["BulkParameter", "NastranDeck", "NastranSemanticsWarning", "read_bdf_deck",
+           "read_bdf_model"]
+
+_BEAM_FIELDS = {"A": ("A", "A"), "I1": ("I1", "i1"), "I2": ("I2", "i2"), "J": ("J", "j"),
+                "NSM": ("nsm", "nsm")}
+_ROD_FIELDS = {"A": ("A", "A"), "NSM": ("nsm", "nsm")}
+# card -> field -> (Model property, pyNastran attribute(s) scaled on write; (attr, index))
+_FIELDS: dict[str, dict[str, tuple[str, tuple]]] = {
+    "PBAR": {f: (p, ((a, None),)) for f, (p, a) in _BEAM_FIELDS.items()},
+    "PBEAM": {f: (p, ((a, None),)) for f, (p, a) in _BEAM_FIELDS.items()},
+    "PROD": {f: (p, ((a, None),)) for f, (p, a) in _ROD_FIELDS.items()},
+    "CONROD": {f: (p, ((a, None),)) for f, (p, a) in _ROD_FIELDS.items()},
+    "MAT1": {"E": ("E", (("e", None), ("g", None))), "G": ("G", (("g", None),)),
+             "RHO": ("rho", (("rho", None),))},
+    "PBUSH": {f"K{i + 1}": (r, (("Ki", i),)) for i, r in enumerate(SPRING_RATES)},
+    "PELAS": {"K": ("k", (("k", None),))},
+    "CELAS2": {"K": ("k", (("k", None),))},
+    "CONM2": {"M": ("m", (("mass", None),)), "I11": ("Ixx", (("I", 0),)),
+              "I22": ("Iyy", (("I", 2),)), "I33": ("Izz", (("I", 5),))},
+}
+_ELEMENT_CARDS = {"CONROD", "CELAS2", "CONM2"}  # addressed by element id, not property
+# Field numbers (1 = card name) of the parameter fields on each card's first line.
+_FIELD_NUMBERS = {
+    "PBAR": {4: "A", 5: "I1", 6: "I2", 7: "J", 8: "NSM"},
+    "PBEAM": {4: "A", 5: "I1", 6: "I2", 8: "J", 9: "NSM"},
+    "PROD": {4: "A", 7: "NSM"}, "CONROD": {6: "A", 9: "NSM"},
+    "MAT1": {3: "E", 4: "G", 6: "RHO"}, "PBUSH": {i + 4: f"K{i + 1}" for i in range(6)},
+    "PELAS": {3: "K"}, "CELAS2": {3: "K"}, "CONM2": {5: "M"},
+}
+
+
+class NastranSemanticsWarning(UserWarning):
+    """Bulk data accepted although NASTRAN would compute something slightly different."""
+
+
+@dataclass(frozen=True)
+class BulkParameter:
+    """A parameter on a bulk data field: ``field`` of card ``card`` number ``id``, times p.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name.
+    card : str
+        ``PBAR``, ``PBEAM`` (A, I1, I2, J, NSM), ``PROD``, ``CONROD`` (A, NSM),
+        ``MAT1`` (E, G, RHO), ``PBUSH`` (K1..K6), ``PELAS``, ``CELAS2`` (K) or
+        ``CONM2`` (M, I11, I22, I33).
+    id : int
+        Property, material or element id.
+    field : str or int
+        Field name on that card, or its field number on the first line
+        (``PBEAM`` 5 is I1, ``MAT1`` 3 is E, ``PBUSH`` 4..9 are K1..K6).
+    prior_cov, initial, description
+        As in :class:`~bayesupdate.fem.parametric.Parameter`.
+    """
+
+    name: str
+    card: str
+    id: int
+    field: str | int
+    prior_cov: float | None = None
+    initial: float = 1.0
+    description: str = ""
+
+    @classmethod
+    def coerce(cls, obj: Any) -> BulkParameter:
+        """From a ``(name, card, id, field[, prior_cov])`` tuple, a dict or a BulkParameter."""
+        try:
+            if isinstance(obj, cls):
+                spec = obj
+            elif isinstance(obj, Mapping):
+                spec = cls(str(obj["name"]), str(obj["card"]), int(obj["id"]), str(obj["field"]),
+                           obj.get("prior_cov"), float(obj.get("initial", 1.0)),
+                           str(obj.get("description", "")))
+            else:
+                spec = cls(str(obj[0]), str(obj[1]), int(obj[2]), str(obj[3]),
+                           *(obj[4:5] if len(obj) > 4 else ()))
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise InputError(f"bulk data parameter {obj!r}: give name, card, id, field "
+                             f"(and prior_cov) ({exc})") from None
+        card, field = str(spec.card).strip().upper(), str(spec.field).strip().upper()
+        if card not in _FIELDS:
+            raise InputError(f"parameter {spec.name!r}: card {spec.card!r} has no parameter "
+                             f"fields; use one of {', '.join(_FIELDS)}")
+        if field.isdigit():
+            numbers = _FIELD_NUMBERS[card]
+            if int(field) not in numbers:
+                raise InputError(f"parameter {spec.name!r}: field {field} of {card} is not a "
+                                 "parameter field; use one of "
+                                 + ", ".join(f"{k} ({v})" for k, v in numbers.items()))
+            field = numbers[int(field)]
+        if field not in _FIELDS[card]:
+            raise InputError(f"parameter {spec.name!r}: {card} has no parameter field "
+                             f"{spec.field!r}; use one of {', '.join(_FIELDS[card])}")
+        try:
+            cov = None if spec.prior_cov is None else float(spec.prior_cov)
+            initial = float(spec.initial)
+        except (TypeError, ValueError):
+            raise InputError(f"parameter {spec.name!r}: prior_cov {spec.prior_cov!r} and "
+                             f"initial {spec.initial!r} must be numbers") from None
+        return cls(spec.name, card, int(spec.id), field, cov, initial, spec.description)
+
+
+@dataclass(frozen=True)
+class NastranDeck:
+    """A BDF read into a model.
+
+    Attributes
+    ----------
+    path : Path
+    model : Model
+    notes : tuple of str
+        What was ignored or approximated, one sentence each.
+    coupled_mass : bool
+        PARAM,COUPMASS > 0 (consistent element mass) or not (lumped).
+    wtmass : float
+        PARAM,WTMASS applied to every mass.
+    spc_sets : tuple of int
+        SPC set ids applied (after SPCADD expansion).
+    """
+
+    path: Path
+    model: Model
+    notes: tuple[str, ...]
+    coupled_mass: bool
+    wtmass: float
+    spc_sets: tuple[int, ...]
+
+
+# ------------------------------------------------------------------ pyNastran edge
+def _bdf_class():
+    try:
+        from pyNastran.bdf.bdf import BDF
+    except ImportError as exc:  # a dependency, but say so plainly if it is missing
+        raise InputError(f"reading NASTRAN bulk data needs pyNastran ({exc}); "
+                         "install it with: pip install 'pyNastran>=1.4'") from None
+    return BDF
+
+
+def _quiet_bdf():
+    """A pyNastran BDF with its log silenced (its errors arrive as exceptions)."""
+    from cpylog import SimpleLogger
+
+    log = SimpleLogger(level="critical", log_func=lambda typ, fname, line, msg: None)
+    return _bdf_class()(log=log)
+
+
+def _one_line(exc: BaseException) -> str:
+    """The first informative line of a pyNastran exception."""
+    lines = [ln.strip() for ln in str(exc).replace("\\n", "\n").splitlines() if ln.strip()]
+    lines = [ln for ln in lines if not ln.startswith("There are cross-reference errors")]
+    text = lines[0] if lines else type(exc).__name__
+    card = next((ln for ln in lines[1:3] if ln.startswith("card=")), "")
+    text = re.sub(r"^(\w+Error): '", r"\1: ", f"{text} {card}".strip()).strip("'\"")
+    return text if len(text) <= 240 else text[:237] + "..."
+
+
+@contextlib.contextmanager
+def _pynastran_call(path: Path, what: str):
+    """Capture pyNastran's prints; turn its exceptions into one-line InputErrors."""
+    sink = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+            yield
+    except InputError:
+        raise
+    except Exception as exc:  # pyNastran raises many types, from SyntaxError to KeyError
+        raise InputError(f"{path}: {what}: {_one_line(exc)}") from None
+
+
+def _defused_header(text: str) -> str | None:
+    """The deck with its leading free-text pyNastran comments doubled (``$$``), or None.
+
+    pyNastran reads the leading ``$`` lines as ``$ pyNastran: key=value`` options
+    and stops at the first line that is not one; a leading comment that mentions
+    pyNastran without that form makes it raise.  Such a line becomes ``$$ ...``,
+    which pyNastran takes as the end of the header.
+    """
+    lines = text.splitlines(keepends=True)
+    changed = False
+    for i, line in enumerate(lines):
+        stripped = line.strip()
+        if not stripped.startswith("$"):
+            break
+        body = stripped[1:].strip().lower()
+        valid = re.fullmatch(r"pynastran\s*:\s*[\w ]+=\s*\S.*", body) is not None
+        if "pynastran" in body and not valid:
+            lines[i] = "$$" + line.lstrip()[1:]
+            changed = True
+            break
+        if not valid:
+            break
+    return "".join(lines) if changed else None
+
+
+def _load(path: str | os.PathLike):
+    """Parse, check the card types and cross-reference a BDF."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file" if not path.exists() else f"{path}: not a file")
+    try:
+        text = path.read_text(errors="replace")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    has_cend = re.search(r"^\s*CEND\b", text, re.I | re.M) is not None
+    source: str | io.StringIO = str(path)
+    header = _defused_header(text)
+    if header is not None:
+        # pyNastran parses every leading comment that mentions pyNastran as a
+        # "$ pyNastran: key=value" header and fails on free text such as
+        # "$ converted with pyNastran"; comments mean nothing to NASTRAN.
+        if re.search(r"^\s*INCLUDE", text, re.I | re.M):
+            raise InputError(f"{path}: its first comment mentions pyNastran but is not a "
+                             "'$ pyNastran: key=value' header, and the deck has INCLUDE "
+                             "files: reword that comment (pyNastran cannot read it)")
+        text = header
+        source = io.StringIO(text)
+    begin = re.search(r"^[ \t]*BEGIN[ \t]+BULK.*$", text, re.I | re.M)
+    if not has_cend and begin:
+        # A bulk data fragment headed by BEGIN BULK: pyNastran reads it without that line.
+        before = [ln for ln in text[:begin.start()].splitlines() if ln.strip()
+                  and not ln.lstrip().startswith("$")]
+        if before or re.search(r"^\s*INCLUDE", text, re.I | re.M):
+            raise InputError(f"{path}: BEGIN BULK without CEND: give a complete deck "
+                             "(executive control, CEND, case control, BEGIN BULK) or bulk "
+                             "data only")
+        source = io.StringIO(text[begin.end():].lstrip("\r\n"))
+    bdf = _quiet_bdf()
+    with _pynastran_call(path, "cannot read the bulk data"):
+        bdf.read_bdf(source, xref=False, punch=not has_cend, validate=True)
+    counts = Counter({k.upper(): v for k, v in bdf.card_count.items()})
+    unsupported = {k: v for k, v in counts.items() if k not in SUPPORTED | IGNORED}
+    if unsupported:
+        listed = ", ".join(f"{k} ({v})" for k, v in sorted(unsupported.items()))
+        raise InputError(f"{path}: unsupported bulk data cards: {listed}")
+    with _pynastran_call(path, "cross-reference error"):
+        bdf.cross_reference()
+    return bdf, path, counts
+
+
+# ------------------------------------------------------------------------ reading
+def read_bdf_model(path: str | os.PathLike, *, parameters: Iterable[Any] | None = None,
+                   shear: str = "timoshenko") -> Model:
+    """Read NASTRAN bulk data into a :class:`~bayesupdate.fem.model.Model`.
+
+    Parameters
+    ----------
+    path : path-like
+        A complete deck (executive control, CEND, case control, bulk data) or
+        bulk data only.
+    parameters : iterable, optional
+        :class:`BulkParameter` or ``(name, card, id, field, prior_cov)`` tuples.
+    shear : {"timoshenko", "neglect"}
+        PBAR/PBEAM K1, K2 as NASTRAN means them (shear-flexible beams where
+        they ask for it; the default), or Euler–Bernoulli beams throughout (for
+        comparison; listed in the notes).
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    InputError
+        One line naming the file and the problem.
+    """
+    return read_bdf_deck(path, parameters=parameters, shear=shear).model
+
+
+def read_bdf_deck(path: str | os.PathLike, *, parameters: Iterable[Any] | None = None,
+                  shear: str = "timoshenko") -> NastranDeck:
+    """Read NASTRAN bulk data; the model with the notes of what was ignored.
+
+    See :func:`read_bdf_model` for the arguments.
+
+    Returns
+    -------
+    NastranDeck
+    """
+    if shear not in ("timoshenko", "neglect"):
+        raise InputError(f"shear={shear!r}: use 'timoshenko' or 'neglect'")
+    bdf, path, counts = _load(path)
+    reader = CardReader(bdf, path, counts, shear)
+    reader.build()
+    if shear == "neglect":
+        reader.notes.append("shear flexibility neglected on request (shear='neglect'): "
+                            "Euler-Bernoulli beams, K1/K2 ignored")
+    for spec in _coerce_all(parameters or (), path):
+        _add_parameter(reader, spec)
+    return NastranDeck(path, reader.model, tuple(reader.notes), reader.coupled, reader.wtmass,
+                       reader.spc_sets)
+
+
+def _add_parameter(reader: CardReader, spec: BulkParameter) -> None:
+    """Declare a bulk data parameter on the model read (elements of its card)."""
+    prop, _ = _FIELDS[spec.card][spec.field]
+    where = f"parameter {spec.name!r}"
+    _card_object(reader.bdf, spec, reader.path)
+    if spec.card == "MAT1":
+        elements = tuple(sorted(e for e, m in reader.material_of.items() if m == spec.id))
+        if not elements:
+            raise InputError(f"{reader.path}: {where}: no element uses MAT1 {spec.id}")
+        group = ""
+    elif spec.card in _ELEMENT_CARDS:
+        elements, group = (spec.id,), ""
+    else:
+        elements, group = (), f"{spec.card} {spec.id}"
+    desc = spec.description or f"{spec.field} of {spec.card} {spec.id}"
+    try:
+        reader.model.add_parameter(spec.name, prop, elements=elements, group=group,
+                                 initial=spec.initial, prior_cov=spec.prior_cov,
+                                 description=desc)
+    except InputError as exc:
+        raise InputError(f"{reader.path}: {exc}") from None
+
+
+
+def _card_object(bdf, spec: BulkParameter, path: Path):
+    """The pyNastran card a parameter names (with a non-zero field), or an InputError."""
+    store = {"MAT1": bdf.materials, "CONM2": bdf.masses}.get(
+        spec.card, bdf.elements if spec.card in _ELEMENT_CARDS else bdf.properties)
+    card = store.get(spec.id)
+    if card is None or card.type != spec.card:
+        found = f" (id {spec.id} is a {card.type})" if card is not None else ""
+        raise InputError(f"{path}: parameter {spec.name!r} names {spec.card} {spec.id}, which "
+                         f"is not in the bulk data{found}")
+    attr, index = _FIELDS[spec.card][spec.field][1][0]
+    value = getattr(card, attr)
+    value = value if index is None else (list(value) + [None] * 6)[index]
+    if value is None or not np.any(np.asarray(value, dtype=float) != 0.0):
+        raise InputError(f"{path}: parameter {spec.name!r}: {spec.field} of {spec.card} "
+                         f"{spec.id} is zero or blank, so a multiplier of it changes nothing")
+    return card
+
+
+def _coerce_all(specs: Iterable[Any], path: Path) -> list[BulkParameter]:
+    try:
+        return [BulkParameter.coerce(s) for s in specs]
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None

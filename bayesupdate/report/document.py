@@ -1,0 +1,508 @@
+"""The update report: ``report.md`` and a self-contained ``report.html``.
+
+:func:`write_update_report` writes the paper's tables for a (staged) update —
+Table 4 (initial model–test comparison), Table 5 (parameters: final value
+relative to initial, prior and posterior COV, per stage and overall) and Table
+6 (final comparison), with the test modes that no stage used marked
+*withheld* — and its figures (:mod:`bayesupdate.report.plots`): the MAC matrix
+before and after, the frequency error per mode, the convergence history of
+every stage and the residual indicator of Eq. 7 on the geometry (localization
+at the final estimate).  ``extra_sections`` append further sections (e.g. an
+MCMC comparison).
+
+Figures are PNG files in ``figures/`` beside ``report.md``, which links them;
+``report.html`` embeds them (base64) and its CSS, so it can be mailed alone.
+The report describes; it does not judge the case (its messages are the
+caller's).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import os
+import re
+import shutil
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_update_report", "withheld_modes", "markdown_to_html"]
+
+_CSS = """
+body{font-family:system-ui,-apple-system,'Segoe UI',Helvetica,Arial,sans-serif;max-width:70em;
+margin:2em auto;padding:0 1em;color:#222;line-height:1.45}
+h1{font-size:1.6em;border-bottom:2px solid #1f5fa8}h2{font-size:1.25em;margin-top:2em;
+border-bottom:1px solid #ccc}h3{font-size:1.05em}
+table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:.9em}
+caption{text-align:left;font-weight:600;padding-bottom:.3em}
+th,td{border:1px solid #bbb;padding:.2em .6em;text-align:right}th{background:#eef2f8}
+td:first-child,th:first-child{text-align:left}tr.withheld td{background:#f7f1dc}
+.note{color:#555;font-size:.85em}figure{margin:1em 0}figure img{max-width:100%}
+figcaption{color:#555;font-size:.85em}code{background:#f3f3f3;padding:0 .2em}
+pre{background:#f3f3f3;padding:.6em;overflow-x:auto}
+"""
+
+
+# --------------------------------------------------------------- helpers
+def withheld_modes(spec) -> list[int]:
+    """Test mode numbers (of the test file) selected by the case but used by no stage."""
+    used = {m for st in spec.stages for m in st.modes}
+    return [m for m in spec.mode_numbers if m not in used]
+
+
+def _num(x: float, fmt: str) -> str:
+    return format(x, fmt) if x is not None and np.isfinite(x) else "–"
+
+
+def _correlation_table(rows, spec, caption: str) -> tuple:
+    withheld = set(withheld_modes(spec))
+    header = ["Test mode", "Test frequency, Hz", "Model mode", "Model frequency, Hz",
+              "% Difference frequency", "MAC", "Use"]
+    body, marks = [], []
+    for r in rows:
+        number = spec.mode_numbers[r.test_mode - 1]
+        paired = r.model_mode > 0
+        body.append([str(number), f"{r.test_hz:.4f}", str(r.model_mode) if paired else "–",
+                     _num(r.model_hz, ".4f"), _num(r.diff_pct, ".2f"), _num(r.mac, ".4f"),
+                     "withheld" if number in withheld else "updating"])
+        marks.append(number in withheld)
+    note = ("Withheld: test modes used by no stage (validation, as modes 13 and 14 in the "
+            "paper's Table 6)." if withheld else "")
+    return ("table", caption, header, body, note, marks)
+
+
+def _summary(rows, spec) -> str:
+    withheld = set(withheld_modes(spec))
+    parts = []
+    for label, want in (("updating modes", False), ("withheld modes", True)):
+        sel = [r for r in rows if r.model_mode > 0 and
+               (spec.mode_numbers[r.test_mode - 1] in withheld) == want]
+        if sel:
+            d = np.abs([r.diff_pct for r in sel])
+            parts.append(f"{label}: max |Δf| {d.max():.2f} %, mean {d.mean():.2f} %, "
+                         f"min MAC {min(r.mac for r in sel):.4f}")
+    unpaired = [spec.mode_numbers[r.test_mode - 1] for r in rows if r.model_mode <= 0]
+    if unpaired:
+        parts.append(f"unpaired test modes {unpaired}")
+    return "; ".join(parts) + "."
+
+
+def _cov_updated(res, j: int) -> tuple[str, bool]:
+    c = float(res.cov_pct_updated[j])
+    if np.isfinite(c):
+        return f"{c:.3g}", False
+    gn = 100.0 * float(res.std_gn[j]) / abs(float(res.estimate[j]))
+    return (f"{gn:.3g}†", True) if np.isfinite(gn) else ("–", False)
+
+
+def _truth_ratio(spec, name: str, initial: float) -> str:
+    truth = spec.truth or {}
+    return f"{truth[name] / initial:.4g}" if name in truth else "–"
+
+
+#: Dimensions of the bulk data parameter fields, in the model's units of force F,
+#: length L and mass M (a BDF carries no unit system; the LADDER's are N, mm, t).
+_FIELD_UNITS = {"A": "L²", "I1": "L⁴", "I2": "L⁴", "J": "L⁴", "NSM": "M/L", "E": "F/L²",
+                "G": "F/L²", "RHO": "M/L³", "K1": "F/L", "K2": "F/L", "K3": "F/L",
+                "K4": "F·L/rad", "K5": "F·L/rad", "K6": "F·L/rad", "K": "F/L", "M": "M",
+                "I11": "M·L²", "I22": "M·L²", "I33": "M·L²"}
+
+
+_PHYSICAL_CACHE: dict = {}
+
+
+def _physical(spec) -> dict[str, tuple[float, str]]:
+    """{parameter: (bulk data value at p = 1, unit)} for a NASTRAN case, else {}.
+
+    The parameters of a BDF case multiply a field (``K5 of PBUSH 2``): the
+    physical value of an estimate p is p times the field in the deck.
+    """
+    source = str(getattr(spec, "model_source", "") or "")
+    if not source.lower().endswith((".bdf", ".dat", ".nas", ".blk")):
+        return {}
+    key = (source, tuple((q.name, q.description) for q in spec.model.parameters))
+    if key not in _PHYSICAL_CACHE:
+        _PHYSICAL_CACHE.clear()
+        _PHYSICAL_CACHE[key] = _read_physical(spec, source)
+    return _PHYSICAL_CACHE[key]
+
+
+def _read_physical(spec, source: str) -> dict[str, tuple[float, str]]:
+    try:
+        from ..io.nastran.read import _FIELDS, BulkParameter, _card_object, _load
+
+        bdf = _load(source)[0]
+        out = {}
+        for q in spec.model.parameters:
+            field, _, rest = str(q.description).partition(" of ")
+            card, _, ident = rest.partition(" ")
+            bp = BulkParameter.coerce((q.name, card, int(ident), field))
+            attr, index = _FIELDS[bp.card][bp.field][1][0]
+            value = getattr(_card_object(bdf, bp, Path(source)), attr)
+            value = value if index is None else (list(value) + [None] * 6)[index]
+            out[q.name] = (float(np.ravel(np.asarray(value, dtype=float))[0]),
+                           _FIELD_UNITS.get(bp.field, ""))
+        return out
+    except Exception:  # noqa: BLE001 - the physical column is an addition, never a failure
+        return {}
+
+
+def _value(phys: dict, name: str, p: float) -> str:
+    if name not in phys:
+        return "–"
+    nominal, unit = phys[name]
+    return f"{p * nominal:.4g} {unit}".strip()
+
+
+def _stage_table(number: int, stage, res, spec) -> tuple:
+    phys = _physical(spec)
+    ones = bool(np.all(np.asarray(res.initial, dtype=float) == 1.0))
+    header = (["Parameter"] + ([] if ones else ["Initial"])
+              + ["Final / initial"] + (["Final value"] if phys else [])
+              + ["COV % initial", "COV % updated"] + (["Truth / initial"] if spec.truth else []))
+    body, gn = [], False
+    for j, name in enumerate(res.names):
+        init, est = float(res.initial[j]), float(res.estimate[j])
+        cu, used_gn = _cov_updated(res, j)
+        gn = gn or used_gn
+        row = ([name] + ([] if ones else [f"{init:.5g}"]) + [f"{est / init:.4f}"]
+               + ([_value(phys, name, est)] if phys else [])
+               + [_num(float(res.cov_pct_initial[j]), ".3g"), cu])
+        body.append(row + ([_truth_ratio(spec, name, init)] if spec.truth else []))
+    modes = list(stage.modes)
+    span = f"{modes[0]}–{modes[-1]}" if modes == list(range(modes[0], modes[-1] + 1)) else \
+        ", ".join(map(str, modes))
+    extra = f" + {len(stage.extra_dofs)} kept DOFs" if stage.extra_dofs else ""
+    caption = (f"Table 5, stage {number} ({stage.name}): modes {span}, reduction "
+               f"{stage.reduction}{extra}; {res.method}, W = {res.weighting}; "
+               f"{res.reason}, {res.iterations} iterations")
+    note = "† Gauss–Newton covariance (the Newton curvature is not positive definite)." \
+        if gn else ""
+    return ("table", caption, header, body, note, None)
+
+
+def _final_table(spec, results, estimate) -> tuple:
+    last = {}
+    for _, res in results:
+        for j, name in enumerate(res.names):
+            last[name] = (res, j)
+    phys = _physical(spec)
+    header = (["Parameter", "Final / initial"]
+              + (["Initial value", "Final value"] if phys else [])
+              + ["COV % initial", "COV % updated"] + (["Truth / initial"] if spec.truth else []))
+    body = []
+    for j, q in enumerate(spec.model.parameters):
+        init = float(q.initial)
+        ci = "none" if q.prior_cov is None else f"{100.0 * q.prior_cov:.3g}"
+        cu = _cov_updated(*last[q.name])[0] if q.name in last else "held (no stage)"
+        row = ([q.name, f"{float(estimate[j]) / init:.4f}"]
+               + ([_value(phys, q.name, init), _value(phys, q.name, float(estimate[j]))]
+                  if phys else []) + [ci, cu])
+        body.append(row + ([_truth_ratio(spec, q.name, init)] if spec.truth else []))
+    note = ("COV updated: 100 σ/p from Eq. 36 at the last stage that freed the parameter, "
+            "given the parameters it held (conditional).")
+    if phys:
+        note += (" Values: the bulk data field times the estimate, in the model's units of "
+                 "force F, length L and mass M (for the LADDER: N, mm, t).")
+    return ("table", "Table 5 Parameter update results (final)", header, body, note, None)
+
+
+def _stage_starts(spec, results) -> list[np.ndarray]:
+    current = dict(zip(spec.model.names, spec.model.initial.tolist()))
+    starts = []
+    for _, res in results:
+        starts.append(np.array([current[n] for n in res.names]))
+        current.update(zip(res.names, res.estimate.tolist()))
+    return starts
+
+
+def _convergence_data(spec, results) -> list:
+    init = dict(zip(spec.model.names, spec.model.initial.tolist()))
+    out = []
+    for (stage, res), start in zip(results, _stage_starts(spec, results)):
+        its = np.array([h.iteration for h in res.history], dtype=float)
+        obj = np.array([h.objective for h in res.history], dtype=float)
+        path = np.vstack([start] + [h.p for h in res.history])
+        ratios = {n: np.abs(path[:, j]) / abs(init[n]) for j, n in enumerate(res.names)}
+        out.append((stage.name, its, obj, ratios))
+    return out
+
+
+def _mac_matrix(spec, p, n_extra: int = 4) -> np.ndarray:
+    from ..modal.correlation import mac
+    from ..modal.eigen import solve_modes
+
+    test = spec.test
+    p = spec.model.check_p(p)
+    sol = solve_modes(spec.model.stiffness(p), spec.model.mass(p), test.n_modes + n_extra)
+    return mac(test.shapes, sol.shapes[test.dofs])
+
+
+def _final_localization(spec, results, estimate):
+    """Localization on the full model's DOFs at the final estimate (recomputed if reduced)."""
+    from ..discovery.localize import localize
+    from ..kernel.residual import ResidualProblem
+
+    stage, res = results[-1]
+    ev = res.evaluation if stage.reduction == "none" else None
+    if ev is None:
+        test = spec.test.select([spec.mode_numbers.index(m) for m in stage.modes])
+        # the modal-data estimators have no W: localize with the case's (Eq. 7 on W Z φ)
+        weighting = res.weighting if res.weighting != "n/a" else stage.solver.weighting
+        problem = ResidualProblem(spec.model, test, weighting=weighting)
+        ev = problem.evaluate(spec.model.check_p(estimate), jacobian=False)
+    return localize(spec.model, ev)
+
+
+def _geometry_figure(spec, results, estimate, path: Path) -> tuple[str, list] | None:
+    from .plots import geometry_indicator_plot
+
+    geo = spec.model.geometry
+    if geo is None or not hasattr(geo, "nodes") or not hasattr(geo, "elements"):
+        return None
+    loc = _final_localization(spec, results, estimate)
+    segments = [tuple(el.nodes) for el in geo.elements.values() if len(el.nodes) == 2]
+    sensors = sorted({int(spec.model.dofs.pair(int(k))[0]) for k in spec.test.dofs})
+    values = {n: v for n, v in loc.node.items() if n in geo.nodes}
+    stage = results[-1][0]
+    geometry_indicator_plot(geo.nodes, segments, values, sensors, path,
+                            title=f"Residual indicator at the final estimate\n(stage "
+                                  f"{len(results)}: {stage.name}; squares: sensors)")
+    return str(path), loc.top_nodes(5)
+
+
+# --------------------------------------------------------------- render
+def _inline(text: str) -> str:
+    out = html.escape(text, quote=False)
+    out = re.sub(r"`([^`]+)`", r"<code>\1</code>", out)
+    out = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", out)
+    return re.sub(r"(?<![*\w])\*([^*\s][^*]*)\*(?!\w)", r"<em>\1</em>", out)
+
+
+def markdown_to_html(text: str) -> str:
+    """A small Markdown subset as HTML: headings, paragraphs, lists, pipe tables, code.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    str
+    """
+    out: list[str] = []
+    lines = text.splitlines()
+    i = 0
+    while i < len(lines):
+        line = lines[i].rstrip()
+        if not line.strip():
+            i += 1
+        elif line.startswith("```"):
+            j = i + 1
+            while j < len(lines) and not lines[j].startswith("```"):
+                j += 1
+            out.append("<pre>" + html.escape("\n".join(lines[i + 1:j])) + "</pre>")
+            i = j + 1
+        elif m := re.match(r"(#{1,4})\s+(.*)", line):
+            level = min(len(m.group(1)) + 2, 6)
+            out.append(f"<h{level}>{_inline(m.group(2))}</h{level}>")
+            i += 1
+        elif line.lstrip().startswith(("- ", "* ")):
+            items = []
+            while i < len(lines) and lines[i].lstrip().startswith(("- ", "* ")):
+                items.append(f"<li>{_inline(lines[i].lstrip()[2:])}</li>")
+                i += 1
+            out.append("<ul>" + "".join(items) + "</ul>")
+        elif line.startswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].startswith("|"):
+                cells = [c.strip() for c in lines[i].strip().strip("|").split("|")]
+                if not all(re.fullmatch(r":?-{2,}:?", c) for c in cells):
+                    rows.append(cells)
+                i += 1
+            head = "".join(f"<th>{_inline(c)}</th>" for c in rows[0]) if rows else ""
+            body = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>"
+                           for r in rows[1:])
+            out.append(f"<table><tr>{head}</tr>{body}</table>")
+        else:
+            para = []
+            while i < len(lines) and lines[i].strip() and not re.match(
+                    r"(#{1,4}\s|```|\||\s*[-*]\s)", lines[i]):
+                para.append(lines[i].strip())
+                i += 1
+            out.append("<p>" + _inline(" ".join(para)) + "</p>")
+    return "\n".join(out)
+
+
+def _md_table(block) -> str:
+    _, caption, header, body, note, _marks = block
+    lines = [f"**{caption}**", "", "| " + " | ".join(header) + " |",
+             "|" + "|".join(["---"] * len(header)) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in body]
+    return "\n".join(lines + ([""] + [note] if note else []))
+
+
+def _html_table(block) -> str:
+    _, caption, header, body, note, marks = block
+    rows = []
+    for k, row in enumerate(body):
+        cls = ' class="withheld"' if marks and marks[k] else ""
+        rows.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>")
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    note_html = f'<p class="note">{html.escape(note)}</p>' if note else ""
+    return (f"<table><caption>{html.escape(caption)}</caption><tr>{head}</tr>"
+            + "".join(rows) + "</table>" + note_html)
+
+
+def _render(blocks: list, out_dir: Path) -> tuple[str, str]:
+    md, body = [], []
+    title = "Model update report"
+    for block in blocks:
+        kind = block[0]
+        if kind in ("h1", "h2", "h3"):
+            level = int(kind[1])
+            md.append("#" * level + " " + block[1])
+            body.append(f"<{kind}>{html.escape(block[1])}</{kind}>")
+            title = block[1] if kind == "h1" else title
+        elif kind == "p":
+            md.append(block[1])
+            body.append(f"<p>{_inline(block[1])}</p>")
+        elif kind == "md":
+            md.append(block[1])
+            body.append(markdown_to_html(block[1]))
+        elif kind == "table":
+            md.append(_md_table(block))
+            body.append(_html_table(block))
+        elif kind == "figure":
+            path, caption = Path(block[1]), block[2]
+            rel = path.relative_to(out_dir).as_posix()
+            md.append(f"![{caption}]({rel})\n\n*{caption}*")
+            data = base64.b64encode(path.read_bytes()).decode("ascii")
+            body.append(f'<figure><img alt="{html.escape(caption)}" '
+                        f'src="data:image/png;base64,{data}"><figcaption>'
+                        f"{html.escape(caption)}</figcaption></figure>")
+    page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+            + "\n".join(body) + "\n</body></html>\n")
+    return "\n\n".join(md) + "\n", page
+
+
+# ------------------------------------------------------------------ main
+def _header(spec, results) -> list:
+    test = spec.test
+    noise = ("perfect data (Q_i = I)" if test.perfect else
+             f"σ_ω = {_num(test.sigma_omega, '.4g')} rad/s (Eq. A1), E[MAC] = "
+             f"{_num(test.expected_mac, '.4g')} (Eq. A2)")
+    withheld = withheld_modes(spec)
+    lines = [f"Case `{spec.path}`" + (f": {spec.description}" if spec.description else "."),
+             f"Model: {spec.model_source or spec.model.name} ({spec.model.n_dof} DOFs, "
+             f"{spec.model.n_params} parameters); test: {spec.test_source or 'given'} "
+             f"({test.n_modes} modes at {test.n_meas} measured DOFs); {noise}.",
+             f"{len(results)} stage(s); test modes used: "
+             f"{sorted({m for st, _ in results for m in st.modes})}; withheld: "
+             f"{withheld if withheld else 'none'}."]
+    return [("h1", "Model update report"), *[("p", s) for s in lines]]
+
+
+def write_update_report(
+    out_dir: str | os.PathLike,
+    *,
+    spec,
+    results: Sequence[tuple],
+    estimate: np.ndarray,
+    before: Sequence,
+    after: Sequence,
+    extra_sections: Iterable[tuple[str, str, Sequence[str | os.PathLike]]] = (),
+) -> dict[str, Path]:
+    """Write ``report.md``, ``report.html`` and ``figures/*.png`` into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Directory (created if needed).
+    spec : CaseSpec
+        The case (:mod:`bayesupdate.io.casefile`); ``spec.model.geometry`` (a
+        :class:`~bayesupdate.fem.model.Model`) enables the geometry figure.
+    results : sequence of (Stage, UpdateResult)
+        From :func:`bayesupdate.io.casefile.run_stages`.
+    estimate : ndarray, shape (n_p,)
+        Every parameter after the stages (:func:`~bayesupdate.io.casefile.staged_estimate`).
+    before, after : sequence of CorrelationRow
+        :func:`bayesupdate.modal.tables.correlate` at the initial values and at ``estimate``.
+    extra_sections : iterable of (title, markdown, figures)
+        Appended sections: a title, Markdown text (a small subset is rendered
+        in HTML, see :func:`markdown_to_html`) and PNG files (copied into
+        ``figures/`` unless already there).
+
+    Returns
+    -------
+    dict of str to Path
+        ``"markdown"``, ``"html"`` and one entry per figure written.
+    """
+    from .plots import convergence_plot, frequency_error_plot, mac_matrix_plot
+
+    out = Path(out_dir)
+    figdir = out / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    estimate = spec.model.check_p(estimate)
+    withheld = set(withheld_modes(spec))
+    labels = [f"{m}*" if m in withheld else str(m) for m in spec.mode_numbers]
+
+    blocks = _header(spec, results)
+    blocks += [("h2", "Initial model–test comparison"),
+               _correlation_table(before, spec, "Table 4 Initial model test comparison"),
+               ("p", "Initial: " + _summary(before, spec))]
+    blocks += [("h2", "Parameter update results"), _final_table(spec, results, estimate)]
+    blocks += [_stage_table(k, st, res, spec) for k, (st, res) in enumerate(results, start=1)]
+    blocks += [("h2", "Final model–test comparison"),
+               _correlation_table(after, spec, "Table 6 Final model test comparison"),
+               ("p", "Final: " + _summary(after, spec))]
+
+    blocks.append(("h2", "Figures"))
+    paths["mac"] = figdir / "mac.png"
+    mac_matrix_plot(_mac_matrix(spec, None), _mac_matrix(spec, estimate), labels, paths["mac"])
+    blocks.append(("figure", paths["mac"], "MAC matrix of the test modes against the model "
+                   "modes, initial (top) and updated (bottom), 3 decimals in the cells; "
+                   "* withheld modes"))
+    paths["frequency_errors"] = figdir / "frequency_errors.png"
+    frequency_error_plot(labels, np.array([r.diff_pct for r in before]),
+                         np.array([r.diff_pct for r in after]),
+                         np.array([m in withheld for m in spec.mode_numbers]),
+                         paths["frequency_errors"])
+    blocks.append(("figure", paths["frequency_errors"],
+                   "Frequency error per test mode before and after the update"))
+    paths["convergence"] = figdir / "convergence.png"
+    convergence_plot(_convergence_data(spec, results), paths["convergence"])
+    blocks.append(("figure", paths["convergence"], "Convergence per stage: objective J "
+                   "(Eq. 34, with the residual variances Q_i of each iterate, so it need not "
+                   "fall monotonically) and free parameters relative to their initial values"))
+    geo = _geometry_figure(spec, results, estimate, figdir / "residual_geometry.png")
+    if geo is not None:
+        paths["residual_geometry"] = Path(geo[0])
+        top = ", ".join(f"{n} ({v:.3f})" for n, v in geo[1])
+        blocks.append(("figure", paths["residual_geometry"],
+                       "Residual indicator (share of Σ_i R̂_i² per node, Eq. 7) at the final "
+                       f"estimate, full-model DOFs; largest at nodes {top}"))
+    else:
+        blocks.append(("p", "No geometry figure: the model has no node coordinates."))
+
+    for k, (title, text, figures) in enumerate(extra_sections, start=1):
+        blocks += [("h2", title), ("md", text)]
+        for f, src in enumerate(figures, start=1):
+            src = Path(src)
+            target = src if src.resolve().parent == figdir.resolve() else \
+                figdir / f"extra{k}_{f}_{src.name}"
+            if target != src:
+                shutil.copyfile(src, target)
+            paths[f"extra{k}_{f}"] = target
+            blocks.append(("figure", target, src.stem.replace("_", " ")))
+
+    md, page = _render(blocks, out)
+    paths["markdown"] = out / "report.md"
+    paths["html"] = out / "report.html"
+    paths["markdown"].write_text(md, encoding="utf-8")
+    paths["html"].write_text(page, encoding="utf-8")
+    return paths

@@ -1,0 +1,4 @@
+"""Sampling the posterior.
+
+Log densities, the emcee driver and the Laplace-versus-MCMC comparison.
+"""

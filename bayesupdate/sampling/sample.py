@@ -1,0 +1,907 @@
+"""MCMC sampling of a log posterior with emcee, resumable, with arviz diagnostics.
+
+:func:`sample` runs ``emcee.EnsembleSampler`` on any callable log density,
+usually a :class:`~bayesupdate.sampling.likelihood.LogPosterior`.
+
+Coordinates
+    By default (``transform="auto"``) the walkers move in the unconstrained
+    coordinates of :class:`~bayesupdate.sampling.likelihood.LogTransform`: z = log p for
+    every parameter the density declares positive (``logpost.positive``, a
+    LogPosterior's prior support), z = p for the others; the density sampled is
+    :class:`~bayesupdate.sampling.likelihood.Unconstrained`, log π(p(z)) + Σ z_j (the
+    log-Jacobian), i.e. the same distribution of p.  Positivity is then no
+    boundary, and a weakly identified stiffness, a one-sided ridge in p, becomes
+    a gentle ridge in log p.  ``transform="none"`` samples p itself.  Chains are
+    returned and diagnosed in p (:class:`SampleResult`).
+Moves (``moves=``)
+    ``"laplace"`` (the default): a Metropolis Gaussian move (:class:`GaussianMove`,
+    emcee's corrected: an independent draw for every walker) whose proposal
+    covariance is (2.38²/d) Σ_z, Σ_z the start (Laplace) covariance
+    carried to z (delta method: D Q̂_p D, D = diag(1/p̂_j) for logged p_j), the
+    Roberts–Gelman–Gilks scale that is optimal for a Gaussian target of
+    dimension d; mixed with emcee's differential-evolution moves (``DEMove``,
+    ``DESnookerMove``), which use the spread of the other walkers and so adapt
+    to a shape that the Laplace covariance misses.  Weights
+    :data:`LAPLACE_WEIGHTS`.  ``"stretch"``: emcee's affine-invariant stretch
+    move (the scheme before this one).  A list of ``(move, weight)`` pairs is
+    passed to emcee as is.  Chosen by measurement on the LADDER residual
+    posterior (6 parameters, ``benchmarks/bench_sampler.py``): the stretch move
+    in p has τ ≈ 40–60 steps and never reached 50 τ in the budget, the Laplace
+    Gaussian in log p τ ≈ 15–20 steps, about ten times the ESS per CPU-second;
+    the DE admixture costs nothing measurable on that near-Gaussian posterior.
+Start
+    The walkers start from draws of the Laplace approximation: N(p̂, Q̂_p)
+    (Eq. 36) carried to z.  With ``refine_start=True`` the mode of the density
+    actually sampled is first found from there (BFGS in the coordinates
+    whitened by the start covariance) and its covariance taken from the
+    finite-difference Hessian at the mode (:func:`laplace_at_mode`): the
+    Laplace approximation of *this* density, which is what the ``modal``
+    likelihood needs (its mode lies several residual-Laplace σ from p̂ on the
+    LADDER).  A draw where the log density is −inf (a failed kernel evaluation)
+    is redrawn, up to 100 rounds.
+Checkpoints
+    With ``backend_path`` every step is written to an HDF5 file
+    (``emcee.backends.HDFBackend``), together with the state of emcee's random
+    generator, and, before the first step, the scheme (moves, transformed
+    parameters, proposal covariance) as the attribute ``bayesupdate_scheme``
+    of the chain's group, so that a run interrupted at any point, even killed,
+    resumes with ``resume=True`` from its last written step with the same
+    moves and no written sample is lost.  ``steps`` (and ``max_steps``) count
+    the TOTAL number of steps in the file, so calling again with the same
+    arguments finishes the run; the continuation is the same chain an
+    uninterrupted run with the same seed would have produced.  emcee
+    increments the file's step counter only after a step's rows are written,
+    so a kill during a write loses at most that step; a kill inside HDF5's own
+    metadata update could still damage the file (HDF5 offers no crash-safe
+    writes without SWMR), which is rare because a step's write takes a small
+    part of the step's time.
+Convergence (the stop rule)
+    The integrated autocorrelation time τ_j of every parameter is estimated
+    with emcee's estimator (``tol=0``) on the whole chain, both in the sampled
+    coordinates z and in p, and the larger of the two is taken.  The run is
+    *converged* when its length is at least ``tau_factor · max_j τ_j`` steps
+    (50 τ by default; τ taken as at least one step; a chain too short for any
+    estimate is not converged) and, when asked, also every rank-normalized
+    split R̂ ≤ ``max_rhat`` and every bulk ESS ≥ ``min_ess``.  With
+    ``max_steps`` an unconverged run is extended (in rounds, re-estimating)
+    until it converges or reaches ``max_steps``; ``SampleResult.reason`` says
+    which, and ``SampleResult.needed_steps`` extrapolates the total length that
+    would meet the criteria (R̂ − 1 ∝ τ/n, ESS ∝ n).
+Burn-in and diagnostics
+    The first ``burn_in = ceil(2 max τ)`` steps (at most half the chain) are
+    discarded; rank-normalized split R̂ and bulk/tail ESS (arviz, each walker
+    taken as a chain) are computed on the rest, in p.  With the Gaussian move
+    the walkers are independent Metropolis chains; with the ensemble moves
+    (DE, stretch) they are not, and R̂ over walkers is a consistency check.
+    ``SampleResult.cpu_time`` is the CPU time of this process
+    (``time.process_time``) in the call, for ESS per CPU-second (pool workers'
+    time is not included: compare schemes serially).
+Parallel walkers
+    ``pool`` is a process count or any object with a ``map`` method (an existing
+    pool).  For a count, a ``multiprocessing`` pool (default start method) is
+    created with the log density installed once in each worker (inherited
+    through fork on Linux, pickled once per worker under spawn/forkserver), and
+    each batch of walkers is split into one chunk per worker; an existing pool
+    gets the log density pickled with every batch of tasks.  (A kernel on the
+    sparse backend with a flexibility weighting holds a SuperLU factorization,
+    which does not pickle: use a process count on Linux, or the dense backend.)
+    Either way a pool pays off only when one evaluation costs much more than the
+    inter-process round trip (≈ 0.1 ms).  ``vectorize=True`` instead calls the
+    density's ``batch`` method (or the callable itself) once per batch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import time
+import warnings
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import emcee
+import numpy as np
+
+from .likelihood import LogTransform, Unconstrained
+
+__all__ = ["LAPLACE_WEIGHTS", "MOVES", "GaussianMove", "SampleResult", "SnookerMove", "sample",
+           "chain_diagnostics", "laplace_at_mode", "laplace_moves", "to_inference_data"]
+
+#: Rounds of redrawing the starting walkers that fall outside the support.
+_REDRAW_ROUNDS = 100
+#: The named move schemes of :func:`sample`.
+MOVES = ("laplace", "stretch")
+#: Weights of the ``"laplace"`` scheme: GaussianMove, DEMove, snooker (module docstring).
+LAPLACE_WEIGHTS = (0.5, 0.4, 0.1)
+#: The Roberts–Gelman–Gilks scale of a Gaussian random-walk proposal, 2.38²/d.
+_RGG = 2.38**2
+#: Attribute of the HDF5 chain group holding the scheme (JSON).
+_SCHEME_ATTR = "bayesupdate_scheme"
+
+
+@dataclass
+class SampleResult:
+    """The outcome of :func:`sample`.
+
+    Attributes
+    ----------
+    names : list of str
+        Parameter names.
+    chain : ndarray, shape (n_steps, walkers, n_p)
+        Every stored step (burn-in included), in p.
+    log_prob : ndarray, shape (n_steps, walkers)
+        log π(p) of every stored sample (the density of p, without the
+        log-Jacobian of the sampled coordinates).
+    acceptance_fraction : ndarray, shape (walkers,)
+    tau : ndarray, shape (n_p,)
+        Integrated autocorrelation time of each parameter, steps (the larger of
+        the estimates in the sampled coordinates and in p).
+    burn_in : int
+        Steps discarded before the diagnostics (ceil(2 max τ), at most half).
+    thin : int
+        A suggested thinning, max(1, floor(min τ / 2)).
+    converged : bool
+        ``n_steps >= tau_factor * max(tau)``, and the R̂ and ESS targets when given.
+    reason : str
+        Why the run stopped and which criterion failed, if one did.
+    n_steps : int
+        Steps in the chain (the total, including those of earlier runs resumed).
+    rhat, ess, ess_tail : ndarray, shape (n_p,)
+        Rank-normalized split R̂, bulk and tail effective sample sizes (arviz)
+        after the burn-in.
+    tau_factor : float
+    resumed_from : int
+        Steps already in the backend when this call started (0 for a new run).
+    backend_path : str or None
+    wall_time, cpu_time : float
+        Wall-clock and CPU seconds (this process) spent in this call.
+    needed_steps : int
+        Extrapolated total steps that would meet the convergence criteria
+        (``n_steps`` when they are met).
+    max_rhat, min_ess : float or None
+        The R̂ and ESS targets of the run.
+    scheme : dict
+        The moves (``moves``, ``weights``), the sampled coordinates
+        (``transform``, ``positive``), the proposal centre and covariance in z
+        (``proposal_mean``, ``proposal_cov``) and how the start was obtained
+        (``start``).
+    """
+
+    names: list[str]
+    chain: np.ndarray
+    log_prob: np.ndarray
+    acceptance_fraction: np.ndarray
+    tau: np.ndarray
+    burn_in: int
+    thin: int
+    converged: bool
+    reason: str
+    n_steps: int
+    rhat: np.ndarray
+    ess: np.ndarray
+    ess_tail: np.ndarray
+    tau_factor: float
+    resumed_from: int = 0
+    backend_path: str | None = None
+    wall_time: float = 0.0
+    cpu_time: float = 0.0
+    needed_steps: int = 0
+    max_rhat: float | None = None
+    min_ess: float | None = None
+    scheme: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n_walkers(self) -> int:
+        """Number of walkers."""
+        return int(self.chain.shape[1])
+
+    @property
+    def ess_per_cpu_second(self) -> np.ndarray:
+        """Bulk ESS per CPU-second of this call, per parameter (a resumed run: this call only)."""
+        return np.asarray(self.ess, dtype=float) / max(self.cpu_time, 1e-12)
+
+    def samples(self, *, thin: int = 1, flat: bool = True) -> np.ndarray:
+        """The samples after the burn-in.
+
+        Parameters
+        ----------
+        thin : int
+            Keep every ``thin``-th step.
+        flat : bool
+            Return shape (n, n_p) with walkers stacked, else (steps, walkers, n_p).
+        """
+        out = self.chain[self.burn_in::max(1, int(thin))]
+        return out.reshape(-1, out.shape[-1]) if flat else out
+
+
+# ------------------------------------------------------------------ helpers
+_WORKER_LOGPOST = None
+
+
+def _install_worker(logpost) -> None:
+    global _WORKER_LOGPOST
+    _WORKER_LOGPOST = logpost
+
+
+class _WorkerCall:
+    """Calls the log density installed in the worker (small to pickle)."""
+
+    def __call__(self, p):
+        return _WORKER_LOGPOST(p)
+
+
+class _ChunkedPool:
+    """A pool of our own whose ``map`` sends each worker one chunk of walkers."""
+
+    def __init__(self, processes: int, logpost):
+        self.processes = processes
+        self.pool = multiprocessing.get_context().Pool(
+            processes, initializer=_install_worker, initargs=(logpost,))
+
+    def map(self, fn, items):
+        items = list(items)
+        return self.pool.map(fn, items, chunksize=max(1, math.ceil(len(items) / self.processes)))
+
+    def close(self) -> None:
+        self.pool.close()
+        self.pool.join()
+
+
+@contextmanager
+def _walkers_as_chains():
+    """Silence arviz's shape guess "More chains than draws": our layout is explicit."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="More chains", category=UserWarning)
+        yield
+
+
+def chain_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split R̂ and bulk/tail ESS (arviz) of a chain with walkers taken as chains.
+
+    Parameters
+    ----------
+    chain : ndarray, shape (n_steps, walkers, n_p)
+        Post-burn-in steps.
+
+    Returns
+    -------
+    rhat, ess_bulk, ess_tail : ndarray, shape (n_p,)
+    """
+    import arviz as az
+
+    with _walkers_as_chains(), np.errstate(invalid="ignore", divide="ignore"):
+        ds = az.convert_to_dataset({"p": np.transpose(chain, (1, 0, 2))})
+        rhat = np.asarray(az.rhat(ds)["p"].values, dtype=float)
+        ess = np.asarray(az.ess(ds, method="bulk")["p"].values, dtype=float)
+        ess_tail = np.asarray(az.ess(ds, method="tail")["p"].values, dtype=float)
+    return rhat, ess, ess_tail
+
+
+def _integrated_time(chain: np.ndarray) -> np.ndarray:
+    """emcee's τ per parameter (``tol=0``); NaN for a chain too short (or constant)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(emcee.autocorr.integrated_time(chain, tol=0, quiet=True),
+                          dtype=float)
+
+
+def _tau_max(tau: np.ndarray) -> float:
+    """The largest τ, at least 1 step (a τ below 1 from a very short chain is not an estimate)."""
+    return max(float(np.max(tau)), 1.0) if np.all(np.isfinite(tau)) else float("nan")
+
+
+@dataclass
+class _Assessment:
+    tau: np.ndarray
+    burn_in: int
+    rhat: np.ndarray
+    ess: np.ndarray
+    ess_tail: np.ndarray
+    met: bool
+    failures: list
+    needed: int
+
+
+def _assess(chain_z, transform, tau_factor, max_rhat, min_ess) -> _Assessment:
+    """τ, burn-in, R̂, ESS of a chain in z and whether it meets the criteria."""
+    n = chain_z.shape[0]
+    chain_p = transform.to_p(chain_z)
+    tau = _integrated_time(chain_z)
+    if not transform.is_identity:
+        tau = np.fmax(tau, _integrated_time(chain_p)) if np.all(np.isfinite(tau)) else tau
+    tau_max = _tau_max(tau)
+    burn_in = int(min(math.ceil(2.0 * tau_max), n // 2)) if np.isfinite(tau_max) else n // 2
+    rhat, ess, ess_tail = chain_diagnostics(chain_p[burn_in:])
+    failures = []
+    needs = []
+    if not np.isfinite(tau_max):
+        failures.append("no estimate of tau yet")
+        needs.append(2 * n)
+    else:
+        needs.append(tau_factor * tau_max)
+        if n < tau_factor * tau_max:
+            failures.append(f"{n} steps < {tau_factor:g} x max tau = "
+                            f"{tau_factor * tau_max:.0f}")
+    kept = max(n - burn_in, 1)
+    if max_rhat is not None:
+        worst = float(np.max(rhat)) if np.all(np.isfinite(rhat)) else float("inf")
+        if not worst <= max_rhat:
+            failures.append(f"max R-hat {worst:.4f} > {max_rhat:g}")
+            # split R-hat - 1 falls as tau / n for a stationary chain
+            needs.append(burn_in + kept * min((worst - 1.0) / (max_rhat - 1.0), 10.0)
+                         if np.isfinite(worst) else 2 * n)
+    if min_ess is not None:
+        low = float(np.min(ess)) if np.all(np.isfinite(ess)) else 0.0
+        if not low >= min_ess:
+            failures.append(f"min ESS {low:.0f} < {min_ess:g}")
+            needs.append(burn_in + kept * min(min_ess / low, 10.0) if low > 0 else 2 * n)
+    needed = n if not failures else int(math.ceil(max(max(needs), n + 1)))
+    return _Assessment(tau, burn_in, rhat, ess, ess_tail, not failures, failures, needed)
+
+
+def _resolve_transform(logpost, transform, n_p: int) -> LogTransform:
+    if isinstance(transform, LogTransform):
+        out = transform
+    elif transform is None or (isinstance(transform, str) and transform == "auto"):
+        positive = getattr(logpost, "positive", None)
+        out = LogTransform(np.zeros(n_p, dtype=bool) if positive is None
+                           else np.broadcast_to(np.asarray(positive, dtype=bool), (n_p,)))
+    elif isinstance(transform, str) and transform == "none":
+        out = LogTransform(np.zeros(n_p, dtype=bool))
+    elif isinstance(transform, str):
+        raise ValueError(f"unknown transform {transform!r}; use 'auto', 'none' or a "
+                         "boolean mask of the log-transformed parameters")
+    else:
+        out = LogTransform(transform)
+    if out.n_params != n_p:
+        raise ValueError(f"the transform has {out.n_params} parameters, the start {n_p}")
+    return out
+
+
+class _GaussianProposal:
+    """x* = x + L ξ with an independent ξ ~ N(0, I) for every walker (symmetric)."""
+
+    def __init__(self, cov: np.ndarray):
+        self.chol = _chol(np.asarray(cov, dtype=float), "the proposal covariance")
+
+    def __call__(self, x0, random):
+        return x0 + random.randn(*x0.shape) @ self.chol.T, np.zeros(len(x0))
+
+
+class GaussianMove(emcee.moves.MHMove):
+    """A Metropolis move with a Gaussian proposal N(x, Σ), drawn for each walker separately.
+
+    emcee 3.1.6's ``GaussianMove`` with a full covariance matrix draws ONE
+    displacement per step and adds it to every walker (``multivariate_normal``
+    without a size): each walker is still a valid Metropolis chain, but the
+    walkers move together, so the draws of one step are correlated and an ESS
+    or R̂ that takes the walkers as independent chains is wrong (measured: KS
+    p-values of 1e-4 on correct marginals, against 0.1–0.5 with this move).
+
+    Parameters
+    ----------
+    cov : ndarray, shape (d, d)
+        Σ, positive definite.
+    """
+
+    def __init__(self, cov: np.ndarray):
+        cov = np.asarray(cov, dtype=float)
+        super().__init__(_GaussianProposal(cov), ndim=cov.shape[0])
+
+
+class SnookerMove(emcee.moves.DESnookerMove):
+    """emcee's DESnookerMove with the snooker update of ter Braak & Vrugt (2008) corrected.
+
+    emcee 3.1.6 (the newest release) divides x − z by √‖x − z‖ instead of
+    ‖x − z‖ and uses ½ (d − 1) instead of (d − 1) in the acceptance factor; its
+    chains converge to the wrong distribution (measured on a 6-D Gaussian with
+    24 walkers × 20,000 steps: every variance 27–33 % low; 62 % low in 2-D).
+    Here the update projects on the unit vector e = (x − z)/‖x − z‖,
+    x* = x + γ e eᵀ(z₁ − z₂), accepted with the factor (‖x* − z‖/‖x − z‖)^(d − 1)
+    (the fix emcee merged after that release); tested in
+    ``tests/test_sample_moves.py``.
+    """
+
+    def get_proposal(self, s, c, random):
+        """Snooker proposals for the walkers ``s`` from the complementary sets ``c``."""
+        n_s, n_c, ndim = len(s), [len(x) for x in c], s.shape[1]
+        q = np.empty_like(s)
+        log_factor = np.zeros(n_s)
+        for i in range(n_s):
+            w = np.array([c[j][random.randint(n_c[j])] for j in range(3)])
+            random.shuffle(w)
+            z, z1, z2 = w
+            delta = s[i] - z
+            norm = np.linalg.norm(delta)
+            if not norm > 0:
+                q[i] = s[i]
+                continue
+            e = delta / norm
+            q[i] = s[i] + e * self.gammas * (e @ z1 - e @ z2)
+            log_factor[i] = (ndim - 1.0) * (np.log(np.linalg.norm(q[i] - z)) - np.log(norm))
+        return q, log_factor
+
+
+def laplace_moves(cov_z: np.ndarray, weights=LAPLACE_WEIGHTS) -> list:
+    """The ``"laplace"`` moves: GaussianMove((2.38²/d) Σ_z), DEMove, a snooker move.
+
+    The Gaussian and snooker moves are emcee's, corrected (:class:`GaussianMove`,
+    :class:`SnookerMove`).
+
+    Parameters
+    ----------
+    cov_z : ndarray, shape (d, d)
+        The Laplace covariance in the sampled coordinates.
+    weights : (float, float, float)
+        Weights of the three moves (zero weights are left out).
+
+    Returns
+    -------
+    list of (emcee move, weight)
+    """
+    cov_z = np.asarray(cov_z, dtype=float)
+    d = cov_z.shape[0]
+    made = [GaussianMove(_RGG / d * 0.5 * (cov_z + cov_z.T)),
+            emcee.moves.DEMove(), SnookerMove()]
+    return [(m, float(w)) for m, w in zip(made, weights) if w > 0]
+
+
+def _chol(cov: np.ndarray, what: str) -> np.ndarray:
+    try:
+        return np.linalg.cholesky(0.5 * (cov + cov.T))
+    except np.linalg.LinAlgError:
+        raise ValueError(f"{what} is not positive definite") from None
+
+
+def _fd_hessian(f, u0: np.ndarray, f0: float, h: float) -> np.ndarray:
+    """Central finite-difference Hessian of f at u0 (2 d² evaluations)."""
+    d = u0.size
+    H = np.empty((d, d))
+    E = np.eye(d) * h
+    for i in range(d):
+        H[i, i] = (f(u0 + E[i]) - 2.0 * f0 + f(u0 - E[i])) / h**2
+        for j in range(i):
+            H[i, j] = H[j, i] = (f(u0 + E[i] + E[j]) - f(u0 + E[i] - E[j])
+                                 - f(u0 - E[i] + E[j]) + f(u0 - E[i] - E[j])) / (4 * h * h)
+    return H
+
+
+def laplace_at_mode(logdensity, start: np.ndarray, cov: np.ndarray, *, step: float = 0.1,
+                    max_iter: int = 200) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The Laplace approximation of ``logdensity``: its mode and inverse Hessian there.
+
+    The mode is found by BFGS (finite-difference gradients) from ``start`` in
+    the coordinates u whitened by ``cov`` (z = start + L u, L Lᵀ = cov), the
+    Hessian by central differences of step ``step`` in u, twice: the second
+    time in the coordinates whitened by the first estimate, so that the step
+    is ``step`` posterior standard deviations whatever ``cov`` was.
+
+    Parameters
+    ----------
+    logdensity : callable
+        z (d,) → log density (−inf outside the support).
+    start : ndarray, shape (d,)
+    cov : ndarray, shape (d, d)
+        A guess of the covariance (e.g. another density's Laplace covariance).
+    step : float
+        Finite-difference step in posterior standard deviations.
+    max_iter : int
+        BFGS iterations.
+
+    Returns
+    -------
+    mode : ndarray, shape (d,)
+    cov : ndarray, shape (d, d)
+        The inverse Hessian of −log density at the mode; ``cov`` (the guess)
+        when the Hessian is not positive definite there.
+    info : dict
+        ``evaluations``, ``success`` (BFGS), ``hessian`` (``"finite differences"``
+        or why the guess was kept), ``shift`` (of the mode from ``start`` in
+        the guess's standard deviations, Mahalanobis).
+    """
+    from scipy import optimize
+
+    start = np.asarray(start, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    L = _chol(cov, "the start covariance")
+    count = [0]
+
+    def f(u):
+        count[0] += 1
+        v = float(logdensity(start + L @ u))
+        return -v if np.isfinite(v) else 1e300
+
+    f_start = f(np.zeros(start.size))
+    if f_start >= 1e300:
+        raise ValueError("the log density is -inf at the start of the mode search")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        opt = optimize.minimize(f, np.zeros(start.size), method="BFGS",
+                                options={"gtol": 1e-4, "eps": 1e-5, "maxiter": max_iter})
+    u = opt.x if opt.fun <= f_start else np.zeros(start.size)
+    mode = start + L @ u
+    info = {"success": bool(opt.success), "shift": float(np.linalg.norm(u))}
+    f0 = f(u)
+    H1 = _fd_hessian(f, u, f0, step)
+    try:
+        C1 = np.linalg.inv(H1)
+        L2 = L @ np.linalg.cholesky(0.5 * (C1 + C1.T))
+    except np.linalg.LinAlgError:
+        info.update(evaluations=count[0], hessian="not positive definite at the mode: the "
+                    "start covariance is kept")
+        return mode, cov, info
+
+    def g(v):
+        return f(u + np.linalg.solve(L, L2 @ v))
+
+    H2 = _fd_hessian(g, np.zeros(start.size), f0, step)
+    try:
+        C2 = np.linalg.inv(H2)
+        np.linalg.cholesky(0.5 * (C2 + C2.T))
+    except np.linalg.LinAlgError:
+        out = L2 @ L2.T
+        info.update(evaluations=count[0], hessian="finite differences (first pass only: the "
+                    "second was not positive definite)")
+        return mode, 0.5 * (out + out.T), info
+    out = L2 @ C2 @ L2.T
+    info.update(evaluations=count[0], hessian="finite differences")
+    return mode, 0.5 * (out + out.T), info
+
+
+def _initial_walkers(logpost, mean, cov, walkers, rng, evaluate):
+    n_p = mean.size
+    L = _chol(cov, "start_cov")
+    coords = mean + rng.standard_normal((walkers, n_p)) @ L.T
+    lp = evaluate(coords)
+    for _ in range(_REDRAW_ROUNDS):
+        bad = ~np.isfinite(lp)
+        if not np.any(bad):
+            return coords, lp
+        coords[bad] = mean + rng.standard_normal((int(bad.sum()), n_p)) @ L.T
+        lp[bad] = evaluate(coords[bad])
+    msg = getattr(logpost, "last_error", "")
+    raise ValueError(f"{int(np.sum(~np.isfinite(lp)))} of {walkers} starting walkers are "
+                     f"outside the support after {_REDRAW_ROUNDS} redraws"
+                     + (f" (last failure: {msg})" if msg else ""))
+
+
+def _read_scheme(backend) -> dict | None:
+    with backend.open() as f:
+        raw = f[backend.name].attrs.get(_SCHEME_ATTR)
+    if raw is None:
+        return None
+    return json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
+
+
+def _write_scheme(backend, scheme: dict) -> None:
+    with backend.open("a") as f:
+        f[backend.name].attrs[_SCHEME_ATTR] = json.dumps(scheme)
+
+
+def _moves_of(scheme: dict, custom):
+    if scheme["moves"] == "laplace":
+        return laplace_moves(np.array(scheme["proposal_cov"]), scheme["weights"])
+    if scheme["moves"] == "stretch":
+        return emcee.moves.StretchMove()
+    return custom
+
+
+def sample(
+    logpost,
+    *,
+    start_mean: np.ndarray,
+    start_cov: np.ndarray,
+    walkers: int,
+    steps: int,
+    seed: int | None,
+    backend_path: str | os.PathLike | None = None,
+    resume: bool = False,
+    pool=None,
+    vectorize: bool = False,
+    progress: bool = True,
+    max_steps: int | None = None,
+    tau_factor: float = 50.0,
+    names: list[str] | None = None,
+    moves="laplace",
+    transform="auto",
+    refine_start: bool = False,
+    max_rhat: float | None = None,
+    min_ess: float | None = None,
+) -> SampleResult:
+    """Sample ``logpost`` with emcee (module docstring for the scheme and the rules).
+
+    Parameters
+    ----------
+    logpost : callable
+        p (n_p,) → log π(p) (a :class:`~bayesupdate.sampling.likelihood.LogPosterior`).
+    start_mean : ndarray, shape (n_p,)
+        Centre of the starting walkers (the estimate p̂).
+    start_cov : ndarray, shape (n_p, n_p)
+        Their covariance in p (Eq. 36, Q̂_p); carried to the sampled coordinates.
+    walkers : int
+        Ensemble size (at least 2 n_p).
+    steps : int
+        Total steps per walker (counting steps already in a resumed backend; a
+        backend that already holds more is returned whole, without sampling).
+    seed : int or None
+        Seed of the starting draws and of emcee's generator (a resumed run
+        continues the generator stored in the backend).
+    backend_path : path, optional
+        HDF5 file for the chain (``emcee.backends.HDFBackend``).
+    resume : bool
+        Continue the chain in ``backend_path`` with the scheme recorded in it.
+        Without it an existing non-empty file is refused (never overwritten).
+    pool : int or object with ``map``, optional
+        Processes for parallel walkers, or an existing pool.
+    vectorize : bool
+        Evaluate the walkers with one call of ``logpost.batch`` (shape (n, n_p) →
+        (n,)), or of ``logpost`` itself when it has no ``batch``.
+    progress : bool
+        Show emcee's progress bar.
+    max_steps : int, optional
+        Keep running past ``steps`` until converged, up to this many steps.
+    tau_factor : float
+        Converged when the chain is at least ``tau_factor · max τ`` long.
+    names : list of str, optional
+        Parameter names (default: ``logpost.names``, else ``p0, p1, ...``).
+    moves : {"laplace", "stretch"} or list of (emcee move, weight)
+        The proposal scheme (module docstring).
+    transform : {"auto", "none"}, LogTransform or boolean mask
+        The sampled coordinates: ``auto`` logs the parameters that
+        ``logpost.positive`` declares positive (none when it has no such
+        attribute).
+    refine_start : bool
+        Start from the mode and Hessian of the density sampled
+        (:func:`laplace_at_mode`) instead of ``start_mean``, ``start_cov``
+        (ignored on resume: the recorded scheme is used).
+    max_rhat, min_ess : float, optional
+        Further convergence criteria: every split R̂ at most ``max_rhat``,
+        every bulk ESS at least ``min_ess``.
+
+    Returns
+    -------
+    SampleResult
+    """
+    t_start, c_start = time.perf_counter(), time.process_time()
+    mean = np.asarray(start_mean, dtype=float).ravel()
+    cov = np.asarray(start_cov, dtype=float)
+    n_p = mean.size
+    walkers, steps = int(walkers), int(steps)
+    if walkers < 2 * n_p:
+        raise ValueError(f"emcee needs at least 2 n_p = {2 * n_p} walkers, got {walkers}")
+    if steps < 1:
+        raise ValueError("steps must be at least 1")
+    if max_steps is not None and max_steps < steps:
+        raise ValueError("max_steps must be at least steps")
+    if vectorize and pool is not None:
+        raise ValueError("vectorize=True evaluates the ensemble in one call; it cannot use a pool")
+    if resume and backend_path is None:
+        raise ValueError("resume=True needs backend_path")
+    if isinstance(moves, str) and moves not in MOVES:
+        raise ValueError(f"unknown moves {moves!r}; use one of {', '.join(MOVES)} or a list "
+                         "of (emcee move, weight)")
+    if max_rhat is not None and not max_rhat > 1.0:
+        raise ValueError("max_rhat must be above 1")
+    if names is None:
+        names = list(getattr(logpost, "names", [f"p{j}" for j in range(n_p)]))
+    if len(names) != n_p:
+        raise ValueError(f"{len(names)} names for {n_p} parameters")
+    if cov.shape != (n_p, n_p) or not np.all(np.isfinite(cov)) or not np.all(np.isfinite(mean)):
+        raise ValueError(f"start_mean ({n_p},) and start_cov ({n_p}, {n_p}) must be finite "
+                         "(a NaN Eq. 36 covariance: use the Gauss-Newton one)")
+    tf = _resolve_transform(logpost, transform, n_p)
+    density = logpost if tf.is_identity else Unconstrained(logpost, tf)
+    moves_name = moves if isinstance(moves, str) else "custom"
+
+    own_pool = None
+    if isinstance(pool, int | np.integer) and not isinstance(pool, bool):
+        own_pool = _ChunkedPool(int(pool), density)
+        pool, fn = own_pool, _WorkerCall()
+    elif vectorize:
+        fn = getattr(density, "batch", density)
+    else:
+        fn = density
+
+    def evaluate(coords):
+        if vectorize:
+            return np.asarray(fn(coords), dtype=float)
+        mapper = pool.map if pool is not None else map
+        return np.array(list(mapper(fn, list(coords))), dtype=float)
+
+    try:
+        backend = None
+        done = 0
+        scheme = None
+        if backend_path is not None:
+            backend_path = os.fspath(backend_path)
+            backend = emcee.backends.HDFBackend(backend_path)
+            if backend.initialized and backend.iteration > 0:
+                if not resume:
+                    raise FileExistsError(
+                        f"{backend_path} already holds {backend.iteration} steps; pass "
+                        "resume=True to continue them or remove the file")
+                if backend.shape != (walkers, n_p):
+                    raise ValueError(f"{backend_path} holds {backend.shape} (walkers, n_p), "
+                                     f"the run asks for {(walkers, n_p)}")
+                done = backend.iteration
+                scheme = _read_scheme(backend) or {
+                    "moves": "stretch", "positive": [False] * n_p, "weights": [1.0],
+                    "start": "recorded before schemes were (stretch move in p)"}
+                if scheme["moves"] != moves_name:
+                    raise ValueError(f"{backend_path} was sampled with moves="
+                                     f"{scheme['moves']!r}, the run asks for {moves_name!r}")
+                if list(map(bool, scheme["positive"])) != tf.positive.tolist():
+                    raise ValueError(f"{backend_path} was sampled in other coordinates "
+                                     f"(log-transformed: {scheme['positive']}) than the run "
+                                     f"asks for ({tf.positive.tolist()})")
+        resumed_from = done
+        if done == 0:
+            mean_z, cov_z = tf.gaussian_to_z(mean, cov)
+            start_note = "the given (Laplace) mean and covariance"
+            if refine_start:
+                mean_z, cov_z, info = laplace_at_mode(density, mean_z, cov_z)
+                start_note = (f"mode and Hessian of the sampled density ({info['evaluations']} "
+                              f"evaluations, mode {info['shift']:.2f} start sd away; "
+                              f"{info['hessian']})")
+            _chol(cov_z, "start_cov")
+            scheme = {"moves": moves_name, "positive": tf.positive.tolist(),
+                      "weights": list(LAPLACE_WEIGHTS) if moves_name == "laplace" else
+                      [1.0] if moves_name == "stretch" else None,
+                      "proposal_mean": mean_z.tolist(), "proposal_cov": cov_z.tolist(),
+                      "start": start_note}
+            if backend is not None:
+                backend.reset(walkers, n_p)
+                _write_scheme(backend, scheme)
+        emcee_moves = _moves_of(scheme, moves)
+        sampler = emcee.EnsembleSampler(walkers, n_p, fn, pool=pool, backend=backend,
+                                        vectorize=vectorize, moves=emcee_moves)
+        if done == 0:
+            rng = np.random.default_rng(seed)
+            coords, lp = _initial_walkers(density, mean_z, cov_z, walkers, rng, evaluate)
+            emcee_seed = int(rng.integers(0, 2**32 - 1))
+            rstate = np.random.RandomState(emcee_seed).get_state()  # noqa: NPY002 (emcee's API)
+            state = emcee.State(coords, log_prob=lp, random_state=rstate)
+            sampler.run_mcmc(state, steps, progress=progress)
+        elif done < steps:
+            sampler.run_mcmc(None, steps - done, progress=progress)
+        n = sampler.iteration
+        status = _assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
+        while not status.met and max_steps is not None and n < max_steps:
+            target = int(min(max_steps, max(math.ceil(1.1 * status.needed),
+                                            n + max(100, n // 10))))
+            sampler.run_mcmc(None, target - n, progress=progress)
+            n = sampler.iteration
+            status = _assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
+        chain_z = sampler.get_chain()
+        log_prob = sampler.get_log_prob()
+        acc = np.asarray(sampler.acceptance_fraction, dtype=float)
+    finally:
+        if own_pool is not None:
+            own_pool.close()
+
+    chain = tf.to_p(chain_z)
+    if not tf.is_identity:
+        log_prob = log_prob - tf.log_jacobian(chain_z)
+    tau = status.tau
+    tau_max = _tau_max(tau)
+    if status.met:
+        reason = (f"converged: {n} steps >= {tau_factor:g} x max tau = "
+                  f"{tau_factor * tau_max:.0f}")
+        if max_rhat is not None:
+            reason += f", max R-hat {np.max(status.rhat):.4f} <= {max_rhat:g}"
+        if min_ess is not None:
+            reason += f", min ESS {np.min(status.ess):.0f} >= {min_ess:g}"
+    else:
+        where = (f"reached max_steps = {max_steps}" if max_steps is not None
+                 else f"after the requested {n} steps")
+        reason = (f"not converged ({where}): {'; '.join(status.failures)}; about "
+                  f"{status.needed} steps in total would do")
+    thin = max(1, int(np.min(tau) / 2)) if np.all(np.isfinite(tau)) else 1
+    scheme = {**scheme, "transform": tf.describe(names)}
+    return SampleResult(
+        names=list(names), chain=chain, log_prob=log_prob, acceptance_fraction=acc, tau=tau,
+        burn_in=status.burn_in, thin=thin, converged=status.met, reason=reason,
+        n_steps=int(n), rhat=status.rhat, ess=status.ess, ess_tail=status.ess_tail,
+        tau_factor=float(tau_factor), resumed_from=int(resumed_from),
+        backend_path=backend_path, wall_time=time.perf_counter() - t_start,
+        cpu_time=time.process_time() - c_start, needed_steps=int(status.needed),
+        max_rhat=max_rhat, min_ess=min_ess, scheme=scheme,
+    )
+
+
+def to_inference_data(result: SampleResult, logpost, laplace_mean, laplace_cov, test):
+    """The samples as an ``arviz.InferenceData``, with the Laplace approximation beside them.
+
+    Groups
+    ------
+    posterior
+        One variable per parameter, dims (chain = walker, draw), the steps after
+        the burn-in; attrs hold the run (steps, burn-in, τ, convergence, the
+        log-posterior description of ``logpost.describe()``).
+    sample_stats
+        ``lp``: log π of every posterior draw.
+    observed_data
+        ``frequencies_hz`` (test_mode), ``shapes`` (measured_dof, test_mode),
+        ``dofs`` (measured_dof) of ``test``; its noise model in attrs.
+    laplace
+        ``mean`` (parameter), ``cov`` (parameter, parameter_b) and ``std``
+        (parameter): the Laplace approximation N(p̂, Q̂_p) (Eq. 36).  A group of
+        its own, which ``to_netcdf`` / ``from_netcdf`` keep.
+
+    Parameters
+    ----------
+    result : SampleResult
+    logpost : LogPosterior or None
+        Described in the posterior attrs when it has ``describe()``.
+    laplace_mean : ndarray, shape (n_p,)
+    laplace_cov : ndarray, shape (n_p, n_p)
+    test : TestModes or None
+
+    Returns
+    -------
+    arviz.InferenceData
+    """
+    import arviz as az
+    import xarray as xr
+
+    names = list(result.names)
+    post = result.samples(flat=False)  # (draw, walker, n_p)
+    posterior = {n: post[:, :, j].T for j, n in enumerate(names)}
+    lp = result.log_prob[result.burn_in:].T
+    observed = None
+    dims = None
+    if test is not None:
+        observed = {"frequencies_hz": np.asarray(test.frequencies_hz, dtype=float),
+                    "shapes": np.asarray(test.shapes, dtype=float),
+                    "dofs": np.asarray(test.dofs, dtype=np.int64)}
+        dims = {"frequencies_hz": ["test_mode"], "shapes": ["measured_dof", "test_mode"],
+                "dofs": ["measured_dof"]}
+    attrs = {
+        "n_steps": int(result.n_steps), "burn_in": int(result.burn_in),
+        "tau": np.asarray(result.tau, dtype=float), "tau_factor": float(result.tau_factor),
+        "converged": int(result.converged), "reason": result.reason,
+        "acceptance_fraction": np.asarray(result.acceptance_fraction, dtype=float),
+        "sampler": _sampler_text(result.scheme),
+        "cpu_time_s": float(result.cpu_time),
+    }
+    if logpost is not None and hasattr(logpost, "describe"):
+        attrs.update({f"logpost_{k}": v for k, v in logpost.describe().items()})
+    with _walkers_as_chains():
+        idata = az.from_dict(posterior=posterior, sample_stats={"lp": lp},
+                             observed_data=observed, dims=dims)
+    idata.posterior.attrs.update(attrs)
+    mean = np.asarray(laplace_mean, dtype=float)
+    cov = np.asarray(laplace_cov, dtype=float)
+    if mean.shape != (len(names),) or cov.shape != (len(names),) * 2:
+        raise ValueError("laplace_mean must be (n_p,) and laplace_cov (n_p, n_p)")
+    laplace = xr.Dataset(
+        {"mean": ("parameter", mean), "cov": (("parameter", "parameter_b"), cov),
+         "std": ("parameter", np.sqrt(np.diag(cov)))},
+        coords={"parameter": names, "parameter_b": names},
+        attrs={"description": "Laplace approximation N(p_hat, Q_p_hat), Eq. 36"},
+    )
+    idata.add_groups({"laplace": laplace})
+    if test is not None:
+        noise = {}
+        if test.sigma_omega is not None:
+            noise["sigma_omega"] = float(test.sigma_omega)
+        if test.expected_mac is not None:
+            noise["expected_mac"] = float(test.expected_mac)
+        idata.observed_data.attrs.update(noise)
+    return idata
+
+
+def _sampler_text(scheme: dict) -> str:
+    """One line naming the moves and the sampled coordinates of a run."""
+    moves = scheme.get("moves", "stretch")
+    if moves == "laplace":
+        w = scheme.get("weights") or LAPLACE_WEIGHTS
+        text = (f"emcee.EnsembleSampler: GaussianMove (2.38^2/d x Laplace covariance) {w[0]:g}, "
+                f"DEMove {w[1]:g}, DESnookerMove {w[2]:g}")
+    elif moves == "stretch":
+        text = "emcee.EnsembleSampler (stretch move)"
+    else:
+        text = "emcee.EnsembleSampler (custom moves)"
+    return f"{text}; sampled in {scheme.get('transform', 'p')}; chains are walkers"

@@ -1,0 +1,115 @@
+"""The package's layering, read from the source (every import, lazy ones too).
+
+The core (fem, modal, testdata, kernel, estimate, sampling, discovery,
+experiments) never imports the edges (io, report, cli), and no module imports
+itself through others (no import cycle).  The graph is built with :mod:`ast`
+from the files, so a test module that imported the package could not hide an
+edge import behind an import that already happened.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "bayesupdate"
+CORE = {"fem", "modal", "testdata", "kernel", "estimate", "sampling", "discovery", "experiments"}
+EDGE = {"io", "report", "cli"}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def import_graph() -> dict[str, set[str]]:
+    """``{module: {bayesupdate modules it imports}}``, every import statement counted."""
+    modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        deps: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = package.split(".")
+                    base = base[: len(base) - (node.level - 1)]
+                    mod = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    mod = node.module or ""
+                # ``from pkg import sub`` imports the submodule when there is one
+                targets = [f"{mod}.{a.name}" if f"{mod}.{a.name}" in modules else mod
+                           for a in node.names]
+            for t in targets:
+                while t and t not in modules:
+                    t = t.rpartition(".")[0]
+                if t.startswith("bayesupdate") and t != name:
+                    deps.add(t)
+        graph[name] = deps
+    return graph
+
+
+def _layer(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 2 or (len(parts) == 2 and parts[1] in CORE | EDGE) else None
+
+
+def test_the_graph_sees_known_imports():
+    g = import_graph()
+    assert "bayesupdate.kernel.residual" in g["bayesupdate.estimate.update"]
+    assert "bayesupdate.estimate.update" in g["bayesupdate.cli.app"]  # a lazy import
+
+
+def test_core_never_imports_io_report_or_cli():
+    bad = sorted((m, d) for m, deps in import_graph().items() if _layer(m) in CORE
+                 for d in deps if _layer(d) in EDGE)
+    assert not bad, "core modules import the edges: " + ", ".join(f"{m} -> {d}" for m, d in bad)
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_cycle_finder_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_import_cycles():
+    cycles = _cycles(import_graph())
+    assert not cycles, "import cycles: " + "; ".join(" <-> ".join(c) for c in cycles)
