@@ -157,8 +157,8 @@ def main(argv=None) -> dict:
         cases[name] = (pm, test, est, cov, problem)
         out[name] = {}
         for b, prob in problems.items():
-            used = ("condensed" if prob._condensed(est.estimate, prob.weight(est.estimate))
-                    is not None else "dense" if prob.dense else "sparse")
+            used = ("condensed" if prob.uses_condensed(est.estimate)
+                    else "dense" if prob.dense else "sparse")
             print(f"  backend {b!r} (projection: {used}); load average "
                   f"{os.getloadavg()[0]:.2f}")
             for kind, opts in DENSITIES:

@@ -662,9 +662,8 @@ def _remap(mat: sp.csr_matrix | None, src: DofMap | None, dst: DofMap) -> sp.csr
     coo = sp.coo_matrix(mat)
     used = np.unique(np.concatenate([coo.row, coo.col]))
     new = np.full(src.n_dof, -1)
-    index = dst._index  # type: ignore[attr-defined]
     for k in used.tolist():
-        j = index.get(src.free[k])
+        j = dst.find(src.free[k])
         if j is None:
             raise EffectError(f"DOF {src.free[k][1]} of node {src.free[k][0]} of a candidate "
                               "is not in the model (an effect it relies on was removed)")
@@ -817,7 +816,7 @@ def _member_terms(el, geo, model: ParametricModel, fixed: Mapping[str, float]):
     owner: dict[str, object] = {}
     for spec in getattr(geo, "parameters", ()):
         try:
-            targets = geo._targets(spec)
+            targets = geo.targets(spec)
         except Exception:  # noqa: BLE001 - a spec naming nothing here is irrelevant
             continue
         if el.id in targets:
@@ -926,7 +925,7 @@ def _grid_keeps_mass(model: ParametricModel, el, end: int, C: np.ndarray, Me: np
 def _release_end(model: ParametricModel, el, geo, grid: int, components: str, cache, Mdiag):
     end = list(el.nodes).index(grid)
     Ke, Me, idx, C, dirs, k_ref, labels = _end_matrices(model, el, geo, end, components, cache)
-    if any((-(2 * el.id + end + 1), lab) in model.dofs._index for lab in labels):  # type: ignore
+    if any(model.dofs.has(-(2 * el.id + end + 1), lab) for lab in labels):
         raise EffectError(f"the end of member {el.id} at GRID {grid} is already released")
     if not _grid_keeps_mass(model, el, end, C, Me, idx, Mdiag):
         raise EffectError(f"GRID {grid} keeps no mass once member {el.id} is released")
@@ -1057,7 +1056,7 @@ class JointSpring(EffectKind):
             els = at.get(node, [])
             for el in els:
                 if _is_joint(el):
-                    out += self._spring(model, geo, node, el, seen)
+                    out += self.spring(model, geo, node, el, seen)
             members = [e for e in els if _is_member(e)]
             if not members:
                 continue
@@ -1066,7 +1065,8 @@ class JointSpring(EffectKind):
             out += self._releases(model, geo, node, members, cache, Mdiag, locations.fixed)
         return out
 
-    def _spring(self, model, geo, node, el, seen) -> list[Candidate]:
+    def spring(self, model, geo, node, el, seen) -> list[Candidate]:
+        """The joint-spring candidates of element ``el`` at ``node`` (``seen`` labels skipped)."""
         out = []
         if isinstance(el, ScalarSpring):
             rates = [("k", el.label)]
@@ -1306,7 +1306,7 @@ class MissingElement(EffectKind):
                 if d <= tol or d > radius or pair in connected or pair in seen:
                     continue
                 cand = (self._beam(model, geo, a, b, d, beams) if beams
-                        else self._bar(model, geo, a, b, d, ea_s))
+                        else self.bar(model, geo, a, b, d, ea_s))
                 if cand is not None:
                     seen.add(pair)
                     out.append(cand)
@@ -1347,7 +1347,8 @@ class MissingElement(EffectKind):
             scale=1.0, quantity=f"share of member {best.id}'s section", node=int(a),
             nodes=(lo, hi), reference=1.0, dofs=model.dofs)
 
-    def _bar(self, model, geo, a, b, length, ea_s) -> Candidate | None:
+    def bar(self, model, geo, a, b, length, ea_s) -> Candidate | None:
+        """The bar candidate of stiffness scale ``ea_s`` from node ``a`` to ``b`` (or None)."""
         e = (geo.nodes[b] - geo.nodes[a]) / length
         ee = np.outer(e, e)
         block = ea_s / length * np.block([[ee, -ee], [-ee, ee]])
@@ -1445,7 +1446,7 @@ def _hidden_joint(model: ParametricModel, loc: str, label: str, spec: str) -> Ca
     else:
         node = _ident(loc, spec, "node")
         els = [e for e in _elements_at(geo, node) if _is_joint(e)]
-    cands = [c for e in els for c in JointSpring()._spring(model, geo, e.nodes[0], e, set())
+    cands = [c for e in els for c in JointSpring().spring(model, geo, e.nodes[0], e, set())
              if c.dof == label]
     if len(cands) != 1:
         what = "no" if not cands else f"{len(cands)} ({', '.join(c.name for c in cands)}:)"
@@ -1550,7 +1551,7 @@ def parse_hide(text: str, model: ParametricModel) -> tuple[sp.csr_matrix | None,
         if a not in geo.nodes or b not in geo.nodes or a == b:
             raise InputError(f"--hide {spec!r}: nodes {a} and {b} must be two distinct nodes")
         length = float(np.linalg.norm(geo.nodes[b] - geo.nodes[a]))
-        cand = MissingElement()._bar(model, geo, a, b, length, 1.0) if length > 0 else None
+        cand = MissingElement().bar(model, geo, a, b, length, 1.0) if length > 0 else None
         if cand is None:
             raise InputError(f"--hide {spec!r}: no bar can join nodes {a} and {b}")
         return (ea * cand.dK).tocsr(), None, f"a bar of EA {ea:g} between nodes {a} and {b}"

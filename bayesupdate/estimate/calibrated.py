@@ -89,10 +89,6 @@ __all__ = [
     "residual_covariance_check",
 ]
 
-#: The caches of ResidualProblem that depend on the model and W only, never on
-#: the test data (private attributes: W, the parameters it was built at, the
-#: rigid-body modes, and W applied to every term of K(p), M(p)).
-_DATA_FREE_CACHES = ("_weight", "_weight_p", "_rigid", "_wterms", "_wterms_of")
 #: Default finite-difference step, in standard deviations of each data item.
 DEFAULT_H = 1e-2
 #: Relative finite-difference step in the parameters (``curvature="fd"``).
@@ -171,7 +167,7 @@ def rebind_problem(problem: ResidualProblem, test: TestModes) -> ResidualProblem
     Building W = K⁺ (a rigid-body eigen-solution and a factorization) costs
     more than an evaluation of the kernel on small models; it does not depend on
     the test data, so the new problem takes over ``problem``'s caches that
-    depend on the model and W only (:data:`_DATA_FREE_CACHES`; they are keyed
+    depend on the model and W only (:meth:`ResidualProblem.with_test`; they are keyed
     on the parameters W was built at or on W itself, so this is valid for every
     weighting).  Everything that depends on the data is computed afresh by the
     constructor.
@@ -188,13 +184,7 @@ def rebind_problem(problem: ResidualProblem, test: TestModes) -> ResidualProblem
     """
     if not np.array_equal(test.dofs, problem.test.dofs):
         raise ValueError("rebind_problem: the test data must have the same measured DOFs")
-    new = ResidualProblem(problem.model, test, weighting=problem.weighting,
-                          backend="dense" if problem.dense else "sparse",
-                          q_floor=problem.q_floor, weight_at=problem._weight_at)
-    for name in _DATA_FREE_CACHES:
-        if name in vars(problem):
-            setattr(new, name, getattr(problem, name))
-    return new
+    return problem.with_test(test)
 
 
 def _mode_gradients(ev: KernelEvaluation) -> np.ndarray:

@@ -80,6 +80,14 @@ class DofMap:
         """Number of free DOFs."""
         return len(self.free)
 
+    def has(self, node: int, label: str) -> bool:
+        """True when the DOF ``label`` at ``node`` is free in the model."""
+        return (int(node), label) in self._index  # type: ignore[attr-defined]
+
+    def find(self, key: tuple[int, str]) -> int | None:
+        """Global index of the free DOF ``key = (node, label)``, or None."""
+        return self._index.get(key)  # type: ignore[attr-defined]
+
     def __len__(self) -> int:
         return len(self.free)
 

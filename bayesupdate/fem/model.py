@@ -214,7 +214,7 @@ class Model:
             raise ModelError(f"duplicate parameter name {name!r}")
         spec = ParameterSpec(name, prop, tuple(int(e) for e in elements), group, initial,
                              prior_cov, description)
-        self._targets(spec)  # raises if it names no element or property
+        self.targets(spec)  # raises if it names no element or property
         self.parameters.append(spec)
         return spec
 
@@ -226,7 +226,8 @@ class Model:
         """Ids of the elements in a group."""
         return [e.id for e in self.elements.values() if e.group == name]
 
-    def _targets(self, spec: ParameterSpec) -> list[int]:
+    def targets(self, spec: ParameterSpec) -> list[int]:
+        """Ids of the elements a parameter spec scales (raises if it names none)."""
         if spec.elements:
             unknown = [e for e in spec.elements if e not in self.elements]
             if unknown:
@@ -270,7 +271,7 @@ class Model:
         # Which parameter scales which (element, property).
         owner: dict[tuple[int, str], int] = {}
         for j, spec in enumerate(self.parameters):
-            for e in self._targets(spec):
+            for e in self.targets(spec):
                 for prop in spec.props():
                     if prop in self.elements[e].property_names():
                         if (e, prop) in owner:

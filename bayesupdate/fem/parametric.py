@@ -152,7 +152,8 @@ class ParametricModel:
 
     # --------------------------------------------------------------- matrices
     @staticmethod
-    def _coef(key: tuple[int, ...], p: np.ndarray) -> float:
+    def coefficient(key: tuple[int, ...], p: np.ndarray) -> float:
+        """The coefficient ∏_j p_j (j in ``key``) of the term ``key`` at p."""
         c = 1.0
         for j in key:
             c *= p[j]
@@ -163,11 +164,11 @@ class ParametricModel:
             cache = self._dense(terms)
             out = np.zeros((self.n_dof, self.n_dof))
             for key, mat in cache.items():
-                out += self._coef(key, p) * mat
+                out += self.coefficient(key, p) * mat
             return out
         out = sp.csr_matrix((self.n_dof, self.n_dof))
         for key, mat in terms.items():
-            out = out + self._coef(key, p) * mat
+            out = out + self.coefficient(key, p) * mat
         return out.tocsr()
 
     def _derivative(self, terms: Mapping, p: np.ndarray, j: int, dense: bool):
@@ -178,7 +179,7 @@ class ParametricModel:
                 continue
             rest = list(key)
             rest.remove(j)
-            out = out + self._coef(tuple(rest), p) * mat
+            out = out + self.coefficient(tuple(rest), p) * mat
         return out if dense else sp.csr_matrix(out)
 
     def _dense(self, terms: Mapping) -> dict:

@@ -184,8 +184,8 @@ class CondensedPlan:
         rows, cols = np.concatenate(rows), np.concatenate(cols)
         self.bb_rowsum = sp.csr_matrix((np.ones(rows.size), (rows, cols)),
                                        shape=(self.n_o, self.L))
-        self.VK = np.array([self._extract(mat.toarray()) for _, mat in kterms]).reshape(-1, self.L)
-        self.VM = np.array([self._extract(mat.toarray()) for _, mat in mterms]).reshape(-1, self.L)
+        self.VK = np.array([self.extract(mat.toarray()) for _, mat in kterms]).reshape(-1, self.L)
+        self.VM = np.array([self.extract(mat.toarray()) for _, mat in mterms]).reshape(-1, self.L)
         self.sparse_groups = [i for i, g in enumerate(self.groups) if not g.full]
         self.full_groups = [i for i, g in enumerate(self.groups) if g.full]
         n_m = self.n_m
@@ -214,7 +214,7 @@ class CondensedPlan:
             groups.append(_Group(opos, o[opos], cols, bool(full)))
         return groups
 
-    def _extract(self, A: np.ndarray) -> np.ndarray:
+    def extract(self, A: np.ndarray) -> np.ndarray:
         """The entries of a dense (n, n) matrix in the flat layout, shape (L,)."""
         m = self.m
         parts = [A[np.ix_(m, m)].ravel()]
@@ -252,7 +252,7 @@ class CondensedPlan:
         if self._k_idx is not None:
             pe = np.concatenate(([1.0], p))
             return pe[self._k_idx], pe[self._m_idx]
-        coef = self.model._coef
+        coef = self.model.coefficient
         return (np.array([coef(key, p) for key in self.k_keys]),
                 np.array([coef(key, p) for key in self.m_keys]))
 
@@ -287,6 +287,10 @@ class CondensedPlan:
         return out
 
     # -------------------------------------------------------------- weights
+    def forget_weight(self) -> None:
+        """Drop the kept W data (W = K(p)⁺ changes with p when it is updated)."""
+        self._weight_cache = None
+
     def weight_data(self, problem, w: Weight) -> _WeightData:
         """What the condensed kernel needs of W (kept while W is the same object)."""
         if self._weight_cache is not None and self._weight_cache[0] is w:
@@ -317,10 +321,10 @@ class _WeightData:
             WKm = [mat[:, m].toarray() for mat in problem.model.stiffness_terms.values()]
             WM = [mat.toarray() for mat in problem.model.mass_terms.values()]
         else:
-            at = problem._weight_p
+            at = problem.weight_point
             K = problem.model.stiffness(at)
             M = problem.model.mass(at)
-            rigid = problem._rigid if problem._rigid is not None else np.zeros((n, 0))
+            rigid = problem.rigid_modes if problem.rigid_modes is not None else np.zeros((n, 0))
             self.n_r = rigid.shape[1]
             self.R = np.asarray(M @ rigid) if self.n_r else np.zeros((n, 0))
             if w.kind == "mass-flexibility":
@@ -335,14 +339,14 @@ class _WeightData:
             Kd = K.toarray()
             zero = np.zeros((self.n_r, self.n_r))
             self._B = np.block([[Kd, self.R], [self.R.T, zero]]) if self.n_r else Kd
-            kw = plan._extract(Kd)
+            kw = plan.extract(Kd)
             self.kw_mm, self.kw_bb, self.kw_bm = plan.split(kw)
             # the unmeasured rows of K_W and R in block order (rows and columns), so
             # that f_o = K_W,o v + R_o b is one product over all blocks and modes
             rows_o = plan.perm[plan.n_m:]
             self.kw_o = np.ascontiguousarray(Kd[np.ix_(rows_o, plan.perm)])
             self.R_o = np.ascontiguousarray(self.R[rows_o])
-            W = self._W = w.dense
+            W = self.W = w.dense
             if self.held:
                 WKm = [np.asarray((mat[:, m].T @ W.T).T)
                        for mat in problem.model.stiffness_terms.values()]
@@ -396,7 +400,7 @@ class CondensedFactor:
         self.plan, self.problem, self.w, self.p = plan, problem, w, p
         self.lam = lam = problem.lam
         if problem.weighting == "flexibility-updated":
-            plan._weight_cache = None
+            plan.forget_weight()
         self.wd = wd = plan.weight_data(problem, w)
         ck, cm = plan.coefficients(p)
         self._ck, self._cm = ck, cm
@@ -580,7 +584,7 @@ class CondensedFactor:
             self._WM = (self._cm @ wd.WM_terms).reshape(n, n)
         else:
             K, M = self.problem.model.stiffness(p), self.problem.model.mass(p)
-            W = wd._W
+            W = wd.W
             self._WKm = np.asarray((K[:, plan.m].T @ W.T).T)
             self._WM = np.asarray((M.T @ W.T).T)
 
@@ -635,7 +639,7 @@ class CondensedFactor:
     def dense_stack(self, q: np.ndarray):
         """The dense normal-equation projector (:class:`.dense.DenseStack`)."""
         if self._dense is None:
-            WK, WM = self.problem._weighted_dense(self.w, self.p)
+            WK, WM = self.problem.weighted_dense(self.w, self.p)
             self._dense = WK[None] - self.lam[:, None, None] * WM[None]
         return DenseStack(self._dense, q, self.plan.m, self.plan.o)
 

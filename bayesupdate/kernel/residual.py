@@ -440,6 +440,55 @@ class ResidualProblem:
         """Number of parameters."""
         return self.model.n_params
 
+    @property
+    def weight_at(self) -> np.ndarray:
+        """The parameters a held W is formed at (the model's initial values by default)."""
+        return self._weight_at
+
+    @property
+    def weight_point(self) -> np.ndarray | None:
+        """The parameters the cached W was formed at (None before the first evaluation)."""
+        return self._weight_p
+
+    @property
+    def rigid_modes(self) -> np.ndarray | None:
+        """The rigid-body modes Φ_r, shape (n_dof, n_r), once a weighting has needed them."""
+        return self._rigid
+
+    #: Caches that depend on the model and W only (keyed on the parameters W was
+    #: built at or on W itself), shared by :meth:`with_test`.
+    _DATA_FREE_CACHES = ("_weight", "_weight_p", "_rigid", "_wterms", "_wterms_of")
+
+    def with_test(self, test: TestModes) -> ResidualProblem:
+        """The same model and W for other test data at the same measured DOFs.
+
+        Building W = K⁺ (a rigid-body eigen-solution and a factorization) costs
+        more than an evaluation of the kernel on small models; it does not
+        depend on the test data, so the new problem takes over this one's caches
+        that depend on the model and W only (valid for every weighting: they
+        are keyed on the parameters W was built at or on W itself).  Everything
+        that depends on the data is computed afresh by the constructor.  The
+        backend is this problem's resolved one (``"dense"`` or ``"sparse"``).
+
+        Parameters
+        ----------
+        test : TestModes
+            Same measured DOFs as ``self.test``.
+
+        Returns
+        -------
+        ResidualProblem
+        """
+        if not np.array_equal(test.dofs, self.test.dofs):
+            raise ValueError("with_test: the test data must have the same measured DOFs")
+        new = ResidualProblem(self.model, test, weighting=self.weighting,
+                              backend="dense" if self.dense else "sparse",
+                              q_floor=self.q_floor, weight_at=self._weight_at)
+        for name in self._DATA_FREE_CACHES:
+            if name in vars(self):
+                setattr(new, name, getattr(self, name))
+        return new
+
     def weight(self, p: np.ndarray) -> Weight:
         """The weighting operator for an evaluation at ``p`` (cached)."""
         at = p if self.weighting == "flexibility-updated" else self._weight_at
@@ -495,7 +544,7 @@ class ResidualProblem:
             M, make = None, cf.stack  # W M: cf.WM, formed only if Eq. 34 needs it
             weighted_measured_columns = cf.weighted_measured_columns
         elif dense:
-            WK, WM = self._weighted_dense(w, p)
+            WK, WM = self.weighted_dense(w, p)
             M = WM  # only W M enters the Eq. 34 variances
             WZ = WK[None] - lam[:, None, None] * WM[None]
             split = (WZ[:, :, m], WZ[:, :, o])
@@ -592,6 +641,10 @@ class ResidualProblem:
         WMphi = wm(phi).T
         return self._floor(s2 * np.einsum("kij,kij->ki", WZP, WZP) + ql * WMphi**2)
 
+    def uses_condensed(self, p: np.ndarray) -> bool:
+        """True when an evaluation at ``p`` without the Jacobian takes the condensed path."""
+        return self._condensed(p, self.weight(p)) is not None
+
     def _condensed(self, p: np.ndarray, w: Weight) -> CondensedFactor | None:
         """The condensed kernel's factor at ``p``, or None where it does not apply.
 
@@ -611,7 +664,7 @@ class ResidualProblem:
             return None
         return CondensedFactor(plan, self, w, p)
 
-    def _weighted_dense(self, w: Weight, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def weighted_dense(self, w: Weight, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """W K(p) and W M(p) as dense arrays, from W applied once to every term.
 
         K and M are polynomials in p with fixed term matrices, so with W held
@@ -627,7 +680,7 @@ class ResidualProblem:
                 for tag, terms in (("K", self.model.stiffness_terms),
                                    ("M", self.model.mass_terms))}
             self._wterms_of = w
-        coef = self.model._coef
+        coef = self.model.coefficient
         out = []
         for tag in ("K", "M"):
             acc = np.zeros((self.model.n_dof, self.model.n_dof))
