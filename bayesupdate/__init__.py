@@ -2,8 +2,66 @@
 
 The method is K. Alvin, "Finite Element Model Update via Bayesian Estimation and
 Minimization of Dynamic Residuals", AIAA Journal 35(5), 1997.
+
+The names below are the public API, one import away (``import bayesupdate as
+bu; bu.update(...)``).  They are loaded when first used, so that importing the
+package stays cheap and the heavy readers (pyNastran, pyuff) load only when
+called.  The folders follow the pipeline: ``fem`` → ``modal`` → ``testdata`` →
+``kernel`` → ``estimate`` → ``sampling`` / ``discovery`` / ``experiments`` (the
+core), and ``io``, ``report``, ``cli`` at the edge.
 """
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+#: Public name -> the module that defines it.
+_API = {
+    # fem: models and their parameters
+    "Model": "fem.model", "ParametricModel": "fem.parametric", "Parameter": "fem.parametric",
+    "example": "fem.examples", "measured_dofs": "fem.examples",
+    # modal: eigen-solution and correlation
+    "solve_modes": "modal.eigen", "mac": "modal.correlation", "pair_modes": "modal.correlation",
+    "correlation_table": "modal.correlation",
+    # testdata: the test-modes container, noise models, synthetic data, sensor units
+    "TestModes": "testdata.modes", "simulate": "testdata.synthetic",
+    "draw_noisy_modes": "testdata.synthetic", "to_sensor_units": "testdata.units",
+    # kernel, estimate
+    "ResidualProblem": "kernel.residual", "update": "estimate.update",
+    "UpdateResult": "estimate.results", "sandwich_covariance": "estimate.calibrated",
+    # sampling
+    "LogPosterior": "sampling.likelihood", "sample": "sampling.sample",
+    "laplace_approximation": "sampling.laplace", "compare": "sampling.compare",
+    "compare_laplace_mcmc": "sampling.compare",
+    "format_comparison_table": "sampling.compare",
+    # discovery, experiments
+    "discover": "discovery.discover", "localize": "discovery.localize",
+    "run_montecarlo": "experiments.montecarlo",
+    # io (the edge)
+    "read_bdf_model": "io.nastran.read", "read_uff_modes": "io.uff",
+    "write_uff_modes": "io.uff", "read_test_json": "io.jsonio", "write_test_json": "io.jsonio",
+    "load_case_any": "io.casefile.read", "read_case_file": "io.casefile.read",
+}
+
+__all__ = ["__version__", "data_dir", *sorted(_API)]
+
+
+def data_dir() -> Path:
+    """The shipped data: ``ladder.bdf``, ``ladder_test.uff`` and ``ladder.toml``."""
+    return Path(__file__).parent / "data"
+
+
+def __getattr__(name: str):
+    """Load a public name from its module on first use (PEP 562)."""
+    if name in _API:
+        value = getattr(importlib.import_module(f".{_API[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'bayesupdate' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))

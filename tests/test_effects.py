@@ -26,10 +26,10 @@ from bayesupdate.discovery.effects import (
     element_matrix,
     generate_candidates,
     local_mass,
-    parse_hide,
     register_effect,
     total_mass,
 )
+from bayesupdate.discovery.hide import parse_hide
 from bayesupdate.errors import InputError
 from bayesupdate.fem import Beam3D, Model, Spring6
 from bayesupdate.fem.examples import (

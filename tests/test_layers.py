@@ -4,7 +4,8 @@ The core (fem, modal, testdata, kernel, estimate, sampling, discovery,
 experiments) never imports the edges (io, report, cli), and no module imports
 itself through others (no import cycle).  The graph is built with :mod:`ast`
 from the files, so a test module that imported the package could not hide an
-edge import behind an import that already happened.
+edge import behind an import that already happened.  Imports under ``if
+TYPE_CHECKING:`` (annotations only) never run and are not counted.
 """
 
 from __future__ import annotations
@@ -31,7 +32,13 @@ def import_graph() -> dict[str, set[str]]:
     for name, path in modules.items():
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
         deps: set[str] = set()
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        tree = ast.parse(path.read_text(), str(path))
+        typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
+                       and isinstance(block.test, ast.Name) and block.test.id == "TYPE_CHECKING"
+                       for stmt in block.body for n in ast.walk(stmt)}
+        for node in ast.walk(tree):
+            if id(node) in typing_only:
+                continue
             targets: list[str] = []
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]

@@ -79,7 +79,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..testdata.units import rotation_scale, scale_rotations
+from ..testdata.units import rotation_scale, to_sensor_units
 
 __all__ = [
     "DEMO_SEED", "LADDER_TRUTH", "LADDER_SIGMA_OMEGA", "LADDER_EXPECTED_MAC",
@@ -279,11 +279,7 @@ def sensor_units(spec, rotation_length: float = ROTATION_LENGTH):
     -------
     CaseSpec
     """
-    pm = spec.model
-    s = rotation_scale(pm.dofs, float(rotation_length))
-    model = scale_rotations(pm, rotation_length)
-    test = replace(spec.test, shapes=spec.test.shapes * s[spec.test.dofs][:, None],
-                   meta={**spec.test.meta, "rotation_length": float(rotation_length)})
+    model, test = to_sensor_units(spec.model, spec.test, rotation_length)
     note = f"rotations in sensor units (x {rotation_length:g})"
     return replace(spec, model=model, test=test,
                    description=f"{spec.description}; {note}" if spec.description else note)

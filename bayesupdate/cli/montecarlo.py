@@ -63,10 +63,10 @@ def _hidden_effect(args, model: ParametricModel):
 
     Returns ``(extra_stiffness, extra_mass)``, sparse ``(n_dof, n_dof)`` or None.
     Each ``--hide KIND:LOCATION:VALUE`` (syntax in
-    :func:`bayesupdate.discovery.effects.parse_hide`) adds an effect the case's model
+    :func:`bayesupdate.discovery.hide.parse_hide`) adds an effect the case's model
     lacks; without any the truth model is the case's model.
     """
-    from ..discovery.effects import parse_hide
+    from ..discovery.hide import parse_hide
 
     extra_k = extra_m = None
     for text in getattr(args, "hide", None) or ():

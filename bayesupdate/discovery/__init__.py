@@ -1,4 +1,9 @@
 """Finding the effect a model lacks.
 
-Effect kinds, localization (Eq. 7), evidence and the discovery workflow.
+Effect kinds and their registry (:mod:`.effects`, the built-in kinds in
+:mod:`.kinds`, registered here on import), their matrices (:mod:`.matrices`),
+hidden effects for synthetic tests (:mod:`.hide`), localization (Eq. 7),
+evidence and the discovery workflow.
 """
+
+from . import kinds  # noqa: F401  (registers the built-in effect kinds)

@@ -89,7 +89,7 @@ from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
 from ..modal.eigen import ModalError, solve_modes
 from ..testdata.modes import TestModes
-from .effects import EFFECTS, Candidate, EffectError, Locations, generate_candidates, parse_hide
+from .effects import EFFECTS, Candidate, EffectError, Locations, generate_candidates
 from .evidence import (
     CandidateScore,
     FitTest,
@@ -102,6 +102,7 @@ from .evidence import (
     modal_state,
     score_candidates,
 )
+from .hide import parse_hide
 from .localize import Localization, localize
 
 __all__ = [

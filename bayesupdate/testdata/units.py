@@ -23,8 +23,9 @@ import scipy.sparse as sp
 
 from ..fem.dofs import DofMap
 from ..fem.parametric import ParametricModel
+from .modes import TestModes
 
-__all__ = ["rotation_scale", "scale_rotations"]
+__all__ = ["rotation_scale", "scale_rotations", "to_sensor_units"]
 
 
 def rotation_scale(dofs: DofMap, length: float) -> np.ndarray:
@@ -64,3 +65,35 @@ def scale_rotations(model: ParametricModel, length: float) -> ParametricModel:
     return ParametricModel(model.dofs, model.parameters, scaled(model.stiffness_terms),
                            scaled(model.mass_terms), model.name, model.geometry,
                            model.element_dofs)
+
+
+def to_sensor_units(model: ParametricModel, test: TestModes,
+                    length: float) -> tuple[ParametricModel, TestModes]:
+    """A model and its test data with every rotation θ written as ℓ θ.
+
+    K ↦ S⁻¹ K S⁻¹, M ↦ S⁻¹ M S⁻¹ (every parameter term) and φ_m ↦ S φ_m with
+    S = diag(ℓ at rotations, 1 elsewhere): the same eigenvalues and parameters,
+    and mode shapes in which the isotropic noise of Eq. A2 is the physical one.
+
+    Parameters
+    ----------
+    model : ParametricModel
+    test : TestModes
+        Measured at DOFs of ``model``.
+    length : float
+        ℓ, in the model's length unit (> 0).
+
+    Returns
+    -------
+    model : ParametricModel
+    test : TestModes
+        Shapes ``(n_meas, n_modes)`` times S at the measured DOFs;
+        ``meta["rotation_length"]`` records ℓ.
+    """
+    from dataclasses import replace
+
+    s = rotation_scale(model.dofs, float(length))
+    scaled = scale_rotations(model, length)
+    new = replace(test, shapes=test.shapes * s[test.dofs][:, None],
+                  meta={**test.meta, "rotation_length": float(length)})
+    return scaled, new
