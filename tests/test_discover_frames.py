@@ -37,7 +37,8 @@ from bayesupdate.discovery.discover import (
     format_report,
 )
 from bayesupdate.discovery.effects import Locations, generate_candidates
-from bayesupdate.discovery.evidence import ModalData, modal_state, score_candidates
+from bayesupdate.discovery.evidence import ModalData, modal_state
+from bayesupdate.discovery.scoring import score_candidates
 from bayesupdate.io.nastran import read_bdf_model
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.testdata import draw_noisy_modes

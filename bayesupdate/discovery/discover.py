@@ -91,7 +91,6 @@ from ..modal.eigen import ModalError, solve_modes
 from ..testdata.modes import TestModes
 from .effects import EFFECTS, Candidate, EffectError, Locations, generate_candidates
 from .evidence import (
-    CandidateScore,
     FitTest,
     ModalData,
     ModalProblem,
@@ -100,10 +99,10 @@ from .evidence import (
     log_evidence,
     modal_objective,
     modal_state,
-    score_candidates,
 )
 from .hide import parse_hide
 from .localize import Localization, localize
+from .scoring import CandidateScore, score_candidates
 
 __all__ = [
     "APPENDIX_SIGMA_OMEGA",

@@ -1,0 +1,593 @@
+"""Scoring candidate effects: the score test, reduced-basis screens and the refined fits.
+
+Each candidate is screened cheaply on the current model's modal state
+(:mod:`.evidence`), the promising ones are refined by a fit, and their log-evidence
+gain is what :func:`~bayesupdate.discovery.discover.discover` ranks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..estimate.eigensens import (
+    EigensensitivityError,
+)
+from ..estimate.update import prior_precision
+from ..modal.eigen import ModalError, solve_modes
+from ..testdata.modes import TestModes
+from .effects import Candidate
+from .evidence import (
+    _RIGID_TOL,
+    CLOSE_GAP,
+    SCREEN_MAC,
+    ModalData,
+    ModalProblem,
+    ModalState,
+    RobustFit,
+    _as_data,
+    _dense_ok,
+    _paired_fit,
+    modal_state,
+)
+
+__all__ = ["CandidateScore", "score_candidates"]
+
+
+@dataclass
+class CandidateScore:
+    """A scored candidate.
+
+    Attributes
+    ----------
+    candidate : Candidate
+    linear_gain : float
+        Screening score: log-evidence gain of one Gauss–Newton step (score
+        test), or of the lift screen for an unmatched mode, whichever is larger.
+    step : float
+        That step of the candidate parameter from its no-effect value.
+    log_evidence_gain : float or None
+        Laplace gain after the fit with the candidate (None if not refined,
+        −inf if the fit failed or the candidate was disqualified).
+    estimate, std : float
+        The candidate parameter and its posterior std (NaN if not refined).
+    state : ModalState or None
+        The current model with the candidate, fitted.
+    note : str
+        Why a refinement failed or the candidate was disqualified.
+    disqualified : bool
+        The estimate left the kind's physical range.
+    """
+
+    candidate: Candidate
+    linear_gain: float
+    step: float = 0.0
+    log_evidence_gain: float | None = None
+    estimate: float = math.nan
+    std: float = math.nan
+    state: ModalState | None = None
+    note: str = ""
+    disqualified: bool = False
+    lift_value: float | None = None
+    magnitude: float = -math.inf
+    secant_gain: float = -math.inf
+    secant_value: float = math.nan
+
+    @property
+    def value(self) -> float:
+        """Physical value of the estimate (multiplier, mass, stiffness, fixity ...)."""
+        return self.candidate.value(self.estimate)
+
+    @property
+    def score(self) -> float:
+        """The refined gain if there is one, else the screening score."""
+        return self.linear_gain if self.log_evidence_gain is None else self.log_evidence_gain
+
+    @property
+    def qualified(self) -> bool:
+        """Refined, within its bounds, with a finite gain."""
+        return (self.log_evidence_gain is not None and not self.disqualified
+                and np.isfinite(self.log_evidence_gain))
+
+
+def _screen_mask(fit: RobustFit, data: ModalData) -> np.ndarray:
+    """Rows of the stacked residual kept by the score test (close modes: eigenvalue only)."""
+    n_t, n_m = data.n_modes, data.m.size
+    keep = np.ones((n_t, 1 + n_m))
+    f = np.sqrt(np.maximum(fit.eigenvalues, 0.0))
+    for i, j in enumerate(fit.pairing):
+        if j < 0:
+            continue
+        others = np.delete(f, j)
+        if others.size and np.min(np.abs(others - f[j])) < CLOSE_GAP * f[j]:
+            keep[i, 1:] = 0.0
+    return keep.ravel()
+
+
+def _screen(state: ModalState, candidates: Sequence[Candidate],
+            problem: ModalProblem | None = None) -> list[CandidateScore]:
+    """Score test of every candidate: Schur-complement Gauss–Newton gain at the current fit.
+
+    The shape rows of a test mode whose model partner lies within
+    :data:`CLOSE_GAP` (relative frequency) of another model mode are left
+    out: there a tiny change rotates the pair, and those derivatives would
+    swamp every candidate's column (the eigenvalue rows stay).
+    """
+    model, fit = state.model, state.fit
+    data = state.data
+    problem = problem or ModalProblem(model, data)
+    if fit.jac is None:
+        problem.jacobian(fit)
+    keep = _screen_mask(fit, data)
+    r, J = fit.residual * keep, fit.jac * keep[:, None]
+    prec, _ = prior_precision(model)
+    p = state.estimate
+    A = J.T @ J + np.diag(prec)
+    g = J.T @ r + prec * (p - model.initial)
+    Jc = problem.columns(fit, [c.screen_dK for c in candidates],
+                         [c.screen_dM for c in candidates]) * keep[:, None]
+    try:
+        Ainv_h = np.linalg.solve(A, J.T @ Jc)
+        Ainv_g = np.linalg.solve(A, g)
+    except np.linalg.LinAlgError:
+        Ainv_h, Ainv_g = np.zeros((p.size, len(candidates))), np.zeros(p.size)
+    hc = J.T @ Jc
+    jj = np.einsum("ij,ij->j", Jc, Jc)
+    jr = Jc.T @ r
+    out = []
+    for k, c in enumerate(candidates):
+        gauss = c.gaussian_prior
+        pc = 1.0 / c.prior_std**2 if gauss else 0.0
+        s = float(jj[k] + pc - hc[:, k] @ Ainv_h[:, k])
+        gt = float(jr[k] + pc * (c.screen_zero - c.initial) - hc[:, k] @ Ainv_g)
+        if not (s > 0 and np.isfinite(s) and np.isfinite(gt)):
+            out.append(CandidateScore(c, -math.inf, note="no sensitivity"))
+            continue
+        step = -gt / s
+        mag = 0.5 * gt**2 / s
+        if not c.screen_sign_ok(step):
+            out.append(CandidateScore(c, -math.inf, step, note="would leave its bounds",
+                                      magnitude=mag))
+            continue
+        if gauss:
+            gain = 0.5 * gt**2 / s + 0.5 * math.log(pc / s) + c.log_prior_normalizer()
+        else:  # a share prior: its density and its width (as for a release's compliance)
+            gain = (0.5 * gt**2 / s - 0.5 * math.log(s + c.evidence_precision(step))
+                    + c.screen_log_prior(step))
+        out.append(CandidateScore(c, float(gain), float(step), magnitude=mag))
+    return out
+
+
+def _lift_screen(state: ModalState, candidates: Sequence[Candidate],
+                 scores: list[CandidateScore]) -> None:
+    """Score candidates on unmatched test modes near the model's rigid-body modes.
+
+    A stiffness p ΔK added to a model with rigid-body modes Φ_R lifts them to
+    the eigenpairs of p Φ_Rᵀ ΔK Φ_R (first order, Φ_Rᵀ M Φ_R = I).  For each
+    unmatched test mode the lifted shape of largest MAC gives its predicted χ²
+    (shape part; the value p puts it at the test frequency), and a gain
+    ½ (c_u − χ²) when that is below c_u.  Updates ``scores`` in place.
+    """
+    fit, data, model = state.fit, state.data, state.model
+    unmatched = fit.unmatched
+    if not unmatched:
+        return
+    try:
+        sol = solve_modes(model.stiffness(state.estimate), model.mass(state.estimate), 1)
+    except ModalError:
+        return
+    R = sol.rigid_shapes
+    if R.shape[1] == 0:
+        return
+    Rm = R[data.m]
+    for k, c in enumerate(candidates):
+        dK = c.screen_dK
+        if dK is None or c.multiplier or dK.nnz == 0:
+            continue
+        A = R.T @ (dK @ R)
+        A = 0.5 * (A + A.T)
+        w, y = np.linalg.eigh(A)
+        best = None
+        for lam_c, v in zip(w, y.T):
+            if lam_c <= 1e-12 * max(1.0, float(np.abs(w).max())):
+                continue
+            a = Rm @ v
+            aa = float(a @ a)
+            if aa <= 0:
+                continue
+            for i in unmatched:
+                t = data.t[:, i]
+                mac = float(a @ t) ** 2 / aa
+                chi2 = (1.0 - mac) / data.s_phi[i] ** 2
+                gain = 0.5 * (data.c_u[i] - chi2)
+                value = data.lam_t[i] / lam_c
+                if gain > 0 and (best is None or gain > best[0]):
+                    best = (gain, value)
+        if best is not None and best[0] > scores[k].linear_gain:
+            scores[k] = CandidateScore(c, float(best[0]), float(best[1] - c.zero),
+                                       note="lifts a rigid-body mode to an unmatched test mode",
+                                       lift_value=float(best[1]),
+                                       magnitude=max(scores[k].magnitude, float(best[0])))
+
+
+class _Reanalysis:
+    """Modes of K + ΔK, M + ΔM for local changes ΔK, ΔM, by Rayleigh–Ritz.
+
+    The basis: the state's lowest modes (rigid-body modes included, so that a
+    lifted one is seen) and the static corrections (K − σM)⁻¹ E at the DOFs
+    the change touches (E: their unit vectors), M-orthonormalized against the
+    modes — the classical modal-plus-residual-flexibility reanalysis, exact
+    for a change of rank ≤ the corrections when every mode is kept, accurate
+    to O((λ/λ_cut)²) otherwise.
+    """
+
+    def __init__(self, state: ModalState, n_extra_modes: int = 4, n_more: int = 16):
+        model, data = state.model, state.data
+        p = state.estimate
+        self.data = data
+        self.n_candidates = data.n_modes + n_extra_modes
+        self.n_solve = self.n_candidates + 1
+        self.dense = _dense_ok(model)
+        n = model.n_dof
+        if self.dense:
+            K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
+            lam, phi = sla.eigh(K, M, check_finite=False)
+        else:
+            K, M = model.stiffness(p).tocsc(), model.mass(p).tocsc()
+            sol = solve_modes(K, M, min(self.n_solve + n_more, n - 7))
+            lam = np.concatenate([np.zeros(sol.n_rigid), sol.eigenvalues])
+            phi = np.hstack([sol.rigid_shapes, sol.shapes])
+        ref = lam[:min(lam.size, self.n_solve + 10)]
+        self.thresh = _RIGID_TOL * float(np.max(np.abs(ref)))
+        n_rigid = int(np.count_nonzero(np.abs(ref) < self.thresh))
+        self.cut = data.window_lambda
+        n_win = int(np.count_nonzero(lam[n_rigid:] <= 1.3 * self.cut))
+        m = min(lam.size, n_rigid + max(self.n_solve, n_win) + n_more)
+        self.lam, self.phi = lam[:m], phi[:, :m]
+        flex = lam[n_rigid:]
+        sigma = -0.5 * float(flex[0]) if flex.size and flex[0] > 0 else -1.0
+        self.K, self.M = K, M
+        if self.dense:
+            self.factor = sla.lu_factor(K - sigma * M, check_finite=False)
+        else:
+            from scipy.sparse.linalg import splu
+
+            self.factor = splu((K - sigma * M).tocsc())
+
+    def _solve(self, E: np.ndarray) -> np.ndarray:
+        if self.dense:
+            return sla.lu_solve(self.factor, E, check_finite=False)
+        return self.factor.solve(E)
+
+    def basis(self, rows: np.ndarray):
+        """The reduced basis for changes on ``rows``: (V at the sensors, V at rows, K_r, n)."""
+        n = self.K.shape[0]
+        E = np.zeros((n, rows.size))
+        E[rows, np.arange(rows.size)] = 1.0
+        Y = self._solve(E)
+        MY = self.M @ Y
+        Y = Y - self.phi @ (self.phi.T @ MY)
+        G = Y.T @ (self.M @ Y)
+        G = 0.5 * (G + G.T)
+        w, U = np.linalg.eigh(G)
+        keep = w > 1e-12 * max(float(w.max()), 1e-300)
+        Y = Y @ (U[:, keep] / np.sqrt(w[keep]))
+        KY = self.K @ Y
+        Kpy = self.phi.T @ KY
+        Kyy = Y.T @ KY
+        Kr = np.block([[np.diag(self.lam), Kpy], [Kpy.T, 0.5 * (Kyy + Kyy.T)]])
+        V_m = np.hstack([self.phi[self.data.m], Y[self.data.m]])
+        V_r = np.hstack([self.phi[rows], Y[rows]])
+        return V_m, V_r, Kr
+
+    def modes(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray):
+        """Flexible eigenvalues and sensor shapes of the changed model (None if it fails)."""
+        Kc = Kr + V_r.T @ dk @ V_r
+        Mc = np.eye(Kr.shape[0]) + V_r.T @ dm @ V_r
+        try:
+            lam, y = sla.eigh(0.5 * (Kc + Kc.T), 0.5 * (Mc + Mc.T), check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        ref = lam[:min(lam.size, self.n_solve + 10)]
+        thresh = _RIGID_TOL * float(np.max(np.abs(ref)))
+        if lam[0] < -thresh:
+            return None
+        flex = np.abs(lam) >= thresh
+        lam_f = lam[flex]
+        keep = max(self.n_solve, int(np.count_nonzero(lam_f <= self.cut)) + 1)
+        return lam_f[:keep], V_m @ y[:, flex][:, :keep]
+
+    def misfit(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray) -> float:
+        """Σ min(χ², c_u) of the changed model (the base parameters held)."""
+        out = self.modes(V_m, V_r, Kr, dk, dm)
+        if out is None:
+            return math.inf
+        nc = max(self.n_candidates, int(np.count_nonzero(out[0] <= self.cut)))
+        fit = _paired_fit(self.data, None, out[0], None, out[1], nc)
+        return fit.misfit
+
+    def match(self, cand, V_m, V_r, Kr, modes: Sequence[int]) -> list[float]:
+        """Values of an added quantity that put a model mode on each unmatched test mode.
+
+        Along a log grid of the value (six decades about its prior scale) the
+        model mode of largest MAC with the test mode (MAC ≥ 0.5) is followed;
+        where its eigenvalue crosses the test eigenvalue, bisection finds the
+        value.  An unmatched mode is matched only inside a few σ of its
+        frequency, a basin a coarse search misses.
+        """
+        data = self.data
+        top = 3 if cand.share_unit is None else 3 + math.log10(cand.share_unit)
+        grid = cand.prior_std * np.logspace(-3, top, int(6 * (top + 3)) + 1)
+
+        def track(v, i):
+            _, dk, dm = cand.local_change(v)
+            out = self.modes(V_m, V_r, Kr, dk, dm)
+            if out is None:
+                return None
+            lam, a = out
+            aa = np.sum(a**2, axis=0)
+            mac = (data.t[:, i] @ a) ** 2 / np.where(aa > 0, aa, 1.0)
+            k = int(np.argmax(mac))
+            return (float(lam[k] - data.lam_t[i]), float(mac[k])) if mac[k] >= 0.5 else None
+
+        found = []
+        for i in modes:
+            prev = None
+            for v in grid:
+                cur = track(v, i)
+                if cur is not None and prev is not None and np.sign(cur[0]) != np.sign(prev[1][0]):
+                    lo, hi, f_lo = prev[0], v, prev[1][0]
+                    for _ in range(14):
+                        mid = math.sqrt(lo * hi)
+                        t = track(mid, i)
+                        if t is None:
+                            break
+                        if np.sign(t[0]) == np.sign(f_lo):
+                            lo, f_lo = mid, t[0]
+                        else:
+                            hi = mid
+                    found.append(math.sqrt(lo * hi))
+                    break
+                prev = (v, cur) if cur is not None else None
+        return found
+
+
+def _secant_screen(state: ModalState, scores: list[CandidateScore],
+                   base: float | None = None) -> dict[str, tuple]:
+    """Reduced-basis (secant) screen: {name: (gain, best value)} for the scored candidates.
+
+    Each candidate is evaluated at a few finite values (:meth:`Candidate.secant_values`)
+    with the current parameters held: gain = ½ (J − J_c(v) − prior_c(v)) at
+    the best v, no Occam term (a ranking, not the evidence).  Robust where the
+    score test is not — close modes that mix, a strongly non-linear joint, a
+    rigid-body mode lifted onto an unmatched test mode.  ``base`` is the
+    misfit the gain is measured from (default the state's: another line's
+    state is screened against the current model's misfit).
+    """
+    out: dict[str, tuple] = {}
+    if not scores:
+        return out
+    try:
+        re = _Reanalysis(state)
+    except (ModalError, np.linalg.LinAlgError, ValueError, RuntimeError):
+        return out
+    base = state.fit.misfit if base is None else float(base)
+    fit = state.fit
+    lost = [i for i in fit.unmatched if fit.mac[i] < SCREEN_MAC]
+    for s in scores:
+        c = s.candidate
+        try:
+            rows = c.local_change(c.zero)[0]
+            if rows.size == 0:
+                continue
+            V_m, V_r, Kr = re.basis(rows)
+        except (np.linalg.LinAlgError, ValueError, IndexError):
+            continue
+        best = (-math.inf, math.nan)
+        values = list(c.secant_values(s.step, s.lift_value))
+        if lost and c.release is None and not c.multiplier:
+            values += re.match(c, V_m, V_r, Kr, lost)
+        for v in values:
+            try:
+                _, dk, dm = c.local_change(v)
+            except np.linalg.LinAlgError:
+                continue
+            j = re.misfit(V_m, V_r, Kr, dk, dm)
+            if not c.gaussian_prior:
+                prior = -2.0 * c.evidence_term(v)
+            else:
+                prior = ((v - c.initial) / c.prior_std) ** 2
+            g = 0.5 * (base - j - prior)
+            if g > best[0]:
+                best = (g, v)
+        out[c.name] = best
+    return out
+
+
+def _refine(state: ModalState, score: CandidateScore, lines: Sequence, max_iter: int,
+            tol: float, extra_values: Sequence[float] = ()) -> CandidateScore:
+    """Fit the model with the candidate: a 1-D search of its value on each line, then LM."""
+    c = score.candidate
+    data = state.data
+    try:
+        new = c.attach(state.model)
+    except Exception as exc:  # noqa: BLE001 - a candidate that cannot be built is skipped
+        return CandidateScore(c, score.linear_gain, score.step, -math.inf, note=str(exc))
+    values = list(c.trial_values(score.step, score.lift_value)) + [
+        float(v) for v in extra_values if np.isfinite(v)]
+    problem = ModalProblem(new, data)
+    prec, _ = prior_precision(new)
+    trials = []
+    for li, base in enumerate(lines):
+        for v in values:
+            pp = np.append(base, v)
+            try:
+                f = problem.fit(pp)
+            except (ModalError, np.linalg.LinAlgError):
+                continue
+            dp = pp - new.initial
+            trials.append((f.misfit + float(dp @ (prec * dp)), li, pp))
+    if not trials:
+        return CandidateScore(c, score.linear_gain, score.step, -math.inf,
+                              note="the model cannot be solved at any trial value")
+    best = min(trials, key=lambda t: (t[0], t[1]))
+    extras = dict(state.extras)
+    extras[c.name] = c
+    try:
+        st = modal_state(new, data, best[2], alpha=state.test.alpha, max_iter=max_iter,
+                         tol=tol, extras=extras)
+    except (EigensensitivityError, ModalError, np.linalg.LinAlgError) as exc:
+        return CandidateScore(c, score.linear_gain, score.step, -math.inf, note=str(exc))
+    cov = st.result.covariance
+    std = float(np.sqrt(cov[-1, -1])) if cov.size and np.isfinite(cov[-1, -1]) else math.nan
+    est = float(st.estimate[-1])
+    gain = float(st.log_evidence - state.log_evidence)
+    why = c.out_of_bounds(est, std)
+    return CandidateScore(c, score.linear_gain, score.step, gain, est, std, st,
+                          note=why or "", disqualified=bool(why), lift_value=score.lift_value)
+
+
+def _siblings(picks: Sequence[CandidateScore],
+              ranked: Sequence[CandidateScore]) -> list[CandidateScore]:
+    """The other component sets of every picked member-end release (and its whole joint).
+
+    The score test linearizes a release at rigid; between the component sets
+    of one member end (all rotations, one axis, translations) that ranking
+    is a poor guide to the fitted one, so they are fitted together.
+    """
+    ends = {(s.candidate.element, s.candidate.node) for s in picks
+            if s.candidate.release is not None}
+    grids = {node for _, node in ends}
+    if not ends:
+        return []
+    return [s for s in ranked if s.candidate.release is not None and (
+        (s.candidate.element, s.candidate.node) in ends
+        or (s.candidate.element is None and s.candidate.node in grids))]
+
+
+def score_candidates(state: ModalState, test: TestModes | ModalData | None,
+                     candidates: Sequence[Candidate], *, n_refine: int = 6, per_kind: int = 2,
+                     max_iter: int = 15, tol: float = 1e-5, n_short: int = 60,
+                     reset: Sequence[int] = (),
+                     neutral: Mapping[int, float] | None = None) -> list[CandidateScore]:
+    """Screen every candidate by its score test, then fit the best ``n_refine``.
+
+    The score test is made at the current estimate and, when ``reset`` names
+    parameters and one of them lies more than 2 prior standard deviations from
+    its prior mean, also at the estimate with those reset to their prior mean
+    (an estimate that absorbed a missing effect can be far from the truth, and
+    a linearization there a poor guide); with unmatched test modes the lift
+    screen adds its scores.  The best ``n_refine`` of each screen and the best
+    ``per_kind`` of each kind in each screen are fitted (a strongly non-linear
+    effect — a joint at a fraction of its rate — can rank low overall against
+    the linear kinds, but first among its own kind), with every component set
+    of each picked member-end release.  Each fit starts from the
+    best of a 1-D search of the candidate's value on the same one or two
+    lines, then runs Levenberg–Marquardt on all parameters.
+
+    Parameters
+    ----------
+    state : ModalState
+        The current model, fitted.
+    test : TestModes or ModalData or None
+        The data (default: the state's).
+    candidates : sequence of Candidate
+    n_refine, per_kind : int
+    max_iter : int
+        Iterations of each candidate's fit.
+    tol : float
+        Its convergence threshold on the relative step.
+    reset : sequence of int
+        Indices of the parameters reset to their prior mean for the second line.
+
+    Returns
+    -------
+    list of CandidateScore
+        The qualified fits first, by log-evidence gain, then the disqualified
+        and failed fits, then the rest by screening score.
+    """
+    if not candidates:
+        return []
+    if state.data is None:
+        state.data = _as_data(test)
+    lines = [state.estimate]
+    line_states = [state]
+    first = _screen(state, list(candidates))
+    _lift_screen(state, list(candidates), first)
+    screens = [first]
+    extra_lines = []
+    if len(reset):
+        idx = list(reset)
+        p = state.estimate.copy()
+        p[idx] = state.model.initial[idx]
+        _, std = prior_precision(state.model)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            far = np.abs(state.estimate[idx] - p[idx]) / std[idx]
+        if np.any(far > 2.0) or np.any(~np.isfinite(std[idx]) & ~np.isclose(
+                state.estimate[idx], p[idx], rtol=1e-3)):
+            extra_lines.append(p)
+    if neutral:
+        p = state.estimate.copy()
+        for j, v in neutral.items():
+            p[int(j)] = float(v)
+        extra_lines.append(p)
+    for p in extra_lines:
+        lines.append(p)
+        try:
+            other = modal_state(state.model, state.data, p, alpha=state.test.alpha,
+                                max_iter=0, extras=state.extras)
+        except (EigensensitivityError, ModalError, np.linalg.LinAlgError):
+            continue
+        line_states.append(other)
+        sc = _screen(other, list(candidates))
+        _lift_screen(other, list(candidates), sc)
+        screens.append(sc)
+    # shortlist: the largest score-test magnitudes (whatever the sign of the step),
+    # the best of each kind, the lift picks and the siblings of picked releases
+    short: dict[str, CandidateScore] = {}
+    for sc in screens:
+        by_mag = sorted(sc, key=lambda s: -s.magnitude)
+        finite = [s for s in by_mag if np.isfinite(s.magnitude)]
+        picks = finite[:n_short]
+        for kind in dict.fromkeys(s.candidate.kind for s in finite):
+            picks += [s for s in finite if s.candidate.kind == kind][:max(per_kind, 8)]
+        picks += [s for s in finite if s.lift_value is not None][:max(per_kind, 4)]
+        picks += _siblings(picks, finite)
+        for s in picks:
+            old = short.get(s.candidate.name)
+            if old is None or s.linear_gain > old.linear_gain:
+                short[s.candidate.name] = s
+    for ls in line_states:
+        secant = _secant_screen(ls, list(short.values()), state.fit.misfit)
+        for name, (g, v) in secant.items():
+            if g > short[name].secant_gain:
+                short[name].secant_gain, short[name].secant_value = g, v
+    ranked = sorted(short.values(), key=lambda s: (-s.secant_gain, -s.linear_gain))
+    ranked = [s for s in ranked if np.isfinite(s.secant_gain) or np.isfinite(s.linear_gain)]
+    chosen: dict[str, CandidateScore] = {}
+    picks = ranked[:n_refine]
+    for kind in dict.fromkeys(s.candidate.kind for s in ranked):
+        picks += [s for s in ranked if s.candidate.kind == kind][:per_kind]
+    for s in picks:
+        chosen.setdefault(s.candidate.name, s)
+    refined = []
+    for s in chosen.values():
+        r = _refine(state, s, lines, max_iter, tol, (s.secant_value,))
+        r.magnitude, r.secant_gain, r.secant_value = s.magnitude, s.secant_gain, s.secant_value
+        refined.append(r)
+    refined.sort(key=lambda s: (not s.qualified,
+                                -(s.log_evidence_gain if s.log_evidence_gain is not None
+                                  and np.isfinite(s.log_evidence_gain) else -math.inf)))
+    best_screen: dict[str, CandidateScore] = {}
+    for sc in screens:
+        for s in sc:
+            old = best_screen.get(s.candidate.name)
+            if old is None or s.linear_gain > old.linear_gain:
+                best_screen[s.candidate.name] = s
+    rest = sorted((s for n, s in best_screen.items() if n not in chosen),
+                  key=lambda s: -s.linear_gain)
+    return refined + rest
