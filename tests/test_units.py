@@ -36,3 +36,27 @@ def test_rotation_length_must_be_positive():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="rotation length must be a positive number"):
             rotation_scale(pm.dofs, bad)
+
+
+def test_to_sensor_units_scales_the_model_and_the_measured_shapes_alike():
+    """The test shapes at rotations × ℓ, translations unchanged; eigenvalues kept (A2 units)."""
+    from bayesupdate.fem.examples import measured_dofs
+    from bayesupdate.testdata import simulate
+    from bayesupdate.testdata.units import to_sensor_units
+
+    pm = example("ladder-frame").assemble()
+    dofs = pm.dofs.indices(measured_dofs("ladder-frame"))
+    test = simulate(pm, dofs, 4, replicates=1, rng=np.random.default_rng(3))[0]
+    model, scaled = to_sensor_units(pm, test, 50.0)
+    rot = np.array([pm.dofs.free[k][1].startswith("r") for k in test.dofs])
+    assert rot.any() and (~rot).any()
+    np.testing.assert_array_equal(scaled.shapes[rot], 50.0 * test.shapes[rot])
+    np.testing.assert_array_equal(scaled.shapes[~rot], test.shapes[~rot])
+    np.testing.assert_array_equal(scaled.frequencies_hz, test.frequencies_hz)
+    assert scaled.meta["rotation_length"] == 50.0
+    # the model's modes at the sensors, in the same units, match the scaled test shapes
+    sol = solve_modes(model.stiffness(), model.mass(), 4)
+    a, t = sol.shapes[test.dofs], scaled.shapes
+    macs = (np.sum(a * t, axis=0) ** 2) / (np.sum(a * a, axis=0) * np.sum(t * t, axis=0))
+    np.testing.assert_allclose(macs, 1.0, atol=1e-9)
+    np.testing.assert_allclose(sol.eigenvalues, test.eigenvalues, rtol=1e-9)
