@@ -14,9 +14,18 @@ Structures (each at three sizes, sparse sensors, Appendix noise):
   (longerons, battens, diagonals in the lower and upper halves), prior COV
   30 %, 12 translational sensors, 6 modes), built here.
 
-Per replicate the truth is drawn within ±20 % of nominal, test modes carry A1
-noise (σ_ω = 0.2 % of the first circular frequency) and A2 noise (E[MAC] =
-0.999), and every estimator starts from the nominal model.  Per estimator and
+Per replicate the truth is drawn from the prior, N(p₀, Q_p), redrawn in the
+rare case (about 0.4 % of draws per parameter at 30 % COV) that a parameter
+falls below 25 % of nominal; test modes carry A1 noise (σ_ω = 0.2 % of the
+first circular frequency) and A2 noise (E[MAC] = 0.999), and every estimator
+starts from the nominal model.  Truths from the prior are what makes the
+frequentist coverage of a Bayesian interval nominal where the prior matters:
+with truths drawn from a narrower set than the prior (``--truth uniform``,
+within ±20 % of nominal, an earlier version of this study), the directions
+that the data leave to the prior over-cover, and so do the parameters
+correlated with them (measured on the 768-DOF truss: std of z 0.38 on the
+prior-dominated lower diagonals and 0.8 on the well-determined longerons,
+pooled coverage 0.983, for ``constrained`` and eigensensitivity alike).  Per estimator and
 size the table gives, over the replicates that converged: the mean of
 z = (p̂ − p_true)/σ̂ per parameter (its largest |·|, "bias/σ"), with its Monte
 Carlo standard error 1/√n; the pooled 95 % coverage of p̂ ± 1.96 σ̂ over all
@@ -49,7 +58,8 @@ from bayesupdate.update import update
 
 EXPECTED_MAC = 0.999
 SIGMA_OMEGA_REL = 0.002
-TRUTH_RANGE = 0.2
+TRUTH_RANGE = 0.2  # --truth uniform: within ±20 % of nominal
+TRUTH_FLOOR = 0.25  # --truth prior: redraw below a quarter of nominal
 PRIOR_COV = 0.3
 ESTIMATORS = {
     "constrained (default)": {"method": "constrained"},
@@ -141,10 +151,30 @@ class Structure:
         return pm, pm.dofs.indices(truss_sensors(self.size))
 
 
-def replicate(pm, dofs, n_modes: int, seed: int):
-    """Truth within ±20 % of nominal and one noisy test (A1 and A2 noise)."""
+def draw_truth(pm, rng: np.random.Generator, how: str = "prior") -> np.ndarray:
+    """A true parameter vector: from the prior (default) or uniform within ±20 %.
+
+    ``"prior"`` draws p ~ N(p₀, diag(σ_p²)) and redraws while any parameter is
+    below ``TRUTH_FLOOR`` × nominal (a soft member at a quarter of its
+    stiffness is already an extreme structure); ``"uniform"`` draws each
+    parameter uniformly within ±``TRUTH_RANGE`` of nominal.
+    """
+    p0 = pm.initial
+    if how == "uniform":
+        return p0 * (1.0 + TRUTH_RANGE * rng.uniform(-1.0, 1.0, pm.n_params))
+    if how != "prior":
+        raise ValueError(f"unknown truth distribution {how!r}: use 'prior' or 'uniform'")
+    std = np.array([q.prior_std for q in pm.parameters], dtype=float)
+    while True:
+        truth = p0 + std * rng.standard_normal(pm.n_params)
+        if np.all(truth >= TRUTH_FLOOR * p0):
+            return truth
+
+
+def replicate(pm, dofs, n_modes: int, seed: int, truth_from: str = "prior"):
+    """A true parameter vector (:func:`draw_truth`) and one noisy test (A1 and A2 noise)."""
     rng = np.random.default_rng(seed)
-    truth = 1.0 + TRUTH_RANGE * rng.uniform(-1.0, 1.0, pm.n_params)
+    truth = draw_truth(pm, rng, truth_from)
     f1 = solve_modes(pm.stiffness(truth), pm.mass(truth), 1).frequencies_hz[0]
     test = simulate(pm, dofs, n_modes, truth=truth, expected_mac=EXPECTED_MAC,
                     sigma_omega=SIGMA_OMEGA_REL * 2 * np.pi * f1, rng=rng)[0]
@@ -152,11 +182,12 @@ def replicate(pm, dofs, n_modes: int, seed: int):
 
 
 def run_structure(structure: Structure, replicates: dict[str, int], seed0: int = 0,
-                  max_iter: int = 60) -> dict:
+                  max_iter: int = 60, truth_from: str = "prior") -> dict:
     """Every estimator on the replicates of one structure; z-scores, coverage, times."""
     pm, dofs = structure.build()
     n_max = max(replicates.values())
-    cases = [replicate(pm, dofs, structure.n_modes, seed0 + k) for k in range(n_max)]
+    cases = [replicate(pm, dofs, structure.n_modes, seed0 + k, truth_from)
+             for k in range(n_max)]
     out = {"structure": structure.name, "size": structure.size, "n_dof": pm.n_dof,
            "n_meas": len(dofs), "n_modes": structure.n_modes, "n_params": pm.n_params,
            "estimators": {}}
@@ -195,7 +226,7 @@ def run_structure(structure: Structure, replicates: dict[str, int], seed0: int =
 
 def main(sizes: dict[str, list[int]] | None = None, replicates: int = 30,
          paper_replicates: dict[int, int] | None = None, seed0: int = 0,
-         out: str | Path | None = None) -> list[dict]:
+         out: str | Path | None = None, truth_from: str = "prior") -> list[dict]:
     """Run the study; return one record per structure and size.
 
     Parameters
@@ -210,6 +241,8 @@ def main(sizes: dict[str, list[int]] | None = None, replicates: int = 30,
     seed0 : int
     out : path, optional
         JSON output path.
+    truth_from : {"prior", "uniform"}
+        How the truths are drawn (:func:`draw_truth`).
     """
     sizes = sizes or {"frame-tower": [8, 28, 139], "space-truss": [8, 64, 256]}
     modes = {"frame-tower": 12, "space-truss": 6}
@@ -225,7 +258,8 @@ def main(sizes: dict[str, list[int]] | None = None, replicates: int = 30,
                     n_paper = min(count, replicates)
                     break
             rec = run_structure(st, {"constrained (default)": replicates,
-                                     "paper: Gauss-Newton, W=K+": n_paper}, seed0=seed0)
+                                     "paper: Gauss-Newton, W=K+": n_paper}, seed0=seed0,
+                                truth_from=truth_from)
             records.append(rec)
             print(format_record(rec), flush=True)
     if out is not None:
@@ -255,10 +289,19 @@ if __name__ == "__main__":
     ap.add_argument("--quick", action="store_true", help="small sizes, 10 replicates")
     ap.add_argument("--replicates", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--truth", choices=("prior", "uniform"), default="prior",
+                    help="truths drawn from the prior (default) or within ±20 %% of nominal")
+    ap.add_argument("--sizes", nargs="+", default=None, metavar="NAME=N,N",
+                    help="e.g. frame-tower=8,28 space-truss=8 (default: three sizes each)")
+    ap.add_argument("--out", default=None, help="JSON output path")
     args = ap.parse_args()
-    results = Path(__file__).parent / "results" / "consistency_at_scale.json"
+    results = args.out or Path(__file__).parent / "results" / "consistency_at_scale.json"
+    chosen = ({k: [int(v) for v in vals.split(",")]
+               for k, vals in (item.split("=", 1) for item in args.sizes)}
+              if args.sizes else None)
     if args.quick:
-        main({"frame-tower": [8, 14], "space-truss": [8, 32]}, replicates=10, seed0=args.seed,
-             out=results)
+        main(chosen or {"frame-tower": [8, 14], "space-truss": [8, 32]}, replicates=10,
+             seed0=args.seed, out=results, truth_from=args.truth)
     else:
-        main(replicates=args.replicates, seed0=args.seed, out=results)
+        main(chosen, replicates=args.replicates, seed0=args.seed, out=results,
+             truth_from=args.truth)

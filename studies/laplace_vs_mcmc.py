@@ -17,6 +17,11 @@ one synthetic test per noise level,
   φ_m), the reference for what the data really say: Eq. 36 versus MCMC of it
   measures the residual likelihood as well.
 
+A third comparison, ``constrained``, puts the same modal chain beside the
+Laplace approximation of the default estimator (``method="constrained"``,
+latent test modes, DESIGN §4c), which approximates the modal density itself:
+its std ratio measures only that density's departure from a Gaussian.
+
 Per parameter: the std ratio σ_MCMC/σ_Laplace (> 1: Eq. 36 too narrow) with its
 Monte Carlo standard error, the mean shift in Laplace σ, and the divergences of
 the 1-D Gaussian moment-matched to the samples from the Laplace marginal, KL
@@ -150,6 +155,15 @@ def run_level(cfg: dict, factor: float, *, walkers: int, steps: int, seed: int,
                       "reason": res.reason, "wall_s": time.perf_counter() - t0},
            "laplace_covariance": form, "laplace_std": np.sqrt(np.diag(cov)).tolist(),
            "likelihoods": {}}
+    # the default estimator (latent test modes, DESIGN §4c): its Laplace approximation
+    # is of the modal density itself, so it is judged against the modal chain below
+    t0 = time.perf_counter()
+    res_c = update(pm, test, method="constrained")
+    mean_c, cov_c, form_c, _ = laplace_approximation(res_c)
+    out["constrained"] = {"estimate": res_c.estimate.tolist(), "converged": bool(res_c.converged),
+                          "reason": res_c.reason, "wall_s": time.perf_counter() - t0,
+                          "laplace_covariance": form_c,
+                          "laplace_std": np.sqrt(np.diag(cov_c)).tolist()}
     moments = {}
     for kind in likelihoods:
         opts = {"q": "map", "q_at": res.estimate} if kind != "modal" else {}
@@ -167,6 +181,15 @@ def run_level(cfg: dict, factor: float, *, walkers: int, steps: int, seed: int,
                    reason=result.reason, acceptance=float(np.mean(result.acceptance_fraction)),
                    failed=int(logpost.n_failed), wall_s=time.perf_counter() - t0)
         out["likelihoods"][kind] = doc
+        if kind == "modal":
+            # the same modal chain against the default estimator's Laplace approximation
+            cmp_c = compare(result, mean_c, cov_c)
+            doc_c = cmp_c.as_dict()
+            for pc, row in zip(cmp_c.parameters, doc_c["parameters"]):
+                row["std_ratio_se"] = _fl(pc.se_std / pc.laplace_std)
+            doc_c.update({k: doc[k] for k in ("n_steps", "burn_in", "reason", "acceptance",
+                                              "failed", "wall_s")})
+            out["likelihoods"]["constrained"] = doc_c
         s = result.samples()
         moments[kind] = (s.mean(axis=0), np.atleast_2d(np.cov(s, rowvar=False)))
     if "residual" in moments and "modal" in moments:
@@ -266,8 +289,9 @@ def combine(docs: Sequence[dict]) -> dict:
             have["levels"].update(entry["levels"])
         out["table"] += d["table"]
         out["wall_s"] += d["wall_s"]
+    order = {"residual": 0, "modal": 1, "constrained": 2}
     out["table"].sort(key=lambda r: (list(out["models"]).index(r["model"]), r["factor"],
-                                     r["likelihood"] != "residual"))
+                                     order.get(r["likelihood"], 3)))
     return out
 
 
@@ -311,7 +335,7 @@ def plot_study(doc: dict, path: str | Path) -> str:
     fig = Figure(figsize=(5.5 * len(names), 7.5))
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, len(names), squeeze=False)
-    styles = {"residual": "-", "modal": "--", "residual-marginal": ":"}
+    styles = {"residual": "-", "modal": "--", "residual-marginal": ":", "constrained": "-."}
     for c, name in enumerate(names):
         rows = [r for r in doc["table"] if r["model"] == name]
         for k, pname in enumerate(doc["models"][name]["parameters"]):
@@ -331,7 +355,8 @@ def plot_study(doc: dict, path: str | Path) -> str:
         axes[0, c].axhline(1.0, color="0.5", lw=0.8)
         axes[0, c].set_xscale("log")
         axes[0, c].set_yscale("log")
-        axes[0, c].set_title(f"{name}: solid residual (q = MAP), dashed modal")
+        axes[0, c].set_title(f"{name}: solid residual (q = MAP), dashed modal,\n"
+                            "dash-dot modal vs the constrained Laplace")
         axes[0, c].set_ylabel("std ratio  MCMC / Laplace (Eq. 36)")
         axes[1, c].set_xscale("log")
         axes[1, c].set_yscale("log")

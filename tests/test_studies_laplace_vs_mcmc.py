@@ -43,8 +43,8 @@ def test_small_truss_run(study, tmp_path):
     entry = doc["models"]["planar-truss"]
     assert entry["parameters"] == ["E1", "E2"] and entry["truth"] == [0.6, 1.4]
     level = entry["levels"]["0.1"]
-    assert set(level["likelihoods"]) == {"residual", "modal"}
-    assert len(doc["table"]) == 4
+    assert set(level["likelihoods"]) == {"residual", "modal", "constrained"}
+    assert len(doc["table"]) == 6
 
     # the Laplace approximation is the update on the study's synthetic test
     cfg = study.setup("planar-truss")
@@ -60,8 +60,11 @@ def test_small_truss_run(study, tmp_path):
     # MCMC std must then match Eq. 36 to within the Monte Carlo error of this short run
     # (ESS of order 50-100, relative error of a std about 1/sqrt(2 ESS) < 0.1): 0.3 is
     # three such errors or more.
+    # The default estimator's Laplace approximation is of the modal density itself, which
+    # at this noise is nearly Gaussian: the modal chain's std and mean match it to the same
+    # Monte Carlo error.
     for row in doc["table"]:
-        if row["likelihood"] == "residual":
+        if row["likelihood"] in ("residual", "constrained"):
             assert abs(row["std_ratio"] - 1.0) < 0.3, row
             assert abs(row["mean_shift"]) < 0.5, row
         assert np.isfinite(row["kl"]) and row["kl"] >= 0.0
