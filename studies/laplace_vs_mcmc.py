@@ -72,11 +72,11 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from bayesupdate.cli.sample import laplace_approximation  # noqa: E402
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
 from bayesupdate.sampling.compare import compare, gaussian_kl  # noqa: E402
+from bayesupdate.sampling.laplace import laplace_approximation  # noqa: E402
 from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
 from bayesupdate.sampling.sample import sample  # noqa: E402
 from bayesupdate.testdata import simulate  # noqa: E402
