@@ -904,8 +904,13 @@ def _grid_keeps_mass(model: ParametricModel, el, end: int, C: np.ndarray, Me: np
     """Whether the grid keeps mass in every released direction once the member is released.
 
     A released direction with no other mass at the grid (a free member end
-    with nothing else attached) would make M singular; a constrained grid
-    component is fine (the release is then a spring to ground).
+    with nothing else attached) would leave the grid's mass to the member's
+    own end; that is refused.  A direction that is massless in the model
+    already (NASTRAN's lumped CBAR mass has no rotary inertia) stays massless
+    at both ends of the spring, which the eigen-solutions handle by static
+    condensation (:mod:`bayesupdate.modal.massless`); it is offered.  A
+    constrained grid component is fine (the release is then a spring to
+    ground).
     """
     for j in range(C.shape[1]):
         col = C[:, j]
@@ -918,6 +923,8 @@ def _grid_keeps_mass(model: ParametricModel, el, end: int, C: np.ndarray, Me: np
         d = col[slots]
         grid = float(d @ (Mdiag[rows] * d))
         own = float(d @ (np.diag(Me)[slots] * d))
+        if grid == 0.0 and own == 0.0:
+            continue  # massless in the model already
         if not grid - own > 1e-9 * max(grid, 1e-300):
             return False
     return True

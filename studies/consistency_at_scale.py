@@ -294,6 +294,9 @@ if __name__ == "__main__":
     ap.add_argument("--sizes", nargs="+", default=None, metavar="NAME=N,N",
                     help="e.g. frame-tower=8,28 space-truss=8 (default: three sizes each)")
     ap.add_argument("--out", default=None, help="JSON output path")
+    ap.add_argument("--paper-replicates", type=int, default=None,
+                    help="replicates of the paper's estimator (default: as --replicates up to "
+                         "4,000 DOFs, 10 above)")
     args = ap.parse_args()
     results = args.out or Path(__file__).parent / "results" / "consistency_at_scale.json"
     chosen = ({k: [int(v) for v in vals.split(",")]
@@ -303,5 +306,7 @@ if __name__ == "__main__":
         main(chosen or {"frame-tower": [8, 14], "space-truss": [8, 32]}, replicates=10,
              seed0=args.seed, out=results, truth_from=args.truth)
     else:
-        main(chosen, replicates=args.replicates, seed0=args.seed, out=results,
-             truth_from=args.truth)
+        paper = ({10**9: args.paper_replicates} if args.paper_replicates is not None
+                 else None)
+        main(chosen, replicates=args.replicates, paper_replicates=paper, seed0=args.seed,
+             out=results, truth_from=args.truth)

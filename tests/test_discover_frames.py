@@ -142,10 +142,6 @@ def _test_modes(model, truth_deck: Path, rng, n_modes: int = N_MODES) -> TestMod
                      meta={"frequencies_hz_true": sol.frequencies_hz[keep]})
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known regression after merging issue 12: NASTRAN's lumped CBAR mass leaves the "
-    "grillage's rotations massless, and the workflow then names the hidden joint a missing "
-    "element / the released model loses a coordinate; written against the old mass"))
 def test_semi_rigid_joint_on_a_one_property_grillage(tmp_path, rng):
     model = _updating(tmp_path)
     # member 6 runs along x from grid 7 to grid 8 (interior grids); its end at grid 7
@@ -169,10 +165,6 @@ def test_semi_rigid_joint_on_a_one_property_grillage(tmp_path, rng):
     assert "semi-rigid joint" in doc["found"][0]["description"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known regression after merging issue 12: NASTRAN's lumped CBAR mass leaves the "
-    "grillage's rotations massless, and the workflow then names the hidden joint a missing "
-    "element / the released model loses a coordinate; written against the old mass"))
 def test_released_joint_model_equals_the_nastran_deck(tmp_path):
     """The release built by the library has the modes of the deck with GRID + RBE2 + CBUSH."""
     model = _updating(tmp_path)

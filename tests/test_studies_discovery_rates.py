@@ -29,9 +29,6 @@ def study():
     return mod
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known regression after merging issue 12: with NASTRAN's lumped CBAR mass the grillage's "
-    "rotations are massless and the hidden joint is not named right (see test_discover_frames)"))
 def test_small_run(study):
     out = study.main(trials=1, kinds=("joint_spring",), structures=("grillage",),
                      null_trials=1, seed=1)
