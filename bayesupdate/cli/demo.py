@@ -262,22 +262,11 @@ def make_ladder_demo_data(out_dir: str | os.PathLike | None = None, *,
 
 # ------------------------------------------------------------------ update
 def sensor_units(spec, rotation_length: float = ROTATION_LENGTH):
-    """The case in sensor units: every rotational DOF θ replaced by ℓ θ.
+    """The case in sensor units: :func:`~bayesupdate.testdata.units.to_sensor_units`.
 
-    K ↦ S⁻¹ K S⁻¹, M ↦ S⁻¹ M S⁻¹ (every parameter term) and φ_m ↦ S φ_m with
-    S = diag(ℓ for rotations, 1 for translations): the same eigenvalues and
-    parameters, and mode shapes in which the isotropic noise of Eq. A2 is the
-    physical one (see the module docstring).
-
-    Parameters
-    ----------
-    spec : CaseSpec
-    rotation_length : float
-        ℓ, in the model's length unit.
-
-    Returns
-    -------
-    CaseSpec
+    Its model and test data with every rotation θ written as ℓ θ (ℓ =
+    ``rotation_length``, in the model's length unit); returns the new
+    :class:`CaseSpec`, its description noting the units.
     """
     model, test = to_sensor_units(spec.model, spec.test, rotation_length)
     note = f"rotations in sensor units (x {rotation_length:g})"

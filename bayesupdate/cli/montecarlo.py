@@ -155,6 +155,16 @@ def cmd_montecarlo(args) -> int:
     return 0
 
 
+def _noise_and_seed(p) -> None:
+    """The options shared by ``simulate`` and ``montecarlo``: the noise and the root seed."""
+    p.add_argument("--sigma-omega", type=float, default=None,
+                   help="frequency noise, rad/s (A1; default: the case's)")
+    p.add_argument("--expected-mac", type=float, default=None,
+                   help="shape noise as E[MAC] (A2; default: the case's)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="root seed; replicate r uses SeedSequence(seed).spawn(N)[r] (default 0)")
+
+
 def add_subcommands(sub) -> None:
     """Add the ``simulate`` and ``montecarlo`` subcommands to an argparse subparsers action."""
     from ..estimate.update import METHODS
@@ -166,12 +176,7 @@ def add_subcommands(sub) -> None:
                                    "initial values; --truth overrides single values.")
     p.add_argument("case", help="matrix case directory or .toml case file")
     p.add_argument("--replicates", type=int, required=True, help="number of test files")
-    p.add_argument("--sigma-omega", type=float, default=None,
-                   help="frequency noise, rad/s (A1; default: the case's)")
-    p.add_argument("--expected-mac", type=float, default=None,
-                   help="shape noise as E[MAC] (A2; default: the case's)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="root seed; replicate r uses SeedSequence(seed).spawn(N)[r] (default 0)")
+    _noise_and_seed(p)
     p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
                    help="true parameter values (default: the case's recorded truth, else "
                         "its initial values)")
@@ -190,12 +195,7 @@ def add_subcommands(sub) -> None:
     p.add_argument("case", help="matrix case directory or .toml case file that records a truth")
     p.add_argument("--replicates", type=int, required=True,
                    help="number of synthetic tests (at least 2)")
-    p.add_argument("--sigma-omega", type=float, default=None,
-                   help="frequency noise, rad/s (A1; default: the case's)")
-    p.add_argument("--expected-mac", type=float, default=None,
-                   help="shape noise as E[MAC] (A2; default: the case's)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="root seed; replicate r uses SeedSequence(seed).spawn(N)[r] (default 0)")
+    _noise_and_seed(p)
     p.add_argument("--out", required=True, help="output directory for coverage.json and the "
                                                 "figures (refused if non-empty, unless --force)")
     p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")

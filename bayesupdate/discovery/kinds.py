@@ -26,7 +26,13 @@ from .effects import (
     EffectKind,
     Locations,
     Release,
+    element_matrix,
+    local_mass,
+    node_dof_matrix,
+    place,
     register_effect,
+    total_mass,
+    translations,
 )
 from .matrices import (
     _AXIS,
@@ -40,12 +46,6 @@ from .matrices import (
     _release_end,
     _scatter,
     _screen_matrices,
-    element_matrix,
-    local_mass,
-    node_dof_matrix,
-    place,
-    total_mass,
-    translations,
 )
 
 __all__ = ["AddedMass", "JointSpring", "MissingElement", "StiffnessLoss", "SupportSpring"]

@@ -164,13 +164,8 @@ def data_variances(test: TestModes) -> tuple[np.ndarray, np.ndarray]:
 def rebind_problem(problem: ResidualProblem, test: TestModes) -> ResidualProblem:
     """A :class:`ResidualProblem` for other test data at the same DOFs, sharing W.
 
-    Building W = K⁺ (a rigid-body eigen-solution and a factorization) costs
-    more than an evaluation of the kernel on small models; it does not depend on
-    the test data, so the new problem takes over ``problem``'s caches that
-    depend on the model and W only (:meth:`ResidualProblem.with_test`; they are keyed
-    on the parameters W was built at or on W itself, so this is valid for every
-    weighting).  Everything that depends on the data is computed afresh by the
-    constructor.
+    :meth:`ResidualProblem.with_test`, after the check that the measured DOFs
+    agree (an error naming this function otherwise).
 
     Parameters
     ----------
