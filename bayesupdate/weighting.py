@@ -144,7 +144,9 @@ def make_weight(kind: str, K, M, *, dense: bool, rigid: np.ndarray | None = None
     if kind == "mass-flexibility":
         massless = int(np.sum(Ms.diagonal() <= 0.0))
         if massless:
-            raise ValueError(
+            from .errors import InputError
+
+            raise InputError(
                 f"mass-flexibility weighting (W = M^1/2 K+) needs a positive definite M; this "
                 f"model has {massless} massless DOFs, whose residual rows it would drop: use "
                 "flexibility")
@@ -172,7 +174,10 @@ def make_weight(kind: str, K, M, *, dense: bool, rigid: np.ndarray | None = None
             raise ValueError("mass-flexibility weighting on a large model needs a lumped "
                              "(diagonal) mass matrix")
         m_sqrt = np.sqrt(Ms.diagonal())
-    lu = splu_symmetric(border, definite=n_r == 0)
+    # the free-free border [K, MΦ_r; (MΦ_r)ᵀ, 0] is a saddle-point matrix: static
+    # pivoting can pass the normwise probe with a relative residual of 5e-4 (a free-free
+    # CBAR grillage, tests/test_decoupled.py), so its probe is checked row by row
+    lu = splu_symmetric(border, definite=n_r == 0, componentwise=n_r > 0)
     return Weight(kind, n, border=border, lu=lu, n_rigid=n_r, m_sqrt=m_sqrt, stiffness=Ks,
                   rigid_columns=np.asarray(Ms @ rigid) if n_r else np.zeros((n, 0)))
 
@@ -205,7 +210,8 @@ class _ColumnSolver:
         return out
 
 
-def splu_symmetric(A, *, definite: bool = False, backward_tol: float = 1e-12) -> _ColumnSolver:
+def splu_symmetric(A, *, definite: bool = False, backward_tol: float = 1e-12,
+                   componentwise: bool = False) -> _ColumnSolver:
     """Sparse LU of a symmetric matrix with a symmetric fill-reducing ordering.
 
     Static pivoting (no row interchanges, as in NASTRAN's LDLᵀ of K − σM)
@@ -223,6 +229,11 @@ def splu_symmetric(A, *, definite: bool = False, backward_tol: float = 1e-12) ->
     backward_tol : float
         Largest normwise backward error of a probe solve accepted from the
         static-pivoting factorization.
+    componentwise : bool
+        Also require the probe's componentwise (Oettli–Prager) backward error,
+        max_i |r_i| / (|A||x| + |b|)_i, to be below ``backward_tol``: the
+        normwise test, scaled by max|A| and Σ|x|, can pass a saddle-point
+        factorization whose residual is 1e-3 of |A||x| in some rows.
 
     Returns
     -------
@@ -237,6 +248,9 @@ def splu_symmetric(A, *, definite: bool = False, backward_tol: float = 1e-12) ->
         # normwise backward error (Rigal-Gaches); independent of the conditioning of A
         scale = abs(A).max() * np.abs(x).sum() + np.abs(probe).max()
         err = np.abs(A @ x - probe).max() / scale
+        if componentwise and np.all(np.isfinite(x)):
+            row_scale = abs(A) @ np.abs(x) + np.abs(probe)
+            err = max(err, float(np.max(np.abs(A @ x - probe) / row_scale)))
         if np.all(np.isfinite(x)) and err < backward_tol:
             return _ColumnSolver(lu)
     except RuntimeError:

@@ -179,3 +179,99 @@ def test_cli_update_on_the_hand_written_cantilever(tmp_path, capsys):
     assert doc["converged"]
     for row in doc["parameters"]:
         assert abs(row["estimate"] - TRUTH[row["name"]]) < 3.0 * row["std"], row
+
+
+# ----------------------------------------------------------- free-free grillage in uz
+_GRILLAGE: dict = {}
+
+
+def _grillage(tmp_path_factory, conm2=False):
+    from tests.grillage import write_case as write_grillage
+
+    if conm2 not in _GRILLAGE:
+        case = write_grillage(tmp_path_factory.mktemp("grillage"), conm2=conm2)
+        spec = read_case_file(case)
+        _GRILLAGE[conm2] = (case, spec.model, spec.test)
+    return _GRILLAGE[conm2]
+
+
+def test_free_free_grillage_sparse_flexibility_is_the_elastic_flexibility(tmp_path_factory):
+    """W = K⁺ of the free–free grillage on the sparse path against Σ_f φ_f φ_fᵀ / λ_f.
+
+    Reference: the dense generalized eigen-decomposition (scipy.linalg.eigh) of the
+    grillage with a definite mass (CONM2s with inertia).  The sparse border's
+    static-pivoting LU passed its normwise probe with a relative residual of 5e-4
+    and gave W wrong by 400 %.
+    """
+    import scipy.linalg as sla
+
+    from bayesupdate.weighting import make_weight, rigid_body_modes
+
+    _, model, _ = _grillage(tmp_path_factory, conm2=True)
+    K, M = model.stiffness(), model.mass()
+    rigid = rigid_body_modes(K, M)
+    assert rigid.shape[1] == 6
+    lam, V = sla.eigh(K.toarray(), M.toarray())
+    flex = V[:, 6:]
+    G = (flex / lam[6:]) @ flex.T
+    X = np.random.default_rng(0).standard_normal((model.n_dof, 3))
+    for dense in (True, False):
+        W = make_weight("flexibility", K, M, dense=dense, rigid=rigid)
+        assert _rel(W.apply(X), G @ X) < 1e-9
+
+
+@pytest.mark.parametrize("conm2", [False, True])
+@pytest.mark.parametrize("weighting", ["flexibility", "flexibility-updated"])
+def test_free_free_grillage_eq34_same_on_every_path(tmp_path_factory, conm2, weighting):
+    """Eq. 34 variances and misfit: sparse and condensed against dense (1e-9).
+
+    The in-plane block (ux, uy, rz) touches no sensor and holds three rigid-body
+    motions the sensors cannot see.  Before the fix the sparse Q_i differed by up
+    to 4e-4 (relative) and the misfit by 1.5e-4.
+    """
+    _, model, test = _grillage(tmp_path_factory, conm2=conm2)
+    p = model.initial * 1.02
+    ref = ResidualProblem(model, test, weighting=weighting, backend="dense").evaluate(p)
+    cond = ResidualProblem(model, test, weighting=weighting, backend="condensed").evaluate(
+        p, jacobian=False)
+    sparse = ResidualProblem(model, test, weighting=weighting, backend="sparse").evaluate(p)
+    for ev in (cond, sparse):
+        assert ev.misfit == pytest.approx(ref.misfit, rel=1e-9)
+        for a, b in zip(ev.modes, ref.modes):
+            assert _rel(a.q, b.q) < 1e-9
+    for a, b in zip(sparse.modes, ref.modes):
+        assert _rel(a.jac, b.jac) < 1e-6
+
+
+@pytest.mark.parametrize("weighting", [None, "identity", "flexibility", "flexibility-updated"])
+def test_cli_update_on_the_free_free_grillage(tmp_path_factory, tmp_path, capsys, weighting):
+    """`update` (gauss-newton with each weighting, and the default method) recovers the truth.
+
+    Within 3σ of the reported posterior standard deviation.  flexibility-updated
+    stops where no damped Gauss–Newton step decreases J (its Jacobian holds W
+    fixed while J moves W), so only its estimate is checked, not its flag.
+    """
+    case, _, _ = _grillage(tmp_path_factory)
+    out = tmp_path / "out"
+    argv = ["update", str(case), "--out", str(out), "--no-report", "--quiet"]
+    if weighting is not None:
+        argv += ["--method", "gauss-newton", "--weighting", weighting, "--no-compare"]
+    rc = main(argv)
+    doc = json.loads((out / "result.json").read_text())
+    if weighting != "flexibility-updated":
+        assert rc == 0 and doc["converged"], doc["reason"]
+    from tests.grillage import TRUTH as GRILLAGE_TRUTH
+
+    for row in doc["parameters"]:
+        assert abs(row["estimate"] - GRILLAGE_TRUTH[row["name"]]) < 3.0 * row["std"], row
+
+
+def test_cli_grillage_mass_flexibility_on_massless_rotations_is_one_line(tmp_path_factory, tmp_path,
+                                                                capsys):
+    case, _, _ = _grillage(tmp_path_factory)
+    assert main(["update", str(case), "--out", str(tmp_path / "o"), "--method",
+                 "gauss-newton", "--weighting", "mass-flexibility", "--no-report",
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "massless DOFs" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
