@@ -389,9 +389,12 @@ class _ModalProblem:
         self.n_candidates = n_t + int(n_extra_modes)
         self.n_solve = self.n_candidates + 1  # one more to check the gap above the highest
         n_flex = model.n_dof
-        if self.n_solve > model.n_dof - 6:  # small model: count its rigid-body modes once
-            sol = solve_modes(model.stiffness(), model.mass(), 1)
-            n_flex = model.n_dof - sol.n_rigid
+        M = model.mass()
+        # DOFs with a zero row of M: massless, no mode (a lower bound of n_massless)
+        zero_rows = int(np.count_nonzero(abs(M).sum(axis=1) == 0))
+        if self.n_solve > model.n_dof - 6 - zero_rows:  # count its modes once
+            sol = solve_modes(model.stiffness(), M, 1)
+            n_flex = model.n_dof - sol.n_rigid - sol.n_massless
         self.n_solve = min(self.n_solve, n_flex)
         self.n_candidates = min(self.n_candidates, self.n_solve)
         if self.n_candidates < n_t:

@@ -252,7 +252,8 @@ class LogPosterior:
         model = self.problem.model
         if n_model_modes is None:
             sol = solve_modes(model.stiffness(), model.mass(), test.n_modes)
-            n_flex = model.n_dof - sol.n_rigid
+            # massless DOFs have no mode (infinite eigenvalues): not flexible modes
+            n_flex = model.n_dof - sol.n_rigid - sol.n_massless
             n_model_modes = min(test.n_modes + 4, n_flex)
         if n_model_modes < test.n_modes:
             raise ValueError(f"n_model_modes = {n_model_modes} is fewer than the "

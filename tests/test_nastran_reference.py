@@ -464,3 +464,42 @@ def test_massless_stick_model_default_update_with_noise(tmp_path):
     # 8 replicates: mean z within 3 standard errors (1/sqrt(8)) of 0, no |z| beyond 4
     assert np.all(np.abs(z.mean(axis=0)) < 3 / np.sqrt(8)), z
     assert np.abs(z).max() < 4.0, z
+
+
+# ------------------------------------- flexible-mode counts with massless DOFs (issue 12)
+def _short_stick(tmp_path, n_test):
+    """2 massless CBARs with offset CONM2s: 12 DOFs, 6 massless, so 6 modes in all."""
+    from bayesupdate.testdata.synthetic import simulate
+
+    pm = read_bdf_model(deck(tmp_path, stick_bulk(2), "short.bdf"), parameters=[
+        ("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]).assemble()
+    sol = solve_modes(pm.stiffness(), pm.mass(), 1)
+    assert (pm.n_dof, sol.n_rigid, sol.n_massless) == (12, 0, 6)
+    meas = pm.dofs.indices([(g, lab) for g in (2, 3) for lab in ("ux", "uy", "uz")])
+    test = simulate(pm, meas, n_test, truth={"EI1": 0.9, "EI2": 1.1}, sigma_omega=1e-6,
+                    expected_mac=1 - 1e-12, rng=2)[0]
+    return pm, test
+
+
+def test_eigensensitivity_counts_massless_dofs_out_of_the_modes(tmp_path):
+    # 5 test modes of the 6 the model has: the estimator asks for n_test + 4 + 1 = 10
+    # modes; n_dof - n_rigid = 12 overcounts them (ModalError "only 6 flexible modes"),
+    # n_dof - n_rigid - n_massless = 6 does not.  Near-perfect data: the truth to 1e-4.
+    from bayesupdate.eigensens import update_eigensensitivity
+
+    pm, test = _short_stick(tmp_path, 5)
+    res = update_eigensensitivity(pm, test)
+    assert res.converged, res.reason
+    np.testing.assert_allclose(res.estimate, [0.9, 1.1], atol=1e-4)
+
+
+def test_modal_likelihood_counts_massless_dofs_out_of_the_modes(tmp_path):
+    # The modal likelihood solves n_test + 4 model modes, at most the flexible ones:
+    # 5 test modes on the 6-mode stick; at the truth the frequency term is the noise's.
+    from bayesupdate.likelihood import LogPosterior
+
+    pm, test = _short_stick(tmp_path, 5)
+    post = LogPosterior.build(pm, test, "modal")
+    assert post.n_model_modes == 6
+    assert np.isfinite(post(np.array([0.9, 1.1])))
+    assert post(np.array([0.9, 1.1])) > post(np.array([1.0, 1.0]))
