@@ -754,10 +754,11 @@ def _read_test(path: str, model: ParametricModel) -> TestModes:
 
 def cmd_discover(args) -> int:
     """``discover MODEL --test TEST --out OUT [...]``: discovery.json, report.md, figures."""
-    from .outputs import staged_output
+    from .outputs import check_output_dir, staged_output
     from .plots_discover import plot_discovery
     from .sources import load_model
 
+    check_output_dir(args.out, args.force)
     model = load_model(args.model)
     test = _read_test(args.test, model)
     test.check_against(model.n_dof)
@@ -790,7 +791,7 @@ def cmd_discover(args) -> int:
     doc["model"], doc["test"] = str(args.model), str(args.test)
     doc["noise"] = {"sigma_omega": sigma, "expected_mac": emac}
     report = format_report(result, doc)
-    with staged_output(args.out) as tmp:
+    with staged_output(args.out, force=args.force) as tmp:
         (tmp / "discovery.json").write_text(json.dumps(doc, indent=2))
         (tmp / "report.md").write_text(report)
         plot_discovery(result, tmp)
@@ -877,7 +878,10 @@ def add_subcommands(sub) -> None:
     p = sub.add_parser("discover", help="find, name and add the effect a model lacks")
     p.add_argument("model", help="built-in example name or NASTRAN .bdf (or matrix case dir)")
     p.add_argument("--test", required=True, help="test.json or a universal file (.uff/.unv)")
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", required=True, help="output directory for discovery.json, "
+                                                "report.md and the figures (refused if "
+                                                "non-empty, unless --force)")
+    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
     p.add_argument("--sigma-omega", type=float, default=None,
                    help="frequency noise, rad/s (A1; default: the test file's, else the "
                         f"Appendix's {APPENDIX_SIGMA_OMEGA:.4f})")

@@ -318,17 +318,28 @@ def cmd_sample(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a directory")
+    if args.resume and args.force:
+        raise InputError("--resume continues the chain in --out, --force replaces it: "
+                         "give one of them")
     chain_path = out / CHAIN
     done = _chain_steps(chain_path) if chain_path.exists() else 0
     if args.resume:
         if done == 0:
             raise InputError(f"--resume: {chain_path} holds no steps to continue")
         manifest = _read_manifest(out)
-    elif done > 0:
+    elif done > 0 and not args.force:
         raise InputError(f"{chain_path} already holds {done} steps; pass --resume to continue "
-                         "it (--steps is the total) or choose another --out")
+                         "it (--steps is the total), --force to replace it, or choose another "
+                         "--out")
     else:
+        from .outputs import check_output_dir
+
+        # the rule of every command: a non-empty --out is refused unless --force
+        check_output_dir(out, args.force)
         manifest = None
+        if args.force:  # a fresh chain: the old one and its manifest go now
+            for name in (CHAIN, MANIFEST):
+                (out / name).unlink(missing_ok=True)
 
     solver = spec.stages[-1].solver
     if stage_note:
@@ -479,7 +490,7 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
              + (f", q = {settings['q']}" if settings["q"] else "")
              + (", log det Q" if settings["logdet_q"] else ""))
     laplace = "Eq. 36" if form == "eq36" else "Gauss-Newton"
-    with staged_output(args.out) as tmp:
+    with staged_output(args.out, force=True if args.force else None) as tmp:
         idata.to_netcdf(str(tmp / "posterior.nc"))
         (tmp / "comparison.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
         pair_plot(result.samples(), result.names, mean, cov, tmp / "pairs.png",
@@ -510,7 +521,10 @@ def add_subcommands(sub) -> None:
     p.add_argument("case", help="matrix case directory or .toml case file")
     p.add_argument("--out", default="bayesupdate-sample",
                    help="output directory (chain.h5, posterior.nc, comparison.json, pairs.png; "
-                        "default ./bayesupdate-sample)")
+                        "default ./bayesupdate-sample; refused if non-empty, unless --force "
+                        "or --resume)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the files (and the chain) of a non-empty --out")
     p.add_argument("--walkers", type=int, default=None,
                    help="emcee walkers (>= 2 n_p; default max(2 n_p, 12))")
     p.add_argument("--steps", type=int, default=None,

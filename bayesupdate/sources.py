@@ -62,8 +62,11 @@ def load_model(spec: str | os.PathLike) -> ParametricModel:
         return read_matrix_case(path).model
     if path.suffix.lower() in (".bdf", ".dat", ".nas", ".blk"):
         from .nastran import read_bdf_model
+        from .nastran.read import check_has_mass
 
-        return read_bdf_model(path).assemble()
+        model = read_bdf_model(path).assemble()
+        check_has_mass(model, path)
+        return model
     if not path.exists():
         raise InputError(f"{text}: not a built-in example ({', '.join(example_names())}) "
                          "and no such file or directory")

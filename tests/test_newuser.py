@@ -226,3 +226,48 @@ def test_a_test_of_another_model_is_refused_at_once(truss_case, tmp_path, capsys
     err = _one_line_error(capsys)
     assert "does not correlate" in err and "best MAC" in err
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------- MAT1 and mass messages (issue 13, defect 6)
+@pytest.mark.parametrize("mat1, words", [
+    ("MAT1,1,-70000.,,0.33,2.7-9", ["MAT1 1", "E = -70000", "CBAR 1 (and 9 more)"]),
+    ("MAT1,1,70000.,,-1.5,2.7-9", ["MAT1 1", "G = -70000", "NU = -1.5"]),
+    ("MAT1,1,70000.,,0.33,-2.7-9", ["MAT1 1", "RHO = -2.7e-09"])])
+def test_bad_mat1_is_one_line_naming_the_card(tmp_path, capsys, mat1, words):
+    deck = tmp_path / "bad.bdf"
+    deck.write_text(bdf_text().replace("MAT1,1,70000.,,0.33,2.7-9", mat1))
+    assert main(["modes", str(deck)]) == 2
+    err = _one_line_error(capsys)
+    assert "G and NU blank" not in err and str(deck) in err
+    for word in words:
+        assert word in err, err
+
+
+def test_no_mass_anywhere_names_the_file_and_the_cards(tmp_path, capsys):
+    # RHO = 0 on every element and no CONM2: M = 0, no finite mode
+    text = bdf_text().replace("MAT1,1,70000.,,0.33,2.7-9", "MAT1,1,70000.,,0.33,0.")
+    text = text.replace("CONM2,100,11,,5.-4,0.,0.,0.\n,.05,0.,.05,0.,0.,.05\n", "")
+    assert "CONM2" not in text
+    deck = tmp_path / "nomass.bdf"
+    deck.write_text(text)
+    assert main(["modes", str(deck)]) == 2
+    err = _one_line_error(capsys)
+    for word in (str(deck), "no GRID has mass", "MAT1", "RHO"):
+        assert word in err, err
+
+
+def test_sample_and_discover_follow_the_output_rule(truss_case, tmp_path, capsys):
+    """A non-empty --out is refused before any work unless --force (sample, discover)."""
+    case = write_case(tmp_path / "cantilever")              # with a noise model
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    for argv in (["sample", str(case), "--out", str(out), "--steps", "4"],
+                 ["discover", "planar-truss", "--test", str(truss_case / "test.json"),
+                  "--out", str(out)]):
+        assert main(argv) == 2, argv
+        assert "--force" in _one_line_error(capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    # --resume and --force contradict each other
+    assert main(["sample", str(case), "--out", str(out), "--resume", "--force"]) == 2
+    assert "give one of them" in _one_line_error(capsys)

@@ -252,9 +252,12 @@ def _bdf_model(path: Path, doc: dict) -> ParametricModel:
             raise _Bad(f"{where} field = {e['field']!r} must be a field name or number")
         specs.append(dict(e))
     from ..nastran import read_bdf_model  # lazily: pyNastran is heavy
+    from ..nastran.read import check_has_mass
 
     out = read_bdf_model(path, parameters=specs)
-    return out.assemble() if hasattr(out, "assemble") else out
+    model = out.assemble() if hasattr(out, "assemble") else out
+    check_has_mass(model, path)
+    return model
 
 
 def _resolve(base: Path, value: object, key: str) -> Path:

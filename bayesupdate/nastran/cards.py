@@ -69,6 +69,7 @@ class CardReader:
         self.bdf, self.path, self.counts, self.shear = bdf, path, counts, shear
         self.model = Model(name=path.stem)
         self.problems: list[str] = []
+        self._repeats: dict[str, list] = {}  # problem text -> [index, first where, repeats]
         self.notes: list[str] = []
         self.material_of: dict[int, int] = {}  # element id -> MAT1 id
         self.wtmass, self.coupled, self.autospc = 1.0, False, True
@@ -84,11 +85,22 @@ class CardReader:
             raise InputError(f"{self.path}: " + "; ".join(self.problems[:4]) + more)
 
     def guarded(self, where: str, func, *args) -> Any:
-        """Call ``func``; an InputError becomes a problem of ``where``."""
+        """Call ``func``; an InputError becomes a problem of ``where``.
+
+        The same problem met again (one bad MAT1 under many elements) is
+        counted on its first line, not repeated.
+        """
         try:
             return func(*args)
         except InputError as exc:
-            self.problems.append(f"{where}: {exc}")
+            text = str(exc)
+            seen = self._repeats.get(text)
+            if seen is None:
+                self._repeats[text] = [len(self.problems), where, 0]
+                self.problems.append(f"{where}: {text}")
+            else:
+                seen[2] += 1
+                self.problems[seen[0]] = f"{seen[1]} (and {seen[2]} more): {text}"
             return None
 
     def note_once(self, text: str) -> None:
@@ -198,8 +210,15 @@ class CardReader:
         """E, G (E/(2(1+ν)) when blank, by pyNastran) and ρ·WTMASS of a MAT1."""
         if mat.type != "MAT1":
             raise InputError(f"material {mat.type} {mat.mid} is not supported (MAT1 only)")
-        return {"E": float(mat.e or 0.0), "G": float(mat.g or 0.0),
-                "rho": float(mat.rho or 0.0) * self.wtmass}
+        e, g = float(mat.e or 0.0), float(mat.g or 0.0)
+        if not e > 0.0:
+            raise InputError(f"MAT1 {mat.mid}: Young's modulus E = {e:g} must be positive")
+        if g < 0.0:
+            nu = "" if mat.nu is None else f" (from NU = {float(mat.nu):g})"
+            raise InputError(f"MAT1 {mat.mid}: shear modulus G = {g:g}{nu} must be positive")
+        if float(mat.rho or 0.0) < 0.0:
+            raise InputError(f"MAT1 {mat.mid}: density RHO = {float(mat.rho):g} is negative")
+        return {"E": e, "G": g, "rho": float(mat.rho or 0.0) * self.wtmass}
 
     def rod(self, el) -> None:
         """CROD/PROD, CONROD: a bar with NASTRAN's translational mass and torsion J."""

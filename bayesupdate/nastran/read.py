@@ -23,8 +23,8 @@ from ..fem.elements.spring import SPRING_RATES
 from ..fem.model import Model
 from .cards import IGNORED, SUPPORTED, CardReader
 
-__all__ = ["BulkParameter", "NastranDeck", "NastranSemanticsWarning", "read_bdf_deck",
-           "read_bdf_model"]
+__all__ = ["BulkParameter", "NastranDeck", "NastranSemanticsWarning", "check_has_mass",
+           "read_bdf_deck", "read_bdf_model"]
 
 _BEAM_FIELDS = {"A": ("A", "A"), "I1": ("I1", "i1"), "I2": ("I2", "i2"), "J": ("J", "j"),
                 "NSM": ("nsm", "nsm")}
@@ -290,6 +290,30 @@ def read_bdf_model(path: str | os.PathLike, *, parameters: Iterable[Any] | None 
         One line naming the file and the problem.
     """
     return read_bdf_deck(path, parameters=parameters, shear=shear).model
+
+
+def check_has_mass(model, path: str | os.PathLike) -> None:
+    """Refuse, naming the deck, a model in which no GRID has mass (no finite mode).
+
+    Reading a deck without mass is legal (its stiffness can be used alone);
+    the commands that solve its eigenproblem call this first.
+
+    Parameters
+    ----------
+    model : ParametricModel
+        The assembled model of the deck.
+    path : path-like
+        The deck (for the message).
+
+    Raises
+    ------
+    InputError
+        When M(p₀) is zero.
+    """
+    if not np.any(model.mass().diagonal() > 0.0):
+        raise InputError(f"{path}: no GRID has mass (RHO is 0 or blank on every MAT1, and "
+                         "there is no NSM, CONM2, CMASS or PMASS): the eigenproblem has no "
+                         "finite mode; give RHO or masses")
 
 
 def read_bdf_deck(path: str | os.PathLike, *, parameters: Iterable[Any] | None = None,
