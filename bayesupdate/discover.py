@@ -759,8 +759,19 @@ def cmd_discover(args) -> int:
     from .sources import load_model
 
     check_output_dir(args.out, args.force)
-    model = load_model(args.model)
-    test = _read_test(args.test, model)
+    if str(args.model).lower().endswith(".toml"):
+        from .casefile import load_case_any
+
+        # a case file: its parametric model (parameters, priors) and, without --test, its test
+        spec = load_case_any(args.model)
+        model = spec.model
+        test = spec.test if args.test is None else _read_test(args.test, model)
+    elif args.test is None:
+        raise InputError(f"{args.model}: --test is needed (only a .toml case file brings "
+                         "its own test data)")
+    else:
+        model = load_model(args.model)
+        test = _read_test(args.test, model)
     test.check_against(model.n_dof)
     modes = _mode_list(args.modes, test.n_modes)
     if modes is not None:
@@ -788,7 +799,7 @@ def cmd_discover(args) -> int:
             raise InputError(f"--fix {item!r}: expected NAME or NAME=VALUE") from None
     result = discover(model, test, kinds=kinds, fixed=fixed or None, alpha=args.alpha)
     doc = result.as_dict()
-    doc["model"], doc["test"] = str(args.model), str(args.test)
+    doc["model"], doc["test"] = str(args.model), str(args.test or args.model)
     doc["noise"] = {"sigma_omega": sigma, "expected_mac": emac}
     report = format_report(result, doc)
     with staged_output(args.out, force=args.force) as tmp:
@@ -876,8 +887,11 @@ def format_report(result: DiscoveryResult, doc: dict | None = None) -> str:
 def add_subcommands(sub) -> None:
     """Add the ``discover`` subcommand to an argparse subparsers action."""
     p = sub.add_parser("discover", help="find, name and add the effect a model lacks")
-    p.add_argument("model", help="built-in example name or NASTRAN .bdf (or matrix case dir)")
-    p.add_argument("--test", required=True, help="test.json or a universal file (.uff/.unv)")
+    p.add_argument("model", help="built-in example name, NASTRAN .bdf, matrix case dir, or "
+                                 ".toml case file (its parameters and, without --test, its "
+                                 "test data)")
+    p.add_argument("--test", default=None, help="test.json or a universal file (.uff/.unv); "
+                                                "required unless MODEL is a .toml case file")
     p.add_argument("--out", required=True, help="output directory for discovery.json, "
                                                 "report.md and the figures (refused if "
                                                 "non-empty, unless --force)")

@@ -125,9 +125,21 @@ def _dense_ok(model: ParametricModel) -> bool:
 
     The complete modal basis of the dense path needs M positive definite; massless
     DOFs (NASTRAN's lumped CBAR rotations) go to the sparse path, whose eigen-solution
-    condenses them.
+    condenses them.  A positive diagonal is not enough: a CONM2 without inertia at an
+    offset gives the rotations mass m e² on the diagonal, yet its 6 × 6 mass has rank
+    3 (the massless stick of tests/test_nastran_reference.py), so M is tested by
+    Cholesky.
     """
-    return model.n_dof <= DENSE_LIMIT and float(model.mass().diagonal().min()) > 0.0
+    if model.n_dof > DENSE_LIMIT:
+        return False
+    M = model.mass(dense=True)
+    if float(np.diagonal(M).min()) <= 0.0:
+        return False
+    try:
+        sla.cholesky(M, check_finite=False)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 #: Relative rigid-body tolerance of :func:`bayesupdate.modal.solve_modes`.

@@ -503,3 +503,58 @@ def test_modal_likelihood_counts_massless_dofs_out_of_the_modes(tmp_path):
     assert post.n_model_modes == 6
     assert np.isfinite(post(np.array([0.9, 1.1])))
     assert post(np.array([0.9, 1.1])) > post(np.array([1.0, 1.0]))
+
+
+# ------------------------------ the massless stick through update, sample and discover
+def test_massless_stick_runs_through_update_sample_and_discover(tmp_path, capsys):
+    # Issue 12, "Must show": the 12-CBAR massless stick (CONM2s at offsets, no inertia:
+    # M singular on every rotation, though its diagonal is positive) through the CLI.
+    # Synthetic test at EI1 = 0.8, EI2 = 1.15, sigma_omega = 0.05 rad/s, E[MAC] = 0.999.
+    from bayesupdate.testdata import write_test_json
+    from bayesupdate.testdata.synthetic import simulate
+
+    path = deck(tmp_path, stick_bulk(12), "stick.bdf")
+    specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]
+    pm = read_bdf_model(path, parameters=specs).assemble()
+    assert np.all(pm.mass().diagonal() > 0) and solve_modes(
+        pm.stiffness(), pm.mass(), 4).n_massless == 36
+    meas = pm.dofs.indices([(g, lab) for g in range(2, 14) for lab in ("uy", "uz")])
+    truth = {"EI1": 0.8, "EI2": 1.15}
+    test = simulate(pm, meas, 4, truth=truth, sigma_omega=0.05, expected_mac=0.999,
+                    rng=3)[0]
+    write_test_json(tmp_path / "test.json", test)
+    params = "".join(f'[[parameter]]\nname = "{n}"\ncard = "PBAR"\nid = 10\nfield = "{f}"\n'
+                     f"prior_cov = 0.3\n" for n, f in (("EI1", "I1"), ("EI2", "I2")))
+    case = tmp_path / "case.toml"
+    case.write_text(f'model = "stick.bdf"\ntest = "test.json"\n{params}')
+
+    # update, default options: the simulated truth within 3 sigma (Eq. 36)
+    assert main(["update", str(case), "--out", str(tmp_path / "u"), "--no-report",
+                 "--quiet"]) == 0
+    doc = json.loads((tmp_path / "u" / "result.json").read_text())
+    assert doc["converged"]
+    for row in doc["parameters"]:
+        assert abs(row["estimate"] - truth[row["name"]]) < 3.0 * row["std"], row
+
+    # sample, short: converged by its own criteria, and on this nearly Gaussian
+    # posterior the chain's mean and std agree with the Laplace approximation it
+    # is compared with (within 0.25 sd and 25 %)
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["sample", str(case), "--out", str(out), "--force", "--steps", "300",
+                 "--min-ess", "300", "--max-rhat", "1.05", "--quiet"]) == 0
+    comp = json.loads((out / "comparison.json").read_text())
+    assert comp["converged"] and (out / "notes.txt").read_text() == "mine"
+    for row in comp["parameters"]:
+        assert abs(row["mean_shift"]) < 0.25 and 0.8 < row["std_ratio"] < 1.25, row
+
+    # discover, one kind of effect: runs (it crashed in the dense eigen-solution) and
+    # reports the nominal gap that the modes themselves give
+    assert main(["discover", str(path), "--test", str(tmp_path / "test.json"), "--out",
+                 str(tmp_path / "d"), "--kinds", "added_mass", "--quiet"]) == 0
+    disc = json.loads((tmp_path / "d" / "discovery.json").read_text())
+    f_model = solve_modes(pm.stiffness(), pm.mass(), 4).frequencies_hz
+    diff = 100.0 * (f_model / test.frequencies_hz - 1.0)
+    np.testing.assert_allclose(disc["nominal_gap"]["diff_pct"], diff, rtol=1e-6)
+    assert disc["verdict"]["agrees"] is False   # EI1, EI2 are off by -20 %, +15 %

@@ -271,3 +271,41 @@ def test_sample_and_discover_follow_the_output_rule(truss_case, tmp_path, capsys
     # --resume and --force contradict each other
     assert main(["sample", str(case), "--out", str(out), "--resume", "--force"]) == 2
     assert "give one of them" in _one_line_error(capsys)
+
+
+# ------------------------- the hand-written cantilever with default options (issue 13)
+def _within_3_sigma(rows, mean="estimate", std="std"):
+    from tests.cantilever import TRUTH
+
+    for row in rows:
+        assert abs(row[mean] - TRUTH[row["name"]]) < 3.0 * row[std], row
+
+
+def test_cantilever_case_through_update_and_discover_with_defaults(tmp_path, capsys):
+    """Default `update` and `discover CASE.toml`: the simulated truth within 3σ (Eq. 36)."""
+    case = write_case(tmp_path / "c")
+    assert main(["update", str(case), "--out", str(tmp_path / "u"), "--quiet"]) == 0
+    doc = json.loads((tmp_path / "u" / "result.json").read_text())
+    assert doc["converged"]
+    _within_3_sigma(doc["parameters"])
+    # discover takes the case file: its parameters are updated at step 0 and nothing
+    # is missing from the model that simulated the test
+    assert main(["discover", str(case), "--out", str(tmp_path / "d"), "--quiet"]) == 0
+    disc = json.loads((tmp_path / "d" / "discovery.json").read_text())
+    _within_3_sigma(disc["parameters"])
+    assert disc["verdict"]["agrees"] and not disc["found"]
+
+
+def test_discover_without_test_needs_a_case_file(capsys, tmp_path):
+    assert main(["discover", "planar-truss", "--out", str(tmp_path / "d")]) == 2
+    assert "--test" in _one_line_error(capsys)
+
+
+@pytest.mark.slow
+def test_cantilever_case_through_sample_with_defaults(tmp_path, capsys):
+    """Default `sample` (until converged; 25 CPU-s): posterior means within 3 sd of the truth."""
+    case = write_case(tmp_path / "c")
+    assert main(["sample", str(case), "--out", str(tmp_path / "s"), "--quiet"]) == 0
+    comp = json.loads((tmp_path / "s" / "comparison.json").read_text())
+    assert comp["converged"]
+    _within_3_sigma(comp["parameters"], mean="mcmc_mean", std="mcmc_std")
