@@ -70,6 +70,19 @@ and are given up to an additive constant.  With J(p) = Σ_i R̂_iᵀR̂_i +
     The frequency term needs ``sigma_omega``; without ``expected_mac`` the shape
     term is dropped (the shapes then only pair the modes).
 
+    The eigen-solution.  A model of at most ``dense_threshold`` DOFs whose mass
+    matrix is positive definite at the prior mean is solved densely at every p
+    by one LAPACK call for the lowest n_rigid + ``n_model_modes`` pairs
+    (``scipy.linalg.eigh`` by index, K(p) and M(p) from the model's dense
+    terms), n_rigid counted once by :func:`~bayesupdate.modal.solve_modes` at
+    the prior mean; the lowest n_rigid of them must have zero strain energy to
+    round-off and the next not (the rigid-body test of ``solve_modes``), else
+    that p goes through ``solve_modes``.  The same eigenpairs as
+    ``solve_modes`` (which checks symmetry and definiteness and assembles
+    sparse matrices first), at about half the cost on the LADDER (288 DOFs;
+    ``tests/test_likelihood.py`` checks the two paths agree).  Larger models,
+    and ``dense_threshold=0``, use ``solve_modes``.
+
 A caution on ``logdet_q`` with φ_o profiled.  Σ_k log q_ik runs over all n
 residual components, but with n_o components of φ_o fitted only n − n_o = N_m
 directions of R_i carry data.  For W = I the two log-determinants combine as
@@ -96,11 +109,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 
 from .fem.dofs import ModelError
 from .fem.parametric import ParametricModel
 from .modal.correlation import mac, pair_modes
-from .modal.eigen import ModalError, solve_modes
+from .modal.eigen import RIGID_TOL, ModalError, solve_modes
 from .residual import ResidualProblem
 from .testdata.covariance import frequency_covariance
 from .testdata.modes import TestModes
@@ -170,6 +184,10 @@ class LogPosterior:
         of test modes + 4, at most what the model has).
     min_mac : float
         Smallest MAC accepted for a pair (``modal``); below it, −inf.
+    dense_threshold : int
+        ``modal``: models with at most this many DOFs (and a positive definite
+        M) are eigen-solved by one dense LAPACK call (module docstring); 0
+        always uses :func:`~bayesupdate.modal.solve_modes`.
 
     Attributes
     ----------
@@ -190,6 +208,7 @@ class LogPosterior:
         prior: Prior | None = None,
         n_model_modes: int | None = None,
         min_mac: float = 0.0,
+        dense_threshold: int = 600,
     ):
         if kind not in KINDS:
             raise ValueError(f"unknown log-posterior {kind!r}; use one of {', '.join(KINDS)}")
@@ -220,7 +239,7 @@ class LogPosterior:
             ev = problem.evaluate(self.q_at, jacobian=False)
             self._q_fixed = [m.q.copy() for m in ev.modes]
         if kind == "modal":
-            self._init_modal(problem.test, n_model_modes, min_mac)
+            self._init_modal(problem.test, n_model_modes, min_mac, int(dense_threshold))
 
     # ------------------------------------------------------------ building
     @classmethod
@@ -241,7 +260,8 @@ class LogPosterior:
         return cls(ResidualProblem(model, test, weighting=weighting, backend=backend), kind,
                    **options)
 
-    def _init_modal(self, test: TestModes, n_model_modes: int | None, min_mac: float) -> None:
+    def _init_modal(self, test: TestModes, n_model_modes: int | None, min_mac: float,
+                    dense_threshold: int) -> None:
         if not test.sigma_omega:
             raise ValueError("the modal likelihood needs the frequency noise sigma_omega (Eq. A1)")
         if test.expected_mac is not None and not test.expected_mac < 1.0:
@@ -250,10 +270,14 @@ class LogPosterior:
         if test.expected_mac is not None and test.n_meas < 2:
             raise ValueError("the modal shape term needs at least two measured DOFs (Eq. A2)")
         model = self.problem.model
+        sol = solve_modes(model.stiffness(), model.mass(), test.n_modes)
         if n_model_modes is None:
-            sol = solve_modes(model.stiffness(), model.mass(), test.n_modes)
             n_flex = model.n_dof - sol.n_rigid
             n_model_modes = min(test.n_modes + 4, n_flex)
+        # the dense path (module docstring): M positive definite, no massless DOF
+        self._n_rigid = int(sol.n_rigid)
+        self._dense = (model.n_dof <= dense_threshold and sol.n_massless == 0
+                       and _positive_definite(model.mass(dense=True)))
         if n_model_modes < test.n_modes:
             raise ValueError(f"n_model_modes = {n_model_modes} is fewer than the "
                              f"{test.n_modes} test modes")
@@ -316,20 +340,38 @@ class LogPosterior:
                            if self.kind == "residual-marginal" else 0.0)
         return out
 
-    def _modal_terms(self, p: np.ndarray) -> dict[str, float]:
-        model, test = self.problem.model, self.problem.test
+    def _model_modes(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The lowest ``n_model_modes`` flexible eigenvalues (n,) and shapes (n_dof, n) at p."""
+        model = self.problem.model
+        if self._dense:
+            K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
+            k = self._n_rigid + self.n_model_modes
+            lam, vecs = sla.eigh(K, M, subset_by_index=[0, k - 1], check_finite=False)
+            r = self._n_rigid
+            # strain energy |φᵀKφ| / (|φ|ᵀ|K||φ|) of the rigid modes and of the first flexible
+            phi = vecs[:, :r + 1]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratio = (np.abs(np.einsum("ik,ik->k", phi, K @ phi))
+                         / np.einsum("ik,ik->k", np.abs(phi), np.abs(K) @ np.abs(phi)))
+            if np.all(ratio[:r] <= RIGID_TOL) and ratio[r] > RIGID_TOL and lam[r] > 0.0:
+                return lam[r:], vecs[:, r:]
         sol = solve_modes(model.stiffness(p), model.mass(p), self.n_model_modes)
-        psi = sol.shapes[test.dofs]
-        pairs = pair_modes(test.shapes, psi, test.frequencies_hz, sol.frequencies_hz,
-                           min_mac=self.min_mac)
+        return sol.eigenvalues, sol.shapes
+
+    def _modal_terms(self, p: np.ndarray) -> dict[str, float]:
+        test = self.problem.test
+        lam, shapes = self._model_modes(p)
+        psi = shapes[test.dofs]
+        macs = mac(test.shapes, psi)
+        pairs = pair_modes(test.shapes, psi, test.frequencies_hz,
+                           np.sqrt(np.maximum(lam, 0.0)) / (2.0 * np.pi), min_mac=self.min_mac)
         if np.any(pairs < 0):
             return {"frequency": np.inf, "shape": np.inf}
-        freq = float(np.sum((test.eigenvalues - sol.eigenvalues[pairs]) ** 2 / self._q_lambda))
+        freq = float(np.sum((test.eigenvalues - lam[pairs]) ** 2 / self._q_lambda))
         shape = 0.0
         if self._shape_weight is not None:
-            macs = np.array([mac(test.shapes[:, i], psi[:, j])[0, 0]
-                             for i, j in enumerate(pairs)])
-            shape = float(self._shape_weight * np.sum(1.0 - macs))
+            shape = float(self._shape_weight
+                          * np.sum(1.0 - macs[np.arange(test.n_modes), pairs]))
         return {"frequency": freq, "shape": shape}
 
     @property
@@ -360,6 +402,15 @@ class LogPosterior:
             if self.q_at is not None:
                 out["q_at"] = " ".join(f"{v:.17g}" for v in self.q_at)
         return out
+
+
+def _positive_definite(M: np.ndarray) -> bool:
+    """True when the dense symmetric M has a Cholesky factor."""
+    try:
+        np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 # ------------------------------------------------------ unconstrained coordinates

@@ -52,14 +52,20 @@ from bayesupdate.casefile import load_case_any  # noqa: E402
 from bayesupdate.likelihood import LogPosterior  # noqa: E402
 from bayesupdate.residual import ResidualProblem  # noqa: E402
 from bayesupdate.sample import laplace_moves, sample  # noqa: E402
-from bayesupdate.sample_cli import _final_stage, laplace_approximation  # noqa: E402
+from bayesupdate.sample_cli import _final_stage, _start_method, laplace_approximation  # noqa: E402
 
 CASE = Path(__file__).resolve().parents[1] / "bayesupdate" / "data" / "ladder.toml"
 
 
 def setup(case=CASE, likelihood: str = "residual"):
-    """The density ``bayesupdate sample CASE`` samples, with its Laplace approximation."""
+    """The density ``bayesupdate sample CASE`` samples, with its Laplace approximation.
+
+    As the command: the modal density starts from the constrained estimate
+    (the same objective, DESIGN §4c), a residual density from the case's own
+    (the paper's) estimate, whose Laplace approximation is Eq. 36.
+    """
     spec = load_case_any(case)
+    spec = spec.with_solver(method=_start_method(spec, likelihood))
     model, test, note, held, run_update = _final_stage(spec)
     problem = ResidualProblem(model, test, weighting=spec.stages[-1].solver.weighting)
     t0 = time.process_time()
@@ -134,13 +140,33 @@ def main(argv=None) -> dict:
         names = [n.strip() for n in args.schemes.split(",") if n.strip()]
     rows = []
     for name in names:
+        failed = logpost.n_failed
         r = run_scheme(name, logpost, mean, cov, seed=args.seed,
                        before_steps=args.before_steps, refine=refine)
-        print(f"  {name}: {r.reason} ({r.cpu_time:.0f} CPU-s)", flush=True)
+        print(f"  {name}: {r.reason} ({r.cpu_time:.0f} CPU-s; start: {r.scheme['start']}; "
+              f"{logpost.n_failed - failed} failed evaluations)", flush=True)
         rows.append((name, r))
     print()
     print(table(rows))
+    print()
+    print(moments(rows, mean, cov))
     return dict(rows)
+
+
+def moments(rows, mean, cov) -> str:
+    """Posterior mean and std of each scheme (± Monte Carlo error, σ/√ESS) beside the Laplace."""
+    names = rows[0][1].names
+    sd = np.sqrt(np.diag(cov))
+    lines = [f"{'':<12}" + "".join(f"{n:>22}" for n in names),
+             f"{'Laplace':<12}" + "".join(f"{m:>12.5g} ±{s:<9.3g}" for m, s in zip(mean, sd))]
+    for name, r in rows:
+        s = r.samples()
+        m, st = s.mean(axis=0), s.std(axis=0, ddof=1)
+        lines.append(f"{name:<12}" + "".join(f"{a:>12.5g} ±{b:<9.3g}" for a, b in zip(m, st)))
+        lines.append(f"{'  (MC err)':<12}" + "".join(
+            f"{e:>12.2g} ±{f:<9.2g}" for e, f in zip(st / np.sqrt(r.ess),
+                                                     st / np.sqrt(2 * r.ess))))
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

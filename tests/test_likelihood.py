@@ -282,3 +282,27 @@ def test_prior_from_model_and_describe(rng):
     u = lp.unconstrained().describe()
     assert "log p for k_a, k_b" in u["parameterization"] and u["kind"] == "residual"
     assert d["q"] == "eq34" and d["logdet_q"] == "True"
+
+
+@pytest.mark.parametrize("name", ["planar-truss", "ladder-frame"])
+def test_modal_dense_path_equals_solve_modes(name, rng):
+    # the one-call LAPACK path (rigid modes counted once: 3 on the free planar truss, 6 on
+    # the free-free ladder frame) against the general eigen-solver, around the truth
+    from bayesupdate.fem.examples import example, measured_dofs
+    from bayesupdate.testdata import simulate
+
+    pm = example(name).assemble()
+    dofs = pm.dofs.indices(measured_dofs(name))
+    truth = np.exp(0.1 * rng.standard_normal(pm.n_params))
+    test = simulate(pm, dofs, 5, truth=truth, sigma_omega=0.3, expected_mac=0.999,
+                    rng=rng)[0]
+    problem = ResidualProblem(pm, test)
+    fast = LogPosterior(problem, "modal")
+    general = LogPosterior(problem, "modal", dense_threshold=0)
+    assert fast._dense and not general._dense
+    assert fast._n_rigid == (6 if name == "ladder-frame" else 3)
+    for _ in range(4):
+        p = truth * np.exp(0.05 * rng.standard_normal(pm.n_params))
+        a, b = fast.terms(p), general.terms(p)
+        for key in ("frequency", "shape"):
+            assert a[key] == pytest.approx(b[key], rel=1e-8, abs=1e-9), key
