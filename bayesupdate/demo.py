@@ -357,7 +357,8 @@ def _bdf_specs(case: Path) -> list[dict]:
 
 
 def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
-             force: bool | None = None) -> Path:
+             force: bool | None = None, mcmc: bool = False,
+             mcmc_min_ess: float = 1000.0) -> Path:
     """Run the LADDER demo and write its outputs; print and return the report's path.
 
     Writes ``result.json`` (as ``bayesupdate update`` does, plus the sensor
@@ -374,6 +375,12 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     force : bool, optional
         Replace the files of a non-empty ``out_dir`` (False: refuse it, the
         command line's rule; None: replace silently).
+    mcmc : bool
+        Also sample the modal posterior of the last stage and add Laplace
+        against MCMC to the report and to ``result.json`` (``mcmc``):
+        :mod:`bayesupdate.demo_mcmc`, minutes of CPU rather than seconds.
+    mcmc_min_ess : float
+        The bulk ESS every parameter must reach (with 50 τ and R̂ ≤ 1.01).
 
     Returns
     -------
@@ -417,8 +424,21 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     sections = [("The paper's estimator beside the default", comparison.markdown() + "\n\n"
                  + LADDER_PRIOR_NOTE, []),
                 ("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), [])]
+    lm = None
+    if mcmc:
+        from .demo_mcmc import run_ladder_mcmc
+
+        say("sampling the modal posterior of the last stage (MCMC, until converged)")
+        lm = run_ladder_mcmc(spec, run.results, min_ess=mcmc_min_ess, progress=not quiet)
+        say(f"MCMC: {lm.result.reason} ({lm.cpu_time:.0f} CPU-s)")
+        doc["mcmc"] = _mcmc_document(lm)
     values = dict(zip(spec.model.names, run.estimate.tolist()))
     with staged_output(out, force=force) as tmp:
+        if lm is not None:
+            from .demo_mcmc import mcmc_section
+
+            (tmp / "figures").mkdir(parents=True, exist_ok=True)
+            sections.append(mcmc_section(lm, tmp / "figures"))
         write_update_report(tmp, spec=spec, results=run.results, estimate=run.estimate,
                             before=run.before, after=run.after, extra_sections=sections)
         write_updated_bdf(ladder_bdf_path(), tmp / "ladder_updated.bdf", values,
@@ -432,10 +452,36 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     return path
 
 
+def _mcmc_document(lm) -> dict:
+    """The ``mcmc`` entry of the demo's result.json (:func:`bayesupdate.compare.compare`)."""
+    from .compare import compare
+
+    r = lm.result
+    doc = compare(r, lm.laplace_mean, lm.laplace_cov).as_dict()
+    doc.update({
+        "density": "modal (Eqs. A1/A2), last stage", "laplace": "constrained",
+        "held": {k: float(v) for k, v in lm.held.items()},
+        "paper_eq36": {"mean": lm.paper_mean.tolist(),
+                       "std": np.sqrt(np.diag(lm.paper_cov)).tolist()},
+        "truth": lm.truth, "reason": r.reason, "n_steps": int(r.n_steps),
+        "walkers": int(r.n_walkers), "burn_in": int(r.burn_in), "cpu_time_s": lm.cpu_time,
+        "sampler": {k: v for k, v in r.scheme.items() if k != "proposal_cov"},
+    })
+    return doc
+
+
 # --------------------------------------------------------------------- CLI
 def cmd_demo(args) -> int:
-    """``bayesupdate demo [--out DIR] [--quiet]``."""
-    run_demo(args.out, quiet=args.quiet, force=args.force)
+    """``bayesupdate demo [--out DIR] [--quiet] [--mcmc [--mcmc-min-ess N]]``."""
+    from .errors import InputError
+
+    if args.mcmc_min_ess is not None and not args.mcmc:
+        raise InputError("--mcmc-min-ess applies only with --mcmc")
+    min_ess = 1000.0 if args.mcmc_min_ess is None else args.mcmc_min_ess
+    if not min_ess >= 0.0:
+        raise InputError(f"--mcmc-min-ess {min_ess}: must be non-negative")
+    run_demo(args.out, quiet=args.quiet, force=args.force, mcmc=args.mcmc,
+             mcmc_min_ess=min_ess)
     return 0
 
 
@@ -448,6 +494,12 @@ def add_subcommands(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
     p.add_argument("--quiet", action="store_true",
                    help="print only the report's path (no progress lines on stderr)")
+    p.add_argument("--mcmc", action="store_true",
+                   help="also sample the modal posterior of the last stage and add Laplace "
+                        "against MCMC to the report (minutes of CPU)")
+    p.add_argument("--mcmc-min-ess", type=float, default=None,
+                   help="with --mcmc: the bulk ESS every parameter must reach (default 1000; "
+                        "50 tau and R-hat <= 1.01 always)")
     p.set_defaults(func=cmd_demo)
 
 

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["pair_plot"]
+__all__ = ["marginal_plot", "pair_plot"]
 
 
 def _require_matplotlib():
@@ -117,4 +117,98 @@ def pair_plot(
     fig.tight_layout()
     path = os.fspath(path)
     fig.savefig(path, dpi=120)
+    return path
+
+
+def marginal_plot(
+    samples: np.ndarray,
+    names: Sequence[str],
+    gaussians: Sequence[tuple[str, np.ndarray, np.ndarray]],
+    path: str | os.PathLike,
+    *,
+    truth: Sequence[float | None] | None = None,
+    bins: int = 50,
+    columns: int = 3,
+    title: str = "",
+) -> str:
+    """MCMC marginal densities with Laplace Gaussians drawn over them and the truth marked.
+
+    One panel per parameter: the histogram (density) of the samples, the
+    marginal N(μ_j, Σ_jj) of every Gaussian in ``gaussians`` as a curve, and a
+    vertical line at the truth.  A truth outside the panel's range (more than
+    a few posterior widths away) is written in the panel with an arrow
+    pointing to its side instead of stretching the axis.
+
+    Parameters
+    ----------
+    samples : ndarray, shape (n, n_p)
+        Posterior samples after the burn-in.
+    names : sequence of str
+        The n_p parameter names.
+    gaussians : sequence of (label, mean (n_p,), cov (n_p, n_p))
+        Laplace approximations to draw (e.g. the default estimator's and the paper's).
+    path : path
+        Output file (format from the suffix).
+    truth : sequence of float or None, optional
+        True value per parameter (None: not known).
+    bins : int
+    columns : int
+        Panels per row.
+    title : str
+
+    Returns
+    -------
+    str
+        ``path``.
+    """
+    Figure, FigureCanvasAgg = _require_matplotlib()
+    X = np.asarray(samples, dtype=float)
+    n_p = X.shape[1] if X.ndim == 2 else 0
+    if X.ndim != 2 or len(names) != n_p:
+        raise ValueError("marginal_plot needs samples (n, n_p) and n_p names")
+    for label, mu, S in gaussians:
+        if np.shape(mu) != (n_p,) or np.shape(S) != (n_p, n_p):
+            raise ValueError(f"the Gaussian {label!r} needs a mean (n_p,) and a cov (n_p, n_p)")
+    truth = [None] * n_p if truth is None else list(truth)
+    rows = max(1, int(np.ceil(n_p / columns)))
+    fig = Figure(figsize=(4.0 * columns, 3.0 * rows))
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False).ravel())
+    styles = ("-", "--", ":", "-.")
+    for j in range(n_p):
+        ax = axes[j]
+        x = X[:, j]
+        ax.hist(x, bins=bins, density=True, color="0.75", label="MCMC")
+        lo, hi = np.quantile(x, [0.0005, 0.9995])
+        for mu, S in ((g[1], g[2]) for g in gaussians):
+            sd = float(np.sqrt(S[j, j]))
+            lo, hi = min(lo, mu[j] - 4 * sd), max(hi, mu[j] + 4 * sd)
+        pad = 0.05 * (hi - lo)
+        lo, hi = lo - pad, hi + pad
+        grid = np.linspace(lo, hi, 400)
+        for k, (label, mu, S) in enumerate(gaussians):
+            sd = float(np.sqrt(S[j, j]))
+            ax.plot(grid, np.exp(-0.5 * ((grid - mu[j]) / sd) ** 2) / (sd * np.sqrt(2 * np.pi)),
+                    styles[k % len(styles)], color=f"C{k + 3}", lw=1.4, label=label)
+        t = truth[j]
+        if t is not None and np.isfinite(t):
+            if lo <= t <= hi:
+                ax.axvline(t, color="k", lw=1.2, label="truth")
+            else:
+                right = t > hi
+                ax.annotate(f"truth {t:.4g} {'→' if right else '←'}",
+                            xy=(0.98 if right else 0.02, 0.92), xycoords="axes fraction",
+                            ha="right" if right else "left", va="top", fontsize="small")
+        ax.set_xlim(lo, hi)
+        ax.set_xlabel(names[j])
+        ax.set_yticks([])
+        if j == 0:
+            ax.legend(fontsize="small", frameon=False, loc="upper left")
+    for ax in axes[n_p:]:
+        ax.set_axis_off()
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = os.fspath(path)
+    fig.savefig(path, dpi=110)
     return path

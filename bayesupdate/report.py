@@ -414,7 +414,7 @@ def write_update_report(
     estimate: np.ndarray,
     before: Sequence,
     after: Sequence,
-    extra_sections: Iterable[tuple[str, str, Sequence[str | os.PathLike]]] = (),
+    extra_sections: Iterable[tuple[str, str, Sequence]] = (),
 ) -> dict[str, Path]:
     """Write ``report.md``, ``report.html`` and ``figures/*.png`` into ``out_dir``.
 
@@ -434,7 +434,8 @@ def write_update_report(
     extra_sections : iterable of (title, markdown, figures)
         Appended sections: a title, Markdown text (a small subset is rendered
         in HTML, see :func:`markdown_to_html`) and PNG files (copied into
-        ``figures/`` unless already there).
+        ``figures/`` unless already there), each a path or a (path, caption)
+        pair (without a caption the file name is the caption).
 
     Returns
     -------
@@ -491,14 +492,15 @@ def write_update_report(
 
     for k, (title, text, figures) in enumerate(extra_sections, start=1):
         blocks += [("h2", title), ("md", text)]
-        for f, src in enumerate(figures, start=1):
+        for f, item in enumerate(figures, start=1):
+            src, caption = (item if isinstance(item, tuple) else (item, None))
             src = Path(src)
             target = src if src.resolve().parent == figdir.resolve() else \
                 figdir / f"extra{k}_{f}_{src.name}"
             if target != src:
                 shutil.copyfile(src, target)
             paths[f"extra{k}_{f}"] = target
-            blocks.append(("figure", target, src.stem.replace("_", " ")))
+            blocks.append(("figure", target, caption or src.stem.replace("_", " ")))
 
     md, page = _render(blocks, out)
     paths["markdown"] = out / "report.md"

@@ -23,12 +23,16 @@ no prior.  ``ladder``: the shipped LADDER case (``bayesupdate/data/ladder.toml``
 as ``bayesupdate sample`` poses it, its last stage: K_θx, K_θy, K_θz, I1, I2, J
 on modes 1–12, K_uy held at 1 (its truth 0.425 is not updated: a model error
 the paper's staging also has); the replicates are drawn from the case's model at
-its ``[truth]``, at the case's sensor DOFs, in model units.
+its ``[truth]``, at the case's sensor DOFs, in the case's sensor units
+(rotations × ``rotation_length``, as the case file is read).
 
 Run ``python studies/covariance_models_mcmc.py [--models planar-truss ladder]
 [--min-ess 1000] [--plot]``; with ``--plot`` the table and the JSON go to
-``studies/results/covariance_models_mcmc.*``.  The LADDER takes about 3 CPU
-minutes per residual density and 8 for the modal one (one core).
+``studies/results/covariance_models_mcmc.*`` (``.md`` the markdown table).
+The Laplace values beside the MCMC ones are those of the estimator whose
+approximation each density is meant to have: the paper's Gauss–Newton (Eq.
+36) for a residual density, the default constrained estimator for the modal
+one (its objective is the modal density, DESIGN §4c).
 """
 
 from __future__ import annotations
@@ -116,8 +120,16 @@ def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float =
     for label in models:
         test = tests[label]
         problem = ResidualProblem(pm, test, weighting=cfg["weighting"])
-        # the Laplace approximation is the update's with the same noise model (modal: A1+A2)
-        res = update(pm, test, method="gauss-newton", problem=problem, weighting=cfg["weighting"])
+        # the Laplace approximation of each density: the paper's estimator with the same
+        # noise model (Eq. 36) for a residual density; the default (constrained)
+        # estimator for the modal one, whose objective is the modal density (DESIGN §4c)
+        c0 = time.process_time()
+        if label == "modal":
+            res = update(pm, test, method="constrained")
+        else:
+            res = update(pm, test, method="gauss-newton", problem=problem,
+                         weighting=cfg["weighting"])
+        cpu_update = time.process_time() - c0
         mean, cov, form, _ = laplace_approximation(res)
         if label == "modal":
             logpost = LogPosterior(problem, "modal")
@@ -130,6 +142,8 @@ def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float =
         s = r.samples()
         m, sd = s.mean(axis=0), s.std(axis=0, ddof=1)
         out["runs"][label] = {
+            "laplace_method": res.method, "update_converged": bool(res.converged),
+            "update_cpu_s": cpu_update, "start": r.scheme.get("start", ""),
             "laplace_mean": mean.tolist(), "laplace_std": np.sqrt(np.diag(cov)).tolist(),
             "laplace_covariance": form, "mcmc_mean": m.tolist(), "mcmc_std": sd.tolist(),
             "se_mean": (sd / np.sqrt(r.ess)).tolist(),
@@ -179,7 +193,62 @@ def main(models: Sequence[str] = ("planar-truss", "ladder"), *, replicates: int 
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "covariance_models_mcmc.json").write_text(json.dumps(doc, indent=1))
         (out_dir / "covariance_models_mcmc.txt").write_text(format_table(doc) + "\n")
+        (out_dir / "covariance_models_mcmc.md").write_text(format_markdown(doc) + "\n")
     return doc
+
+
+def _pm(value: float, err: float) -> str:
+    """``value ± err`` with the value to the error's second significant digit."""
+    if not (np.isfinite(err) and err > 0):
+        return f"{value:.5g}"
+    digits = max(0, 1 - int(np.floor(np.log10(err))))
+    return f"{value:.{digits}f} ± {err:.2g}"
+
+
+def format_markdown(doc: dict) -> str:
+    """The study table as markdown: one table per model, a row per noise model and parameter.
+
+    Columns: truth; the Laplace mean ± std (Eq. 36 of the paper's estimator for
+    the residual densities, the constrained estimator for the modal one); the
+    MCMC mean ± its Monte Carlo error σ/√ESS and std ± σ/√(2 ESS); the std and
+    mean shift relative to the modal posterior; ESS, R̂, converged.
+    """
+    out = []
+    for name, entry in doc["models"].items():
+        out += [f"### {name} (A3 E[MAC] = {entry['a3_expected_mac']:.5f} from "
+                f"{entry['replicates']} replicates)", "",
+                "| noise | parameter | truth | Laplace mean ± std | MCMC mean ± MC err | "
+                "MCMC std ± MC err | std / modal std | (mean − modal mean) / modal std | "
+                "ESS | R̂ | CPU-s | converged |",
+                "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        runs = entry["runs"]
+        ref = runs.get("modal")
+        for label, run in runs.items():
+            for j, pname in enumerate(entry["parameters"]):
+                lap = f"{run['laplace_mean'][j]:.5g} ± {run['laplace_std'][j]:.3g}"
+                mean = _pm(run["mcmc_mean"][j], run["se_mean"][j])
+                std = _pm(run["mcmc_std"][j], run["se_std"][j])
+                ratio = shift = ""
+                if ref is not None:
+                    rs, rse = ref["mcmc_std"][j], ref["se_std"][j]
+                    q = run["mcmc_std"][j] / rs
+                    # error of a ratio of independent estimates (0 for the modal row itself)
+                    qe = 0.0 if run is ref else q * np.hypot(run["se_std"][j] / run["mcmc_std"][j],
+                                                             rse / rs)
+                    ratio = _pm(q, qe) if qe > 0 else f"{q:.3f}"
+                    d = (run["mcmc_mean"][j] - ref["mcmc_mean"][j]) / rs
+                    de = 0.0 if run is ref else np.hypot(run["se_mean"][j],
+                                                         ref["se_mean"][j]) / rs
+                    shift = _pm(d, de) if de > 0 else f"{d:.2f}"
+                out.append(f"| {label} | {pname} | {entry['truth'][j]:.4g} | {lap} | {mean} | "
+                           f"{std} | {ratio} | {shift} | {run['ess'][j]:.0f} | "
+                           f"{run['rhat'][j]:.4f} | {run['cpu_s']:.0f} | "
+                           f"{'yes' if run['converged'] else 'no'} |")
+        out += ["", "Laplace: " + "; ".join(
+            f"{label} from {run['laplace_method']} ({run['laplace_covariance']}"
+            f"{'' if run['update_converged'] else ', update NOT converged'})"
+            for label, run in runs.items()), ""]
+    return "\n".join(out)
 
 
 def format_table(doc: dict) -> str:
@@ -199,6 +268,41 @@ def format_table(doc: dict) -> str:
     return "\n".join(lines)
 
 
+def combine(docs: Sequence[dict]) -> dict:
+    """One study document from several runs (e.g. models or noise models run apart).
+
+    The runs of a model that appears in more than one document are merged (its
+    data are the same for the same seed and replicates); the table is rebuilt.
+    """
+    out: dict = {"models": {}, "table": [], "wall_s": sum(d.get("wall_s", 0.0) for d in docs)}
+    for d in docs:
+        for name, entry in d["models"].items():
+            if name in out["models"]:
+                if entry["a3_expected_mac"] != out["models"][name]["a3_expected_mac"]:
+                    raise ValueError(f"{name}: the runs come from different data")
+                out["models"][name]["runs"].update(entry["runs"])
+            else:
+                out["models"][name] = json.loads(json.dumps(entry))
+    for name, entry in out["models"].items():
+        order = [k for k in NOISE_MODELS if k in entry["runs"]]
+        entry["runs"] = {k: entry["runs"][k] for k in order}
+        ref = entry["runs"].get("modal")
+        for label, run in entry["runs"].items():
+            for j, pname in enumerate(entry["parameters"]):
+                row = {"model": name, "noise": label, "parameter": pname,
+                       "truth": entry["truth"][j],
+                       **{k: run[k][j] for k in ("laplace_mean", "laplace_std", "mcmc_mean",
+                                                 "se_mean", "mcmc_std", "se_std", "ess",
+                                                 "rhat")},
+                       "converged": run["converged"]}
+                if ref is not None:
+                    row["std_vs_modal"] = run["mcmc_std"][j] / ref["mcmc_std"][j]
+                    row["shift_vs_modal"] = ((run["mcmc_mean"][j] - ref["mcmc_mean"][j])
+                                             / ref["mcmc_std"][j])
+                out["table"].append(row)
+    return out
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", nargs="*", default=["planar-truss", "ladder"])
@@ -209,7 +313,18 @@ if __name__ == "__main__":
     ap.add_argument("--max-rhat", type=float, default=1.01)
     ap.add_argument("--plot", action="store_true", help="write the table and the JSON")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--combine", nargs="+", default=None, metavar="JSON",
+                    help="write the tables of these study JSON files together (no sampling)")
     a = ap.parse_args()
+    if a.combine:
+        result = combine([json.loads(Path(f).read_text()) for f in a.combine])
+        out_dir = Path(a.out) if a.out is not None else RESULTS
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "covariance_models_mcmc.json").write_text(json.dumps(result, indent=1))
+        (out_dir / "covariance_models_mcmc.txt").write_text(format_table(result) + "\n")
+        (out_dir / "covariance_models_mcmc.md").write_text(format_markdown(result) + "\n")
+        print(format_markdown(result))
+        raise SystemExit(0)
     result = main(a.models, replicates=a.replicates, seed=a.seed, min_ess=a.min_ess,
                   max_rhat=a.max_rhat, noise=a.noise, plot=a.plot, out=a.out)
     print(format_table(result))
