@@ -48,3 +48,11 @@ def test_small_truss_run(study, tmp_path):
     for r in doc["table"]:
         assert r["se_mean"] > 0 and r["se_std"] > 0 and np.isfinite(r["std_vs_modal"])
     assert all(r["std_vs_modal"] == 1.0 for r in doc["table"] if r["noise"] == "modal")
+    # the modal row's Laplace values are the default (constrained) estimator's
+    con = update(cfg["model"], tests[0].with_noise(study.SIGMA_OMEGA, study.EXPECTED_MAC),
+                 method="constrained")
+    np.testing.assert_allclose(entry["runs"]["modal"]["laplace_mean"], con.estimate, rtol=1e-10)
+    md = (tmp_path / "covariance_models_mcmc.md").read_text()
+    assert md.count("| planar-truss") == 0 and md.count("\n| A1 | E") == 2
+    # the table rebuilt from the document (runs made apart are combined this way)
+    assert study.combine([doc])["table"] == doc["table"]
