@@ -161,8 +161,8 @@ def comparison_markdown(lm: LadderMcmc) -> str:
         f"min bulk ESS {np.min(r.ess):.0f}, acceptance {np.mean(r.acceptance_fraction):.2f}); "
         f"{lm.cpu_time:.0f} CPU-s with the constrained stages. "
         "MC errors are std/sqrt(ESS) for the mean and std/sqrt(2 ESS) for the std. "
-        "The constrained Laplace approximates this same density "
-        + ("" if lm.laplace_converged else "(its update did NOT converge) ")
+        "The constrained Laplace approximates this same density"
+        + ("" if lm.laplace_converged else " (its update did NOT converge)")
         + "; the paper's Eq. 36 approximates the residual density, another posterior, "
         "and is shown for comparison.")]
     return "\n".join(lines)

@@ -311,6 +311,9 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--min-ess", type=float, default=1000.0)
     ap.add_argument("--max-rhat", type=float, default=1.01)
+    ap.add_argument("--steps", type=int, default=1000, help="first run length per density")
+    ap.add_argument("--max-steps", type=int, default=100000,
+                    help="stop extending an unconverged chain at this length")
     ap.add_argument("--plot", action="store_true", help="write the table and the JSON")
     ap.add_argument("--out", default=None)
     ap.add_argument("--combine", nargs="+", default=None, metavar="JSON",
@@ -326,6 +329,7 @@ if __name__ == "__main__":
         print(format_markdown(result))
         raise SystemExit(0)
     result = main(a.models, replicates=a.replicates, seed=a.seed, min_ess=a.min_ess,
-                  max_rhat=a.max_rhat, noise=a.noise, plot=a.plot, out=a.out)
+                  max_rhat=a.max_rhat, steps=a.steps, max_steps=a.max_steps, noise=a.noise,
+                  plot=a.plot, out=a.out)
     print(format_table(result))
     print(f"wall time {result['wall_s']:.0f} s")
