@@ -66,9 +66,9 @@ def setup(case=CASE, likelihood: str = "residual"):
     """
     spec = load_case_any(case)
     spec = spec.with_solver(method=_start_method(spec, likelihood))
+    t0 = time.process_time()  # the staged updates, then the last stage's
     model, test, note, held, run_update = _final_stage(spec)
     problem = ResidualProblem(model, test, weighting=spec.stages[-1].solver.weighting)
-    t0 = time.process_time()
     res = run_update(problem)
     t_update = time.process_time() - t0
     mean, cov, form, _ = laplace_approximation(res)
