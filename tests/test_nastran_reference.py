@@ -510,7 +510,7 @@ def test_massless_stick_runs_through_update_sample_and_discover(tmp_path, capsys
     # Issue 12, "Must show": the 12-CBAR massless stick (CONM2s at offsets, no inertia:
     # M singular on every rotation, though its diagonal is positive) through the CLI.
     # Synthetic test at EI1 = 0.8, EI2 = 1.15, sigma_omega = 0.05 rad/s, E[MAC] = 0.999.
-    from bayesupdate.testdata import write_test_json
+    from bayesupdate.io.jsonio import write_test_json
     from bayesupdate.testdata.synthetic import simulate
 
     path = deck(tmp_path, stick_bulk(12), "stick.bdf")
