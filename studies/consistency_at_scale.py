@@ -192,7 +192,7 @@ def run_structure(structure: Structure, replicates: dict[str, int], seed0: int =
            "n_meas": len(dofs), "n_modes": structure.n_modes, "n_params": pm.n_params,
            "estimators": {}}
     for label, options in ESTIMATORS.items():
-        z, times, converged = [], [], 0
+        z, z_all, times, converged = [], [], [], 0
         n = replicates.get(label, 0)
         for truth, test in cases[:n]:
             t0 = time.process_time()
@@ -204,10 +204,13 @@ def run_structure(structure: Structure, replicates: dict[str, int], seed0: int =
                 continue
             times.append(time.process_time() - t0)
             std = res.std_gn
-            if res.converged and np.all(np.isfinite(std)) and np.all(std > 0):
-                converged += 1
-                z.append((res.estimate - truth) / std)
+            if np.all(np.isfinite(std)) and np.all(std > 0):
+                z_all.append((res.estimate - truth) / std)
+                if res.converged:
+                    converged += 1
+                    z.append(z_all[-1])
         z_arr = np.array(z).reshape(-1, pm.n_params)
+        z_every = np.array(z_all).reshape(-1, pm.n_params)
         entry = {"replicates": n, "converged": converged,
                  "median_cpu_s": float(np.median(times)) if times else None}
         if z_arr.shape[0]:
@@ -219,6 +222,13 @@ def run_structure(structure: Structure, replicates: dict[str, int], seed0: int =
                 "coverage95": float(np.mean(np.abs(z_arr) <= 1.959964)),
                 "coverage95_per_param": np.mean(np.abs(z_arr) <= 1.959964, axis=0).tolist(),
                 "coverage_se": float(np.sqrt(0.95 * 0.05 / z_arr.size)),
+            })
+        if z_every.shape[0] > z_arr.shape[0]:
+            # the replicates that stopped unconverged (iteration limit) counted too
+            entry.update({
+                "all_stopped": int(z_every.shape[0]),
+                "all_max_abs_bias_sigma": float(np.abs(z_every.mean(axis=0)).max()),
+                "all_coverage95": float(np.mean(np.abs(z_every) <= 1.959964)),
             })
         out["estimators"][label] = entry
     return out
@@ -281,6 +291,11 @@ def format_record(rec: dict) -> str:
             f"  coverage95 {e['coverage95']:.3f} (se {e['coverage_se']:.3f})"
             f"  converged {e['converged']}/{e['replicates']}"
             f"  median CPU {e['median_cpu_s']:.1f} s")
+        if "all_stopped" in e:
+            lines.append(
+                f"  {'':28s} with the unconverged: bias/sigma max "
+                f"{e['all_max_abs_bias_sigma']:6.2f}  coverage95 {e['all_coverage95']:.3f}"
+                f"  ({e['all_stopped']} replicates with a finite covariance)")
     return "\n".join(lines)
 
 
