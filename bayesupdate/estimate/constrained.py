@@ -32,7 +32,8 @@ Per mode and evaluation, one sparse LU of the bordered matrix
 
 from 1 + n_p solves.  The parameters move by the damped Gauss–Newton loop of
 :mod:`bayesupdate.estimate.optimizer` on the reduced objective (the latent state
-eliminated through these derivatives).  A trial point starts its latent
+eliminated through these derivatives), with geodesic acceleration (few
+sensors leave curved valleys of the objective).  A trial point starts its latent
 state from the first-order prediction χ + (∂χ/∂p)Δp, λ̃ + (∂λ̃/∂p)Δp and
 corrects it by Newton steps; near convergence one step (one LU) suffices.
 There is no eigen-solver and no MAC pairing: the latent modes are tracked by
@@ -112,6 +113,8 @@ CONTRACTION = 0.25
 #: Relative residual of the derivative solves during the iteration, and at the estimate.
 DERIVATIVE_RTOL = 1e-6
 FINAL_RTOL = 1e-10
+#: Largest final polishing step (posterior σ) taken from the tight derivative solves.
+POLISH_SIGMA = 1e-2
 #: Relative residual of a linear solve at which stalled refinement is accepted as rounding.
 FLOOR = 1e-10
 #: Largest constraint backward error of an accepted latent mode (a stalled Newton
@@ -241,7 +244,8 @@ def _relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.n
     return float(np.linalg.norm(r) / max(scale, 1e-300)), r, Mchi
 
 
-def _newton(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: _ModeSolver):
+def _newton(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: _ModeSolver,
+            tol: float = CONSTRAINT_TOL):
     """Newton steps on (K − λ̃M)χ = 0, χᵀMχ = 1 from (λ̃, χ).
 
     Each step solves A [δχ; δλ̃] = −[(K − λ̃M)χ; ½(1 − χᵀMχ)].  From the test
@@ -263,7 +267,7 @@ def _newton(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: _ModeSolv
     while True:
         rel, r, Mchi = _relative_constraint(K, M, lam, chi)
         norm_err = 0.5 * (1.0 - float(chi @ Mchi))
-        if rel < CONSTRAINT_TOL and abs(norm_err) < CONSTRAINT_TOL:
+        if rel < tol and abs(norm_err) < tol:
             return lam, chi, Mchi, rel, steps
         if steps >= max_steps or rel > 0.5 * prev:
             # out of steps, or stalled: the floor the arithmetic allows for this mode
@@ -407,7 +411,8 @@ class _LatentProblem:
             return None
         return fit
 
-    def _fit(self, p, K, M, lam0, chi0, max_steps: int) -> LatentFit | None:
+    def _fit(self, p, K, M, lam0, chi0, max_steps: int,
+             tol: float = CONSTRAINT_TOL) -> LatentFit | None:
         n_t = self.test.n_modes
         lam = np.empty(n_t)
         chi = np.empty((self.model.n_dof, n_t))
@@ -415,7 +420,7 @@ class _LatentProblem:
         for i in range(n_t):
             try:
                 li, ci, _, rel[i], steps = _newton(K, M, float(lam0[i]), chi0[:, i].copy(),
-                                                   max_steps, self.solvers[i])
+                                                   max_steps, self.solvers[i], tol)
             except RuntimeError:  # SuperLU: exactly singular (a repeated eigenvalue)
                 self.solvers[i].lu = None
                 return None
@@ -426,6 +431,17 @@ class _LatentProblem:
         r_lambda, r_phi, msf, mac = modal_residuals(lam, chi[self.m], self.lam_t, self.t,
                                                     self.s_lambda, self.s_phi)
         return LatentFit(np.array(p, dtype=float), lam, chi, msf, mac, r_lambda, r_phi, rel)
+
+    def polished(self, fit: LatentFit) -> LatentFit:
+        """``fit`` with its latent modes Newton-polished to the floor of the arithmetic.
+
+        The iteration accepts a constraint backward error of :data:`CONSTRAINT_TOL`;
+        relative to a low mode's eigenvalue that can be 1e-9 on a stiff model, enough
+        to move J by 1e-8.  The reported estimate gets the modes as exact as they can be.
+        """
+        K, M = self.model.stiffness(fit.p), self.model.mass(fit.p)
+        out = self._fit(fit.p, K, M, fit.eigenvalues, fit.shapes, MAX_NEWTON, tol=0.0)
+        return fit if out is None else out
 
     def jacobian(self, fit: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
         """Fill ``fit.dlam``, ``fit.dshapes`` and ``fit.jac`` (an accepted fit only).
@@ -625,11 +641,23 @@ def update_constrained(
 
     opt = levenberg_marquardt(fit, problem.fit, jacobian, precision=prec, p0=p0,
                               positive=positive, max_iter=max_iter, tol=tol, callback=callback,
-                              sigma_tol=sigma_tol)
-    fit = opt.fit
+                              sigma_tol=sigma_tol, acceleration=True)
+    fit = problem.polished(opt.fit)
     fit.jac = None
     jacobian(fit, FINAL_RTOL)  # the covariance from tight derivative solves
     H = fit.jac.T @ fit.jac + np.diag(prec)
+    if opt.converged:
+        # The iteration's loose derivative solves (DERIVATIVE_RTOL) leave the gradient, and so
+        # the estimate, about 1e-6 sigma off; one Gauss-Newton step from the tight ones
+        # polishes it (J itself cannot tell such steps apart: they change it by rounding).
+        dp = -np.linalg.solve(H, fit.jac.T @ fit.residual + prec * (fit.p - p0))
+        if float(dp @ (H @ dp)) < POLISH_SIGMA**2:
+            polished = problem.fit(fit.p + dp, fit)
+            if polished is not None:
+                polished = problem.polished(polished)
+                jacobian(polished, FINAL_RTOL)
+                fit = polished
+                H = fit.jac.T @ fit.jac + np.diag(prec)
     cov = inverse_or_nan(H)
     note = "Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1"
     if test.perfect:

@@ -12,6 +12,22 @@ JᵀJ + Q_p⁻¹ with diagonal (Marquardt) scaling, accepted when J does not
 increase, positive parameters kept positive by shortening the step,
 convergence on the relative parameter step.
 
+Optionally (``acceleration``, used by the constrained estimator) each trial
+step carries the geodesic acceleration of Transtrum and Sethna ("Improvements
+to the Levenberg–Marquardt algorithm for nonlinear least-squares
+minimization", arXiv:1201.5885, 2012): with v the damped Gauss–Newton step,
+the second directional derivative r_vv of the residual along v is taken by
+one more residual at p + h v, and the step is v + a/2 with
+a = −(JᵀJ + Q_p⁻¹ + μD)⁻¹ Jᵀ r_vv, refused (and μ raised) where 2‖a‖/‖v‖ >
+0.75; steps shorter than 0.01 posterior σ go without it (r_vv would be
+rounding).  It follows a curved valley to second order.  Few sensors leave such
+valleys: on a 768-DOF space truss with 12 sensors the data fix a curved
+combination of the batten and diagonal moduli, the undamped Gauss–Newton step
+raised J, and the plain loop crept along the valley (21 of 100 replicates
+short of converging after 60 iterations, 73 iterations for one of them);
+with the acceleration all of the first 25 converged, that one in 11, at the
+same estimates.
+
 A *fit* is any object with attributes ``p`` (ndarray, shape (n_p,)),
 ``residual`` (ndarray, shape (n_r,)), ``misfit`` (‖r‖²) and ``jac`` (∂r/∂p,
 shape (n_r, n_p), filled by the problem's ``jacobian``).
@@ -27,6 +43,14 @@ import numpy as np
 
 __all__ = ["OptimizerResult", "levenberg_marquardt", "keep_positive", "tiny_gradient",
            "inverse_or_nan", "is_pd"]
+
+
+#: Geodesic acceleration: the finite-difference step along v and the largest 2‖a‖/‖v‖.
+ACCEL_H = 0.1
+ACCEL_RATIO = 0.75
+#: Steps shorter than this many posterior σ go without acceleration: near the estimate
+#: r_vv is rounding, and Gauss–Newton converges there without it.
+ACCEL_MIN_SIGMA = 1e-2
 
 
 @dataclass
@@ -68,6 +92,7 @@ def levenberg_marquardt(
     callback: Callable | None = None,
     on_accept: Callable[[int, Any, Any], str] | None = None,
     sigma_tol: float = 0.0,
+    acceleration: bool = False,
 ) -> OptimizerResult:
     """Minimize J(p) = ‖r(p)‖² + (p − p₀)ᵀ diag(precision) (p − p₀) by damped Gauss–Newton.
 
@@ -95,6 +120,9 @@ def levenberg_marquardt(
         Called with every :class:`~bayesupdate.estimate.update.IterationRecord`.
     on_accept : callable ``(iteration, old_fit, new_fit) -> str``, optional
         A note for the iteration record (e.g. a change of mode pairing).
+    acceleration : bool
+        Add the geodesic acceleration to every trial step (module docstring;
+        one more ``trial_fit`` per trial).
     sigma_tol : float
         Also converged when an accepted step is shorter than ``sigma_tol``
         posterior standard deviations, √(Δpᵀ H Δp) < sigma_tol with H the
@@ -135,6 +163,20 @@ def levenberg_marquardt(
             except np.linalg.LinAlgError:
                 mu = max(mu * 10, 1e-8)
                 continue
+            if acceleration and dp @ (H @ dp) > ACCEL_MIN_SIGMA**2:
+                # geodesic acceleration (Transtrum & Sethna 2012): the second directional
+                # derivative of r along the step v by one more residual at p + h v
+                probe = trial_fit(p + ACCEL_H * dp, fit)
+                if probe is None:
+                    mu = max(mu * 10.0, 1e-8)
+                    continue
+                r_vv = (2.0 / ACCEL_H) * ((probe.residual - r) / ACCEL_H - Jr @ dp)
+                acc = -np.linalg.solve(H + mu * np.diag(dH), Jr.T @ r_vv)
+                ratio = 2.0 * np.sqrt(acc @ (dH * acc) / max(dp @ (dH * dp), 1e-300))
+                if not ratio <= ACCEL_RATIO:
+                    mu = max(mu * 10.0, 1e-8)
+                    continue
+                dp = dp + 0.5 * acc
             dp, cut = keep_positive(p, dp, positive)
             trial = trial_fit(p + dp, fit)
             J_trial = objective(trial) if trial is not None else np.inf

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 from ..errors import InputError
@@ -61,10 +62,13 @@ def load_model(spec: str | os.PathLike) -> ParametricModel:
     if path.is_dir():
         return read_matrix_case(path).model
     if path.suffix.lower() in (".bdf", ".dat", ".nas", ".blk"):
-        from .nastran import read_bdf_model
+        from .nastran import read_bdf_deck
         from .nastran.read import check_has_mass
 
-        model = read_bdf_model(path).assemble()
+        deck = read_bdf_deck(path)
+        for note in deck.notes:  # e.g. an SPC set that case control does not select
+            print(f"note: {path}: {note}", file=sys.stderr)
+        model = deck.model.assemble()
         check_has_mass(model, path)
         return model
     if not path.exists():
