@@ -309,3 +309,20 @@ def test_cantilever_case_through_sample_with_defaults(tmp_path, capsys):
     comp = json.loads((tmp_path / "s" / "comparison.json").read_text())
     assert comp["converged"]
     _within_3_sigma(comp["parameters"], mean="mcmc_mean", std="mcmc_std")
+
+
+def test_an_spc_set_case_control_does_not_select_is_said(tmp_path, capsys):
+    # A hand-written deck whose SPC = 1 sits above CEND (executive control, where NASTRAN
+    # does not read it): the clamp is not applied, and the modes are those of a free beam.
+    # The user is told so in one note line, not left to wonder about 3 rigid-body modes.
+    text = bdf_text().replace("CEND\nMETHOD = 1\nSPC = 1", "SPC = 1\nCEND\nMETHOD = 1")
+    deck = tmp_path / "c.bdf"
+    deck.write_text(text)
+    assert main(["modes", str(deck), "--n", "3"]) == 0
+    captured = capsys.readouterr()
+    notes = [ln for ln in captured.err.splitlines() if ln.startswith("note: ")]
+    assert len(notes) == 1 and "SPC sets [1] not selected by case control" in notes[0], notes
+    assert "rigid-body modes" in captured.out
+    deck.write_text(bdf_text())
+    assert main(["modes", str(deck), "--n", "3"]) == 0
+    assert "note: " not in capsys.readouterr().err

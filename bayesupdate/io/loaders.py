@@ -66,10 +66,11 @@ def load_model(spec: str | os.PathLike) -> ParametricModel:
         from .nastran.read import check_has_mass
 
         deck = read_bdf_deck(path)
-        for note in deck.notes:  # e.g. an SPC set that case control does not select
-            print(f"note: {path}: {note}", file=sys.stderr)
         model = deck.model.assemble()
         check_has_mass(model, path)
+        for note in deck.notes:
+            if "SPC" in note:  # boundary conditions not as the deck may seem to say
+                print(f"note: {path}: {note}", file=sys.stderr)
         return model
     if not path.exists():
         raise InputError(f"{text}: not a built-in example ({', '.join(example_names())}) "
