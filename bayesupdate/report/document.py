@@ -476,10 +476,15 @@ def write_update_report(
     blocks.append(("figure", paths["frequency_errors"],
                    "Frequency error per test mode before and after the update"))
     paths["convergence"] = figdir / "convergence.png"
-    convergence_plot(_convergence_data(spec, results), paths["convergence"])
-    blocks.append(("figure", paths["convergence"], "Convergence per stage: objective J "
-                   "(Eq. 34, with the residual variances Q_i of each iterate, so it need not "
-                   "fall monotonically) and free parameters relative to their initial values"))
+    modal = all(res.method in ("constrained", "eigensensitivity") for _, res in results)
+    convergence_plot(_convergence_data(spec, results), paths["convergence"],
+                     objective_label="objective J (modal misfit + prior)" if modal
+                     else "objective J (Eq. 34)")
+    what = ("J, the whitened modal-data misfit plus the prior term, falls monotonically"
+            if modal else "J (Eq. 34, with the residual variances Q_i of each iterate, so it "
+            "need not fall monotonically)")
+    blocks.append(("figure", paths["convergence"], f"Convergence per stage: objective {what}; "
+                   "free parameters relative to their initial values"))
     geo = _geometry_figure(spec, results, estimate, figdir / "residual_geometry.png")
     if geo is not None:
         paths["residual_geometry"] = Path(geo[0])

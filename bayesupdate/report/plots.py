@@ -125,6 +125,7 @@ def frequency_error_plot(
 def convergence_plot(
     stages: Sequence[tuple[str, np.ndarray, np.ndarray, Mapping[str, np.ndarray]]],
     path: str | os.PathLike,
+    objective_label: str = "objective J (Eq. 34)",
 ) -> str:
     """Objective and parameters per iteration, one column per stage.
 
@@ -135,6 +136,8 @@ def convergence_plot(
         iteration; ``ratios`` maps parameter names to (k + 1,) values relative
         to the case's initial values, from the stage's starting point (entry 0).
     path : path-like
+    objective_label : str
+        The y-label of the objective row (the estimator's J).
 
     Returns
     -------
@@ -155,7 +158,7 @@ def convergence_plot(
             if positive.size and positive.max() > 10.0 * positive.min():
                 top.set_yscale("log")
         top.set_title(f"stage {col + 1}: {name}", fontsize=10, wrap=True)
-        top.set_ylabel("objective J (Eq. 34)", labelpad=6, fontsize=10)
+        top.set_ylabel(objective_label, labelpad=6, fontsize=10)
         top.tick_params(labelsize=9)
         top.grid(alpha=0.3)
         for pname, r in ratios.items():
