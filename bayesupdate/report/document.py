@@ -201,7 +201,10 @@ def _final_table(spec, results, estimate) -> tuple:
                + ([_value(phys, q.name, init), _value(phys, q.name, float(estimate[j]))]
                   if phys else []) + [ci, cu])
         body.append(row + ([_truth_ratio(spec, q.name, init)] if spec.truth else []))
-    note = ("COV updated: 100 σ/p from Eq. 36 at the last stage that freed the parameter, "
+    modal = all(res.method in ("constrained", "eigensensitivity") for _, res in results)
+    source = ("the Laplace covariance of the modal-data posterior, (CᵀC + Q_p⁻¹)⁻¹," if modal
+              else "Eq. 36")
+    note = (f"COV updated: 100 σ/p from {source} at the last stage that freed the parameter, "
             "given the parameters it held (conditional).")
     if phys:
         note += (" Values: the bulk data field times the estimate, in the model's units of "
