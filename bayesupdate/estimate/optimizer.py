@@ -12,8 +12,9 @@ JᵀJ + Q_p⁻¹ with diagonal (Marquardt) scaling, accepted when J does not
 increase, positive parameters kept positive by shortening the step,
 convergence on the relative parameter step.
 
-Optionally (``acceleration``, used by the constrained estimator) each trial
-step carries the geodesic acceleration of Transtrum and Sethna ("Improvements
+Optionally (``acceleration``, used by the constrained estimator) a trial step
+that raises J is tried again, before more damping, with the geodesic
+acceleration of Transtrum and Sethna ("Improvements
 to the Levenberg–Marquardt algorithm for nonlinear least-squares
 minimization", arXiv:1201.5885, 2012): with v the damped Gauss–Newton step,
 the second directional derivative r_vv of the residual along v is taken by
@@ -25,8 +26,9 @@ valleys: on a 768-DOF space truss with 12 sensors the data fix a curved
 combination of the batten and diagonal moduli, the undamped Gauss–Newton step
 raised J, and the plain loop crept along the valley (21 of 100 replicates
 short of converging after 60 iterations, 73 iterations for one of them);
-with the acceleration all of the first 25 converged, that one in 11, at the
-same estimates.
+with the acceleration all of the first 25 converged, that one in 7, at the
+same estimates.  (Accelerating every step instead sent some replicates of
+the 3072-DOF truss astray: the plain step stays first.)
 
 A *fit* is any object with attributes ``p`` (ndarray, shape (n_p,)),
 ``residual`` (ndarray, shape (n_r,)), ``misfit`` (‖r‖²) and ``jac`` (∂r/∂p,
@@ -159,33 +161,34 @@ def levenberg_marquardt(
         trial, J_trial = None, np.inf
         for _ in range(30):
             try:
-                dp = -np.linalg.solve(H + mu * np.diag(dH), g)
+                v = -np.linalg.solve(H + mu * np.diag(dH), g)
             except np.linalg.LinAlgError:
                 mu = max(mu * 10, 1e-8)
                 continue
-            if acceleration and dp @ (H @ dp) > ACCEL_MIN_SIGMA**2:
-                # geodesic acceleration (Transtrum & Sethna 2012): the second directional
-                # derivative of r along the step v by one more residual at p + h v
-                probe = trial_fit(p + ACCEL_H * dp, fit)
-                if probe is None:
-                    mu = max(mu * 10.0, 1e-8)
-                    continue
-                r_vv = (2.0 / ACCEL_H) * ((probe.residual - r) / ACCEL_H - Jr @ dp)
-                acc = -np.linalg.solve(H + mu * np.diag(dH), Jr.T @ r_vv)
-                ratio = 2.0 * np.sqrt(acc @ (dH * acc) / max(dp @ (dH * dp), 1e-300))
-                if not ratio <= ACCEL_RATIO:
-                    mu = max(mu * 10.0, 1e-8)
-                    continue
-                dp = dp + 0.5 * acc
-            dp, cut = keep_positive(p, dp, positive)
-            trial = trial_fit(p + dp, fit)
-            J_trial = objective(trial) if trial is not None else np.inf
-            if trial is not None and np.isfinite(J_trial) and J_trial <= J:
-                accepted = True
+            # the plain step first; where it raises J, the same step with its geodesic
+            # acceleration before more damping
+            candidates = [v]
+            if acceleration and v @ (H @ v) > ACCEL_MIN_SIGMA**2:
+                candidates.append(None)
+            for dp in candidates:
+                if dp is None:
+                    dp = _accelerated(v, p, r, Jr, H + mu * np.diag(dH), dH, fit, trial_fit)
+                    if dp is None:
+                        break
+                    note = "geodesic acceleration"
+                dp, cut = keep_positive(p, dp, positive)
+                trial = trial_fit(p + dp, fit)
+                J_trial = objective(trial) if trial is not None else np.inf
+                if trial is not None and np.isfinite(J_trial) and J_trial <= J:
+                    accepted = True
+                    break
+            if accepted:
                 if cut:
-                    note = "step shortened to stay positive"
+                    note = f"{note}; step shortened to stay positive" if note else (
+                        "step shortened to stay positive")
                 mu = max(mu / 10.0, 1e-12)
                 break
+            note = ""
             mu = max(mu * 10.0, 1e-8)
         if not accepted:
             step = float(np.max(np.abs(dp) / np.maximum(np.abs(p), scale)))
@@ -218,6 +221,25 @@ def levenberg_marquardt(
                                        f"< {sigma_tol:.0e}")
             break
     return OptimizerResult(fit, p, J, converged, reason, it, history)
+
+
+def _accelerated(v: np.ndarray, p: np.ndarray, r: np.ndarray, Jr: np.ndarray,
+                 A: np.ndarray, dH: np.ndarray, fit: Any, trial_fit: Callable):
+    """v + a/2 with the geodesic acceleration a (module docstring); None if refused.
+
+    r_vv, the second directional derivative of the residual along v, comes from
+    one more residual at p + h v (h = :data:`ACCEL_H`):
+    r_vv ≈ (2/h) ((r(p + h v) − r(p)) / h − J v), and a = −A⁻¹ Jᵀ r_vv with
+    A the damped curvature of the step.  Refused where 2‖a‖/‖v‖ (scaled by
+    the curvature's diagonal) exceeds :data:`ACCEL_RATIO`.
+    """
+    probe = trial_fit(p + ACCEL_H * v, fit)
+    if probe is None:
+        return None
+    r_vv = (2.0 / ACCEL_H) * ((probe.residual - r) / ACCEL_H - Jr @ v)
+    acc = -np.linalg.solve(A, Jr.T @ r_vv)
+    ratio = 2.0 * np.sqrt(acc @ (dH * acc) / max(v @ (dH * v), 1e-300))
+    return v + 0.5 * acc if ratio <= ACCEL_RATIO else None
 
 
 def is_pd(H: np.ndarray) -> bool:
