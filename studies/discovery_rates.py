@@ -398,6 +398,10 @@ def draw_place(kind: str, st: Structure, rng: np.random.Generator) -> dict:
     raise ValueError(f"unknown hidden kind {kind!r}; use one of {KINDS}")
 
 
+class UndrawableEffect(RuntimeError):
+    """No place and size of the kind changes the test frequencies by the detectable range."""
+
+
 def draw_hidden(kind: str, st: Structure, rng: np.random.Generator, workdir: Path,
                 f0_cache: dict) -> tuple[dict, object, object, float]:
     """Place and size of a hidden effect: (hidden, truth model, updating model, size)."""
@@ -432,7 +436,7 @@ def draw_hidden(kind: str, st: Structure, rng: np.random.Generator, workdir: Pat
             hidden["size"] = size
             hidden["target_effect"] = target
             return hidden, truth, model, size
-    raise RuntimeError(f"no {kind} of the detectable size found on {st.name} in 50 draws")
+    raise UndrawableEffect(f"no {kind} of the detectable size found on {st.name} in 50 draws")
 
 
 def make_test(st: Structure, truth, p, model, rng: np.random.Generator) -> TestModes:
@@ -616,14 +620,22 @@ def main(trials: int = 20, null_trials: int | None = None,
                          "sensors": len(st.sensors), "n_modes": st.n_modes}
             for kind, ss in zip(kinds, seeds):
                 rows = []
+                undrawn = 0
                 for k, s in enumerate(ss.spawn(trials)):
-                    rows.append(run_trial(st, kind, np.random.default_rng(s), workdir, cache,
-                                          **options))
+                    try:
+                        rows.append(run_trial(st, kind, np.random.default_rng(s), workdir,
+                                              cache, **options))
+                    except UndrawableEffect as exc:  # counted, not fatal: the run goes on
+                        undrawn += 1
+                        if progress:
+                            print(f"{s_name} {kind} {k}: skipped ({exc})", file=sys.stderr)
+                        continue
                     if progress:
                         r = rows[-1]
                         print(f"{s_name} {kind} {k}: right={r['right']} found={r['found']} "
                               f"ratio={r['ratio']:.1f} {r['elapsed_s']:.1f}s", file=sys.stderr)
-                res["kinds"][kind] = summarize_kind(rows)
+                res["kinds"][kind] = summarize_kind(rows) if rows else {}
+                res["kinds"][kind]["undrawn"] = undrawn
             null_rows = []
             for k, s in enumerate(seeds[-1].spawn(n_null)):
                 null_rows.append(run_trial(st, None, np.random.default_rng(s), workdir, cache,
@@ -666,6 +678,10 @@ def format_table(out: dict) -> str:
     lines = [head]
     for s_name, res in out["structures"].items():
         for kind, s in res["kinds"].items():
+            if "trials" not in s:
+                lines.append(f"{s_name:<10}{kind:<17}      0  (none drawn: {s['undrawn']} "
+                             "places without a detectable size)")
+                continue
             lines.append(f"{s_name:<10}{kind:<17}{s['trials']:>7}{s['right_rate']:>7.2f}"
                          f"{s['component_rate']:>6.2f}{s['ratio_ge5_rate']:>9.2f}"
                          f"{s['success_rate']:>6.2f}{s['ratio_median']:>10.1f}"
