@@ -81,8 +81,8 @@ METHODS = ("gn-identity", "gn-flexibility", "eigensensitivity", "constrained")
 DEFAULT_SIZES = (1_000, 10_000, 100_000)
 DOFS_PER_LEVEL = 6 * TOWER_NX * TOWER_NY
 #: Sources whose digests are recorded with each case (they change under development).
-SOURCES = ("residual.py", "update.py", "eigensens.py", "modal/eigen.py", "weighting.py",
-           "constrained.py", "optimizer.py")
+SOURCES = ("kernel/residual.py", "estimate/update.py", "estimate/eigensens.py", "modal/eigen.py",
+           "kernel/weighting.py", "estimate/constrained.py", "estimate/optimizer.py")
 
 
 # ------------------------------------------------------------------- model
