@@ -652,11 +652,11 @@ def update_constrained(
         # polishes it (J itself cannot tell such steps apart: they change it by rounding).
         dp = -np.linalg.solve(H, fit.jac.T @ fit.residual + prec * (fit.p - p0))
         if float(dp @ (H @ dp)) < POLISH_SIGMA**2:
-            polished = problem.fit(fit.p + dp, fit)
-            if polished is not None:
-                polished = problem.polished(polished)
-                jacobian(polished, FINAL_RTOL)
-                fit = polished
+            better = problem.fit(fit.p + dp, fit)
+            if better is not None:
+                better = problem.polished(better)
+                jacobian(better, FINAL_RTOL)
+                fit = better
                 H = fit.jac.T @ fit.jac + np.diag(prec)
     cov = inverse_or_nan(H)
     note = "Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1"

@@ -123,8 +123,8 @@ def levenberg_marquardt(
     on_accept : callable ``(iteration, old_fit, new_fit) -> str``, optional
         A note for the iteration record (e.g. a change of mode pairing).
     acceleration : bool
-        Add the geodesic acceleration to every trial step (module docstring;
-        one more ``trial_fit`` per trial).
+        Retry a trial step that raised J with its geodesic acceleration before
+        damping more (module docstring; one more ``trial_fit`` per retry).
     sigma_tol : float
         Also converged when an accepted step is shorter than ``sigma_tol``
         posterior standard deviations, √(Δpᵀ H Δp) < sigma_tol with H the
