@@ -31,6 +31,11 @@ growth of the resident set size, peak minus start (Linux ``VmHWM`` after
 resetting it through ``/proc/self/clear_refs``; ``null`` where that is not
 possible).
 
+Every process runs with one BLAS thread (``OPENBLAS_NUM_THREADS=1`` unless set):
+on this 2-core machine under load, OpenBLAS's threads doubled the CPU time of
+the constrained estimator at 10^4 DOFs (19.7 against 11.6 CPU-s, the same
+wall time), so CPU seconds with threads measured the spinning, not the method.
+
 All methods stop on the same relative-step tolerance (``--tol``, default 1e-6:
 far below the posterior COV of the parameters, 0.1–3 %, so the estimates are
 converged for every statistical purpose; the estimators' own default 1e-8 is
@@ -50,26 +55,30 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-import json
-import multiprocessing as mp
 import os
-import platform
-import queue
-import time
-import tracemalloc
-from pathlib import Path
 
-import numpy as np
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # before NumPy: the spawned workers inherit it
 
-from bayesupdate.estimate.constrained import update_constrained
-from bayesupdate.estimate.eigensens import update_eigensensitivity
-from bayesupdate.estimate.update import update
-from bayesupdate.fem import Model
-from bayesupdate.fem.examples import TOWER_NX, TOWER_NY, frame_tower, measured_dofs
-from bayesupdate.kernel.residual import ResidualProblem
-from bayesupdate.modal import solve_modes
-from bayesupdate.testdata import TestModes, draw_noisy_modes
+import argparse  # noqa: E402
+import json  # noqa: E402
+import multiprocessing as mp  # noqa: E402
+import platform  # noqa: E402
+import queue  # noqa: E402
+import time  # noqa: E402
+import tracemalloc  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from bayesupdate.estimate.constrained import update_constrained  # noqa: E402
+from bayesupdate.estimate.eigensens import update_eigensensitivity  # noqa: E402
+from bayesupdate.estimate.update import update  # noqa: E402
+from bayesupdate.fem import Model  # noqa: E402
+from bayesupdate.fem.examples import TOWER_NX, TOWER_NY, frame_tower, measured_dofs  # noqa: E402
+from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.modal import solve_modes  # noqa: E402
+from bayesupdate.testdata import TestModes, draw_noisy_modes  # noqa: E402
 
 N_MODES = 12
 SENSOR_LEVELS = 8  # 8 levels x 4 corners x 3 translations = 96 sensor DOFs

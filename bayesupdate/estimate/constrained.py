@@ -41,6 +41,16 @@ continuation.  A Newton correction that does not converge, or that lands on
 another mode (mass-weighted MAC below 0.9 with its prediction, or two latent
 modes on one eigenpair), rejects the trial and the step is damped.
 
+Factors.  A mode's LU is kept and serves later states as a preconditioner:
+block iterative refinement for the derivative solves, GMRES (a few
+iterations: a neighbouring eigenvalue that moved is an outlier of F⁻¹A, the
+rest lies near 1) for the Newton steps; a new LU is made only where these do
+not converge, and never for the final polishing of the latent modes.  On the
+10^5-DOF frame tower (one BLAS thread) this took the factorizations from 120
+to 40 and the estimator's CPU time from 378 s to 250 s; the factor's own
+floor (where its refinement stalls) is remembered, so that rounding-level
+stalls do not trigger new factors.
+
 Start.  The test shapes, zero at the unmeasured DOFs, are expanded by a few
 sweeps of block inverse iteration about one shift below the lowest test
 eigenvalue (one sparse LU for all modes), X_k = (K − σM)⁻¹ M X_{k−1}; the
@@ -69,7 +79,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..fem.parametric import ParametricModel
 from ..kernel.weighting import splu_symmetric
@@ -108,6 +117,8 @@ SIGMA_TOL = 1e-4
 START_SWEEPS = 3
 #: Iterative-refinement sweeps with an older factor before a new one is made.
 MAX_REFINE = 8
+#: GMRES iterations preconditioned by an older factor tried (per column) before a new one.
+KRYLOV_MAX = 10
 #: Least contraction of the refinement residual per sweep that keeps the older factor.
 CONTRACTION = 0.25
 #: Relative residual of the derivative solves during the iteration, and at the estimate.
@@ -115,8 +126,10 @@ DERIVATIVE_RTOL = 1e-6
 FINAL_RTOL = 1e-10
 #: Largest final polishing step (posterior σ) taken from the tight derivative solves.
 POLISH_SIGMA = 1e-2
-#: Relative residual of a linear solve at which stalled refinement is accepted as rounding.
+#: Relative residual of a linear solve at which stalled refinement is accepted as rounding,
+#: and the most a mode's measured floor may raise it to.
 FLOOR = 1e-10
+MAX_FLOOR = 1e-8
 #: Largest constraint backward error of an accepted latent mode (a stalled Newton
 #: iteration ends at the floor of the arithmetic, a few times 1e-16).
 ACCEPT_TOL = 1e-9
@@ -184,18 +197,31 @@ class _ModeSolver:
     A factor F of A at an earlier state (λ̃, χ, p) is an excellent
     preconditioner of A at nearby states: iterative refinement
     x ← x + F⁻¹(b − A x) contracts the error by about ‖F⁻¹(A − F)‖ per sweep,
-    which is small once the steps are.  A new sparse LU (SuperLU; COLAMD puts
-    the dense border last, where MMD on A + Aᵀ filled 3-D frames far more) is
-    made only when refinement contracts by less than :data:`CONTRACTION` per
-    sweep or has not converged after :data:`MAX_REFINE` sweeps.
+    which is small once the steps are, and GMRES on F⁻¹ copes also with the
+    few outlying eigenvalues a moved neighbouring mode leaves.  One right-hand
+    side (a Newton step) goes to GMRES (:func:`_gmres`, at most
+    :data:`KRYLOV_MAX` iterations); several (the derivatives) to block
+    refinement, then GMRES column by column.  A new sparse LU is made only when
+    these fail (refinement contracting by less than :data:`CONTRACTION` per
+    sweep, or no convergence after :data:`MAX_REFINE` sweeps) — and not when it stalls where
+    a fresh factor of this mode stalled too (``floor``): on 10^5 DOFs the
+    refinement of a near-singular K − λ̃M ends near 1e-9, and refactoring
+    for every Newton step at that level doubled the factorizations for nothing.
     """
 
     def __init__(self, counter: list[int]):
         self.lu = None
         self.counter = counter
+        #: Relative residual below which a stalled refinement is accepted: the
+        #: arithmetic's floor, or ten times where a fresh factor's refinement ended.
+        self.floor = FLOOR
 
-    def solve(self, A: sp.csc_matrix, b: np.ndarray, rtol: float) -> np.ndarray:
+    def solve(self, A: sp.csc_matrix, b: np.ndarray, rtol: float,
+              refactor: bool = True) -> np.ndarray | None:
         """x with ‖b − A x‖ ≤ rtol ‖b‖ (or the best a fresh factor gives).
+
+        With ``refactor=False`` no new factor is made: ``None`` where the older
+        one does not reach ``rtol`` (or its floor).
 
         Raises
         ------
@@ -204,7 +230,11 @@ class _ModeSolver:
         """
         b = np.asfortranarray(b)
         bnorm = max(float(np.linalg.norm(b)), 1e-300)
-        if self.lu is not None:
+        if self.lu is not None and b.ndim == 1 and KRYLOV_MAX:
+            out = _gmres(A, self.lu, b, np.zeros_like(b), max(rtol, self.floor), KRYLOV_MAX)
+            if out is not None:
+                return out[0]
+        elif self.lu is not None:
             x = self.lu.solve(b)
             prev = np.inf
             for _ in range(MAX_REFINE):
@@ -215,11 +245,16 @@ class _ModeSolver:
                 if rel <= rtol:
                     return x
                 if rel > CONTRACTION * prev:
-                    if rel < FLOOR:  # stalled at rounding: a new factor would do no better
+                    if rel < self.floor:  # stalled at rounding: a new factor would do no better
                         return x
                     break
                 prev = rel
                 x = x + self.lu.solve(np.asfortranarray(res))
+            x = self._krylov(A, b, x, max(rtol, self.floor))
+            if x is not None:
+                return x
+        if not refactor:
+            return None
         # symmetric ordering, static pivoting, probe-checked (weighting.splu_symmetric): on a
         # 10^4-DOF tower 1.5x less fill than COLAMD and 2x faster solves; the accuracy a
         # small pivot of a near-singular K - lam M costs is restored by the refinement
@@ -228,10 +263,78 @@ class _ModeSolver:
         x = self.lu.solve(b)
         for _ in range(3):
             res = b - A @ x
-            if float(np.linalg.norm(res)) <= rtol * bnorm:
+            rel = float(np.linalg.norm(res)) / bnorm
+            if rel <= rtol:
                 break
             x = x + self.lu.solve(np.asfortranarray(res))
+        else:
+            rel = float(np.linalg.norm(b - A @ x)) / bnorm
+            if np.isfinite(rel) and rel > rtol:  # where this mode's refinement ends
+                self.floor = min(max(FLOOR, 10.0 * rel), MAX_FLOOR)
         return x
+
+
+    def _krylov(self, A: sp.csc_matrix, b: np.ndarray, x: np.ndarray,
+                rtol: float) -> np.ndarray | None:
+        """Column by column, GMRES preconditioned by the older factor; ``None`` if it fails.
+
+        Refinement stalls when a nearby eigenvalue moved: F⁻¹A then has a few
+        outlying eigenvalues (the neighbouring modes; on the 10^5-DOF tower two
+        modes 0.7 % apart made every mode refactor after a 0.2 % step) and the
+        rest near 1, which GMRES resolves in a few iterations.  Given up (for a
+        new factor) after :data:`KRYLOV_MAX` iterations on a column, or when the
+        first of several columns needed more than half of them.
+        """
+        x = np.array(x, dtype=float, order="F")
+        cols = x.reshape(x.shape[0], -1)
+        rhs = b.reshape(b.shape[0], -1)
+        for j in range(rhs.shape[1]):
+            out = _gmres(A, self.lu, rhs[:, j], cols[:, j], rtol, KRYLOV_MAX)
+            if out is None:
+                return None
+            cols[:, j], used = out
+            if j == 0 and rhs.shape[1] > 1 and used > KRYLOV_MAX // 2:
+                return None  # as many more for every column would cost more than a factor
+        return x
+
+
+def _gmres(A, F, b: np.ndarray, x0: np.ndarray, rtol: float,
+           max_it: int) -> tuple[np.ndarray, int] | None:
+    """Right-preconditioned GMRES (Saad 2003, Alg. 9.5) for A x = b from ``x0``, M⁻¹ = ``F``.
+
+    Returns ``(x, iterations)`` with ‖b − A x‖ ≤ rtol ‖b‖ (the true residual,
+    checked), or ``None`` after ``max_it`` iterations.
+    """
+    bnorm = max(float(np.linalg.norm(b)), 1e-300)
+    r = b - A @ x0
+    beta = float(np.linalg.norm(r))
+    if beta <= rtol * bnorm:
+        return x0, 0
+    V = np.zeros((max_it + 1, b.size))  # rows: contiguous basis vectors
+    Z = np.zeros((max_it, b.size))
+    H = np.zeros((max_it + 1, max_it))
+    V[0] = r / beta
+    e1 = np.zeros(max_it + 1)
+    e1[0] = beta
+    for k in range(max_it):
+        Z[k] = F.solve(V[k])
+        w = A @ Z[k]
+        for _ in range(2):  # classical Gram-Schmidt, twice (it is enough)
+            h = V[:k + 1] @ w
+            H[:k + 1, k] += h
+            w = w - h @ V[:k + 1]
+        H[k + 1, k] = float(np.linalg.norm(w))
+        y = np.linalg.lstsq(H[:k + 2, :k + 1], e1[:k + 2], rcond=None)[0]
+        estimate = float(np.linalg.norm(e1[:k + 2] - H[:k + 2, :k + 1] @ y))
+        if not np.isfinite(estimate):
+            return None
+        if estimate <= 0.5 * rtol * bnorm or H[k + 1, k] <= 1e-14 * beta:
+            x = x0 + y @ Z[:k + 1]
+            if float(np.linalg.norm(b - A @ x)) <= rtol * bnorm:
+                return x, k + 1
+            return None
+        V[k + 1] = w / H[k + 1, k]
+    return None
 
 
 def _relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.ndarray,
@@ -245,12 +348,13 @@ def _relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.n
 
 
 def _newton(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: _ModeSolver,
-            tol: float = CONSTRAINT_TOL):
+            tol: float = CONSTRAINT_TOL, refactor: bool = True):
     """Newton steps on (K − λ̃M)χ = 0, χᵀMχ = 1 from (λ̃, χ).
 
     Each step solves A [δχ; δλ̃] = −[(K − λ̃M)χ; ½(1 − χᵀMχ)].  From the test
     shape and λ_E the first step is one inverse-iteration step:
-    χ + δχ = δλ̃ (K − λ_E M)⁻¹ Mχ.
+    χ + δχ = δλ̃ (K − λ_E M)⁻¹ Mχ.  With ``refactor=False`` only the mode's
+    existing factor is used, and the steps end where it no longer serves.
 
     Returns
     -------
@@ -275,7 +379,10 @@ def _newton(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: _ModeSolv
             return lam, chi, Mchi, rel, steps
         prev = rel
         A = _bordered(K, M, lam, Mchi)
-        d = solver.solve(A, -np.append(r, norm_err), max(1e-3 * min(1.0, rel), FLOOR))
+        d = solver.solve(A, -np.append(r, norm_err), max(1e-3 * min(1.0, rel), FLOOR),
+                         refactor)
+        if d is None:
+            return lam, chi, Mchi, rel, steps
         chi = chi + d[:n]
         lam = lam + float(d[n])
         steps += 1
@@ -328,7 +435,7 @@ class _LatentProblem:
         sigma = 0.5 * float(self.lam_t.min())
         blocks = []
         try:
-            lu = spla.splu(sp.csc_matrix(K - sigma * M))
+            lu = splu_symmetric(K - sigma * M)
             self._factorizations[0] += 1
             for _ in range(START_SWEEPS):
                 X = lu.solve(np.asfortranarray(M @ X))
@@ -412,7 +519,7 @@ class _LatentProblem:
         return fit
 
     def _fit(self, p, K, M, lam0, chi0, max_steps: int,
-             tol: float = CONSTRAINT_TOL) -> LatentFit | None:
+             tol: float = CONSTRAINT_TOL, refactor: bool = True) -> LatentFit | None:
         n_t = self.test.n_modes
         lam = np.empty(n_t)
         chi = np.empty((self.model.n_dof, n_t))
@@ -420,7 +527,8 @@ class _LatentProblem:
         for i in range(n_t):
             try:
                 li, ci, _, rel[i], steps = _newton(K, M, float(lam0[i]), chi0[:, i].copy(),
-                                                   max_steps, self.solvers[i], tol)
+                                                   max_steps, self.solvers[i], tol,
+                                                   refactor)
             except RuntimeError:  # SuperLU: exactly singular (a repeated eigenvalue)
                 self.solvers[i].lu = None
                 return None
@@ -437,11 +545,16 @@ class _LatentProblem:
 
         The iteration accepts a constraint backward error of :data:`CONSTRAINT_TOL`;
         relative to a low mode's eigenvalue that can be 1e-9 on a stiff model, enough
-        to move J by 1e-8.  The reported estimate gets the modes as exact as they can be.
+        to move J by 1e-8.  The reported estimate gets the modes as exact as they can be,
+        with the factors the iteration left (no new LU: on 10^5 DOFs a new factor per mode
+        here cost a third of the estimator's time).
         """
         K, M = self.model.stiffness(fit.p), self.model.mass(fit.p)
-        out = self._fit(fit.p, K, M, fit.eigenvalues, fit.shapes, MAX_NEWTON, tol=0.0)
-        return fit if out is None else out
+        out = self._fit(fit.p, K, M, fit.eigenvalues, fit.shapes, MAX_NEWTON, tol=0.0,
+                        refactor=False)
+        if out is None or np.any(out.constraint > np.maximum(fit.constraint, ACCEPT_TOL)):
+            return fit
+        return out
 
     def jacobian(self, fit: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
         """Fill ``fit.dlam``, ``fit.dshapes`` and ``fit.jac`` (an accepted fit only).
