@@ -97,13 +97,13 @@ import math
 import multiprocessing
 import os
 import time
-import warnings
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import emcee
 import numpy as np
 
+from .convergence import _assess, _tau_max, chain_diagnostics
+from .inference_data import to_inference_data
 from .likelihood import LogTransform, Unconstrained
 from .moves import (
     LAPLACE_WEIGHTS,
@@ -252,97 +252,6 @@ class _ChunkedPool:
     def close(self) -> None:
         self.pool.close()
         self.pool.join()
-
-
-@contextmanager
-def _walkers_as_chains():
-    """Silence arviz's shape guess "More chains than draws": our layout is explicit."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="More chains", category=UserWarning)
-        yield
-
-
-def chain_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split R̂ and bulk/tail ESS (arviz) of a chain with walkers taken as chains.
-
-    Parameters
-    ----------
-    chain : ndarray, shape (n_steps, walkers, n_p)
-        Post-burn-in steps.
-
-    Returns
-    -------
-    rhat, ess_bulk, ess_tail : ndarray, shape (n_p,)
-    """
-    import arviz as az
-
-    with _walkers_as_chains(), np.errstate(invalid="ignore", divide="ignore"):
-        ds = az.convert_to_dataset({"p": np.transpose(chain, (1, 0, 2))})
-        rhat = np.asarray(az.rhat(ds)["p"].values, dtype=float)
-        ess = np.asarray(az.ess(ds, method="bulk")["p"].values, dtype=float)
-        ess_tail = np.asarray(az.ess(ds, method="tail")["p"].values, dtype=float)
-    return rhat, ess, ess_tail
-
-
-def _integrated_time(chain: np.ndarray) -> np.ndarray:
-    """emcee's τ per parameter (``tol=0``); NaN for a chain too short (or constant)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.asarray(emcee.autocorr.integrated_time(chain, tol=0, quiet=True),
-                          dtype=float)
-
-
-def _tau_max(tau: np.ndarray) -> float:
-    """The largest τ, at least 1 step (a τ below 1 from a very short chain is not an estimate)."""
-    return max(float(np.max(tau)), 1.0) if np.all(np.isfinite(tau)) else float("nan")
-
-
-@dataclass
-class _Assessment:
-    tau: np.ndarray
-    burn_in: int
-    rhat: np.ndarray
-    ess: np.ndarray
-    ess_tail: np.ndarray
-    met: bool
-    failures: list
-    needed: int
-
-
-def _assess(chain_z, transform, tau_factor, max_rhat, min_ess) -> _Assessment:
-    """τ, burn-in, R̂, ESS of a chain in z and whether it meets the criteria."""
-    n = chain_z.shape[0]
-    chain_p = transform.to_p(chain_z)
-    tau = _integrated_time(chain_z)
-    if not transform.is_identity:
-        tau = np.fmax(tau, _integrated_time(chain_p)) if np.all(np.isfinite(tau)) else tau
-    tau_max = _tau_max(tau)
-    burn_in = int(min(math.ceil(2.0 * tau_max), n // 2)) if np.isfinite(tau_max) else n // 2
-    rhat, ess, ess_tail = chain_diagnostics(chain_p[burn_in:])
-    failures = []
-    needs = []
-    if not np.isfinite(tau_max):
-        failures.append("no estimate of tau yet")
-        needs.append(2 * n)
-    else:
-        needs.append(tau_factor * tau_max)
-        if n < tau_factor * tau_max:
-            failures.append(f"{n} steps < {tau_factor:g} x max tau = "
-                            f"{tau_factor * tau_max:.0f}")
-    kept = max(n - burn_in, 1)
-    if max_rhat is not None:
-        worst = float(np.max(rhat)) if np.all(np.isfinite(rhat)) else float("inf")
-        if not worst <= max_rhat:
-            failures.append(f"max R-hat {worst:.4f} > {max_rhat:g}")
-            # split R-hat - 1 falls as tau / n for a stationary chain
-            needs.append(burn_in + kept * min((worst - 1.0) / (max_rhat - 1.0), 10.0)
-                         if np.isfinite(worst) else 2 * n)
-    if min_ess is not None:
-        low = float(np.min(ess)) if np.all(np.isfinite(ess)) else 0.0
-        if not low >= min_ess:
-            failures.append(f"min ESS {low:.0f} < {min_ess:g}")
-            needs.append(burn_in + kept * min(min_ess / low, 10.0) if low > 0 else 2 * n)
-    needed = n if not failures else int(math.ceil(max(max(needs), n + 1)))
-    return _Assessment(tau, burn_in, rhat, ess, ess_tail, not failures, failures, needed)
 
 
 def _resolve_transform(logpost, transform, n_p: int) -> LogTransform:
@@ -623,99 +532,3 @@ def sample(
         cpu_time=time.process_time() - c_start, needed_steps=int(status.needed),
         max_rhat=max_rhat, min_ess=min_ess, scheme=scheme,
     )
-
-
-def to_inference_data(result: SampleResult, logpost, laplace_mean, laplace_cov, test):
-    """The samples as an ``arviz.InferenceData``, with the Laplace approximation beside them.
-
-    Groups
-    ------
-    posterior
-        One variable per parameter, dims (chain = walker, draw), the steps after
-        the burn-in; attrs hold the run (steps, burn-in, τ, convergence, the
-        log-posterior description of ``logpost.describe()``).
-    sample_stats
-        ``lp``: log π of every posterior draw.
-    observed_data
-        ``frequencies_hz`` (test_mode), ``shapes`` (measured_dof, test_mode),
-        ``dofs`` (measured_dof) of ``test``; its noise model in attrs.
-    laplace
-        ``mean`` (parameter), ``cov`` (parameter, parameter_b) and ``std``
-        (parameter): the Laplace approximation N(p̂, Q̂_p) (Eq. 36).  A group of
-        its own, which ``to_netcdf`` / ``from_netcdf`` keep.
-
-    Parameters
-    ----------
-    result : SampleResult
-    logpost : LogPosterior or None
-        Described in the posterior attrs when it has ``describe()``.
-    laplace_mean : ndarray, shape (n_p,)
-    laplace_cov : ndarray, shape (n_p, n_p)
-    test : TestModes or None
-
-    Returns
-    -------
-    arviz.InferenceData
-    """
-    import arviz as az
-    import xarray as xr
-
-    names = list(result.names)
-    post = result.samples(flat=False)  # (draw, walker, n_p)
-    posterior = {n: post[:, :, j].T for j, n in enumerate(names)}
-    lp = result.log_prob[result.burn_in:].T
-    observed = None
-    dims = None
-    if test is not None:
-        observed = {"frequencies_hz": np.asarray(test.frequencies_hz, dtype=float),
-                    "shapes": np.asarray(test.shapes, dtype=float),
-                    "dofs": np.asarray(test.dofs, dtype=np.int64)}
-        dims = {"frequencies_hz": ["test_mode"], "shapes": ["measured_dof", "test_mode"],
-                "dofs": ["measured_dof"]}
-    attrs = {
-        "n_steps": int(result.n_steps), "burn_in": int(result.burn_in),
-        "tau": np.asarray(result.tau, dtype=float), "tau_factor": float(result.tau_factor),
-        "converged": int(result.converged), "reason": result.reason,
-        "acceptance_fraction": np.asarray(result.acceptance_fraction, dtype=float),
-        "sampler": _sampler_text(result.scheme),
-        "cpu_time_s": float(result.cpu_time),
-    }
-    if logpost is not None and hasattr(logpost, "describe"):
-        attrs.update({f"logpost_{k}": v for k, v in logpost.describe().items()})
-    with _walkers_as_chains():
-        idata = az.from_dict(posterior=posterior, sample_stats={"lp": lp},
-                             observed_data=observed, dims=dims)
-    idata.posterior.attrs.update(attrs)
-    mean = np.asarray(laplace_mean, dtype=float)
-    cov = np.asarray(laplace_cov, dtype=float)
-    if mean.shape != (len(names),) or cov.shape != (len(names),) * 2:
-        raise ValueError("laplace_mean must be (n_p,) and laplace_cov (n_p, n_p)")
-    laplace = xr.Dataset(
-        {"mean": ("parameter", mean), "cov": (("parameter", "parameter_b"), cov),
-         "std": ("parameter", np.sqrt(np.diag(cov)))},
-        coords={"parameter": names, "parameter_b": names},
-        attrs={"description": "Laplace approximation N(p_hat, Q_p_hat), Eq. 36"},
-    )
-    idata.add_groups({"laplace": laplace})
-    if test is not None:
-        noise = {}
-        if test.sigma_omega is not None:
-            noise["sigma_omega"] = float(test.sigma_omega)
-        if test.expected_mac is not None:
-            noise["expected_mac"] = float(test.expected_mac)
-        idata.observed_data.attrs.update(noise)
-    return idata
-
-
-def _sampler_text(scheme: dict) -> str:
-    """One line naming the moves and the sampled coordinates of a run."""
-    moves = scheme.get("moves", "stretch")
-    if moves == "laplace":
-        w = scheme.get("weights") or LAPLACE_WEIGHTS
-        text = (f"emcee.EnsembleSampler: GaussianMove (2.38^2/d x Laplace covariance) {w[0]:g}, "
-                f"DEMove {w[1]:g}, DESnookerMove {w[2]:g}")
-    elif moves == "stretch":
-        text = "emcee.EnsembleSampler (stretch move)"
-    else:
-        text = "emcee.EnsembleSampler (custom moves)"
-    return f"{text}; sampled in {scheme.get('transform', 'p')}; chains are walkers"
