@@ -1,18 +1,21 @@
 """Universal file data sets beyond 55: 2414 modes, 15/2411 and 18 coordinate systems.
 
-Helpers of :mod:`bayesupdate.io.uff`: a data set 2414 in the keys of a
-data set 55, the displacement coordinate systems of the nodes, the rectangular
-systems of a data set 18 and the rotation of local shape values to global axes.
+Helpers of :mod:`bayesupdate.io.uff` (reading) and :mod:`bayesupdate.io.uff_write`
+(writing): the import of pyuff and the recorder of its warnings, a data set 2414
+in the keys of a data set 55, the displacement coordinate systems of the nodes,
+the rectangular systems of a data set 18 and the rotation of local shape values
+to global axes.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
-__all__ = ["R_KEYS", "UffProblem", "as_dataset55", "cartesian_systems",
-           "displacement_systems", "to_global"]
+__all__ = ["R_KEYS", "PyuffRecorder", "UffProblem", "as_dataset55", "cartesian_systems",
+           "displacement_systems", "load_pyuff", "to_global"]
 
 #: Response keys of pyuff's data set 55 (translations, then rotations).
 R_KEYS = ("r1", "r2", "r3", "r4", "r5", "r6")
@@ -20,6 +23,41 @@ R_KEYS = ("r1", "r2", "r3", "r4", "r5", "r6")
 
 class UffProblem(Exception):
     """A problem in the file's content (wrapped with the file name)."""
+
+
+def load_pyuff():
+    """pyuff, imported when a UFF file is read or written (with an install hint if missing)."""
+    try:
+        import pyuff
+    except ImportError as err:  # pragma: no cover - pyuff is a dependency
+        raise ImportError("UFF files need pyuff: pip install pyuff") from err
+    return pyuff
+
+
+class PyuffRecorder:
+    """Record the warnings of pyuff calls instead of letting them escape.
+
+    pyuff warns about its own internals (2.5.8: a deprecated argument name;
+    newer versions also about text or NaN they alter while writing).  Under
+    ``-W error`` (our test suite runs with ``filterwarnings = error``) such a
+    warning raised in the middle of a parse or a write would abort it with a
+    pyuff traceback and, when writing, leave the temporary file to clean up.
+    Only pyuff calls are wrapped; the messages are not hidden but handed
+    back: ``meta["uff_warnings"]`` when reading, the return value of
+    :func:`~bayesupdate.io.uff.write_uff_modes` when writing.
+    """
+
+    def __init__(self) -> None:
+        self.messages: list[str] = []
+
+    def __call__(self, func, *args, **kwargs):
+        """``func(*args, **kwargs)``, its warnings appended to ``messages``."""
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                return func(*args, **kwargs)
+            finally:
+                self.messages.extend(f"{w.category.__name__}: {w.message}" for w in caught)
 
 
 def displacement_systems(d: dict) -> dict[int, int]:
