@@ -78,13 +78,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InputError
 from ..estimate.eigensens import EigensensitivityError
-from ..estimate.update import UpdateResult, prior_precision, update
+from ..estimate.update import prior_precision, update
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
 from ..modal.eigen import ModalError
@@ -99,6 +98,7 @@ from .evidence import (
     modal_objective,
     modal_state,
 )
+from .findings import DiscoveryResult, Pruned, Step, format_report
 from .gap import Gap, _fl, gap_summary
 from .hide import parse_hide
 from .localize import Localization, localize
@@ -131,169 +131,6 @@ APPENDIX_EXPECTED_MAC = 0.999
 
 
 # --------------------------------------------------------------- workflow
-@dataclass
-class Step:
-    """One added effect.
-
-    Attributes
-    ----------
-    index : int
-        1 for the first effect added.
-    score : CandidateScore
-        The chosen candidate, fitted.
-    ranking : list of CandidateScore
-        Every candidate of this step, best first.
-    """
-
-    index: int
-    score: CandidateScore
-    ranking: list[CandidateScore]
-    tie_gap: float = 3.0
-    estimate: float | None = None
-    std: float | None = None
-
-    @property
-    def alternatives(self) -> list[CandidateScore]:
-        """Qualified candidates within ``tie_gap`` nats of the chosen one: not told apart."""
-        best = self.score.log_evidence_gain
-        return [r for r in self.ranking if r is not self.score and r.qualified
-                and best - r.log_evidence_gain < self.tie_gap]
-
-    @property
-    def candidate(self) -> Candidate:
-        """The chosen candidate."""
-        return self.score.candidate
-
-    def _est(self) -> tuple[float, float]:
-        est = self.score.estimate if self.estimate is None else self.estimate
-        std = self.score.std if self.std is None else self.std
-        return est, std
-
-    @property
-    def description(self) -> str:
-        """The effect in words, with its estimate and 95 % interval (in the final model)."""
-        return self.candidate.describe(*self._est())
-
-    def as_dict(self) -> dict:
-        """The ``found`` entry of :meth:`DiscoveryResult.as_dict`."""
-        c, s = self.candidate, self.score
-        est, std = self._est()
-        lo, hi = c.interval(est, std)
-        return {"kind": c.kind, "node": c.node, "element": c.element, "dof": c.dof,
-                "step": self.index, "value": _fl(c.value(est)),
-                "interval_95": [_fl(lo), _fl(hi)],
-                "parameter": c.name, "estimate": _fl(est), "std": _fl(std),
-                "quantity": c.quantity, "description": self.description,
-                "log_evidence_gain": _fl(s.log_evidence_gain),
-                "indistinguishable_from": [r.candidate.name for r in self.alternatives],
-                "runner_up": [{"parameter": r.candidate.name, "kind": r.candidate.kind,
-                               "log_evidence_gain": _fl(r.score)}
-                              for r in self.ranking if r is not s][:3]}
-
-
-@dataclass(frozen=True)
-class Pruned:
-    """An effect dropped after a later one was added: its removal cost < ``min_gain``."""
-
-    step: Step
-    at_step: int
-    cost: float
-
-    def as_dict(self) -> dict:
-        """JSON-ready fields."""
-        return {"parameter": self.step.candidate.name, "kind": self.step.candidate.kind,
-                "added_at_step": self.step.index, "removed_at_step": self.at_step,
-                "removal_cost": _fl(self.cost)}
-
-
-@dataclass
-class DiscoveryResult:
-    """What :func:`discover` found, step by step.
-
-    Attributes
-    ----------
-    found : list of Step
-        The effects in the final model, in the order added (empty: nothing
-        missing, or nothing found).
-    gaps : list of Gap
-        Step 0 (current parameters updated) and after each added effect (and
-        its pruning).
-    nominal_gap : Gap
-        The model at its prior mean, before any update.
-    states : list of ModalState
-        The fitted model of each step (same order as ``gaps``).
-    residual_maps : list of Localization
-        Eq. 7 indicators at each step's estimate.
-    score_maps : list of dict
-        ``{"node": {id: gain}, "element": {id: gain}}``: the largest screening
-        gain of the candidates at each node and element, per searched step.
-    initial_update : UpdateResult or None
-        The estimator's step-0 update (None for a model without parameters).
-    stop_reason : str
-    pruned : list of Pruned
-        Effects added and later dropped.
-    verdict : dict
-        ``agrees`` (the final fit test passes), ``explained`` (the test
-        passes, or nothing was missing), ``message``, and where the model
-        still disagrees (``nodes``, ``elements``, ``unmatched_modes``).
-    """
-
-    found: list[Step]
-    gaps: list[Gap]
-    nominal_gap: Gap
-    states: list[ModalState]
-    residual_maps: list[Localization]
-    score_maps: list[dict]
-    initial_update: UpdateResult | None
-    stop_reason: str
-    meta: dict = field(default_factory=dict)
-    pruned: list[Pruned] = field(default_factory=list)
-    verdict: dict = field(default_factory=dict)
-
-    @property
-    def nothing_missing(self) -> bool:
-        """True when the step-0 model passes the test (nothing was missing)."""
-        return not self.found and self.states[0].test.passed
-
-    @property
-    def unexplained(self) -> bool:
-        """True when the final model still fails the test."""
-        return not self.states[-1].test.passed
-
-    @property
-    def suspect_modes(self) -> list[int]:
-        """1-based test modes with no model partner at step 0 (named in the gap table)."""
-        return [i for i, _ in self.gaps[0].unmatched]
-
-    @property
-    def model(self) -> ParametricModel:
-        """The final model (the added effects are parameters of it)."""
-        return self.states[-1].model
-
-    def as_dict(self) -> dict:
-        """JSON-ready summary: ``found``, ``gap``, ``verdict`` as documented, plus details."""
-        final = self.states[-1]
-        return {
-            "found": [s.as_dict() for s in self.found],
-            "gap": [g.as_dict() for g in self.gaps],
-            "nominal_gap": self.nominal_gap.as_dict(),
-            "stop_reason": self.stop_reason,
-            "verdict": self.verdict,
-            "pruned": [p.as_dict() for p in self.pruned],
-            "suspect_modes": self.suspect_modes,
-            "tests": [{"statistic": _fl(s.test.statistic), "dof": _fl(s.test.dof),
-                       "pvalue": _fl(s.test.pvalue), "alpha": s.test.alpha,
-                       "outlier_modes": [i + 1 for i in s.test.outliers],
-                       "passed": s.test.passed} for s in self.states],
-            "parameters": [{"name": n, "estimate": _fl(v), "std": _fl(sd)}
-                           for n, v, sd in zip(final.result.names, final.estimate,
-                                               final.result.std_gn)],
-            "residual_estimate_step0": [] if self.initial_update is None else [
-                _fl(v) for v in self.initial_update.estimate],
-            **({"meta": self.meta} if self.meta else {}),
-        }
-
-
 def _score_map(ranking: Sequence[CandidateScore]) -> dict:
     node: dict[int, float] = {}
     element: dict[int, float] = {}
@@ -589,75 +426,3 @@ def _prune(state: ModalState, base: ParametricModel, n_base: int, found: list[St
         current.pop(j)
         state = st
     return state, dropped
-
-
-def _cell(x: float, fmt: str) -> str:
-    return format(x, fmt) if x is not None and math.isfinite(x) else "—"
-
-
-def format_report(result: DiscoveryResult, doc: dict | None = None) -> str:
-    """A Markdown report: the verdict, the steps in words and the gap table."""
-    lines = ["# Missing-effect discovery", ""]
-    if doc and "model" in doc:
-        lines += [f"Model `{doc['model']}`, test `{doc['test']}`, noise σ_ω = "
-                  f"{doc['noise']['sigma_omega']:.4g} rad/s, E[MAC] = "
-                  f"{doc['noise']['expected_mac']}.", ""]
-    t0 = result.states[0].test
-    lines += [f"Fit test (modal χ² at its maximum, over the paired modes): step 0 T = "
-              f"{t0.statistic:.5g} with ν = {t0.dof:.5g}, p = {t0.pvalue:.3g} (level "
-              f"{t0.alpha})" + (f"; test modes outside the noise model (χ² above the cost "
-                                f"of an unmatched mode): {[i + 1 for i in t0.outliers]}"
-                                if t0.outliers else "") + ".", ""]
-    if result.gaps[0].unmatched:
-        lines += ["**Unmatched test modes** at step 0 (no model partner inside the noise "
-                  "model; each costs every model the same, and the search scores candidates "
-                  "on them):", ""]
-        lines += [f"- test mode {i}: {w}" for i, w in result.gaps[0].unmatched]
-        lines.append("")
-    if result.nothing_missing:
-        lines += [f"**Nothing missing**: {result.stop_reason}.", ""]
-    else:
-        if result.found:
-            lines += ["## Found", ""]
-            for s in result.found:
-                alt = ", ".join(r.candidate.name for r in s.alternatives)
-                lines.append(f"{s.index}. **{s.candidate.kind}** — {s.description} "
-                             f"(log-evidence gain {s.score.log_evidence_gain:.4g} when added"
-                             + (f"; not told apart from {alt}" if alt else "") + ")")
-            lines.append("")
-        if result.pruned:
-            lines += ["Pruned (added, then made redundant by a later effect):", ""]
-            lines += [f"- {p.step.candidate.name} (step {p.step.index}), removed at step "
-                      f"{p.at_step}: its removal costs {p.cost:.3g} nats" for p in result.pruned]
-            lines.append("")
-        if result.unexplained:
-            lines += ["## Not explained", "", f"**{result.verdict.get('message', '')}.**", ""]
-            v = result.verdict
-            if v.get("nodes_score"):
-                lines += [f"Largest score-test gains at GRIDs "
-                          f"{', '.join(str(n) for n in v['nodes_score'])}.", ""]
-        lines += [f"Stop: {result.stop_reason}.", ""]
-    lines += ["## Gap", "", "| step | max freq err % | mean freq err % | mean MAC | modal J "
-              "| residual J (Eq. 34) | p-value | unmatched |",
-              "|---|---|---|---|---|---|---|---|"]
-    for g in [result.nominal_gap, *result.gaps]:
-        name = "prior mean" if g.step < 0 else str(g.step)
-        um = ", ".join(str(i) for i, _ in g.unmatched) or "—"
-        lines.append(f"| {name} | {_cell(g.max_freq_err_pct, '.4g')} | "
-                     f"{_cell(g.mean_freq_err_pct, '.4g')} | {_cell(g.mean_mac, '.5f')} | "
-                     f"{_cell(g.objective, '.6g')} | {_cell(g.residual_objective, '.6g')} | "
-                     f"{_cell(g.chi2_pvalue, '.3g')} | {um} |")
-    lines.append("")
-    for s in result.found:
-        lines += [f"### Step {s.index}: the best candidates", "",
-                  "| candidate | kind | log-evidence gain | score test | estimate | note |",
-                  "|---|---|---|---|---|---|"]
-        for r in s.ranking[:10]:
-            ev = "—" if r.log_evidence_gain is None or not np.isfinite(
-                r.log_evidence_gain) else f"{r.log_evidence_gain:.4g}"
-            est = "—" if not np.isfinite(r.estimate) else f"{r.value:.4g}"
-            note = ("disqualified: " if r.disqualified else "") + r.note
-            lines.append(f"| {r.candidate.name} | {r.candidate.kind} | {ev} | "
-                         f"{_cell(r.linear_gain, '.4g')} | {est} | {note} |")
-        lines.append("")
-    return "\n".join(lines)

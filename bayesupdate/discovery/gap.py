@@ -15,7 +15,7 @@ import numpy as np
 from ..fem.parametric import ParametricModel
 from ..modal.eigen import ModalError, solve_modes
 from ..testdata.modes import TestModes
-from .evidence import (
+from .modal_fit import (
     ModalData,
     ModalProblem,
     RobustFit,
@@ -112,7 +112,7 @@ def gap_summary(model: ParametricModel, p: np.ndarray | None, test: TestModes, *
     *unmatched* and named: a rigid-body mode of the model lifted to a test
     frequency (more than half of its shape in the model's rigid-body modes at
     the sensors), or a mode the model lacks.
-    ``fit`` (a :class:`~bayesupdate.discovery.evidence.RobustFit` at ``p``) is computed
+    ``fit`` (a :class:`~bayesupdate.discovery.modal_fit.RobustFit` at ``p``) is computed
     when not given.
     """
     p = model.check_p(p)

@@ -21,18 +21,17 @@ from ..estimate.update import prior_precision
 from ..modal.eigen import ModalError, solve_modes
 from ..testdata.modes import TestModes
 from .effects import Candidate
-from .evidence import (
+from .evidence import ModalState, modal_state
+from .modal_fit import (
     _RIGID_TOL,
     CLOSE_GAP,
     SCREEN_MAC,
     ModalData,
     ModalProblem,
-    ModalState,
     RobustFit,
     _as_data,
     _dense_ok,
     _paired_fit,
-    modal_state,
 )
 
 __all__ = ["CandidateScore", "score_candidates"]
