@@ -70,7 +70,7 @@ def test_same_optimum_on_a_sparse_sensor_tower():
                     expected_mac=0.999, rng=rng)[0]
     a = update_constrained(pm, test)
     b = update_eigensensitivity(pm, test)
-    assert a.converged and a.extra["start"].startswith("Ritz vectors")
+    assert a.converged and a.diagnostics.start.startswith("Ritz vectors")
     np.testing.assert_array_less(np.abs(a.estimate - b.estimate) / b.std, 1e-3)
     assert np.max(np.abs(a.estimate - truth) / a.std) < 4.0
 

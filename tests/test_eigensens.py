@@ -216,12 +216,12 @@ def test_mode_crossing_is_tracked_by_mac_pairing():
     res = update_eigensensitivity(pm, test)
     assert res.converged, res.reason
     np.testing.assert_allclose(res.estimate, truth, rtol=1e-6)
-    first, last = res.extra["pairing_history"][0], res.extra["pairing_history"][-1]
+    first, last = res.diagnostics.pairing_history[0], res.diagnostics.pairing_history[-1]
     np.testing.assert_array_equal(first, [1, 0, 3, 2])  # test z1 ↔ model 2, test y1 ↔ model 1
     np.testing.assert_array_equal(last, [0, 1, 2, 3])
-    assert res.extra["mode_switches"]
+    assert res.diagnostics.mode_switches
     assert any("pairing changed" in h.note for h in res.history)
-    np.testing.assert_allclose(res.extra["mac"], 1.0, atol=1e-10)
+    np.testing.assert_allclose(res.diagnostics.mac, 1.0, atol=1e-10)
 
 
 def test_repeated_frequency_is_refused_clearly():

@@ -77,6 +77,7 @@ import numpy as np
 from scipy import stats
 
 from ..estimate.optimizer import inverse_or_nan, levenberg_marquardt
+from ..estimate.results import ModalDiagnostics
 from ..estimate.update import UpdateResult, prior_precision
 from ..fem.parametric import ParametricModel
 from ..modal.eigen import ModalError
@@ -147,7 +148,7 @@ class ModalState:
     model : ParametricModel
     result : UpdateResult
         ``method="eigensensitivity"`` (the modal objective, robust to unmatched
-        modes), with ``extra["fit"]`` the :class:`RobustFit` at the estimate.
+        modes), with ``diagnostics.fit`` the :class:`RobustFit` at the estimate.
     test : FitTest
     log_evidence : float
     extras : dict
@@ -171,7 +172,7 @@ class ModalState:
     @property
     def fit(self) -> RobustFit:
         """The :class:`RobustFit` at the estimate."""
-        return self.result.extra["fit"]
+        return self.result.diagnostics.fit
 
 
 def _curvature(model: ParametricModel, fit: RobustFit) -> tuple[np.ndarray, np.ndarray]:
@@ -193,7 +194,7 @@ def log_evidence(model: ParametricModel, result: UpdateResult,
     ----------
     model : ParametricModel
     result : UpdateResult
-        With ``extra["fit"]`` (a :class:`RobustFit` with its Jacobian).
+        With ``diagnostics.fit`` (a :class:`RobustFit` with its Jacobian).
     extras : dict, optional
         ``{name: candidate}`` (:class:`~bayesupdate.discovery.effects.Candidate`): for
         these parameters ``candidate.evidence_term(value)`` replaces the
@@ -209,7 +210,7 @@ def log_evidence(model: ParametricModel, result: UpdateResult,
         −inf when the curvature is not positive definite.
     """
     extras = dict(extras or {})
-    H, prec = _curvature(model, result.extra["fit"])
+    H, prec = _curvature(model, result.diagnostics.fit)
     _, std = prior_precision(model)
     width = np.array([float(extras[q.name].evidence_precision(float(v))) if q.name in extras
                       else 0.0 for q, v in zip(model.parameters, result.estimate)])
@@ -288,9 +289,9 @@ def modal_state(model: ParametricModel, test: TestModes | ModalData,
         method="eigensensitivity", weighting="n/a", beta=None, history=history,
         objective=float(J), misfit=fit.evidence_misfit, residual_norms=fit.residual_norms,
         evaluation=None, covariance_note="Gauss-Newton (Laplace) covariance of the paired modes",
-        extra={"fit": fit, "pairing": fit.pairing.copy(), "mac": fit.mac.copy(),
-               "outliers": fit.unmatched, "guide_objective": float(guide),
-               "eigensolutions": problem.n_evaluations})
+        diagnostics=ModalDiagnostics(fit=fit, pairing=fit.pairing.copy(), mac=fit.mac.copy(),
+                                     outliers=fit.unmatched, guide_objective=float(guide),
+                                     eigensolutions=problem.n_evaluations))
     try:
         hat = float(np.trace(np.linalg.solve(H, Hd))) if model.n_params else 0.0
     except np.linalg.LinAlgError:

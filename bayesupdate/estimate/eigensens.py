@@ -54,7 +54,7 @@ one more, to check the gap above the highest) are solved with
 models) and paired with the test modes by the assignment that maximizes the
 total MAC (:func:`~bayesupdate.modal.pair_modes`).  A change of pairing from
 one iteration to the next (two modes crossing in frequency) is written in the
-iteration's ``note`` and listed in ``UpdateResult.extra["mode_switches"]``.
+iteration's ``note`` and listed in ``UpdateResult.diagnostics.mode_switches``.
 
 The posterior covariance reported is the Gauss–Newton (Laplace) one,
 (JᵀWJ + Q_p⁻¹)⁻¹ at the estimate, in both ``covariance`` and ``covariance_gn``;
@@ -79,6 +79,7 @@ from ..testdata.modes import TestModes
 from .optimizer import inverse_or_nan, levenberg_marquardt
 from .results import (
     IterationRecord,
+    ModalDiagnostics,
     UpdateResult,
     fix_parameters,
     goodness_of_fit,
@@ -494,7 +495,7 @@ def update_eigensensitivity(
         Model modes computed beyond the number of test modes, as candidates
         for the MAC pairing.
     keep_evaluation : bool
-        Keep the final :class:`ModalFit` in ``extra["fit"]``
+        Keep the final :class:`ModalFit` in ``diagnostics.fit``
         (``evaluation`` is always ``None``: there is no residual kernel).
     callback : callable, optional
         Called with every :class:`~bayesupdate.estimate.update.IterationRecord`.
@@ -502,7 +503,7 @@ def update_eigensensitivity(
     Returns
     -------
     UpdateResult
-        ``extra`` holds ``pairing`` (0-based model mode per test mode),
+        ``diagnostics`` holds ``pairing`` (0-based model mode per test mode),
         ``mac``, ``model_frequencies_hz`` (paired), ``pairing_history`` (one
         array per iteration, the start first), ``mode_switches`` (tuples
         ``(iteration, test label, old model mode, new model mode)``, 1-based
@@ -555,24 +556,23 @@ def update_eigensensitivity(
         note += "; perfect data: the weights are relative, not variances, so it is not calibrated"
     if not np.all(np.isfinite(cov)):
         note += "; the curvature is not positive definite at the estimate"
-    extra = {
-        "pairing": fit.pairing.copy(),
-        "mac": fit.mac.copy(),
-        "model_frequencies_hz": np.sqrt(fit.eigenvalues[fit.pairing]) / (2.0 * np.pi),
-        "pairing_history": pairing_history,
-        "mode_switches": switches,
-        "weights": problem.weights,
-        "eigensolutions": problem.n_eigensolutions,
-        "factorizations": problem.n_factorizations,
-    }
-    if keep_evaluation:
-        extra["fit"] = fit
+    diagnostics = ModalDiagnostics(
+        fit=fit if keep_evaluation else None,
+        pairing=fit.pairing.copy(),
+        mac=fit.mac.copy(),
+        model_frequencies_hz=np.sqrt(fit.eigenvalues[fit.pairing]) / (2.0 * np.pi),
+        pairing_history=pairing_history,
+        mode_switches=switches,
+        weights=problem.weights,
+        eigensolutions=problem.n_eigensolutions,
+        factorizations=problem.n_factorizations,
+    )
     return UpdateResult(
         names=model.names, initial=p0, estimate=p, prior_std=prior_std, covariance=cov,
         covariance_gn=cov.copy(), converged=converged, reason=reason, iterations=it,
         method="eigensensitivity", weighting="n/a", beta=None, history=history,
         objective=J, misfit=fit.misfit, residual_norms=fit.residual_norms,
-        evaluation=None, covariance_note=note, extra=extra,
+        evaluation=None, covariance_note=note, diagnostics=diagnostics,
         goodness_of_fit=(None if test.perfect else
                          goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec)),
     )

@@ -2,12 +2,15 @@
 
 Shared by every estimator (:mod:`.update`, :mod:`.constrained`,
 :mod:`.eigensens`) and by the optimizer, with the prior precision and the
-freezing of parameters they all use.
+freezing of parameters they all use.  The modal-data estimators and the
+discovery judge report their pairing and counts in :class:`ModalDiagnostics`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import InitVar, dataclass, fields
+from types import MappingProxyType
 
 import numpy as np
 from scipy import stats
@@ -15,8 +18,8 @@ from scipy import stats
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation
 
-__all__ = ["GoodnessOfFit", "IterationRecord", "UpdateResult", "fix_parameters",
-           "goodness_of_fit", "prior_precision"]
+__all__ = ["GoodnessOfFit", "IterationRecord", "ModalDiagnostics", "UpdateResult",
+           "fix_parameters", "goodness_of_fit", "prior_precision"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +75,64 @@ class IterationRecord:
     note: str = ""
 
 
+@dataclass(frozen=True, eq=False)
+class ModalDiagnostics:
+    """What a modal-data estimate reports beside the parameters: pairing, fit and counts.
+
+    Written by :func:`~bayesupdate.estimate.eigensens.update_eigensensitivity`,
+    :func:`~bayesupdate.estimate.constrained.update_constrained` and the
+    discovery judge (:func:`~bayesupdate.discovery.evidence.modal_state`); a
+    field an estimator does not report is ``None``.
+
+    Attributes
+    ----------
+    fit : object or None
+        The final fit (``ModalFit``, ``LatentFit`` or the discovery judge's
+        ``RobustFit``), when kept (``keep_evaluation=True``; always for the judge).
+    pairing : ndarray of int, shape (n_test,) or None
+        0-based model mode paired with each test mode.
+    mac : ndarray, shape (n_test,) or None
+        MAC of each test mode with its partner at the estimate.
+    model_frequencies_hz : ndarray, shape (n_test,) or None
+        Frequencies (Hz) of the paired model modes at the estimate.
+    pairing_history : list of ndarray or None
+        The pairing at the start and after every accepted iteration.
+    mode_switches : list of tuple or None
+        ``(iteration, test label, old model mode, new model mode)``, 1-based
+        modes: every change of pairing.
+    weights : str or None
+        The description of the modal weights (:func:`.eigensens.modal_weights`).
+    start : str or None
+        How the latent modes were started (``constrained``).
+    outliers : list of int or None
+        0-based test modes outside the noise model (the discovery judge).
+    guide_objective : float or None
+        The discovery judge's guide at the estimate: ``RobustFit.misfit`` (χ²_i
+        over the modes with a partner, c_u,i for the others) plus the prior term.
+    eigensolutions, factorizations, newton_steps : int or None
+        Work counts of the estimator.
+    """
+
+    fit: object | None = None
+    pairing: np.ndarray | None = None
+    mac: np.ndarray | None = None
+    model_frequencies_hz: np.ndarray | None = None
+    pairing_history: list | None = None
+    mode_switches: list | None = None
+    weights: str | None = None
+    start: str | None = None
+    outliers: list | None = None
+    guide_objective: float | None = None
+    eigensolutions: int | None = None
+    factorizations: int | None = None
+    newton_steps: int | None = None
+
+    def as_extra(self) -> dict:
+        """The reported fields as the former ``UpdateResult.extra`` dict (``None`` left out)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if getattr(self, f.name) is not None}
+
+
 @dataclass
 class UpdateResult:
     """The outcome of :func:`update`.
@@ -103,6 +164,16 @@ class UpdateResult:
     correlation_initial, correlation : list of CorrelationRow or None
         Test–model comparison at the initial parameters and at the estimate
         (Tables 4 and 6), when ``update(..., correlate=True)``.
+    goodness_of_fit : GoodnessOfFit or None
+        The χ² test of the misfit at the estimate.
+    diagnostics : ModalDiagnostics or None
+        Pairing, fit and counts of a modal-data estimate (None for the residual
+        estimators).
+    extra : mapping, optional
+        Init-only, kept for writers not yet converted (``update_constrained``,
+        issue 14): the former free-form dict, whose keys are the fields of
+        :class:`ModalDiagnostics`; it becomes ``diagnostics``.  Read back,
+        ``extra`` is a read-only view of ``diagnostics.as_extra()``.
     """
 
     names: list[str]
@@ -125,8 +196,21 @@ class UpdateResult:
     covariance_note: str = ""
     correlation_initial: list | None = None
     correlation: list | None = None
-    extra: dict = field(default_factory=dict)
     goodness_of_fit: GoodnessOfFit | None = None
+    diagnostics: ModalDiagnostics | None = None
+    extra: InitVar[Mapping[str, object] | None] = None
+
+    def __post_init__(self, extra: Mapping[str, object] | None) -> None:
+        """Carry a legacy ``extra`` dict into :attr:`diagnostics`."""
+        if not extra:
+            return
+        if self.diagnostics is None:
+            self.diagnostics = ModalDiagnostics(**extra)
+            return
+        # dataclasses.replace hands the ``extra`` view of the diagnostics back
+        mine = self.diagnostics.as_extra()
+        if extra.keys() != mine.keys() or any(extra[k] is not v for k, v in mine.items()):
+            raise ValueError("give diagnostics or extra, not both")
 
     @property
     def std(self) -> np.ndarray:
@@ -191,6 +275,15 @@ class UpdateResult:
                 for h in self.history
             ],
         }
+
+
+def _extra(self: UpdateResult) -> Mapping[str, object]:
+    """The diagnostics as the former free-form dict, read-only (for readers not yet converted)."""
+    return MappingProxyType({} if self.diagnostics is None else self.diagnostics.as_extra())
+
+
+# ``extra`` is an init-only argument of the dataclass and, read back, this view
+UpdateResult.extra = property(_extra)  # type: ignore[assignment]
 
 
 def _rows(rows) -> list[dict]:
