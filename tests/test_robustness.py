@@ -8,16 +8,11 @@ minimum that the same objective has near the truth.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "robustness.py"
+from tests._scripts import load_script
 
 
 def test_reduced_robustness_suite():
-    spec = importlib.util.spec_from_file_location("robustness", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("benchmarks/robustness.py", "robustness")
     doc = mod.main(n_truss=5, n_shear=5, n_ladder=0, seed=3, workers=1)
     for row in doc["summary"]:
         assert row["crashes"] == 0, row

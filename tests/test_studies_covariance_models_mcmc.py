@@ -7,25 +7,18 @@ the update's, and the table carries the truth and the Monte Carlo errors.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from bayesupdate.estimate.update import update
 from bayesupdate.testdata import simulate
 from bayesupdate.testdata.covariance import expected_mac
-
-STUDY = Path(__file__).resolve().parents[1] / "studies" / "covariance_models_mcmc.py"
+from tests._scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("covariance_models_mcmc", STUDY)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("studies/covariance_models_mcmc.py", "covariance_models_mcmc")
 
 
 def test_small_truss_run(study, tmp_path):

@@ -8,25 +8,19 @@ study (20 trials per kind and structure) is run by
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-STUDY = Path(__file__).resolve().parents[1] / "studies" / "discovery_rates.py"
+from tests._scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("discovery_rates", STUDY)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["discovery_rates"] = mod  # dataclasses resolve their module by name
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("studies/discovery_rates.py", "discovery_rates", register=True)
 
 
 def test_small_run(study):

@@ -7,21 +7,16 @@ is run by ``python studies/hidden_effect.py``.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pytest
 
-STUDY = Path(__file__).resolve().parents[1] / "studies" / "hidden_effect.py"
+from tests._scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("hidden_effect", STUDY)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("studies/hidden_effect.py", "hidden_effect")
 
 
 def test_small_run(study):

@@ -10,20 +10,14 @@ identify within 3 % of the truth.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-STUDY = Path(__file__).resolve().parents[1] / "studies" / "ladder.py"
+from tests._scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def doc():
-    spec = importlib.util.spec_from_file_location("ladder_study", STUDY)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main()
+    return load_script("studies/ladder.py", "ladder_study").main()
 
 
 def test_frequency_error_falls_below_two_percent(doc):

@@ -8,24 +8,17 @@ noise (reason in the test).
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from bayesupdate.estimate.update import update
 from bayesupdate.testdata import simulate
-
-STUDY = Path(__file__).resolve().parents[1] / "studies" / "laplace_vs_mcmc.py"
+from tests._scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("laplace_vs_mcmc", STUDY)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("studies/laplace_vs_mcmc.py", "laplace_vs_mcmc")
 
 
 def test_noise_factors_scale_the_appendix_variances(study):

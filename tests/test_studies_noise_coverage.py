@@ -7,22 +7,17 @@ noise), and that the mean estimate lies within 4 standard errors of the truth
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-STUDY = Path(__file__).resolve().parents[1] / "studies" / "noise_coverage.py"
+from tests._scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("noise_coverage", STUDY)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("studies/noise_coverage.py", "noise_coverage")
 
 
 def test_noise_levels_scale_the_appendix_variances(study):

@@ -10,18 +10,13 @@ structure under mode-shape noise (DESIGN.md §2, "known pitfall").
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
-STUDY = Path(__file__).resolve().parents[1] / "studies" / "residual_at_scale.py"
+from tests._scripts import load_script
 
 
 def test_small_tower_estimators_stay_at_the_truth():
-    spec = importlib.util.spec_from_file_location("residual_at_scale", STUDY)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("studies/residual_at_scale.py", "residual_at_scale")
     rows = {r["estimator"]: r for r in mod.main(levels=(8,), seeds=(0,), max_iter=15)}
     assert set(rows) == set(mod.ESTIMATORS)
     for label in ("gauss-newton W=K+", "eigensensitivity", "constrained"):

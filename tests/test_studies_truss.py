@@ -8,19 +8,14 @@ than basic, and every row that converges to the truth to 1e-6.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-STUDY = Path(__file__).resolve().parents[1] / "studies" / "truss_convergence.py"
+from tests._scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def rows():
-    spec = importlib.util.spec_from_file_location("truss_convergence", STUDY)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("studies/truss_convergence.py", "truss_convergence")
     return {r["label"]: r for r in mod.main(repeats=1)}
 
 
