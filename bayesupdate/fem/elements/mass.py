@@ -114,17 +114,4 @@ class ScalarMass(ScalarElement):
 
     kind: ClassVar[str] = "scalar mass"
     required: ClassVar[tuple[str, ...]] = ("m",)
-
-    def terms(self, coords: np.ndarray) -> tuple[list[Term], list[Term]]:
-        """No stiffness; mass term ``("m",)``.
-
-        Parameters
-        ----------
-        coords : ndarray, shape (n_nodes, 3)
-            Node coordinates (unused).
-
-        Returns
-        -------
-        stiffness, mass : list of Term
-        """
-        return [], [Term(("m",), self.matrix())]
+    is_mass: ClassVar[bool] = True

@@ -174,6 +174,8 @@ class ScalarElement(Element):
     """
 
     label: str | tuple[str, ...] = "ux"
+    #: True when the one property is a mass (a term of M), False for a stiffness (of K).
+    is_mass: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         self.nodes = tuple(int(n) for n in self.nodes)
@@ -195,6 +197,22 @@ class ScalarElement(Element):
         """``value (e_a − e_b)(e_a − e_b)ᵀ`` (or ``[value]`` grounded) on the element's DOFs."""
         return scalar_pair(self.props[self.required[0]], self.labels, self.dofs)
 
+    def terms(self, coords: np.ndarray) -> tuple[list[Term], list[Term]]:
+        """The one term (``("k",)`` or ``("m",)``), in M for a mass, in K otherwise.
+
+        Parameters
+        ----------
+        coords : ndarray, shape (n_nodes, 3)
+            Node coordinates (unused).
+
+        Returns
+        -------
+        stiffness, mass : list of Term
+            Matrices of shape ``(n_nodes * n_labels, n_nodes * n_labels)``.
+        """
+        term = [Term((self.required[0],), self.matrix())]
+        return ([], term) if self.is_mass else (term, [])
+
 
 @dataclass
 class ScalarSpring(ScalarElement):
@@ -213,18 +231,3 @@ class ScalarSpring(ScalarElement):
 
     kind: ClassVar[str] = "scalar spring"
     required: ClassVar[tuple[str, ...]] = ("k",)
-
-    def terms(self, coords: np.ndarray) -> tuple[list[Term], list[Term]]:
-        """Stiffness term ``("k",)``; no mass.
-
-        Parameters
-        ----------
-        coords : ndarray, shape (n_nodes, 3)
-            Node coordinates (unused).
-
-        Returns
-        -------
-        stiffness, mass : list of Term
-            Matrices of shape ``(n_nodes * n_labels, n_nodes * n_labels)``.
-        """
-        return [Term(("k",), self.matrix())], []
