@@ -155,6 +155,25 @@ def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float =
     return out
 
 
+def _rows(name: str, entry: dict) -> list[dict]:
+    """The table rows of one model's runs (:func:`main`'s docstring)."""
+    rows = []
+    ref = entry["runs"].get("modal")
+    for label, run in entry["runs"].items():
+        for j, pname in enumerate(entry["parameters"]):
+            row = {"model": name, "noise": label, "parameter": pname,
+                   "truth": entry["truth"][j],
+                   **{k: run[k][j] for k in ("laplace_mean", "laplace_std", "mcmc_mean",
+                                             "se_mean", "mcmc_std", "se_std", "ess", "rhat")},
+                   "converged": run["converged"]}
+            if ref is not None:
+                row["std_vs_modal"] = run["mcmc_std"][j] / ref["mcmc_std"][j]
+                row["shift_vs_modal"] = ((run["mcmc_mean"][j] - ref["mcmc_mean"][j])
+                                         / ref["mcmc_std"][j])
+            rows.append(row)
+    return rows
+
+
 def main(models: Sequence[str] = ("planar-truss", "ladder"), *, replicates: int = 5,
          seed: int = 0, min_ess: float = 1000.0, max_rhat: float = 1.01, steps: int = 1000,
          max_steps: int = 100000, noise: Sequence[str] = NOISE_MODELS, plot: bool = False,
@@ -173,20 +192,7 @@ def main(models: Sequence[str] = ("planar-truss", "ladder"), *, replicates: int 
         entry = run_model(name, replicates=replicates, seed=seed, min_ess=min_ess,
                           max_rhat=max_rhat, steps=steps, max_steps=max_steps, models=noise)
         doc["models"][name] = entry
-        ref = entry["runs"].get("modal")
-        for label, run in entry["runs"].items():
-            for j, pname in enumerate(entry["parameters"]):
-                row = {"model": name, "noise": label, "parameter": pname,
-                       "truth": entry["truth"][j],
-                       **{k: run[k][j] for k in ("laplace_mean", "laplace_std", "mcmc_mean",
-                                                 "se_mean", "mcmc_std", "se_std", "ess",
-                                                 "rhat")},
-                       "converged": run["converged"]}
-                if ref is not None:
-                    row["std_vs_modal"] = run["mcmc_std"][j] / ref["mcmc_std"][j]
-                    row["shift_vs_modal"] = ((run["mcmc_mean"][j] - ref["mcmc_mean"][j])
-                                             / ref["mcmc_std"][j])
-                doc["table"].append(row)
+        doc["table"].extend(_rows(name, entry))
     doc["wall_s"] = time.perf_counter() - t0
     if plot:
         out_dir = Path(out) if out is not None else RESULTS
@@ -286,20 +292,7 @@ def combine(docs: Sequence[dict]) -> dict:
     for name, entry in out["models"].items():
         order = [k for k in NOISE_MODELS if k in entry["runs"]]
         entry["runs"] = {k: entry["runs"][k] for k in order}
-        ref = entry["runs"].get("modal")
-        for label, run in entry["runs"].items():
-            for j, pname in enumerate(entry["parameters"]):
-                row = {"model": name, "noise": label, "parameter": pname,
-                       "truth": entry["truth"][j],
-                       **{k: run[k][j] for k in ("laplace_mean", "laplace_std", "mcmc_mean",
-                                                 "se_mean", "mcmc_std", "se_std", "ess",
-                                                 "rhat")},
-                       "converged": run["converged"]}
-                if ref is not None:
-                    row["std_vs_modal"] = run["mcmc_std"][j] / ref["mcmc_std"][j]
-                    row["shift_vs_modal"] = ((run["mcmc_mean"][j] - ref["mcmc_mean"][j])
-                                             / ref["mcmc_std"][j])
-                out["table"].append(row)
+        out["table"].extend(_rows(name, entry))
     return out
 
 
