@@ -53,6 +53,20 @@ def _rel(a, b):
     return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(b))
 
 
+def _every_path(model, test, weighting, p, *, logdet=False, sparse_jacobian=True):
+    """The dense, condensed (no Jacobian) and sparse evaluations at ``p``.
+
+    ``logdet``: log det N on the dense and condensed paths; ``sparse_jacobian``:
+    the Jacobian on the sparse path.
+    """
+    def evaluate(backend, **kw):
+        return ResidualProblem(model, test, weighting=weighting, backend=backend).evaluate(p, **kw)
+
+    return (evaluate("dense", logdet=logdet),
+            evaluate("condensed", jacobian=False, logdet=logdet),
+            evaluate("sparse", jacobian=sparse_jacobian))
+
+
 def test_the_torsion_block_touches_no_sensor(tmp_path_factory):
     model, test = _problem(tmp_path_factory)
     prob = ResidualProblem(model, test, backend="condensed")
@@ -71,11 +85,7 @@ def test_condensed_and_sparse_match_dense(tmp_path_factory, weighting, comps):
     if weighting == "mass-flexibility":
         _refused_massless(model, test, p)
         return
-    ref = ResidualProblem(model, test, weighting=weighting, backend="dense").evaluate(
-        p, logdet=True)
-    cond = ResidualProblem(model, test, weighting=weighting, backend="condensed").evaluate(
-        p, jacobian=False, logdet=True)
-    sparse = ResidualProblem(model, test, weighting=weighting, backend="sparse").evaluate(p)
+    ref, cond, sparse = _every_path(model, test, weighting, p, logdet=True)
     # arbiter: QR least squares of the same predictor-corrector (tests/test_condensed.py);
     # the dense normal equations square cond(Z_o) (W = I in mm and rad: 2e-9 on Q_i)
     J_qr, q_qr, phi_qr = _reference(ResidualProblem(model, test, weighting=weighting), p)
@@ -100,12 +110,7 @@ def test_free_free_invisible_rigid_rotation(tmp_path_factory, weighting):
     if weighting == "mass-flexibility":
         _refused_massless(model, test, p)
         return
-    ref = ResidualProblem(model, test, weighting=weighting, backend="dense").evaluate(
-        p, logdet=True)
-    cond = ResidualProblem(model, test, weighting=weighting, backend="condensed").evaluate(
-        p, jacobian=False, logdet=True)
-    sparse = ResidualProblem(model, test, weighting=weighting, backend="sparse").evaluate(
-        p, jacobian=False)
+    ref, cond, sparse = _every_path(model, test, weighting, p, logdet=True, sparse_jacobian=False)
     scale = max(np.abs(m.phi).max() for m in ref.modes)
     for ev in (ref, cond, sparse):
         assert np.all(np.isfinite(ev.misfit))
@@ -231,10 +236,7 @@ def test_free_free_grillage_eq34_same_on_every_path(tmp_path_factory, conm2, wei
     """
     _, model, test = _grillage(tmp_path_factory, conm2=conm2)
     p = model.initial * 1.02
-    ref = ResidualProblem(model, test, weighting=weighting, backend="dense").evaluate(p)
-    cond = ResidualProblem(model, test, weighting=weighting, backend="condensed").evaluate(
-        p, jacobian=False)
-    sparse = ResidualProblem(model, test, weighting=weighting, backend="sparse").evaluate(p)
+    ref, cond, sparse = _every_path(model, test, weighting, p)
     for ev in (cond, sparse):
         assert ev.misfit == pytest.approx(ref.misfit, rel=1e-9)
         for a, b in zip(ev.modes, ref.modes):

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bayesupdate.modal import ModalError, ModalSolution, mass_normalize, solve_modes
+from tests.chains import chain_stiffness
 
 # ---------------------------------------------------------------------------
 # tiny model builders (independent of bayesupdate.fem on purpose)
@@ -22,12 +23,7 @@ def chain(n: int, k: float = 1.0, m: float = 1.0, *, fixed: bool) -> tuple[sp.cs
     fixed=True: a spring k from the ground to mass 1, the last mass free
     (n springs).  fixed=False: free-free, n - 1 springs between the masses.
     """
-    main = np.full(n, 2.0 * k)
-    main[-1] = k
-    if not fixed:
-        main[0] = k
-    off = np.full(n - 1, -k)
-    K = sp.diags([main, off, off], [0, 1, -1], format="csr")
+    K = chain_stiffness(n, k, fixed=fixed)
     M = sp.identity(n, format="csr") * m
     return K, M
 

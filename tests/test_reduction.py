@@ -9,20 +9,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from bayesupdate.modal import ModalError, ReducedModel, craig_bampton, guyan
+from tests.chains import chain_stiffness
 
 
 def chain(masses, k: float = 1.0, *, fixed: bool = True):
     """Spring-mass chain: springs k between neighbours (and to the ground at DOF 0 when
     fixed), the last mass free; masses may be zero (massless DOFs)."""
     m = np.asarray(masses, dtype=float)
-    n = m.size
-    main = np.full(n, 2.0 * k)
-    main[-1] = k
-    if not fixed:
-        main[0] = k
-    off = np.full(n - 1, -k)
-    K = sp.diags([main, off, off], [0, 1, -1], format="csr")
-    return K, sp.diags(m, format="csr")
+    return chain_stiffness(m.size, k, fixed=fixed), sp.diags(m, format="csr")
 
 
 def reduced_eigenvalues(red: ReducedModel) -> np.ndarray:
