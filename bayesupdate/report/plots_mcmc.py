@@ -23,6 +23,29 @@ def _require_matplotlib():
     return Figure, FigureCanvasAgg
 
 
+def _new_figure(width: float, height: float):
+    """A matplotlib figure (inches) on an Agg canvas of its own; pyplot is not touched."""
+    Figure, FigureCanvasAgg = _require_matplotlib()
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: str | os.PathLike, title: str, dpi: int) -> str:
+    """Title (if any), tight layout, write ``path`` (format from the suffix); returns it."""
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = os.fspath(path)
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+def _normal_pdf(x: np.ndarray, mu: float, sd: float) -> np.ndarray:
+    """The density of N(mu, sd²) at ``x``."""
+    return np.exp(-0.5 * ((x - mu) / sd) ** 2) / (sd * np.sqrt(2 * np.pi))
+
+
 def pair_plot(
     samples: np.ndarray,
     names: Sequence[str],
@@ -67,7 +90,6 @@ def pair_plot(
     str
         ``path``.
     """
-    Figure, FigureCanvasAgg = _require_matplotlib()
     X = np.asarray(samples, dtype=float)
     mu = np.asarray(laplace_mean, dtype=float)
     S = np.asarray(laplace_cov, dtype=float)
@@ -78,8 +100,7 @@ def pair_plot(
     rng = np.random.default_rng(seed)
     pts = X if X.shape[0] <= max_points else X[rng.choice(X.shape[0], max_points, replace=False)]
     size = 2.4 * max(n_p, 1)
-    fig = Figure(figsize=(size, size))
-    FigureCanvasAgg(fig)
+    fig = _new_figure(size, size)
     axes = fig.subplots(n_p, n_p, squeeze=False)
     t = np.linspace(0.0, 2.0 * np.pi, 200)
     circle = np.vstack([np.cos(t), np.sin(t)])
@@ -95,8 +116,7 @@ def pair_plot(
                 lo = min(X[:, j].min(), mu[j] - 4 * sd[j])
                 hi = max(X[:, j].max(), mu[j] + 4 * sd[j])
                 x = np.linspace(lo, hi, 300)
-                ax.plot(x, np.exp(-0.5 * ((x - mu[j]) / sd[j]) ** 2) / (sd[j] * np.sqrt(2 * np.pi)),
-                        color="C3", label="Laplace")
+                ax.plot(x, _normal_pdf(x, mu[j], sd[j]), color="C3", label="Laplace")
                 ax.set_yticks([])
                 if i == 0:
                     ax.legend(fontsize="small", frameon=False)
@@ -112,12 +132,7 @@ def pair_plot(
                 ax.set_xlabel(names[j])
             if j == 0 and i > 0:
                 ax.set_ylabel(names[i])
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    path = os.fspath(path)
-    fig.savefig(path, dpi=120)
-    return path
+    return _save(fig, path, title, dpi=120)
 
 
 def marginal_plot(
@@ -161,7 +176,6 @@ def marginal_plot(
     str
         ``path``.
     """
-    Figure, FigureCanvasAgg = _require_matplotlib()
     X = np.asarray(samples, dtype=float)
     n_p = X.shape[1] if X.ndim == 2 else 0
     if X.ndim != 2 or len(names) != n_p:
@@ -171,8 +185,7 @@ def marginal_plot(
             raise ValueError(f"the Gaussian {label!r} needs a mean (n_p,) and a cov (n_p, n_p)")
     truth = [None] * n_p if truth is None else list(truth)
     rows = max(1, int(np.ceil(n_p / columns)))
-    fig = Figure(figsize=(4.0 * columns, 3.0 * rows))
-    FigureCanvasAgg(fig)
+    fig = _new_figure(4.0 * columns, 3.0 * rows)
     axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False).ravel())
     styles = ("-", "--", ":", "-.")
     for j in range(n_p):
@@ -188,8 +201,8 @@ def marginal_plot(
         grid = np.linspace(lo, hi, 400)
         for k, (label, mu, S) in enumerate(gaussians):
             sd = float(np.sqrt(S[j, j]))
-            ax.plot(grid, np.exp(-0.5 * ((grid - mu[j]) / sd) ** 2) / (sd * np.sqrt(2 * np.pi)),
-                    styles[k % len(styles)], color=f"C{k + 3}", lw=1.4, label=label)
+            ax.plot(grid, _normal_pdf(grid, mu[j], sd), styles[k % len(styles)],
+                    color=f"C{k + 3}", lw=1.4, label=label)
         t = truth[j]
         if t is not None and np.isfinite(t):
             if lo <= t <= hi:
@@ -206,9 +219,4 @@ def marginal_plot(
             ax.legend(fontsize="small", frameon=False, loc="upper left")
     for ax in axes[n_p:]:
         ax.set_axis_off()
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    path = os.fspath(path)
-    fig.savefig(path, dpi=110)
-    return path
+    return _save(fig, path, title, dpi=110)
