@@ -2,7 +2,7 @@
 
 LADDER: I1, I2, J updated, a hidden mass ``added_mass:3004:4e-4``, the 14
 test modes above half the first frequency, Appendix noise (seed 0), discover
-with n_refine=2, max_iter=10 (the settings of tests/test_discover.py).  Frame:
+with n_refine=2, max_iter=10 (the settings of tests/discovery/test_discover.py).  Frame:
 ``studies/discovery_rates.frame(5, 4, 5)`` (100 grids, the 20 base grids
 fixed), E updated, a hidden 10 g CONM2 at grid 60 written in the truth deck,
 its 10 lowest modes at 240 sensors, Appendix noise, default settings.

@@ -65,7 +65,7 @@ def _dense_ok(model: ParametricModel) -> bool:
     DOFs (NASTRAN's lumped CBAR rotations) go to the sparse path, whose eigen-solution
     condenses them.  A positive diagonal is not enough: a CONM2 without inertia at an
     offset gives the rotations mass m e² on the diagonal, yet its 6 × 6 mass has rank
-    3 (the massless stick of tests/test_nastran_reference.py), so M is tested by
+    3 (the massless stick of tests/io/test_nastran_reference.py), so M is tested by
     Cholesky.
     """
     if model.n_dof > DENSE_LIMIT:

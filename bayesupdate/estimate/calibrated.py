@@ -48,7 +48,7 @@ Choices (and why)
     Q_i at its value at (p̂, y) keeps the first-order term exactly and skips
     the predictor–corrector in every perturbed evaluation (about half the
     cost).  ``hold_q=False`` recomputes Q_i; the Monte Carlo checks in
-    ``tests/test_calibrated.py`` and ``studies/noise_coverage.py`` find the two
+    ``tests/estimate/test_calibrated.py`` and ``studies/noise_coverage.py`` find the two
     indistinguishable at the Appendix noise level.
 ``H``
     ``curvature="newton"``: the Newton form Ḡ(β = 1) + Q_p⁻¹ of Eq. 36, which

@@ -176,7 +176,7 @@ def make_weight(kind: str, K, M, *, dense: bool, rigid: np.ndarray | None = None
         m_sqrt = np.sqrt(Ms.diagonal())
     # the free-free border [K, MΦ_r; (MΦ_r)ᵀ, 0] is a saddle-point matrix: static
     # pivoting can pass the normwise probe with a relative residual of 5e-4 (a free-free
-    # CBAR grillage, tests/test_decoupled.py), so its probe is checked row by row
+    # CBAR grillage, tests/kernel/test_decoupled.py), so its probe is checked row by row
     lu = splu_symmetric(border, definite=n_r == 0, componentwise=n_r > 0)
     return Weight(kind, n, border=border, lu=lu, n_rigid=n_r, m_sqrt=m_sqrt, stiffness=Ks,
                   rigid_columns=np.asarray(Ms @ rigid) if n_r else np.zeros((n, 0)))

@@ -80,7 +80,7 @@ and are given up to an additive constant.  With J(p) = Σ_i R̂_iᵀR̂_i +
     that p goes through ``solve_modes``.  The same eigenpairs as
     ``solve_modes`` (which checks symmetry and definiteness and assembles
     sparse matrices first), at about half the cost on the LADDER (288 DOFs;
-    ``tests/test_likelihood.py`` checks the two paths agree).  Larger models,
+    ``tests/sampling/test_likelihood.py`` checks the two paths agree).  Larger models,
     and ``dense_threshold=0``, use ``solve_modes``.
 
 A caution on ``logdet_q`` with φ_o profiled.  Σ_k log q_ik runs over all n

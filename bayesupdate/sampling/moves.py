@@ -62,7 +62,7 @@ class SnookerMove(emcee.moves.DESnookerMove):
     Here the update projects on the unit vector e = (x − z)/‖x − z‖,
     x* = x + γ e eᵀ(z₁ − z₂), accepted with the factor (‖x* − z‖/‖x − z‖)^(d − 1)
     (the fix emcee merged after that release); tested in
-    ``tests/test_sample_moves.py``.
+    ``tests/sampling/test_sample_moves.py``.
     """
 
     def get_proposal(self, s, c, random):

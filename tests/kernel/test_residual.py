@@ -12,8 +12,7 @@ import pytest
 
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.testdata import TestModes
-
-from .kernel_models import exact_modes, small_truss
+from tests.kernel_models import exact_modes, small_truss
 
 MEAS = [2, 5, 9, 12, 15, 17]  # global DOF indices of the 20-DOF truss
 

@@ -20,7 +20,7 @@ from scipy import stats
 
 from bayesupdate.sampling.likelihood import LogTransform, Unconstrained
 from bayesupdate.sampling.sample import GaussianMove, SnookerMove, laplace_at_mode, sample
-from tests.test_sample import Gauss, LinearGaussianLogPost
+from tests.sampling.test_sample import Gauss, LinearGaussianLogPost
 
 
 def linear_gaussian(rng, d: int):

@@ -15,7 +15,7 @@ from bayesupdate import __version__
 from bayesupdate.cli import build_parser, main
 from tests.cantilever import bdf_text, write_case
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OWN_COMMANDS = ("modes", "export-case", "update", "simulate", "montecarlo", "demo")
 
 

@@ -12,8 +12,7 @@ from bayesupdate.estimate.update import update
 from bayesupdate.fem.parametric import Parameter
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.testdata import TestModes
-
-from .kernel_models import exact_modes, small_truss
+from tests.kernel_models import exact_modes, small_truss
 
 MEAS = np.array([2, 5, 9, 12, 15, 17])
 TRUTH = np.array([0.6, 1.4])

@@ -29,8 +29,7 @@ from bayesupdate.fem import Beam3D, Model
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.modal import solve_modes
 from bayesupdate.testdata import TestModes, frequency_covariance, simulate
-
-from .kernel_models import exact_modes, small_truss
+from tests.kernel_models import exact_modes, small_truss
 
 
 # ------------------------------------------------------------------- models

@@ -26,7 +26,7 @@ from bayesupdate.estimate.update import update
 from bayesupdate.io.casefile import read_case_file, run_stages
 from bayesupdate.kernel.residual import ResidualProblem
 from tests.cantilever import TRUTH, model_and_test, rx_dofs, write_case
-from tests.test_condensed import _reference
+from tests.kernel.test_condensed import _reference
 
 WEIGHTINGS = ("identity", "flexibility", "flexibility-updated", "mass-flexibility")
 _CACHE: dict = {}
@@ -86,7 +86,7 @@ def test_condensed_and_sparse_match_dense(tmp_path_factory, weighting, comps):
         _refused_massless(model, test, p)
         return
     ref, cond, sparse = _every_path(model, test, weighting, p, logdet=True)
-    # arbiter: QR least squares of the same predictor-corrector (tests/test_condensed.py);
+    # arbiter: QR least squares of the same predictor-corrector (tests/kernel/test_condensed.py);
     # the dense normal equations square cond(Z_o) (W = I in mm and rad: 2e-9 on Q_i)
     J_qr, q_qr, phi_qr = _reference(ResidualProblem(model, test, weighting=weighting), p)
     assert ref.misfit == pytest.approx(J_qr, rel=1e-9)

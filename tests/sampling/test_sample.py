@@ -18,9 +18,9 @@ from bayesupdate.estimate.update import update
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.sampling.likelihood import LogPosterior
 from bayesupdate.sampling.sample import sample, to_inference_data
-from tests.test_likelihood import chain_model, chain_test, closed_form_posterior
+from tests.sampling.test_likelihood import chain_model, chain_test, closed_form_posterior
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # ------------------------------------------------------------ toy densities
@@ -232,7 +232,7 @@ _CHILD = """
 import sys
 import numpy as np
 from bayesupdate.sampling.sample import sample
-from tests.test_sample import StallingGauss, TOY_MEAN, TOY_COV
+from tests.sampling.test_sample import StallingGauss, TOY_MEAN, TOY_COV
 path, stall_at, seed, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 sample(StallingGauss(TOY_MEAN, TOY_COV, stall_at), start_mean=TOY_MEAN, start_cov=TOY_COV,
        walkers=8, steps=steps, seed=seed, backend_path=path, progress=False)
@@ -284,7 +284,7 @@ import numpy as np
 from bayesupdate.sampling.likelihood import LogPosterior
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.sampling.sample import sample
-from tests.test_likelihood import chain_model, chain_test
+from tests.sampling.test_likelihood import chain_model, chain_test
 path, seed, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 pm, test = chain_model(), chain_test(np.random.default_rng(7))
 lp = LogPosterior(ResidualProblem(pm, test, weighting="identity"))

@@ -18,7 +18,7 @@ from bayesupdate.modal import solve_modes
 from bayesupdate.testdata import TestModes, simulate
 from bayesupdate.testdata.covariance import frequency_covariance
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "studies"))
 from consistency_at_scale import Structure, run_structure  # noqa: E402
 
 

@@ -16,7 +16,7 @@ from bayesupdate.sampling.compare import (
     gaussian_w2,
 )
 from bayesupdate.sampling.sample import sample
-from tests.test_sample import TOY_COV, TOY_MEAN, Gauss
+from tests.sampling.test_sample import TOY_COV, TOY_MEAN, Gauss
 
 
 def test_gaussian_kl_closed_forms(rng):
