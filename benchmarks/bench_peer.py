@@ -235,14 +235,13 @@ def run_case(target_dofs: int, method: str, seed: int, max_iter: int, tol: float
         "sources": _file_digest(*SOURCES),
     })
     if method == "eigensensitivity":
-        out.update({"eigensolutions": res.extra["eigensolutions"],
-                    "factorizations": res.extra["factorizations"],
-                    "mode_switches": len(res.extra["mode_switches"]),
-                    "min_mac": float(np.min(res.extra["mac"]))})
+        d = res.diagnostics
+        out.update({"eigensolutions": d.eigensolutions, "factorizations": d.factorizations,
+                    "mode_switches": len(d.mode_switches), "min_mac": float(np.min(d.mac))})
     elif method == "constrained":
-        out.update({"factorizations": res.extra["factorizations"],
-                    "newton_steps": res.extra["newton_steps"], "start": res.extra["start"],
-                    "min_mac": float(np.min(res.extra["mac"])),
+        d = res.diagnostics
+        out.update({"factorizations": d.factorizations, "newton_steps": d.newton_steps,
+                    "start": d.start, "min_mac": float(np.min(d.mac)),
                     "p_value": res.goodness_of_fit.p_value})
     else:
         out.update(counts)

@@ -60,7 +60,7 @@ constraint polish them.  (One inverse-iteration step per mode at its own
 λ_E, as first tried, needed 6–30 Newton steps per mode on the frame tower.)
 If two latent modes reach the same eigenpair, or a latent mode correlates
 poorly with its test mode (MAC < 0.5), the start falls back to the model's
-eigen-solution at p₀ paired by MAC (reported in ``UpdateResult.extra``).
+eigen-solution at p₀ paired by MAC (reported in ``UpdateResult.diagnostics.start``).
 
 Posterior covariance: the inverse Gauss–Newton curvature of the reduced
 objective, Q̂_p = (Q_p⁻¹ + Σ_i C_iᵀC_i)⁻¹ with C_i the whitened Jacobian of
@@ -95,6 +95,7 @@ from .optimizer import inverse_or_nan, levenberg_marquardt
 from .results import (
     GoodnessOfFit,
     IterationRecord,
+    ModalDiagnostics,
     UpdateResult,
     fix_parameters,
     goodness_of_fit,
@@ -714,7 +715,7 @@ def update_constrained(
     start : ndarray, shape (n_p,), optional
         Starting point (default p₀).
     keep_evaluation : bool
-        Keep the final :class:`LatentFit` in ``extra["fit"]``.
+        Keep the final :class:`LatentFit` in ``diagnostics.fit``.
     callback : callable, optional
         Called with every :class:`~bayesupdate.estimate.update.IterationRecord`.
     sigma_tol : float
@@ -726,7 +727,8 @@ def update_constrained(
     UpdateResult
         ``method="constrained"``, ``weighting="n/a"``; ``covariance`` and
         ``covariance_gn`` both hold the Laplace covariance of the reduced
-        objective; ``goodness_of_fit`` the χ² test; ``extra`` holds
+        objective; ``goodness_of_fit`` the χ² test; ``diagnostics`` (a
+        :class:`~bayesupdate.estimate.results.ModalDiagnostics`) holds
         ``model_frequencies_hz`` (latent), ``mac``, ``start`` (how the latent
         modes were started), ``factorizations`` and ``newton_steps``
         (counts), ``weights``.
@@ -781,20 +783,16 @@ def update_constrained(
     J = fit.misfit + float(dp @ (prec * dp))
     gof = (None if test.perfect
            else goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec))
-    extra = {
-        "model_frequencies_hz": fit.frequencies_hz,
-        "mac": fit.mac.copy(),
-        "start": problem.start,
-        "factorizations": problem.n_factorizations,
-        "newton_steps": problem.n_newton,
-        "weights": problem.weights,
-    }
-    if keep_evaluation:
-        extra["fit"] = fit
+    diagnostics = ModalDiagnostics(
+        fit=fit if keep_evaluation else None, mac=fit.mac.copy(),
+        model_frequencies_hz=fit.frequencies_hz, start=problem.start,
+        factorizations=problem.n_factorizations, newton_steps=problem.n_newton,
+        weights=problem.weights)
     return UpdateResult(
         names=model.names, initial=p0, estimate=fit.p.copy(), prior_std=prior_std,
         covariance=cov, covariance_gn=cov.copy(), converged=opt.converged, reason=opt.reason,
         iterations=opt.iterations, method="constrained", weighting="n/a", beta=None,
         history=opt.history, objective=J, misfit=fit.misfit, residual_norms=fit.residual_norms,
-        evaluation=None, covariance_note=note, extra=extra, goodness_of_fit=gof,
+        evaluation=None, covariance_note=note, diagnostics=diagnostics,
+        goodness_of_fit=gof,
     )

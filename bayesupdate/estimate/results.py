@@ -8,9 +8,7 @@ discovery judge report their pairing and counts in :class:`ModalDiagnostics`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import InitVar, dataclass, fields
-from types import MappingProxyType
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
@@ -127,11 +125,6 @@ class ModalDiagnostics:
     factorizations: int | None = None
     newton_steps: int | None = None
 
-    def as_extra(self) -> dict:
-        """The reported fields as the former ``UpdateResult.extra`` dict (``None`` left out)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)
-                if getattr(self, f.name) is not None}
-
 
 @dataclass
 class UpdateResult:
@@ -169,11 +162,6 @@ class UpdateResult:
     diagnostics : ModalDiagnostics or None
         Pairing, fit and counts of a modal-data estimate (None for the residual
         estimators).
-    extra : mapping, optional
-        Init-only, kept for writers not yet converted (``update_constrained``,
-        issue 14): the former free-form dict, whose keys are the fields of
-        :class:`ModalDiagnostics`; it becomes ``diagnostics``.  Read back,
-        ``extra`` is a read-only view of ``diagnostics.as_extra()``.
     """
 
     names: list[str]
@@ -198,19 +186,6 @@ class UpdateResult:
     correlation: list | None = None
     goodness_of_fit: GoodnessOfFit | None = None
     diagnostics: ModalDiagnostics | None = None
-    extra: InitVar[Mapping[str, object] | None] = None
-
-    def __post_init__(self, extra: Mapping[str, object] | None) -> None:
-        """Carry a legacy ``extra`` dict into :attr:`diagnostics`."""
-        if not extra:
-            return
-        if self.diagnostics is None:
-            self.diagnostics = ModalDiagnostics(**extra)
-            return
-        # dataclasses.replace hands the ``extra`` view of the diagnostics back
-        mine = self.diagnostics.as_extra()
-        if extra.keys() != mine.keys() or any(extra[k] is not v for k, v in mine.items()):
-            raise ValueError("give diagnostics or extra, not both")
 
     @property
     def std(self) -> np.ndarray:
@@ -275,15 +250,6 @@ class UpdateResult:
                 for h in self.history
             ],
         }
-
-
-def _extra(self: UpdateResult) -> Mapping[str, object]:
-    """The diagnostics as the former free-form dict, read-only (for readers not yet converted)."""
-    return MappingProxyType({} if self.diagnostics is None else self.diagnostics.as_extra())
-
-
-# ``extra`` is an init-only argument of the dataclass and, read back, this view
-UpdateResult.extra = property(_extra)  # type: ignore[assignment]
 
 
 def _rows(rows) -> list[dict]:
