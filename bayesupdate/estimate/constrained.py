@@ -78,12 +78,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.sparse as sp
 
 from ..fem.parametric import ParametricModel
 from ..kernel.weighting import splu_symmetric
 from ..modal.eigen import ModalError, solve_modes
 from ..testdata.modes import TestModes
+from .bordered import (
+    CONSTRAINT_TOL,
+    ModeSolver,
+    bordered,
+    newton_on_constraint,
+)
 from .eigensens import (
     EigensensitivityError,
     ModalResiduals,
@@ -105,10 +110,6 @@ from .results import (
 __all__ = ["ConstrainedError", "LatentFit", "latent_modes",
            "modal_fit_test", "update_constrained"]
 
-#: Backward error of the constraint, ‖(K − λ̃M)χ‖ / (‖|K||χ|‖ + |λ̃| ‖|M||χ|‖), accepted as
-#: converged.  (Relative to ‖Kχ‖ instead, the floor the arithmetic allows grows with the
-#: conditioning: 1e-9 on a 10^4-DOF tower, above 1e-7 on 10^5 DOFs and a 256-bay mast.)
-CONSTRAINT_TOL = 1e-12
 #: Newton steps allowed on the constraint at a trial point (and at the start).
 MAX_NEWTON = 8
 MAX_NEWTON_START = 30
@@ -116,21 +117,11 @@ MAX_NEWTON_START = 30
 SIGMA_TOL = 1e-4
 #: Block inverse-iteration sweeps that expand the test shapes for the start.
 START_SWEEPS = 3
-#: Iterative-refinement sweeps with an older factor before a new one is made.
-MAX_REFINE = 8
-#: GMRES iterations preconditioned by an older factor tried (per column) before a new one.
-KRYLOV_MAX = 10
-#: Least contraction of the refinement residual per sweep that keeps the older factor.
-CONTRACTION = 0.25
 #: Relative residual of the derivative solves during the iteration, and at the estimate.
 DERIVATIVE_RTOL = 1e-6
 FINAL_RTOL = 1e-10
 #: Largest final polishing step (posterior σ) taken from the tight derivative solves.
 POLISH_SIGMA = 1e-2
-#: Relative residual of a linear solve at which stalled refinement is accepted as rounding,
-#: and the most a mode's measured floor may raise it to.
-FLOOR = 1e-10
-MAX_FLOOR = 1e-8
 #: Largest constraint backward error of an accepted latent mode (a stalled Newton
 #: iteration ends at the floor of the arithmetic, a few times 1e-16).
 ACCEPT_TOL = 1e-9
@@ -185,210 +176,6 @@ class LatentFit(ModalResiduals):
         return np.sqrt(np.maximum(self.eigenvalues, 0.0)) / (2.0 * np.pi)
 
 
-def _bordered(K, M, lam: float, Mchi: np.ndarray) -> sp.csc_matrix:
-    """A = [[K − λM, −Mχ], [−χᵀM, 0]], shape (n_dof + 1, n_dof + 1)."""
-    n = K.shape[0]
-    col = sp.csc_matrix(-Mchi.reshape(n, 1))
-    return sp.bmat([[sp.csc_matrix(K - lam * M), col], [col.T, None]], format="csc")
-
-
-class _ModeSolver:
-    """Solves with one mode's bordered matrix A, reusing an older factor while it serves.
-
-    A factor F of A at an earlier state (λ̃, χ, p) is an excellent
-    preconditioner of A at nearby states: iterative refinement
-    x ← x + F⁻¹(b − A x) contracts the error by about ‖F⁻¹(A − F)‖ per sweep,
-    which is small once the steps are, and GMRES on F⁻¹ copes also with the
-    few outlying eigenvalues a moved neighbouring mode leaves.  One right-hand
-    side (a Newton step) goes to GMRES (:func:`_gmres`, at most
-    :data:`KRYLOV_MAX` iterations); several (the derivatives) to block
-    refinement, then GMRES column by column.  A new sparse LU is made only when
-    these fail (refinement contracting by less than :data:`CONTRACTION` per
-    sweep, or no convergence after :data:`MAX_REFINE` sweeps) — and not when it stalls where
-    a fresh factor of this mode stalled too (``floor``): on 10^5 DOFs the
-    refinement of a near-singular K − λ̃M ends near 1e-9, and refactoring
-    for every Newton step at that level doubled the factorizations for nothing.
-    """
-
-    def __init__(self, counter: list[int]):
-        self.lu = None
-        self.counter = counter
-        #: Relative residual below which a stalled refinement is accepted: the
-        #: arithmetic's floor, or ten times where a fresh factor's refinement ended.
-        self.floor = FLOOR
-
-    def solve(self, A: sp.csc_matrix, b: np.ndarray, rtol: float,
-              refactor: bool = True) -> np.ndarray | None:
-        """x with ‖b − A x‖ ≤ rtol ‖b‖ (or the best a fresh factor gives).
-
-        With ``refactor=False`` no new factor is made: ``None`` where the older
-        one does not reach ``rtol`` (or its floor).
-
-        Raises
-        ------
-        RuntimeError
-            SuperLU: A is exactly singular (a repeated eigenvalue).
-        """
-        b = np.asfortranarray(b)
-        bnorm = max(float(np.linalg.norm(b)), 1e-300)
-        if self.lu is not None and b.ndim == 1 and KRYLOV_MAX:
-            out = _gmres(A, self.lu, b, np.zeros_like(b), max(rtol, self.floor), KRYLOV_MAX)
-            if out is not None:
-                return out[0]
-        elif self.lu is not None:
-            x = self.lu.solve(b)
-            prev = np.inf
-            for _ in range(MAX_REFINE):
-                res = b - A @ x
-                rel = float(np.linalg.norm(res)) / bnorm
-                if not np.isfinite(rel):
-                    break
-                if rel <= rtol:
-                    return x
-                if rel > CONTRACTION * prev:
-                    if rel < self.floor:  # stalled at rounding: a new factor would do no better
-                        return x
-                    break
-                prev = rel
-                x = x + self.lu.solve(np.asfortranarray(res))
-            x = self._krylov(A, b, x, max(rtol, self.floor))
-            if x is not None:
-                return x
-        if not refactor:
-            return None
-        # symmetric ordering, static pivoting, probe-checked (weighting.splu_symmetric): on a
-        # 10^4-DOF tower 1.5x less fill than COLAMD and 2x faster solves; the accuracy a
-        # small pivot of a near-singular K - lam M costs is restored by the refinement
-        self.lu = splu_symmetric(A, backward_tol=1e-10)
-        self.counter[0] += 1
-        x = self.lu.solve(b)
-        for _ in range(3):
-            res = b - A @ x
-            rel = float(np.linalg.norm(res)) / bnorm
-            if rel <= rtol:
-                break
-            x = x + self.lu.solve(np.asfortranarray(res))
-        else:
-            rel = float(np.linalg.norm(b - A @ x)) / bnorm
-            if np.isfinite(rel) and rel > rtol:  # where this mode's refinement ends
-                self.floor = min(max(FLOOR, 10.0 * rel), MAX_FLOOR)
-        return x
-
-
-    def _krylov(self, A: sp.csc_matrix, b: np.ndarray, x: np.ndarray,
-                rtol: float) -> np.ndarray | None:
-        """Column by column, GMRES preconditioned by the older factor; ``None`` if it fails.
-
-        Refinement stalls when a nearby eigenvalue moved: F⁻¹A then has a few
-        outlying eigenvalues (the neighbouring modes; on the 10^5-DOF tower two
-        modes 0.7 % apart made every mode refactor after a 0.2 % step) and the
-        rest near 1, which GMRES resolves in a few iterations.  Given up (for a
-        new factor) after :data:`KRYLOV_MAX` iterations on a column, or when the
-        first of several columns needed more than half of them.
-        """
-        x = np.array(x, dtype=float, order="F")
-        cols = x.reshape(x.shape[0], -1)
-        rhs = b.reshape(b.shape[0], -1)
-        for j in range(rhs.shape[1]):
-            out = _gmres(A, self.lu, rhs[:, j], cols[:, j], rtol, KRYLOV_MAX)
-            if out is None:
-                return None
-            cols[:, j], used = out
-            if j == 0 and rhs.shape[1] > 1 and used > KRYLOV_MAX // 2:
-                return None  # as many more for every column would cost more than a factor
-        return x
-
-
-def _gmres(A, F, b: np.ndarray, x0: np.ndarray, rtol: float,
-           max_it: int) -> tuple[np.ndarray, int] | None:
-    """Right-preconditioned GMRES (Saad 2003, Alg. 9.5) for A x = b from ``x0``, M⁻¹ = ``F``.
-
-    Returns ``(x, iterations)`` with ‖b − A x‖ ≤ rtol ‖b‖ (the true residual,
-    checked), or ``None`` after ``max_it`` iterations.
-    """
-    bnorm = max(float(np.linalg.norm(b)), 1e-300)
-    r = b - A @ x0
-    beta = float(np.linalg.norm(r))
-    if beta <= rtol * bnorm:
-        return x0, 0
-    V = np.zeros((max_it + 1, b.size))  # rows: contiguous basis vectors
-    Z = np.zeros((max_it, b.size))
-    H = np.zeros((max_it + 1, max_it))
-    V[0] = r / beta
-    e1 = np.zeros(max_it + 1)
-    e1[0] = beta
-    for k in range(max_it):
-        Z[k] = F.solve(V[k])
-        w = A @ Z[k]
-        for _ in range(2):  # classical Gram-Schmidt, twice (it is enough)
-            h = V[:k + 1] @ w
-            H[:k + 1, k] += h
-            w = w - h @ V[:k + 1]
-        H[k + 1, k] = float(np.linalg.norm(w))
-        y = np.linalg.lstsq(H[:k + 2, :k + 1], e1[:k + 2], rcond=None)[0]
-        estimate = float(np.linalg.norm(e1[:k + 2] - H[:k + 2, :k + 1] @ y))
-        if not np.isfinite(estimate):
-            return None
-        if estimate <= 0.5 * rtol * bnorm or H[k + 1, k] <= 1e-14 * beta:
-            x = x0 + y @ Z[:k + 1]
-            if float(np.linalg.norm(b - A @ x)) <= rtol * bnorm:
-                return x, k + 1
-            return None
-        V[k + 1] = w / H[k + 1, k]
-    return None
-
-
-def _relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.ndarray,
-                                                                      np.ndarray]:
-    Kchi = np.asarray(K @ chi).ravel()
-    Mchi = np.asarray(M @ chi).ravel()
-    r = Kchi - lam * Mchi
-    a = np.abs(chi)
-    scale = (np.linalg.norm(abs(K) @ a) + abs(lam) * np.linalg.norm(abs(M) @ a))
-    return float(np.linalg.norm(r) / max(scale, 1e-300)), r, Mchi
-
-
-def _newton(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: _ModeSolver,
-            tol: float = CONSTRAINT_TOL, refactor: bool = True):
-    """Newton steps on (K − λ̃M)χ = 0, χᵀMχ = 1 from (λ̃, χ).
-
-    Each step solves A [δχ; δλ̃] = −[(K − λ̃M)χ; ½(1 − χᵀMχ)].  From the test
-    shape and λ_E the first step is one inverse-iteration step:
-    χ + δχ = δλ̃ (K − λ_E M)⁻¹ Mχ.  With ``refactor=False`` only the mode's
-    existing factor is used, and the steps end where it no longer serves.
-
-    Returns
-    -------
-    lam : float
-    chi : ndarray, shape (n_dof,)
-    Mchi : ndarray, shape (n_dof,)
-    constraint : float
-        Relative constraint residual at the returned state.
-    steps : int
-    """
-    n = chi.size
-    steps = 0
-    prev = np.inf
-    while True:
-        rel, r, Mchi = _relative_constraint(K, M, lam, chi)
-        norm_err = 0.5 * (1.0 - float(chi @ Mchi))
-        if rel < tol and abs(norm_err) < tol:
-            return lam, chi, Mchi, rel, steps
-        if steps >= max_steps or rel > 0.5 * prev:
-            # out of steps, or stalled: the floor the arithmetic allows for this mode
-            # (the lowest modes of a tall 10^4-DOF tower stop near 1e-9)
-            return lam, chi, Mchi, rel, steps
-        prev = rel
-        A = _bordered(K, M, lam, Mchi)
-        d = solver.solve(A, -np.append(r, norm_err), max(1e-3 * min(1.0, rel), FLOOR),
-                         refactor)
-        if d is None:
-            return lam, chi, Mchi, rel, steps
-        chi = chi + d[:n]
-        lam = lam + float(d[n])
-        steps += 1
-
-
 def _mass_mac(M, x: np.ndarray, y: np.ndarray) -> float:
     My = np.asarray(M @ y).ravel()
     xy = float(x @ My)
@@ -409,7 +196,7 @@ class _LatentProblem:
             raise ConstrainedError(
                 f"{exc}; or use a residual estimator (method='gauss-newton')") from None
         self._factorizations = [0]
-        self.solvers = [_ModeSolver(self._factorizations) for _ in range(test.n_modes)]
+        self.solvers = [ModeSolver(self._factorizations) for _ in range(test.n_modes)]
         self.n_newton = 0
         self.start = ""
 
@@ -527,9 +314,9 @@ class _LatentProblem:
         rel = np.empty(n_t)
         for i in range(n_t):
             try:
-                li, ci, _, rel[i], steps = _newton(K, M, float(lam0[i]), chi0[:, i].copy(),
-                                                   max_steps, self.solvers[i], tol,
-                                                   refactor)
+                li, ci, _, rel[i], steps = newton_on_constraint(
+                    K, M, float(lam0[i]), chi0[:, i].copy(), max_steps, self.solvers[i], tol,
+                    refactor)
             except RuntimeError:  # SuperLU: exactly singular (a repeated eigenvalue)
                 self.solvers[i].lu = None
                 return None
@@ -590,7 +377,7 @@ class _LatentProblem:
                 top = np.column_stack([-(np.asarray(dK[j] @ ci).ravel() - li * dMc[j])
                                        for j in range(n_p)])
                 bottom = np.array([0.5 * float(ci @ dMc[j]) for j in range(n_p)])
-                A = _bordered(K, M, li, np.asarray(M @ ci).ravel())
+                A = bordered(K, M, li, np.asarray(M @ ci).ravel())
                 x = self.solvers[i].solve(A, np.vstack([top, bottom]), rtol)
                 fit.dshapes[i], fit.dlam[i] = x[:n], x[n]
             jac[i] = modal_jacobian(fit.shapes[self.m, i], fit.dshapes[i][self.m], fit.dlam[i],
