@@ -275,7 +275,9 @@ def run_isolated(target_dofs: int, method: str, seed: int, max_iter: int, tol: f
     """
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
-    proc = ctx.Process(target=_child,
+    # daemonic: ended with this process also when it is interrupted (see the SIGTERM handler
+    # in __main__), where before a killed benchmark left its worker running
+    proc = ctx.Process(target=_child, daemon=True,
                        args=(q, (target_dofs, method, seed, max_iter, tol), profile))
     t0 = time.perf_counter()
     proc.start()
@@ -462,6 +464,11 @@ def main(sizes=DEFAULT_SIZES, out: str | Path = "benchmarks/results/peer.json",
 
 
 if __name__ == "__main__":
+    import signal
+    import sys
+
+    # SIGTERM as an exit, so that multiprocessing ends the daemonic worker
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=float, nargs="+", default=list(DEFAULT_SIZES),
                         help="target DOF counts (e.g. --sizes 1e3 3e3 for a quick run)")
