@@ -199,11 +199,18 @@ def format_report(result: DiscoveryResult, doc: dict | None = None) -> str:
                   f"{doc['noise']['sigma_omega']:.4g} rad/s, E[MAC] = "
                   f"{doc['noise']['expected_mac']}.", ""]
     t0 = result.states[0].test
-    lines += [f"Fit test (modal χ² at its maximum, over the paired modes): step 0 T = "
-              f"{t0.statistic:.5g} with ν = {t0.dof:.5g}, p = {t0.pvalue:.3g} (level "
-              f"{t0.alpha})" + (f"; test modes outside the noise model (χ² above the cost "
-                                f"of an unmatched mode): {[i + 1 for i in t0.outliers]}"
-                                if t0.outliers else "") + ".", ""]
+    if t0.outliers and t0.statistic == 0.0:  # no paired mode left to test
+        lines += [f"Fit test (modal χ² at its maximum, over the paired modes): at step 0 "
+                  f"every test mode is outside the noise model (χ² above the cost of an "
+                  f"unmatched mode): {[i + 1 for i in t0.outliers]}; the χ² test has no "
+                  f"paired mode to test.", ""]
+    else:
+        lines += [f"Fit test (modal χ² at its maximum, over the paired modes): step 0 T = "
+                  f"{t0.statistic:.5g} with ν = {t0.dof:.5g}, p = {t0.pvalue:.3g} (level "
+                  f"{t0.alpha})" + (f"; test modes outside the noise model (χ² above the "
+                                    f"cost of an unmatched mode): "
+                                    f"{[i + 1 for i in t0.outliers]}"
+                                    if t0.outliers else "") + ".", ""]
     if result.gaps[0].unmatched:
         lines += ["**Unmatched test modes** at step 0 (no model partner inside the noise "
                   "model; each costs every model the same, and the search scores candidates "

@@ -12,6 +12,7 @@ draw (the rates over 50 trials are measured in studies/hidden_effect.py).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 
@@ -139,6 +140,12 @@ def test_nothing_hidden_reports_nothing_missing(ladder, rng):
     text = format_report(res)
     assert text.lower().count("nothing missing") == 1
     assert res.as_dict()["found"] == [] and len(res.gaps) == 1
+    # every test mode outside the noise model: no "T = 0 with ν = 1, p = 1" as if it passed
+    t0 = res.states[0].test
+    res.states[0].test = dataclasses.replace(t0, statistic=0.0, dof=1.0, pvalue=1.0,
+                                             outliers=tuple(range(N_MODES)))
+    text = format_report(res)
+    assert "no paired mode to test" in text and "T = 0 with" not in text
 
 
 def test_refuses_data_without_noise_model(ladder, rng):
