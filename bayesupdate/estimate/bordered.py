@@ -65,11 +65,16 @@ class ModeSolver:
     a fresh factor of this mode stalled too (``floor``): on 10^5 DOFs the
     refinement of a near-singular K − λ̃M ends near 1e-9, and refactoring
     for every Newton step at that level doubled the factorizations for nothing.
+    The fill-reducing ordering is computed once and shared (``ordering``): on
+    the 10^5-DOF tower it was three quarters of each factorization's time.
     """
 
-    def __init__(self, counter: list[int]):
+    def __init__(self, counter: list[int], ordering: list | None = None):
         self.lu = None
         self.counter = counter
+        #: ``[q]``, the fill-reducing ordering shared by the modes of one problem (their
+        #: bordered matrices have one pattern): computed by the first factor, reused after.
+        self.ordering = [None] if ordering is None else ordering
         #: Relative residual below which a stalled refinement is accepted: the
         #: arithmetic's floor, or ten times where a fresh factor's refinement ended.
         self.floor = FLOOR
@@ -95,7 +100,7 @@ class ModeSolver:
         elif self.lu is not None:
             x = self.lu.solve(b)
             prev = np.inf
-            for _ in range(MAX_REFINE):
+            for sweep in range(MAX_REFINE):
                 res = b - A @ x
                 rel = float(np.linalg.norm(res)) / bnorm
                 if not np.isfinite(rel):
@@ -106,6 +111,9 @@ class ModeSolver:
                     if rel < self.floor:  # stalled at rounding: a new factor would do no better
                         return x
                     break
+                if np.isfinite(prev) and (np.log(max(rtol, self.floor) / rel)
+                                          / np.log(rel / prev) > MAX_REFINE - 1 - sweep):
+                    break  # at this rate it would not arrive within the sweeps left
                 prev = rel
                 x = x + self.lu.solve(np.asfortranarray(res))
             x = self._krylov(A, b, x, max(rtol, self.floor))
@@ -116,7 +124,9 @@ class ModeSolver:
         # symmetric ordering, static pivoting, probe-checked (weighting.splu_symmetric): on a
         # 10^4-DOF tower 1.5x less fill than COLAMD and 2x faster solves; the accuracy a
         # small pivot of a near-singular K - lam M costs is restored by the refinement
-        self.lu = splu_symmetric(A, backward_tol=1e-10)
+        self.lu = splu_symmetric(A, backward_tol=1e-10, ordering=self.ordering[0])
+        if self.ordering[0] is None:
+            self.ordering[0] = self.lu.ordering
         self.counter[0] += 1
         x = self.lu.solve(b)
         for _ in range(3):
@@ -130,7 +140,6 @@ class ModeSolver:
             if np.isfinite(rel) and rel > rtol:  # where this mode's refinement ends
                 self.floor = min(max(FLOOR, 10.0 * rel), MAX_FLOOR)
         return x
-
 
     def _krylov(self, A: sp.csc_matrix, b: np.ndarray, x: np.ndarray,
                 rtol: float) -> np.ndarray | None:

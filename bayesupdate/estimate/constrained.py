@@ -196,7 +196,9 @@ class _LatentProblem:
             raise ConstrainedError(
                 f"{exc}; or use a residual estimator (method='gauss-newton')") from None
         self._factorizations = [0]
-        self.solvers = [ModeSolver(self._factorizations) for _ in range(test.n_modes)]
+        ordering: list = [None]  # one sparsity pattern for every mode's bordered matrix
+        self.solvers = [ModeSolver(self._factorizations, ordering)
+                        for _ in range(test.n_modes)]
         self.n_newton = 0
         self.start = ""
 
