@@ -132,8 +132,8 @@ def _say(args, text: str) -> None:
 
 
 # ---------------------------------------------------------------- checks
-def _check_options(args) -> tuple[str, str | None, bool]:
-    """(kind, q, logdet_q) from the options, or an InputError."""
+def _check_options(args) -> tuple[str, dict]:
+    """(kind, the density's options) from the command line, or an InputError."""
     if args.steps is not None and args.steps < 1:
         raise InputError(f"--steps {args.steps}: must be at least 1")
     if args.max_steps is not None and args.max_steps < max(args.steps or 1, 1):
@@ -146,17 +146,14 @@ def _check_options(args) -> tuple[str, str | None, bool]:
         raise InputError(f"--min-ess {args.min_ess}: must be non-negative")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
+    from ..sampling.densities import density_class
+
     kind = args.likelihood
-    if kind == "modal":
-        if args.q is not None or args.logdet_q:
-            raise InputError("--q and --logdet-q apply to the residual likelihoods, "
-                             "not to --likelihood modal")
-        return kind, None, False
-    q = args.q or "map"
-    if args.logdet_q and q != "eq34":
-        raise InputError("--logdet-q needs --q eq34: with Q_i held at the estimate (--q map) "
-                         "its log-determinant is a constant")
-    return kind, q, bool(args.logdet_q)
+    try:
+        options = density_class(kind).sample_options(args.q, bool(args.logdet_q))
+    except ValueError as err:
+        raise InputError(str(err)) from None
+    return kind, options
 
 
 def _chain_steps(path: Path) -> int:
@@ -245,11 +242,11 @@ def _start_method(spec, kind: str) -> str:
     Gauss–Newton), whose Laplace approximation is Eq. 36.
     """
     from ..estimate.update import RESIDUAL_METHODS
+    from ..sampling.densities import density_class
 
-    test = spec.test
-    both = bool(test.sigma_omega) and test.expected_mac is not None and test.expected_mac < 1
-    if kind == "modal" and both:
-        return "constrained"
+    start = density_class(kind).start_method(spec.test)
+    if start is not None:
+        return start
     method = spec.stages[-1].solver.method
     return method if method in RESIDUAL_METHODS else "gauss-newton"
 
@@ -261,7 +258,8 @@ def cmd_sample(args) -> int:
     from ..kernel.residual import ResidualProblem
     from ..sampling.likelihood import LogPosterior
 
-    kind, q, logdet_q = _check_options(args)
+    kind, options = _check_options(args)
+    q, logdet_q = options.get("q"), bool(options.get("logdet_q", False))
     spec = load_case_any(args.case)
     if args.weighting is not None:
         spec = spec.with_solver(weighting=args.weighting)
@@ -335,7 +333,6 @@ def cmd_sample(args) -> int:
                                  f"recorded in {out / MANIFEST}; the chain samples another "
                                  "density (has the case changed?)")
     try:
-        options = {} if kind == "modal" else {"q": q, "logdet_q": logdet_q}
         if q == "map":
             options["q_at"] = q_at
         logpost = LogPosterior(problem, kind, **options)
@@ -372,7 +369,7 @@ def _run_sampler(args, logpost, mean, cov, chain_path, created, out, new_run):
     steps = min(steps, max_steps) if max_steps is not None else steps
     # the update's Laplace approximation is of the residual density with Q_i held at the
     # estimate; any other density gets the mode and Hessian of its own (refine_start)
-    refine = not (logpost.kind == "residual" and logpost.q == "map")
+    refine = not logpost.density.laplace_exact
     try:
         return sample(logpost, start_mean=mean, start_cov=cov, walkers=args.walkers,
                       steps=steps, max_steps=max_steps, seed=args.seed,
@@ -476,7 +473,7 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
 def add_subcommands(sub) -> None:
     """Add the ``sample`` subcommand to an argparse subparsers action."""
     from ..kernel.weighting import WEIGHTINGS
-    from ..sampling.likelihood import KINDS
+    from ..sampling.likelihood import density_names
     from ..sampling.sample import MOVES
 
     p = sub.add_parser("sample", help="MCMC of a case's posterior against its Laplace "
@@ -506,7 +503,7 @@ def add_subcommands(sub) -> None:
                    help="converged needs every bulk ESS >= this (default 1000; 0: no target)")
     p.add_argument("--weighting", choices=WEIGHTINGS, default=None,
                    help="W of Eq. 32 for the update and the density (default: the case's)")
-    p.add_argument("--likelihood", choices=KINDS, default="residual",
+    p.add_argument("--likelihood", choices=density_names(), default="residual",
                    help="log posterior sampled (default residual)")
     p.add_argument("--q", choices=("map", "eq34"), default=None,
                    help="residual variances Q_i held at the estimate (map, default) or "

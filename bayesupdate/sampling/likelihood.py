@@ -109,21 +109,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..estimate.update import prior_precision
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
-from ..modal.correlation import mac, pair_modes
-from ..modal.eigen import RIGID_TOL, ModalError, solve_modes
-from ..testdata.covariance import frequency_covariance
+from ..modal.eigen import ModalError
 from ..testdata.modes import TestModes
+from .densities import density_class, density_names, register_density
+from .modal_density import ModalDensity
+from .residual_density import MarginalResidualDensity, ResidualDensity
 
-__all__ = ["KINDS", "Prior", "LogPosterior", "LogTransform", "Unconstrained"]
+__all__ = ["Prior", "LogPosterior", "LogTransform", "Unconstrained", "density_names"]
 
-KINDS = ("residual", "residual-marginal", "modal")
-_Q_CHOICES = ("eq34", "map")
+# the built-in densities (a new one: its own module and one line here)
+register_density("residual", ResidualDensity)
+register_density("residual-marginal", MarginalResidualDensity)
+register_density("modal", ModalDensity)
 
 
 @dataclass(frozen=True)
@@ -164,65 +166,50 @@ class Prior:
 class LogPosterior:
     """A log-posterior density of the parameters (module docstring for the formulas).
 
+    The prior (:class:`Prior`) and the support are common to every density;
+    the data terms come from the density registered as ``kind``
+    (:mod:`bayesupdate.sampling.densities`), built as
+    ``density_class(kind)(problem, **options)``.
+
     Parameters
     ----------
     problem : ResidualProblem
         The kernel: model, test modes, weighting W and backend.
-    kind : {"residual", "residual-marginal", "modal"}
-    q : {"eq34", "map"}
-        Residual variances Q_i recomputed at every p (Eq. 34) or held at ``q_at``
-        (residual kinds only).
-    logdet_q : bool, optional
-        Include −½ Σ log q_i(p).  Default: True with ``q="eq34"``; with
-        ``q="map"`` the term is constant and must stay off.
-    q_at : ndarray, shape (n_p,), optional
-        Where Q_i is frozen for ``q="map"`` (normally the estimate p̂).
+    kind : str
+        A registered density: ``"residual"``, ``"residual-marginal"``, ``"modal"``
+        or one registered with :func:`~bayesupdate.sampling.densities.register_density`.
     prior : Prior, optional
         Default: :meth:`Prior.from_model` of the problem's model.
-    n_model_modes : int, optional
-        Flexible model modes solved for ``modal`` pairing (default: the number
-        of test modes + 4, at most what the model has).
-    min_mac : float
-        Smallest MAC accepted for a pair (``modal``); below it, −inf.
-    dense_threshold : int
-        ``modal``: models with at most this many DOFs (and a positive definite
-        M) are eigen-solved by one dense LAPACK call (module docstring); 0
-        always uses :func:`~bayesupdate.modal.solve_modes`.
+    **options
+        The density's own options.  Residual kinds
+        (:class:`~bayesupdate.sampling.residual_density.ResidualDensity`):
+        ``q`` ({"eq34", "map"}: Q_i recomputed at every p or held at ``q_at``),
+        ``logdet_q`` (include −½ Σ log q_i(p); default True with ``q="eq34"``,
+        must stay off with ``q="map"``), ``q_at`` ((n_p,), where Q_i is frozen
+        for ``q="map"``, normally p̂).  ``modal``
+        (:class:`~bayesupdate.sampling.modal_density.ModalDensity`):
+        ``n_model_modes`` (flexible model modes solved for the pairing, default
+        the number of test modes + 4), ``min_mac`` (smallest MAC of a pair;
+        below it −inf), ``dense_threshold`` (models with at most this many DOFs
+        are eigen-solved by one dense LAPACK call; 0 never).
 
     Attributes
     ----------
+    density : Density
+        The registered density's instance; its public attributes (``q``,
+        ``logdet_q``, ``q_at``, ``n_model_modes``, ...) are also read through
+        the posterior.
     n_failed : int
         Evaluations that returned −inf because the kernel or eigen-solution failed.
     last_error : str
         The message of the last such failure.
     """
 
-    def __init__(
-        self,
-        problem: ResidualProblem,
-        kind: str = "residual",
-        *,
-        q: str = "eq34",
-        logdet_q: bool | None = None,
-        q_at: np.ndarray | None = None,
-        prior: Prior | None = None,
-        n_model_modes: int | None = None,
-        min_mac: float = 0.0,
-        dense_threshold: int = 600,
-    ):
-        if kind not in KINDS:
-            raise ValueError(f"unknown log-posterior {kind!r}; use one of {', '.join(KINDS)}")
-        if q not in _Q_CHOICES:
-            raise ValueError(f"unknown q {q!r}; use 'eq34' (recomputed) or 'map' (held at q_at)")
-        if logdet_q is None:
-            logdet_q = q == "eq34"
-        if q == "map" and logdet_q:
-            raise ValueError("with q='map' the log-det of Q_i is a constant and is omitted; "
-                             "leave logdet_q unset or False")
+    def __init__(self, problem: ResidualProblem, kind: str = "residual", *,
+                 prior: Prior | None = None, **options):
+        cls = density_class(kind)
         self.problem = problem
         self.kind = kind
-        self.q = q
-        self.logdet_q = bool(logdet_q)
         self.prior = prior if prior is not None else Prior.from_model(problem.model)
         if self.prior.mean.shape != (problem.n_params,):
             raise ValueError(f"the prior has {self.prior.mean.size} parameters, "
@@ -230,16 +217,13 @@ class LogPosterior:
         self.names = list(problem.model.names)
         self.n_failed = 0
         self.last_error = ""
-        self._q_fixed: list[np.ndarray] | None = None
-        self.q_at: np.ndarray | None = None
-        if kind != "modal" and q == "map":
-            if q_at is None:
-                raise ValueError("q='map' needs q_at, the parameters (the MAP) where Q_i is held")
-            self.q_at = problem.model.check_p(q_at).copy()
-            ev = problem.evaluate(self.q_at, jacobian=False)
-            self._q_fixed = [m.q.copy() for m in ev.modes]
-        if kind == "modal":
-            self._init_modal(problem.test, n_model_modes, min_mac, int(dense_threshold))
+        self.density = cls(problem, **options)
+
+    def __getattr__(self, name: str):
+        """The density's public attributes (``q``, ``n_model_modes``, ...)."""
+        if name.startswith("_") or name == "density":
+            raise AttributeError(name)
+        return getattr(self.density, name)
 
     # ------------------------------------------------------------ building
     @classmethod
@@ -259,36 +243,6 @@ class LogPosterior:
         """
         return cls(ResidualProblem(model, test, weighting=weighting, backend=backend), kind,
                    **options)
-
-    def _init_modal(self, test: TestModes, n_model_modes: int | None, min_mac: float,
-                    dense_threshold: int) -> None:
-        if not test.sigma_omega:
-            raise ValueError("the modal likelihood needs the frequency noise sigma_omega (Eq. A1)")
-        if test.expected_mac is not None and not test.expected_mac < 1.0:
-            raise ValueError("the modal likelihood needs expected_mac < 1 (noise-free shapes "
-                             "have zero variance); give expected_mac=None to drop the shapes")
-        if test.expected_mac is not None and test.n_meas < 2:
-            raise ValueError("the modal shape term needs at least two measured DOFs (Eq. A2)")
-        model = self.problem.model
-        sol = solve_modes(model.stiffness(), model.mass(), test.n_modes)
-        if n_model_modes is None:
-            # massless DOFs have no mode (infinite eigenvalues): not flexible modes
-            n_flex = model.n_dof - sol.n_rigid - sol.n_massless
-            n_model_modes = min(test.n_modes + 4, n_flex)
-        # the dense path (module docstring): M positive definite, no massless DOF
-        self._n_rigid = int(sol.n_rigid)
-        self._dense = (model.n_dof <= dense_threshold and sol.n_massless == 0
-                       and _positive_definite(model.mass(dense=True)))
-        if n_model_modes < test.n_modes:
-            raise ValueError(f"n_model_modes = {n_model_modes} is fewer than the "
-                             f"{test.n_modes} test modes")
-        self.n_model_modes = int(n_model_modes)
-        self.min_mac = float(min_mac)
-        self._q_lambda = frequency_covariance(test.omega, test.sigma_omega)
-        if test.expected_mac is None:
-            self._shape_weight = None
-        else:
-            self._shape_weight = (test.n_meas - 1) / (1.0 - float(test.expected_mac))
 
     # ---------------------------------------------------------- evaluation
     def __call__(self, p) -> float:
@@ -319,61 +273,16 @@ class LogPosterior:
         Returns
         -------
         dict
-            Residual kinds: ``misfit`` (Σ R̂ᵀR̂), ``prior`` ((p−p₀)ᵀQ_p⁻¹(p−p₀)),
-            ``logdet_q`` (Σ log q_i, 0 when off), ``logdet_n`` (Σ log det Ẑ_oᵀẐ_o,
-            0 unless ``residual-marginal``).  ``modal``: ``frequency``
-            (Σ (λ_E − λ)²/q_λ), ``shape`` (Σ (N_m−1)(1−MAC)/(1−E[MAC])) and
-            ``prior``.  log π = −½ × (their sum).
+            ``prior`` ((p−p₀)ᵀQ_p⁻¹(p−p₀)) and the density's terms.  Residual
+            kinds: ``misfit`` (Σ R̂ᵀR̂), ``logdet_q`` (Σ log q_i, 0 when off),
+            ``logdet_n`` (Σ log det Ẑ_oᵀẐ_o, 0 unless ``residual-marginal``).
+            ``modal``: ``frequency`` (Σ (λ_E − λ)²/q_λ) and ``shape``
+            (Σ (N_m−1)(1−MAC)/(1−E[MAC])).  log π = −½ × (their sum).
         """
         return self._terms(self.problem.model.check_p(p))
 
     def _terms(self, p: np.ndarray) -> dict[str, float]:
-        out = {"prior": self.prior.penalty(p)}
-        if self.kind == "modal":
-            out.update(self._modal_terms(p))
-            return out
-        ev = self.problem.evaluate(p, jacobian=False, q_fixed=self._q_fixed,
-                                   logdet=self.kind == "residual-marginal")
-        out["misfit"] = ev.misfit
-        out["logdet_q"] = (float(np.sum(np.log(np.concatenate([m.q for m in ev.modes]))))
-                           if self.logdet_q else 0.0)
-        out["logdet_n"] = (float(sum(m.logdet_N for m in ev.modes))
-                           if self.kind == "residual-marginal" else 0.0)
-        return out
-
-    def _model_modes(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The lowest ``n_model_modes`` flexible eigenvalues (n,) and shapes (n_dof, n) at p."""
-        model = self.problem.model
-        if self._dense:
-            K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
-            k = self._n_rigid + self.n_model_modes
-            lam, vecs = sla.eigh(K, M, subset_by_index=[0, k - 1], check_finite=False)
-            r = self._n_rigid
-            # strain energy |φᵀKφ| / (|φ|ᵀ|K||φ|) of the rigid modes and of the first flexible
-            phi = vecs[:, :r + 1]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ratio = (np.abs(np.einsum("ik,ik->k", phi, K @ phi))
-                         / np.einsum("ik,ik->k", np.abs(phi), np.abs(K) @ np.abs(phi)))
-            if np.all(ratio[:r] <= RIGID_TOL) and ratio[r] > RIGID_TOL and lam[r] > 0.0:
-                return lam[r:], vecs[:, r:]
-        sol = solve_modes(model.stiffness(p), model.mass(p), self.n_model_modes)
-        return sol.eigenvalues, sol.shapes
-
-    def _modal_terms(self, p: np.ndarray) -> dict[str, float]:
-        test = self.problem.test
-        lam, shapes = self._model_modes(p)
-        psi = shapes[test.dofs]
-        macs = mac(test.shapes, psi)
-        pairs = pair_modes(test.shapes, psi, test.frequencies_hz,
-                           np.sqrt(np.maximum(lam, 0.0)) / (2.0 * np.pi), min_mac=self.min_mac)
-        if np.any(pairs < 0):
-            return {"frequency": np.inf, "shape": np.inf}
-        freq = float(np.sum((test.eigenvalues - lam[pairs]) ** 2 / self._q_lambda))
-        shape = 0.0
-        if self._shape_weight is not None:
-            shape = float(self._shape_weight
-                          * np.sum(1.0 - macs[np.arange(test.n_modes), pairs]))
-        return {"frequency": freq, "shape": shape}
+        return {"prior": self.prior.penalty(p), **self.density.terms(p)}
 
     @property
     def positive(self) -> np.ndarray:
@@ -394,24 +303,8 @@ class LogPosterior:
             "support": "positive parameters > 0",
             "weighting": self.problem.weighting,
         }
-        if self.kind == "modal":
-            out["n_model_modes"] = str(self.n_model_modes)
-            out["shape_term"] = "off" if self._shape_weight is None else "on"
-        else:
-            out["q"] = self.q
-            out["logdet_q"] = str(self.logdet_q)
-            if self.q_at is not None:
-                out["q_at"] = " ".join(f"{v:.17g}" for v in self.q_at)
+        out.update(self.density.describe())
         return out
-
-
-def _positive_definite(M: np.ndarray) -> bool:
-    """True when the dense symmetric M has a Cholesky factor."""
-    try:
-        np.linalg.cholesky(M)
-    except np.linalg.LinAlgError:
-        return False
-    return True
 
 
 # ------------------------------------------------------ unconstrained coordinates

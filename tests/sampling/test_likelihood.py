@@ -299,8 +299,8 @@ def test_modal_dense_path_equals_solve_modes(name, rng):
     problem = ResidualProblem(pm, test)
     fast = LogPosterior(problem, "modal")
     general = LogPosterior(problem, "modal", dense_threshold=0)
-    assert fast._dense and not general._dense
-    assert fast._n_rigid == (6 if name == "ladder-frame" else 3)
+    assert fast.density.dense and not general.density.dense
+    assert fast.density.n_rigid == (6 if name == "ladder-frame" else 3)
     for _ in range(4):
         p = truth * np.exp(0.05 * rng.standard_normal(pm.n_params))
         a, b = fast.terms(p), general.terms(p)
