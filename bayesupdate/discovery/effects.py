@@ -534,10 +534,24 @@ class EffectKind:
     """Base class of an effect kind: a name and one hook, :meth:`candidates`.
 
     Subclasses set ``name`` and implement :meth:`candidates`; register an
-    instance with :func:`register_effect`.
+    instance with :func:`register_effect`.  A kind that ``simulate --hide``
+    can put into a truth model also sets ``hide_syntax`` and implements
+    :meth:`hide`.
     """
 
     name: str = ""
+    #: ``simulate --hide`` syntax, ``"name:FIELD:..."`` ("" when it cannot be hidden).
+    hide_syntax: str = ""
+
+    def hide(self, model: ParametricModel, fields: list[str]):
+        """The extra K and M of this effect in a truth model (``simulate --hide``).
+
+        ``fields`` are the ``:``-separated fields after the name (as many as
+        ``hide_syntax`` has).  Returns ``(extra_stiffness, extra_mass,
+        description)``, the matrices csr (n_dof, n_dof) or None; raises
+        :class:`EffectError` on a bad field.
+        """
+        raise NotImplementedError
 
     def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
         """Candidate effects of this kind at (or next to) the given locations.
