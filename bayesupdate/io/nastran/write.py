@@ -12,10 +12,9 @@ import numpy as np
 
 from ...errors import InputError
 from ...fem.dofs import DOF_LABELS
-from ...fem.elements import Bar, Beam3D, LumpedMass, ScalarMass, ScalarSpring, Spring6
-from ...fem.elements.spring import SPRING_RATES
 from ...fem.model import Model
 from .read import _FIELDS, _card_object, _coerce_all, _load, _pynastran_call, _quiet_bdf
+from .writers import BdfDeck, element_writer
 
 __all__ = ["LADDER_BDF_PARAMETERS", "ladder_bdf_path", "write_ladder_bdf", "write_model_bdf",
            "write_updated_bdf"]
@@ -152,6 +151,9 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
                     modes: int = 20) -> Path:
     """Write a Model of Beam3D, Bar, Spring6, ScalarSpring and LumpedMass as a BDF.
 
+    Each element is written by the writer registered for its class
+    (:mod:`.writers`, :func:`~.writers.register_element_writer`).
+
     A SOL 103 deck: MAT1 per material (G blank when it follows from ν),
     PBEAM/CBEAM for a Beam3D with torsional inertia, PBAR/CBAR without (K1, K2
     its shear factors), PROD/CROD (with J for torsion) per element group and
@@ -177,93 +179,15 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
 
     bdf = _quiet_bdf()
     path = Path(path)
-    mats: dict[tuple, int] = {}
-    props: dict[tuple, int] = {}
-    coords: dict[tuple, int] = {}
-    lumped = set()
+    deck = BdfDeck(bdf)
     for nid, xyz in sorted(model.nodes.items()):
         bdf.add_grid(nid, [float(c) for c in xyz])
-
-    def mat_id(el) -> int:
-        p = el.props
-        e, g, nu, rho = p["E"], p.get("G"), p.get("nu", 0.3), p.get("rho", 0.0)
-        if g is not None and np.isclose(g, e / (2 * (1 + nu)), rtol=1e-14, atol=0):
-            g = None
-        key = (e, g, nu if g is None and "G" in p else None, rho)
-        if key not in mats:
-            mats[key] = len(mats) + 1
-            bdf.add_mat1(mats[key], e, key[1], key[2], rho=rho)
-        return mats[key]
-
     for eid, el in sorted(model.elements.items()):
-        p = el.props
-        if isinstance(el, (Beam3D, Bar)):
-            lumped.add(bool(el.lumped))
-            mid = mat_id(el)
-            if isinstance(el, Beam3D):
-                if "Ip" in p:
-                    raise InputError(f"beam3d element {eid}: a given Ip has no PBEAM field")
-                if el.lumped and el.lumped_rotations:
-                    raise InputError(f"beam3d element {eid}: the HRZ lumped rotary mass has no "
-                                     "NASTRAN counterpart (NASTRAN lumps translations only); "
-                                     "use lumped_rotations=False or the consistent mass")
-                k1, k2 = el.shear
-                if el.torsional_inertia:  # CBEAM: torsional inertia in both mass forms
-                    key = ("PBEAM", el.group, mid, p["A"], p["I1"], p["I2"], p["J"],
-                           p.get("nsm", 0), k1, k2)
-                    if key not in props:
-                        props[key] = len(props) + 1
-                        bdf.add_pbeam(props[key], mid, [0.0], ["YES"], [p["A"]], [p["I1"]],
-                                      [p["I2"]], [0.0], [p["J"]], nsm=[p.get("nsm", 0.0)],
-                                      k1=k1, k2=k2, comment=f"group {el.group}")
-                    bdf.add_cbeam(eid, props[key], list(el.nodes), list(el.v), None)
-                else:  # CBAR: no torsional inertia; K blank = no shear flexibility
-                    key = ("PBAR", el.group, mid, p["A"], p["I1"], p["I2"], p["J"],
-                           p.get("nsm", 0), k1, k2)
-                    if key not in props:
-                        props[key] = len(props) + 1
-                        bdf.add_pbar(props[key], mid, A=p["A"], i1=p["I1"], i2=p["I2"],
-                                     j=p["J"], nsm=p.get("nsm", 0.0), k1=k1 or 1e8,
-                                     k2=k2 or 1e8, comment=f"group {el.group}")
-                    bdf.add_cbar(eid, props[key], list(el.nodes), list(el.v), None)
-            else:
-                if el.dim != 3:
-                    raise InputError(f"bar element {eid}: only 3D bars have a CROD")
-                key = ("PROD", el.group, mid, p["A"], p.get("J", 0.0), p.get("nsm", 0.0))
-                if key not in props:
-                    props[key] = len(props) + 1
-                    bdf.add_prod(props[key], mid, p["A"], j=p.get("J", 0.0),
-                                 nsm=p.get("nsm", 0.0), comment=f"group {el.group}")
-                bdf.add_crod(eid, props[key], list(el.nodes))
-        elif isinstance(el, Spring6):
-            rates = tuple(p.get(r, 0.0) for r in SPRING_RATES)
-            key = ("PBUSH", el.group, rates)
-            if key not in props:
-                props[key] = len(props) + 1
-                bdf.add_pbush(props[key], list(rates), [], [], comment=f"group {el.group}")
-            axes = np.asarray(el.axes, dtype=float)
-            cid = 0
-            if not np.allclose(axes, np.eye(3), rtol=0, atol=1e-15):
-                akey = tuple(np.round(axes, 15).ravel())
-                if akey not in coords:
-                    coords[akey] = len(coords) + 1
-                    bdf.add_cord2r(coords[akey], [0.0, 0.0, 0.0], [float(c) for c in axes[2]],
-                                   [float(c) for c in axes[0]])
-                cid = coords[akey]
-            bdf.add_cbush(eid, props[key], list(el.nodes) + [None] * (2 - len(el.nodes)),
-                          None, None, cid=cid)
-        elif isinstance(el, (ScalarSpring, ScalarMass)):
-            comps = [DOF_LABELS.index(lab) + 1 for lab in el.labels] + [0]
-            nodes = list(el.nodes) + [None] * (2 - len(el.nodes))
-            add = bdf.add_celas2 if isinstance(el, ScalarSpring) else bdf.add_cmass2
-            add(eid, p["k" if isinstance(el, ScalarSpring) else "m"], nodes, comps[0], comps[1])
-        elif isinstance(el, LumpedMass):
-            if el.dim != 3:
-                raise InputError(f"lumped mass element {eid}: only dim=3 masses have a CONM2")
-            inertia = [p.get("Ixx", 0.0), 0.0, p.get("Iyy", 0.0), 0.0, 0.0, p.get("Izz", 0.0)]
-            bdf.add_conm2(eid, el.nodes[0], p["m"], I=inertia)
-        else:
+        writer = element_writer(el)
+        if writer is None:
             raise InputError(f"{el.kind} element {eid} has no NASTRAN card in this writer")
+        writer(deck, eid, el)
+    lumped = deck.lumped
     if len(lumped) > 1:
         raise InputError("elements mix lumped and consistent mass; NASTRAN's COUPMASS is global")
     if model.constraints:
