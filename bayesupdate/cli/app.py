@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import InputError
+from ..fem.dofs import ModelError
 from .document import update_document
 
 __all__ = ["main", "build_parser"]
@@ -31,14 +32,10 @@ def _truth_args(values: Sequence[str] | None) -> dict[str, float]:
 
 
 def _truth_vector(model, truth: dict[str, float]) -> np.ndarray:
-    unknown = set(truth) - set(model.names)
-    if unknown:
-        raise InputError(f"--truth names unknown parameters {sorted(unknown)}; "
-                         f"the model has {model.names}")
-    p = model.initial.copy()
-    for name, val in truth.items():
-        p[model.names.index(name)] = val
-    return p
+    try:
+        return model.vector(truth)
+    except ModelError as exc:
+        raise InputError(f"--truth names {exc}") from None
 
 
 def _print(args, text: str) -> None:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..experiments.montecarlo import format_summary, replicate_seeds, run_montecarlo
+from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..testdata.synthetic import simulate
 
@@ -28,17 +29,13 @@ def _parse_truth(items: Sequence[str] | None) -> dict[str, float]:
 
 def _truth_from(model: ParametricModel, truth: dict[str, float], where: str,
                 complete: bool) -> np.ndarray:
-    unknown = sorted(set(truth) - set(model.names))
-    if unknown:
-        raise InputError(f"{where} names unknown parameters {unknown}; the model has "
-                         f"{model.names}")
+    try:
+        p = model.vector(truth)
+    except ModelError as exc:
+        raise InputError(f"{where} names {exc}") from None
     missing = [n for n in model.names if n not in truth]
     if complete and missing:
         raise InputError(f"{where} gives no value for {missing}")
-    p = model.initial.copy()
-    for j, name in enumerate(model.names):
-        if name in truth:
-            p[j] = float(truth[name])
     try:
         return model.check_p(p)
     except ValueError as exc:

@@ -204,7 +204,7 @@ def _final_stage(spec):
     starts the walkers (the last stage's own result when it is unreduced).
     """
     from ..estimate.update import update
-    from ..io.casefile import run_stages
+    from ..io.casefile import run_stages, staged_estimate
 
     last = spec.stages[-1]
     numbers = tuple(spec.mode_numbers)
@@ -213,9 +213,7 @@ def _final_stage(spec):
         return spec.model, spec.test, "", {}, lambda problem: update(
             spec.model, spec.test, problem=problem, **last.solver.as_kwargs())
     results = run_stages(spec)
-    current = dict(zip(spec.model.names, spec.model.initial.tolist()))
-    for _, r in results:
-        current.update(zip(r.names, r.estimate.tolist()))
+    current = dict(zip(spec.model.names, staged_estimate(spec, results).tolist()))
     held = {n: current[n] for n in spec.model.names if n not in last.parameters}
     model = spec.model.fixed(held) if held else spec.model
     test = spec.test.select([numbers.index(m) for m in last.modes])

@@ -79,7 +79,7 @@ def staged_estimate(spec: CaseSpec, results: Sequence[tuple[Stage, object]]) -> 
     A parameter keeps the estimate of the last stage that freed it, or its
     initial value if no stage did.
     """
-    current = dict(zip(spec.model.names, spec.model.initial.tolist()))
+    estimates: dict[str, float] = {}
     for _, result in results:
-        current.update(zip(result.names, result.estimate.tolist()))
-    return np.array([current[n] for n in spec.model.names])
+        estimates.update(zip(result.names, result.estimate.tolist()))
+    return spec.model.vector(estimates)

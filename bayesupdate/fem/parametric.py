@@ -139,6 +139,31 @@ class ParametricModel:
         """True when K and M are affine in p (every term has at most one parameter)."""
         return all(len(k) <= 1 for t in (self.stiffness_terms, self.mass_terms) for k in t)
 
+    def vector(self, values: Mapping[str, float] | None = None) -> np.ndarray:
+        """The parameter vector (n_p,) with the named values, the others at their initial values.
+
+        Parameters
+        ----------
+        values : mapping of str to float, optional
+            ``{name: value}`` for some or all parameters.
+
+        Raises
+        ------
+        ModelError
+            ``unknown parameters [...]; the model has [...]`` for a name the
+            model does not have (values are not checked: see :meth:`check_p`).
+        """
+        values = values or {}
+        names = self.names
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ModelError(f"unknown parameters {unknown}; the model has {names}")
+        p = self.initial
+        for j, name in enumerate(names):
+            if name in values:
+                p[j] = float(values[name])
+        return p
+
     def check_p(self, p: Sequence[float] | None) -> np.ndarray:
         """Validate a parameter vector (``None`` gives the initial values)."""
         if p is None:

@@ -30,6 +30,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import scipy.sparse as sp
 
+from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from .covariance import shape_variance
 from .modes import TestModes
@@ -175,15 +176,10 @@ def _truth_vector(
     if truth is None:
         return model.initial
     if isinstance(truth, Mapping):
-        unknown = sorted(set(truth) - set(model.names))
-        if unknown:
-            raise ValueError(
-                f"simulate: truth names unknown parameters {unknown}; the model has {model.names}"
-            )
-        p = model.initial.copy()
-        for j, name in enumerate(model.names):
-            if name in truth:
-                p[j] = float(truth[name])
+        try:
+            p = model.vector(truth)
+        except ModelError as exc:
+            raise ValueError(f"simulate: truth names {exc}") from None
         return model.check_p(p)
     return model.check_p(truth)
 
