@@ -60,35 +60,6 @@ class JointSpring(EffectKind):
     """A connection is more compliant than modelled (see the module docstring)."""
 
     name = "joint_spring"
-    hide_syntax = "joint_spring:NODE|eELEMENT:DIR:FACTOR"
-
-    def hide(self, model: ParametricModel, fields: list[str]):
-        """The DIR rate of the two-node joint spring at NODE (or ELEMENT) at FACTOR × nominal."""
-        label = field_direction(fields[1])
-        c = self._hidden(model, fields[0], label)
-        f = field_number(fields[2], "FACTOR")
-        return ((f - 1.0) * c.dK).tocsr(), None, (
-            f"the {label} rate of joint spring {c.element} (nodes {c.nodes[0]}-"
-            f"{c.nodes[1]}) at {f:g} × nominal")
-
-    def _hidden(self, model: ParametricModel, loc: str, label: str) -> Candidate:
-        geo = model.geometry
-        if geo is None or not hasattr(geo, "elements"):
-            raise EffectError("a joint spring needs a model with elements")
-        if loc.strip()[:1].lower() == "e":
-            eid = field_id(loc, "element")
-            els = ([geo.elements[eid]] if eid in geo.elements and _is_joint(geo.elements[eid])
-                   else [])
-        else:
-            node = field_id(loc, "node")
-            els = [e for e in _elements_at(geo, node) if _is_joint(e)]
-        cands = [c for e in els for c in self.spring(model, geo, e.nodes[0], e, set())
-                 if c.dof == label]
-        if len(cands) != 1:
-            what = "no" if not cands else f"{len(cands)} ({', '.join(c.name for c in cands)}:)"
-            raise EffectError(f"{what} two-node joint spring with a {label} rate at {loc}")
-        return cands[0]
-
     def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
         """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
         if model.geometry is None or not hasattr(model.geometry, "elements"):
@@ -213,27 +184,41 @@ class JointSpring(EffectKind):
                 dofs=model.dofs, fixed=dict(fixed), parts=blocks, share_unit=1.0))
         return out
 
+    hide_syntax = "joint_spring:NODE|eELEMENT:DIR:FACTOR"
+
+    def hide(self, model: ParametricModel, fields: list[str]):
+        """The DIR rate of the two-node joint spring at NODE (or ELEMENT) at FACTOR × nominal."""
+        label = field_direction(fields[1])
+        c = self._hidden(model, fields[0], label)
+        f = field_number(fields[2], "FACTOR")
+        return ((f - 1.0) * c.dK).tocsr(), None, (
+            f"the {label} rate of joint spring {c.element} (nodes {c.nodes[0]}-"
+            f"{c.nodes[1]}) at {f:g} × nominal")
+
+    def _hidden(self, model: ParametricModel, loc: str, label: str) -> Candidate:
+        geo = model.geometry
+        if geo is None or not hasattr(geo, "elements"):
+            raise EffectError("a joint spring needs a model with elements")
+        if loc.strip()[:1].lower() == "e":
+            eid = field_id(loc, "element")
+            els = ([geo.elements[eid]] if eid in geo.elements and _is_joint(geo.elements[eid])
+                   else [])
+        else:
+            node = field_id(loc, "node")
+            els = [e for e in _elements_at(geo, node) if _is_joint(e)]
+        cands = [c for e in els for c in self.spring(model, geo, e.nodes[0], e, set())
+                 if c.dof == label]
+        if len(cands) != 1:
+            what = "no" if not cands else f"{len(cands)} ({', '.join(c.name for c in cands)}:)"
+            raise EffectError(f"{what} two-node joint spring with a {label} rate at {loc}")
+        return cands[0]
+
+
 
 class AddedMass(EffectKind):
     """An unmodelled point mass at a node (translations)."""
 
     name = "added_mass"
-    hide_syntax = "added_mass:NODE:MASS"
-
-    def hide(self, model: ParametricModel, fields: list[str]):
-        """MASS on the free translations of NODE."""
-        node = field_id(fields[0], "node")
-        m = field_number(fields[1], "MASS")
-        labs = translations(model, node)
-        if not labs:
-            raise EffectError(f"{place(model, node)} has no free translational DOF")
-        if model.geometry is None:
-            where = f"DOF {node}"
-        else:
-            comps = ", ".join(str(DOF_LABELS.index(lab) + 1) for lab in labs)
-            where = f"GRID {node} (components {comps})"
-        return None, node_dof_matrix(model, node, labs, m), f"a mass of {m:g} at {where}"
-
     def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
         """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
         if not locations.nodes:
@@ -257,23 +242,28 @@ class AddedMass(EffectKind):
                 dofs=model.dofs))
         return out
 
+    hide_syntax = "added_mass:NODE:MASS"
+
+    def hide(self, model: ParametricModel, fields: list[str]):
+        """MASS on the free translations of NODE."""
+        node = field_id(fields[0], "node")
+        m = field_number(fields[1], "MASS")
+        labs = translations(model, node)
+        if not labs:
+            raise EffectError(f"{place(model, node)} has no free translational DOF")
+        if model.geometry is None:
+            where = f"DOF {node}"
+        else:
+            comps = ", ".join(str(DOF_LABELS.index(lab) + 1) for lab in labs)
+            where = f"GRID {node} (components {comps})"
+        return None, node_dof_matrix(model, node, labs, m), f"a mass of {m:g} at {where}"
+
+
 
 class SupportSpring(EffectKind):
     """A spring to ground on one DOF of a node."""
 
     name = "support_spring"
-    hide_syntax = "support_spring:NODE:DIR:K"
-
-    def hide(self, model: ParametricModel, fields: list[str]):
-        """A spring of rate K from DOF DIR of NODE to ground."""
-        node = field_id(fields[0], "node")
-        label = field_direction(fields[1])
-        k = field_number(fields[2], "K")
-        where = (f"DOF {node}" if model.geometry is None else
-                 f"GRID {node} component {DOF_LABELS.index(label) + 1} ({label})")
-        return node_dof_matrix(model, node, (label,), k), None, (
-            f"a support spring of {k:g} at {where}")
-
     def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
         """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
         if not locations.nodes:
@@ -305,20 +295,24 @@ class SupportSpring(EffectKind):
                     share_unit=1.0 / SUPPORT_FRACTION))
         return out
 
+    hide_syntax = "support_spring:NODE:DIR:K"
+
+    def hide(self, model: ParametricModel, fields: list[str]):
+        """A spring of rate K from DOF DIR of NODE to ground."""
+        node = field_id(fields[0], "node")
+        label = field_direction(fields[1])
+        k = field_number(fields[2], "K")
+        where = (f"DOF {node}" if model.geometry is None else
+                 f"GRID {node} component {DOF_LABELS.index(label) + 1} ({label})")
+        return node_dof_matrix(model, node, (label,), k), None, (
+            f"a support spring of {k:g} at {where}")
+
+
 
 class StiffnessLoss(EffectKind):
     """A local stiffness loss of one element (not a two-node joint spring)."""
 
     name = "stiffness_loss"
-    hide_syntax = "stiffness_loss:[e]ELEMENT:FACTOR"
-
-    def hide(self, model: ParametricModel, fields: list[str]):
-        """The element's stiffness at FACTOR × nominal."""
-        eid = field_id(fields[0], "element")
-        f = field_number(fields[1], "FACTOR")
-        return ((f - 1.0) * element_matrix(model, eid)).tocsr(), None, (
-            f"the stiffness of element {eid} at {f:g} × nominal")
-
     def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
         """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
         if model.geometry is None or not hasattr(model.geometry, "elements"):
@@ -349,29 +343,21 @@ class StiffnessLoss(EffectKind):
                 lower=0.0, upper=1.0, dofs=model.dofs))
         return out
 
+    hide_syntax = "stiffness_loss:[e]ELEMENT:FACTOR"
+
+    def hide(self, model: ParametricModel, fields: list[str]):
+        """The element's stiffness at FACTOR × nominal."""
+        eid = field_id(fields[0], "element")
+        f = field_number(fields[1], "FACTOR")
+        return ((f - 1.0) * element_matrix(model, eid)).tocsr(), None, (
+            f"the stiffness of element {eid} at {f:g} × nominal")
+
+
 
 class MissingElement(EffectKind):
     """A member the model lacks between two nearby unconnected nodes."""
 
     name = "missing_element"
-    hide_syntax = "missing_element:A-B:EA"
-
-    def hide(self, model: ParametricModel, fields: list[str]):
-        """A bar of axial stiffness EA between nodes A and B."""
-        a_txt, sep, b_txt = fields[0].partition("-")
-        if not sep:
-            raise EffectError("the LOCATION of a missing element is A-B")
-        a, b = field_id(a_txt, "node"), field_id(b_txt, "node")
-        ea = field_number(fields[1], "EA")
-        geo = _geometry(model, "a missing element")
-        if a not in geo.nodes or b not in geo.nodes or a == b:
-            raise EffectError(f"nodes {a} and {b} must be two distinct nodes")
-        length = float(np.linalg.norm(geo.nodes[b] - geo.nodes[a]))
-        cand = self.bar(model, geo, a, b, length, 1.0) if length > 0 else None
-        if cand is None:
-            raise EffectError(f"no bar can join nodes {a} and {b}")
-        return (ea * cand.dK).tocsr(), None, f"a bar of EA {ea:g} between nodes {a} and {b}"
-
     def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
         """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
         if model.geometry is None or not locations.nodes or not hasattr(
@@ -468,6 +454,24 @@ class MissingElement(EffectKind):
             description=f"a missing bar between GRIDs {lo} and {hi} (length {length:.3g})",
             dK=dK, dM=None, initial=ADDITIVE_START, prior_std=1.0, zero=0.0, scale=ea_s,
             quantity="EA", node=int(a), nodes=(lo, hi), reference=ea_s, dofs=model.dofs)
+
+    hide_syntax = "missing_element:A-B:EA"
+
+    def hide(self, model: ParametricModel, fields: list[str]):
+        """A bar of axial stiffness EA between nodes A and B."""
+        a_txt, sep, b_txt = fields[0].partition("-")
+        if not sep:
+            raise EffectError("the LOCATION of a missing element is A-B")
+        a, b = field_id(a_txt, "node"), field_id(b_txt, "node")
+        ea = field_number(fields[1], "EA")
+        geo = _geometry(model, "a missing element")
+        if a not in geo.nodes or b not in geo.nodes or a == b:
+            raise EffectError(f"nodes {a} and {b} must be two distinct nodes")
+        length = float(np.linalg.norm(geo.nodes[b] - geo.nodes[a]))
+        cand = self.bar(model, geo, a, b, length, 1.0) if length > 0 else None
+        if cand is None:
+            raise EffectError(f"no bar can join nodes {a} and {b}")
+        return (ea * cand.dK).tocsr(), None, f"a bar of EA {ea:g} between nodes {a} and {b}"
 
 
 for _kind in (JointSpring(), AddedMass(), SupportSpring(), StiffnessLoss(), MissingElement()):
