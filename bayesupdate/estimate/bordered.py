@@ -59,7 +59,7 @@ class ModeSolver:
     few outlying eigenvalues a moved neighbouring mode leaves.  One right-hand
     side (a Newton step) goes to GMRES (:func:`gmres`, at most
     :data:`KRYLOV_MAX` iterations); several (the derivatives) to block
-    refinement, then GMRES column by column.  A new sparse LU is made only when
+    refinement.  A new sparse LU is made only when
     these fail (refinement contracting by less than :data:`CONTRACTION` per
     sweep, or no convergence after :data:`MAX_REFINE` sweeps) — and not when it stalls where
     a fresh factor of this mode stalled too (``floor``): on 10^5 DOFs the
@@ -116,9 +116,9 @@ class ModeSolver:
                     break  # at this rate it would not arrive within the sweeps left
                 prev = rel
                 x = x + self.lu.solve(np.asfortranarray(res))
-            x = self._krylov(A, b, x, max(rtol, self.floor))
-            if x is not None:
-                return x
+            # no GMRES column by column here: with the shared ordering a new factor costs
+            # about 30 single solves at 10^5 DOFs, less than GMRES on ten columns (where it
+            # was tried, it was 1/5 of the estimator's time at 10^5 DOFs)
         if not refactor:
             return None
         # symmetric ordering, static pivoting, probe-checked (weighting.splu_symmetric): on a
@@ -139,29 +139,6 @@ class ModeSolver:
             rel = float(np.linalg.norm(b - A @ x)) / bnorm
             if np.isfinite(rel) and rel > rtol:  # where this mode's refinement ends
                 self.floor = min(max(FLOOR, 10.0 * rel), MAX_FLOOR)
-        return x
-
-    def _krylov(self, A: sp.csc_matrix, b: np.ndarray, x: np.ndarray,
-                rtol: float) -> np.ndarray | None:
-        """Column by column, GMRES preconditioned by the older factor; ``None`` if it fails.
-
-        Refinement stalls when a nearby eigenvalue moved: F⁻¹A then has a few
-        outlying eigenvalues (the neighbouring modes; on the 10^5-DOF tower two
-        modes 0.7 % apart made every mode refactor after a 0.2 % step) and the
-        rest near 1, which GMRES resolves in a few iterations.  Given up (for a
-        new factor) after :data:`KRYLOV_MAX` iterations on a column, or when the
-        first of several columns needed more than half of them.
-        """
-        x = np.array(x, dtype=float, order="F")
-        cols = x.reshape(x.shape[0], -1)
-        rhs = b.reshape(b.shape[0], -1)
-        for j in range(rhs.shape[1]):
-            out = gmres(A, self.lu, rhs[:, j], cols[:, j], rtol, KRYLOV_MAX)
-            if out is None:
-                return None
-            cols[:, j], used = out
-            if j == 0 and rhs.shape[1] > 1 and used > KRYLOV_MAX // 2:
-                return None  # as many more for every column would cost more than a factor
         return x
 
 

@@ -45,11 +45,11 @@ Factors.  A mode's LU is kept and serves later states as a preconditioner:
 block iterative refinement for the derivative solves, GMRES (a few
 iterations: a neighbouring eigenvalue that moved is an outlier of F⁻¹A, the
 rest lies near 1) for the Newton steps; a new LU is made only where these do
-not converge, and never for the final polishing of the latent modes.  On the
-10^5-DOF frame tower (one BLAS thread) this took the factorizations from 120
-to 40 and the estimator's CPU time from 378 s to 250 s; the factor's own
-floor (where its refinement stalls) is remembered, so that rounding-level
-stalls do not trigger new factors.
+not converge, and never for the final polishing of the latent modes.  The
+factor's own floor (where its refinement stalls) is remembered, so that
+rounding-level stalls do not trigger new factors, and all modes share one
+fill-reducing ordering.  On the 10^5-DOF frame tower this took the
+factorizations from 120 to 41 and the estimator from 378 to 170 CPU-s.
 
 Start.  The test shapes, zero at the unmeasured DOFs, are expanded by a few
 sweeps of block inverse iteration about one shift below the lowest test
