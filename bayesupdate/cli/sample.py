@@ -441,8 +441,13 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
                    "estimate": dict(zip(res.names, [float(v) for v in res.estimate]))},
         "logpost": logpost.describe(),
     })
+    misses = []
     if spec.truth:
         doc["truth"] = {k: float(v) for k, v in spec.truth.items()}
+        # the MCMC 95 % interval (2.5-97.5 % quantiles) against a known truth, flagged
+        misses = [pc.name for pc in comparison.parameters if pc.name in spec.truth
+                  and not pc.mcmc_q025 <= float(spec.truth[pc.name]) <= pc.mcmc_q975]
+        doc["truth_outside_mcmc_95"] = misses
     idata = to_inference_data(result, logpost, mean, cov, spec.test)
     title = (f"{args.likelihood} likelihood"
              + (f", q = {settings['q']}" if settings["q"] else "")
@@ -460,6 +465,12 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
                "CPU-second [" + " ".join(f"{e:.2f}" for e in result.ess_per_cpu_second)
                + f"]; max R-hat {np.max(result.rhat):.4f}; acceptance "
                f"{np.mean(result.acceptance_fraction):.3f}; {result.cpu_time:.0f} CPU-s")
+    if misses:
+        hint = (" (the residual density is the paper's, biased with few sensors; "
+                "--likelihood modal samples the modal-data posterior)"
+                if args.likelihood.startswith("residual") else "")
+        print(f"warning: the MCMC 95 % intervals miss the truth for {', '.join(misses)}"
+              f"{hint}", file=sys.stderr)
     advice = "" if result.converged else (
         f" (continue with the same command, --resume and --steps {result.needed_steps})")
     _say(args, f"{result.reason}{advice}; wrote {args.out}/posterior.nc, comparison.json, "

@@ -57,7 +57,8 @@ def test_writes_the_three_products_with_the_laplace_approximation(case, tmp_path
     out = tmp_path / "out"
     rc = run(sample_args(case, out, 300)[:-1])  # not quiet: the table is printed
     assert rc in (0, 1)  # 1: written but shorter than 50 tau
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert "Laplace (Eq. 36) vs MCMC (residual likelihood, q = map" in text
     assert "E1" in text and "E2" in text
     for name in (*PRODUCTS, CHAIN, MANIFEST):
@@ -71,6 +72,11 @@ def test_writes_the_three_products_with_the_laplace_approximation(case, tmp_path
     assert (doc["likelihood"], doc["q"], doc["logdet_q"]) == ("residual", "map", False)
     assert doc["laplace_covariance"] == "eq36" and doc["n_steps"] == 300
     assert doc["truth"] == {"E1": 0.6, "E2": 1.4}
+    # a known truth outside the MCMC 95 % interval is listed and flagged on stderr
+    missed = [p["name"] for p in doc["parameters"]
+              if not p["mcmc_q025"] <= doc["truth"][p["name"]] <= p["mcmc_q975"]]
+    assert doc["truth_outside_mcmc_95"] == missed
+    assert ("miss the truth" in captured.err) == bool(missed)
 
     # the Laplace approximation is the paper's estimate with the Eq. 36 covariance (a residual
     # density starts from the paper's estimator; the modal one from the default, constrained)
