@@ -143,7 +143,7 @@ class ModeSolver:
 
 
 def gmres(A, F, b: np.ndarray, x0: np.ndarray, rtol: float,
-           max_it: int) -> tuple[np.ndarray, int] | None:
+          max_it: int) -> tuple[np.ndarray, int] | None:
     """Right-preconditioned GMRES (Saad 2003, Alg. 9.5) for A x = b from ``x0``, M⁻¹ = ``F``.
 
     Returns ``(x, iterations)`` with ‖b − A x‖ ≤ rtol ‖b‖ (the true residual,
@@ -200,8 +200,9 @@ def relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.nd
     return float(np.linalg.norm(r) / max(scale, 1e-300)), r, Mchi
 
 
-def newton_on_constraint(K, M, lam: float, chi: np.ndarray, max_steps: int, solver: ModeSolver,
-            tol: float = CONSTRAINT_TOL, refactor: bool = True):
+def newton_on_constraint(K, M, lam: float, chi: np.ndarray, max_steps: int,
+                         solver: ModeSolver, tol: float = CONSTRAINT_TOL,
+                         refactor: bool = True):
     """Newton steps on (K − λ̃M)χ = 0, χᵀMχ = 1 from (λ̃, χ).
 
     Each step solves A [δχ; δλ̃] = −[(K − λ̃M)χ; ½(1 − χᵀMχ)].  From the test
