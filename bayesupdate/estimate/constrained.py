@@ -48,8 +48,9 @@ rest lies near 1) for the Newton steps; a new LU is made only where these do
 not converge, and never for the final polishing of the latent modes.  The
 factor's own floor (where its refinement stalls) is remembered, so that
 rounding-level stalls do not trigger new factors, and all modes share one
-fill-reducing ordering.  On the 10^5-DOF frame tower this took the
-factorizations from 120 to 41 and the estimator from 378 to 170 CPU-s.
+fill-reducing ordering.  On the 10^5-DOF frame tower (benchmarks/bench_peer.py)
+this took the factorizations from 120 to 50 and the estimator from 386 to 147
+CPU-s, against 331 CPU-s for eigensensitivity in the same run.
 
 Start.  The test shapes, zero at the unmeasured DOFs, are expanded by a few
 sweeps of block inverse iteration about one shift below the lowest test
