@@ -3,7 +3,7 @@
 ::
 
     bayesupdate sample CASE [--out OUT] [--walkers W] [--steps S] [--max-steps M] [--seed N]
-        [--likelihood residual|residual-marginal|modal] [--q map|eq34] [--logdet-q]
+        [--likelihood modal|residual|residual-marginal] [--q map|eq34] [--logdet-q]
         [--weighting W] [--moves laplace|stretch] [--max-rhat 1.01] [--min-ess 1000]
         [--resume] [--workers N] [--quiet]
 
@@ -35,7 +35,11 @@ CASE is a matrix case directory or a ``.toml`` case file
    the Laplace-versus-MCMC table (:mod:`bayesupdate.sampling.compare`).
 
 Likelihood options
-    ``--likelihood residual`` (default) with ``--q map`` (default): the Q_i of
+    Without ``--likelihood`` the density is ``modal`` when the case gives σ_ω
+    (the posterior of what the data say; the default constrained estimate is
+    its mode, DESIGN §4c), else ``residual`` with a printed note; ``--q`` or
+    ``--logdet-q`` alone also choose ``residual``.
+    ``--likelihood residual`` with ``--q map`` (default): the Q_i of
     Eq. 34 held at the estimate p̂, the exact density whose Laplace
     approximation is Eq. 36.  ``--q eq34`` recomputes Q_i(p) at every p, and
     ``--logdet-q`` (only with ``eq34``) adds −½ Σ log det Q_i(p), the
@@ -146,14 +150,38 @@ def _check_options(args) -> tuple[str, dict]:
         raise InputError(f"--min-ess {args.min_ess}: must be non-negative")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
+    if args.likelihood is not None:
+        return _density_options(args, args.likelihood)
+    return None, {}
+
+
+def _density_options(args, kind: str) -> tuple[str, dict]:
+    """(kind, its options from ``--q``/``--logdet-q``), or an InputError."""
     from ..sampling.densities import density_class
 
-    kind = args.likelihood
     try:
         options = density_class(kind).sample_options(args.q, bool(args.logdet_q))
     except ValueError as err:
         raise InputError(str(err)) from None
     return kind, options
+
+
+def _default_density(args, test) -> tuple[str, str | None]:
+    """The density sampled without ``--likelihood``, and a note when it is not ``modal``.
+
+    The modal density (Eqs. A1/A2 on the eigen-solutions) is the posterior of
+    what the data say, and the one the default (constrained) estimate is the
+    mode of (DESIGN §4c); it needs σ_ω.  Without σ_ω, or when ``--q`` or
+    ``--logdet-q`` asks for a residual density, the paper's residual density
+    with Q_i held at the estimate is sampled.
+    """
+    if args.q is not None or args.logdet_q:
+        return "residual", None
+    if (test.sigma_omega or 0.0) > 0.0:
+        return "modal", None
+    return "residual", ("the case gives no sigma_omega (Eq. A1), which the modal likelihood "
+                        "needs: sampling the paper's residual density (Q_i held at the "
+                        "estimate), whose intervals are biased with few sensors")
 
 
 def _chain_steps(path: Path) -> int:
@@ -257,7 +285,6 @@ def cmd_sample(args) -> int:
     from ..sampling.likelihood import LogPosterior
 
     kind, options = _check_options(args)
-    q, logdet_q = options.get("q"), bool(options.get("logdet_q", False))
     spec = load_case_any(args.case)
     if args.weighting is not None:
         spec = spec.with_solver(weighting=args.weighting)
@@ -266,6 +293,13 @@ def cmd_sample(args) -> int:
         raise InputError(f"{args.case}: sampling needs a noise model, and the case gives "
                          "neither sigma_omega (Eq. A1) nor expected_mac < 1 (Eq. A2): with "
                          "perfect data the density is improper")
+    if kind is None:
+        kind, why = _default_density(args, spec.test)
+        args.likelihood = kind
+        if why:
+            _note(args, why)
+        kind, options = _density_options(args, kind)
+    q, logdet_q = options.get("q"), bool(options.get("logdet_q", False))
     spec = spec.with_solver(method=_start_method(spec, kind))
     model, test, stage_note, held, run_update = _final_stage(spec)
     n_p = model.n_params
@@ -512,8 +546,9 @@ def add_subcommands(sub) -> None:
                    help="converged needs every bulk ESS >= this (default 1000; 0: no target)")
     p.add_argument("--weighting", choices=WEIGHTINGS, default=None,
                    help="W of Eq. 32 for the update and the density (default: the case's)")
-    p.add_argument("--likelihood", choices=density_names(), default="residual",
-                   help="log posterior sampled (default residual)")
+    p.add_argument("--likelihood", choices=density_names(), default=None,
+                   help="log posterior sampled (default: modal when the case gives "
+                        "sigma_omega, else residual)")
     p.add_argument("--q", choices=("map", "eq34"), default=None,
                    help="residual variances Q_i held at the estimate (map, default) or "
                         "recomputed at every p (eq34)")

@@ -34,9 +34,11 @@ def run(argv: list[str]) -> int:
     return args.func(args)
 
 
-def sample_args(case, out, steps, *extra, walkers=8, seed=3):
+def sample_args(case, out, steps, *extra, walkers=8, seed=3, likelihood="residual"):
+    """The command line of a short run; ``likelihood=None``: the default density."""
+    chosen = ["--likelihood", likelihood] if likelihood else []
     return ["sample", str(case), "--out", str(out), "--walkers", str(walkers),
-            "--steps", str(steps), "--seed", str(seed), "--quiet", *extra]
+            "--steps", str(steps), "--seed", str(seed), *chosen, "--quiet", *extra]
 
 
 def chain_of(out) -> np.ndarray:
@@ -125,7 +127,7 @@ def test_an_existing_chain_is_neither_overwritten_nor_resumed_with_other_setting
     with pytest.raises(InputError, match="--walkers"):
         run(sample_args(case, out, 40, "--resume", walkers=10))
     with pytest.raises(InputError, match="--likelihood"):
-        run(sample_args(case, out, 40, "--resume", "--likelihood", "residual-marginal"))
+        run(sample_args(case, out, 40, "--resume", likelihood="residual-marginal"))
     np.testing.assert_array_equal(chain_of(out), before)
     with pytest.raises(InputError, match="no steps to continue"):
         run(sample_args(case, tmp_path / "fresh", 20, "--resume"))
@@ -142,18 +144,18 @@ def test_bad_input_raises_input_error_and_writes_nothing(case, tmp_path):
     with pytest.raises(InputError, match="--logdet-q needs --q eq34"):
         run(sample_args(case, out, 20, "--logdet-q"))
     with pytest.raises(InputError, match="residual likelihoods"):
-        run(sample_args(case, out, 20, "--likelihood", "modal", "--q", "map"))
+        run(sample_args(case, out, 20, "--q", "map", likelihood="modal"))
     # the modal likelihood needs the frequency noise, which a noise-free case lacks
     clean = tmp_path / "clean"
     assert main(["export-case", "planar-truss", str(clean), "--quiet"]) == 0
     with pytest.raises(InputError, match="sigma_omega"):
-        run(sample_args(clean, out, 20, "--likelihood", "modal"))
+        run(sample_args(clean, out, 20, likelihood="modal"))
     assert not out.exists()
 
 
 def test_modal_and_eq34_options_are_recorded(case, tmp_path):
     out = tmp_path / "modal"
-    run(sample_args(case, out, 30, "--likelihood", "modal"))
+    run(sample_args(case, out, 30, likelihood="modal"))
     doc = json.loads((out / "comparison.json").read_text())
     assert doc["likelihood"] == "modal" and doc["q"] is None
     assert doc["logpost"]["kind"] == "modal"
@@ -163,6 +165,32 @@ def test_modal_and_eq34_options_are_recorded(case, tmp_path):
     assert (doc["q"], doc["logdet_q"]) == ("eq34", True)
     assert doc["logpost"]["logdet_q"] == "True"
     assert json.loads((out / MANIFEST).read_text())["q_at"] is None
+
+
+def test_default_density_is_modal_with_sigma_omega_else_residual(case, tmp_path, capsys):
+    """Without --likelihood: the modal posterior when σ_ω is given (issue 16)."""
+    out = tmp_path / "auto"
+    run(sample_args(case, out, 20, likelihood=None))
+    doc = json.loads((out / "comparison.json").read_text())
+    assert doc["likelihood"] == "modal" and doc["logpost"]["kind"] == "modal"
+    assert json.loads((out / MANIFEST).read_text())["likelihood"] == "modal"
+    # the resume finds the same default
+    run(sample_args(case, out, 30, "--resume", likelihood=None))
+    assert json.loads((out / "comparison.json").read_text())["n_steps"] == 30
+    # --q alone asks for a residual density
+    out = tmp_path / "q"
+    run(sample_args(case, out, 20, "--q", "eq34", likelihood=None))
+    assert json.loads((out / "comparison.json").read_text())["likelihood"] == "residual"
+    # E[MAC] without sigma_omega: the residual density, with a note saying why
+    shutil.copytree(case, tmp_path / "truss")
+    toml = tmp_path / "mac_only.toml"
+    toml.write_text('matrices = "truss"\nsigma_omega = 0.0\n')
+    out = tmp_path / "mac"
+    capsys.readouterr()
+    run(sample_args(toml, out, 20, likelihood=None)[:-1])
+    doc = json.loads((out / "comparison.json").read_text())
+    assert doc["likelihood"] == "residual"
+    assert "no sigma_omega" in capsys.readouterr().err
 
 
 def test_workers_give_the_serial_chain(case, tmp_path):
