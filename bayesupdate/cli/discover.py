@@ -18,6 +18,7 @@ from ..discovery.discover import (
 )
 from ..discovery.effects import EFFECTS
 from ..errors import InputError
+from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..testdata.modes import TestModes
 
@@ -89,16 +90,17 @@ def cmd_discover(args) -> int:
         raise InputError(f"--expected-mac {emac}: must lie in (0, 1)")
     test = test.with_noise(sigma, emac)
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()] if args.kinds else None
-    fixed: dict[str, float] = {}
+    fixed: dict[str, float | None] = {}
     for item in args.fix or ():
         name, sep, val = item.partition("=")
-        if name not in model.names:
-            raise InputError(f"--fix {item!r}: unknown parameter; the model has "
-                             f"{', '.join(model.names)}")
         try:
-            fixed[name] = float(val) if sep else float(model.initial[model.names.index(name)])
+            fixed[name] = float(val) if sep else None  # None: held at its initial value
         except ValueError:
             raise InputError(f"--fix {item!r}: expected NAME or NAME=VALUE") from None
+    try:
+        fixed = model.held(fixed)
+    except ModelError as err:
+        raise InputError(f"--fix: {err}") from None
     result = discover(model, test, kinds=kinds, fixed=fixed or None, alpha=args.alpha)
     doc = result.as_dict()
     doc["model"], doc["test"] = str(args.model), str(args.test or args.model)

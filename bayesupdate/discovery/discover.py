@@ -84,6 +84,7 @@ import numpy as np
 from ..errors import InputError
 from ..estimate.eigensens import EigensensitivityError
 from ..estimate.update import prior_precision, update
+from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
 from ..modal.eigen import ModalError
@@ -275,12 +276,10 @@ def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_step
     test.check_against(model.n_dof)
     values: dict[str, float] = {}
     if fixed:
-        unknown = sorted(set(fixed) - set(model.names))
-        if unknown:
-            raise InputError(f"cannot fix unknown parameters {unknown}; the model has "
-                             f"{model.names}")
-        values = dict(fixed) if isinstance(fixed, dict) else {
-            n: float(model.initial[model.names.index(n)]) for n in fixed}
+        try:
+            values = model.held(fixed)
+        except ModelError as err:
+            raise InputError(f"cannot fix: {err}") from None
         model = model.fixed(values)
     data = ModalData(test)
     nominal_fit = ModalProblem(model, data).fit(model.initial)

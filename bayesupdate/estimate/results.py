@@ -321,12 +321,6 @@ def fix_parameters(model: ParametricModel, fixed, start=None) -> ParametricModel
     start : ndarray, optional
         Must be None: a start vector would be ambiguous with parameters removed.
     """
-    values = fixed if isinstance(fixed, dict) else {
-        n: model.initial[model.names.index(n)] for n in fixed if n in model.names}
-    unknown = [n for n in (fixed if not isinstance(fixed, dict) else fixed.keys())
-               if n not in model.names]
-    if unknown:
-        raise ValueError(f"cannot fix unknown parameters {unknown}")
     if start is not None:
         raise ValueError("give start for the free parameters only, without fixed")
-    return model.fixed(values)
+    return model.fixed(fixed)

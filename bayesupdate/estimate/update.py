@@ -110,7 +110,9 @@ def update(
     start : ndarray, optional
         Starting point (default p₀).
     problem : ResidualProblem, optional
-        A prepared kernel (reused across calls, e.g. in Monte Carlo runs).
+        A prepared kernel (reused across calls, e.g. in Monte Carlo runs), on
+        the model's free parameters: with ``fixed``, built on
+        ``fix_parameters(model, fixed)`` and passed with ``fixed=None``.
     backend : {"auto", "dense", "sparse"}
     keep_evaluation : bool
         Keep the final kernel evaluation in the result.
@@ -140,8 +142,11 @@ def update(
                              start=start, keep_evaluation=keep_evaluation,
                              correlate=correlate, callback=callback)
     if fixed:
+        if problem is not None:
+            raise ValueError("problem= is built on all the model's parameters and fixed= "
+                             "removes some: pass a problem built on fix_parameters(model, "
+                             "fixed), or no problem")
         model = fix_parameters(model, fixed, start)
-        problem = None
     if problem is None:
         problem = ResidualProblem(model, test, weighting=weighting, backend=backend)
     prec, prior_std = prior_precision(model)

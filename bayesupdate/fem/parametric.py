@@ -139,13 +139,14 @@ class ParametricModel:
         """True when K and M are affine in p (every term has at most one parameter)."""
         return all(len(k) <= 1 for t in (self.stiffness_terms, self.mass_terms) for k in t)
 
-    def vector(self, values: Mapping[str, float] | None = None) -> np.ndarray:
+    def vector(self, values: Mapping[str, float | None] | None = None) -> np.ndarray:
         """The parameter vector (n_p,) with the named values, the others at their initial values.
 
         Parameters
         ----------
         values : mapping of str to float, optional
-            ``{name: value}`` for some or all parameters.
+            ``{name: value}`` for some or all parameters (a value ``None``:
+            the parameter's initial value).
 
         Raises
         ------
@@ -160,9 +161,27 @@ class ParametricModel:
             raise ModelError(f"unknown parameters {unknown}; the model has {names}")
         p = self.initial
         for j, name in enumerate(names):
-            if name in values:
+            if values.get(name) is not None:
                 p[j] = float(values[name])
         return p
+
+    def held(self, fixed: Mapping[str, float | None] | Sequence[str]) -> dict[str, float]:
+        """``{name: value}`` of parameters to hold: names at their initial values, or as given.
+
+        Parameters
+        ----------
+        fixed : sequence of str or mapping of str to float
+            Names (held at their initial values) or ``{name: value}`` (a value
+            ``None``: the initial value).
+
+        Raises
+        ------
+        ModelError
+            For a name the model does not have (:meth:`vector`).
+        """
+        values = dict(fixed) if isinstance(fixed, Mapping) else dict.fromkeys(fixed)
+        p = self.vector(values)
+        return {n: float(p[j]) for j, n in enumerate(self.names) if n in values}
 
     def check_p(self, p: Sequence[float] | None) -> np.ndarray:
         """Validate a parameter vector (``None`` gives the initial values)."""
@@ -277,12 +296,10 @@ class ParametricModel:
             self.name, self.geometry, self.element_dofs,
         )
 
-    def fixed(self, values: Mapping[str, float]) -> ParametricModel:
-        """A model in which the named parameters are frozen at the given values."""
+    def fixed(self, values: Mapping[str, float | None] | Sequence[str]) -> ParametricModel:
+        """A model in which the named parameters are frozen (values as in :meth:`held`)."""
         names = self.names
-        unknown = set(values) - set(names)
-        if unknown:
-            raise ModelError(f"cannot fix unknown parameters {sorted(unknown)}")
+        values = self.held(values)
         keep = [j for j, n in enumerate(names) if n not in values]
         new_index = {j: i for i, j in enumerate(keep)}
         fixed_val = {names.index(n): float(v) for n, v in values.items()}

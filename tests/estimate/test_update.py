@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayesupdate.estimate.update import update
+from bayesupdate.estimate.update import fix_parameters, update
 from bayesupdate.fem.parametric import Parameter
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.testdata import TestModes
@@ -114,3 +114,16 @@ def test_result_carries_tables_4_and_6_when_asked(truss):
     assert max(abs(r.diff_pct) for r in res.correlation_initial) > 1.0
     doc = res.as_dict()
     assert doc["correlation"][0]["mac"] == pytest.approx(1.0, abs=1e-8)
+
+
+def test_a_prepared_problem_with_fixed_parameters_is_refused_not_discarded(truss):
+    pm, test = truss
+    problem = ResidualProblem(pm, test, weighting="identity")
+    with pytest.raises(ValueError, match="problem= is built on all"):
+        update(pm, test, method="gauss-newton", fixed=["E_bottom"], problem=problem)
+    held = fix_parameters(pm, {"E_bottom": 0.6})
+    res = update(held, test, method="gauss-newton", weighting="identity",
+                 problem=ResidualProblem(held, test, weighting="identity"))
+    ref = update(pm, test, method="gauss-newton", weighting="identity",
+                 fixed={"E_bottom": 0.6})
+    np.testing.assert_allclose(res.estimate, ref.estimate, rtol=1e-12)

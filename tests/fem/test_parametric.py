@@ -30,3 +30,16 @@ def test_vector_refuses_unknown_names_in_one_line():
     with pytest.raises(ModelError, match=r"^unknown parameters \['x', 'y'\]; the model has "
                                          r"\['a', 'b', 'c'\]$"):
         _model().vector({"y": 1.0, "a": 2.0, "x": 3.0})
+
+
+def test_held_takes_names_or_values_and_fixed_uses_it():
+    pm = _model()
+    assert pm.held(["c", "a"]) == {"a": 1.0, "c": 3.0}
+    assert pm.held({"b": 7.0, "c": None}) == {"b": 7.0, "c": 3.0}
+    with pytest.raises(ModelError, match=r"^unknown parameters \['z'\]"):
+        pm.held(["a", "z"])
+    frozen = pm.fixed(["a"])
+    assert frozen.names == ["b", "c"]
+    # the frozen model at (b, c) is the full one at (a = 1, b, c)
+    np.testing.assert_allclose(frozen.stiffness(np.array([2.0, 3.0])).toarray(),
+                               pm.stiffness(np.array([1.0, 2.0, 3.0])).toarray())
