@@ -152,6 +152,9 @@ def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float =
             "reason": r.reason, "n_steps": int(r.n_steps), "cpu_s": float(r.cpu_time),
             "acceptance": float(np.mean(r.acceptance_fraction)),
         }
+        print(f"{name} {label}: {'converged' if r.converged else 'NOT converged'} after "
+              f"{r.n_steps} steps, {r.cpu_time:.0f} CPU-s (update {cpu_update:.1f} CPU-s), "
+              f"min ESS {np.min(r.ess):.0f}, max R-hat {np.max(r.rhat):.4f}", flush=True)
     return out
 
 

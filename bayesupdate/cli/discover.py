@@ -69,12 +69,16 @@ def cmd_discover(args) -> int:
         spec = load_case_any(args.model)
         model = spec.model
         test = spec.test if args.test is None else _read_test(args.test, model)
+        sources = (f"{args.model} ({spec.model_source})",
+                   str(args.test) if args.test is not None
+                   else f"{args.model} ({spec.test_source})")
     elif args.test is None:
         raise InputError(f"{args.model}: --test is needed (only a .toml case file brings "
                          "its own test data)")
     else:
         model = load_model(args.model)
         test = _read_test(args.test, model)
+        sources = (str(args.model), str(args.test))
     test.check_against(model.n_dof)
     modes = _mode_list(args.modes, test.n_modes)
     if modes is not None:
@@ -103,7 +107,7 @@ def cmd_discover(args) -> int:
         raise InputError(f"--fix: {err}") from None
     result = discover(model, test, kinds=kinds, fixed=fixed or None, alpha=args.alpha)
     doc = result.as_dict()
-    doc["model"], doc["test"] = str(args.model), str(args.test or args.model)
+    doc["model"], doc["test"] = sources
     doc["noise"] = {"sigma_omega": sigma, "expected_mac": emac}
     report = format_report(result, doc)
     with staged_output(args.out, force=args.force) as tmp:

@@ -294,6 +294,9 @@ def test_cantilever_case_through_update_and_discover_with_defaults(tmp_path, cap
     disc = json.loads((tmp_path / "d" / "discovery.json").read_text())
     _within_3_sigma(disc["parameters"])
     assert disc["verdict"]["agrees"] and not disc["found"]
+    # the report names the case file and, beside it, the deck and the test it reads
+    assert disc["model"].startswith(str(case)) and disc["model"].endswith(".bdf)")
+    assert disc["test"] != disc["model"] and disc["test"].startswith(str(case))
 
 
 def test_discover_without_test_needs_a_case_file(capsys, tmp_path):
