@@ -26,9 +26,14 @@ that the data leave to the prior over-cover, and so do the parameters
 correlated with them (measured on the 768-DOF truss: std of z 0.38 on the
 prior-dominated lower diagonals and 0.8 on the well-determined longerons,
 pooled coverage 0.983, for ``constrained`` and eigensensitivity alike).  Per estimator and
-size the table gives, over the replicates that converged: the mean of
-z = (p̂ − p_true)/σ̂ per parameter (its largest |·|, "bias/σ"), with its Monte
-Carlo standard error 1/√n; the pooled 95 % coverage of p̂ ± 1.96 σ̂ over all
+size the table gives, over the replicates that converged: the bias in σ per
+parameter, mean(p̂ − p_true)/rms(σ̂) (its largest |·|, "bias/σ"; standard error
+std(p̂ − p_true)/(√n rms(σ̂)), per parameter in the JSON); beside it the mean of
+z = (p̂ − p_true)/σ̂ (its largest |·|, "mean z", standard error 1/√n), which
+differs from the bias where σ̂ varies between replicates with the error (on the
+3072-DOF truss the replicates whose σ̂ of the lower diagonals is small have
+negative errors: mean z −0.52 where the bias is −0.36 σ); the pooled 95 %
+coverage of p̂ ± 1.96 σ̂ over all
 parameters and replicates; the share converged; and the median CPU time per
 fit.  σ̂ is each estimator's own posterior standard deviation (Laplace for
 ``constrained``, the Gauss–Newton form of Eq. 36 for the paper's).
@@ -193,6 +198,7 @@ def run_structure(structure: Structure, replicates: dict[str, int], seed0: int =
            "estimators": {}}
     for label, options in ESTIMATORS.items():
         z, z_all, times, converged = [], [], [], 0
+        errors, stds = [], []
         n = replicates.get(label, 0)
         for truth, test in cases[:n]:
             t0 = time.process_time()
@@ -209,16 +215,27 @@ def run_structure(structure: Structure, replicates: dict[str, int], seed0: int =
                 if res.converged:
                     converged += 1
                     z.append(z_all[-1])
+                    errors.append(res.estimate - truth)
+                    stds.append(std)
         z_arr = np.array(z).reshape(-1, pm.n_params)
         z_every = np.array(z_all).reshape(-1, pm.n_params)
         entry = {"replicates": n, "converged": converged,
                  "median_cpu_s": float(np.median(times)) if times else None}
         if z_arr.shape[0]:
             mean_z = z_arr.mean(axis=0)
+            err = np.array(errors).reshape(-1, pm.n_params)
+            rms_std = np.sqrt(np.mean(np.array(stds).reshape(-1, pm.n_params) ** 2, axis=0))
+            bias = err.mean(axis=0) / rms_std
+            bias_se = err.std(axis=0, ddof=1) / np.sqrt(err.shape[0]) / rms_std
             entry.update({
+                "bias_sigma": bias.tolist(),
+                "bias_sigma_se": bias_se.tolist(),
+                "max_abs_bias_sigma": float(np.abs(bias).max()),
                 "mean_z": mean_z.tolist(),
-                "max_abs_bias_sigma": float(np.abs(mean_z).max()),
+                "max_abs_mean_z": float(np.abs(mean_z).max()),
                 "bias_se": float(1.0 / np.sqrt(z_arr.shape[0])),
+                "errors": err.tolist(),
+                "stds": np.array(stds).reshape(-1, pm.n_params).tolist(),
                 "coverage95": float(np.mean(np.abs(z_arr) <= 1.959964)),
                 "coverage95_per_param": np.mean(np.abs(z_arr) <= 1.959964, axis=0).tolist(),
                 "coverage_se": float(np.sqrt(0.95 * 0.05 / z_arr.size)),
@@ -287,7 +304,8 @@ def format_record(rec: dict) -> str:
             lines.append(f"  {label:28s} {e['converged']}/{e['replicates']} converged")
             continue
         lines.append(
-            f"  {label:28s} bias/sigma max {e['max_abs_bias_sigma']:6.2f} (se {e['bias_se']:.2f})"
+            f"  {label:28s} bias/sigma max {e['max_abs_bias_sigma']:6.2f}"
+            f"  mean z max {e['max_abs_mean_z']:6.2f} (se {e['bias_se']:.2f})"
             f"  coverage95 {e['coverage95']:.3f} (se {e['coverage_se']:.3f})"
             f"  converged {e['converged']}/{e['replicates']}"
             f"  median CPU {e['median_cpu_s']:.1f} s")

@@ -127,8 +127,10 @@ def test_latent_modes_at_the_truth_are_the_model_modes():
 def _check_consistency(rec: dict, label: str) -> None:
     e = rec["estimators"][label]
     assert e["converged"] == e["replicates"]
-    # bias: every parameter's mean z within 3 Monte Carlo standard errors of 0
-    assert e["max_abs_bias_sigma"] < 3.0 * e["bias_se"]
+    # bias: every parameter's mean z within 3 Monte Carlo standard errors of 0, and its
+    # mean error in rms σ̂ within 3 of its own standard error
+    assert e["max_abs_mean_z"] < 3.0 * e["bias_se"]
+    assert np.all(np.abs(e["bias_sigma"]) < 3.0 * np.array(e["bias_sigma_se"]))
     # pooled 95 % coverage within 3 standard errors of 0.95
     assert abs(e["coverage95"] - 0.95) < 3.0 * e["coverage_se"]
 
