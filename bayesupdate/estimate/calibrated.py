@@ -85,7 +85,6 @@ __all__ = [
     "sandwich_covariance",
     "sandwich_parts",
     "data_variances",
-    "rebind_problem",
     "residual_covariance_check",
 ]
 
@@ -161,27 +160,6 @@ def data_variances(test: TestModes) -> tuple[np.ndarray, np.ndarray]:
     return var_omega, var_phi
 
 
-def rebind_problem(problem: ResidualProblem, test: TestModes) -> ResidualProblem:
-    """A :class:`ResidualProblem` for other test data at the same DOFs, sharing W.
-
-    :meth:`ResidualProblem.with_test`, after the check that the measured DOFs
-    agree (an error naming this function otherwise).
-
-    Parameters
-    ----------
-    problem : ResidualProblem
-    test : TestModes
-        Same measured DOFs as ``problem.test``.
-
-    Returns
-    -------
-    ResidualProblem
-    """
-    if not np.array_equal(test.dofs, problem.test.dofs):
-        raise ValueError("rebind_problem: the test data must have the same measured DOFs")
-    return problem.with_test(test)
-
-
 def _mode_gradients(ev: KernelEvaluation) -> np.ndarray:
     """Mode shares B̂_iᵀR̂_i of the kernel gradient, shape ``(n_modes, n_p)``."""
     return np.stack([m.B.T @ m.r for m in ev.modes])
@@ -234,7 +212,7 @@ def sandwich_parts(
     if problem is None:
         problem = ResidualProblem(model, test, weighting=weighting)
     elif problem.test is not test:
-        problem = rebind_problem(problem, test)
+        problem = problem.with_test(test)
     prec, _ = prior_precision(model)
     ev0 = problem.evaluate(p)
     q0 = [m.q for m in ev0.modes] if hold_q else None
@@ -265,7 +243,7 @@ def sandwich_parts(
                 continue
             out = []
             for sign in (1.0, -1.0) if scheme == "central" else (1.0,):
-                ev = rebind_problem(problem, perturbed(item, modes, sign)).evaluate(
+                ev = problem.with_test(perturbed(item, modes, sign)).evaluate(
                     p, q_fixed=q0)
                 out.append((_mode_gradients(ev), np.stack([m.r for m in ev.modes])))
             if scheme == "forward":

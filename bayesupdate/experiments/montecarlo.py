@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..estimate.calibrated import rebind_problem, sandwich_covariance
+from ..estimate.calibrated import sandwich_covariance
 from ..estimate.update import RESIDUAL_METHODS, update
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
@@ -130,7 +130,7 @@ def _run_chunk(chunk: _Chunk) -> list[ReplicateOutcome]:
                     base = ResidualProblem(model, test, weighting=weighting,
                                            backend=chunk.update_options.get("backend", "auto"))
                     base.weight(model.initial)
-                problem = rebind_problem(base, test)
+                problem = base.with_test(test)
                 res = update(model, test, problem=problem, keep_evaluation=False,
                              fit_test=False, **chunk.update_options)
             else:

@@ -15,7 +15,6 @@ import pytest
 
 from bayesupdate.estimate.calibrated import (
     data_variances,
-    rebind_problem,
     residual_covariance_check,
     sandwich_covariance,
     sandwich_parts,
@@ -55,7 +54,7 @@ def _estimates(pm, dofs, n, seed, **cal):
         test = simulate(pm, dofs, 5, truth=TRUTH, sigma_omega=SIGMA_OMEGA, expected_mac=EMAC,
                         rng=np.random.default_rng(s))[0]
         base = base or ResidualProblem(pm, test, weighting="flexibility")
-        prob = rebind_problem(base, test)
+        prob = base.with_test(test)
         res = update(pm, test, method="gauss-newton", problem=prob, keep_evaluation=False)
         assert res.converged, res.reason
         est.append(res.estimate)
@@ -87,7 +86,7 @@ def test_rebound_problem_evaluates_like_a_fresh_one(truss, weighting):
     base = ResidualProblem(pm, a, weighting=weighting)
     base.evaluate(TRUTH)
     p = np.array([0.7, 1.2])
-    got = rebind_problem(base, b).evaluate(p)
+    got = base.with_test(b).evaluate(p)
     ref = ResidualProblem(pm, b, weighting=weighting).evaluate(p)
     for x, y in zip(got.modes, ref.modes):
         np.testing.assert_allclose(x.r, y.r, rtol=0, atol=1e-9 * np.abs(y.r).max())
