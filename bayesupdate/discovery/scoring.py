@@ -483,7 +483,9 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
     screen adds its scores.  The best ``n_refine`` of each screen and the best
     ``per_kind`` of each kind in each screen are fitted (a strongly non-linear
     effect — a joint at a fraction of its rate — can rank low overall against
-    the linear kinds, but first among its own kind), with every component set
+    the linear kinds, but first among its own kind), and the best score test of
+    each kind (the secant screen holds the current parameters, which may have
+    absorbed the effect: a missing mass imitated by a lower modulus), with every component set
     of each picked member-end release.  Each fit starts from the
     best of a 1-D search of the candidate's value on the same one or two
     lines, then runs Levenberg–Marquardt on all parameters.
@@ -569,8 +571,14 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
     ranked = [s for s in ranked if np.isfinite(s.secant_gain) or np.isfinite(s.linear_gain)]
     chosen: dict[str, CandidateScore] = {}
     picks = ranked[:n_refine]
+    by_linear = sorted(ranked, key=lambda s: -s.linear_gain)
     for kind in dict.fromkeys(s.candidate.kind for s in ranked):
         picks += [s for s in ranked if s.candidate.kind == kind][:per_kind]
+        # and the kind's best score test: the secant screen holds the current parameters,
+        # so an effect they have absorbed (a missing mass that a lower modulus imitates at
+        # step 0) screens badly there, while the score test moves them with it
+        picks += [s for s in by_linear if s.candidate.kind == kind
+                  and np.isfinite(s.linear_gain)][:1]
     for s in picks:
         chosen.setdefault(s.candidate.name, s)
     refined = []
