@@ -251,9 +251,10 @@ class Model:
             bad = (props & self.elements[e].nonlinear_properties()) - linear_pair
             if bad:
                 el = self.elements[e]
+                verb = "enters" if len(bad) == 1 else "enter"
                 raise ModelError(
                     f"parameter {spec.name!r}: {', '.join(sorted(bad))} of {el.kind} element "
-                    f"{e} enter its stiffness nonlinearly (shear-flexible beam, "
+                    f"{e} {verb} its stiffness nonlinearly (shear-flexible beam, "
                     "Φ = 12 E I / (k G A L²)); a parameter may scale E, J, rho or nsm there"
                 )
         return hit

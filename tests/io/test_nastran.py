@@ -319,7 +319,7 @@ def test_shear_factors_mean_what_nastran_means(tmp_path):
     assert blank.elements[1].shear == (0.0, 0.0)
     given = read_bdf_model(deck(tmp_path, pbar + ",,,,,,,,\n,.8,.7\n", head=False, name="k.bdf"))
     assert given.elements[1].shear == (0.8, 0.7)
-    with pytest.raises(InputError, match="I1 of beam3d element 1 enter its stiffness "
+    with pytest.raises(InputError, match="I1 of beam3d element 1 enters its stiffness "
                                          "nonlinearly"):
         read_bdf_model(path, parameters=[("I1s", "PBEAM", 10, "I1")]).assemble()
     read_bdf_model(path, parameters=[("Es", "MAT1", 1, "E")]).assemble()  # E/G held: linear
