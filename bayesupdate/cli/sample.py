@@ -137,8 +137,10 @@ def _say(args, text: str) -> None:
 
 # ---------------------------------------------------------------- checks
 def _check_options(args) -> tuple[str | None, dict]:
-    """(kind, the density's options) from the command line (kind None: chosen from the case
-    by :func:`_default_density`), or an InputError."""
+    """(kind, the density's options) from the command line, or an InputError.
+
+    A kind None is chosen from the case later (:func:`_default_density`).
+    """
     if args.steps is not None and args.steps < 1:
         raise InputError(f"--steps {args.steps}: must be at least 1")
     if args.max_steps is not None and args.max_steps < max(args.steps or 1, 1):
