@@ -69,7 +69,10 @@ beside them (``studies/hidden_effect.py`` with the same options).
 
 Run ``python studies/discovery_rates.py --trials 20 --null-trials 20`` (the
 issue's counts); it prints a table and writes
-``studies/results/discovery_rates.json``.  One BLAS thread is used
+``studies/results/discovery_rates.json``.  Parts of it may run side by side
+(``--structures frame --out A.json``, ``--structures none --ladder-trials 20
+--out B.json``; a trial's seed depends on its structure and kind, not on what
+else runs) and be merged with ``--combine A.json B.json``.  One BLAS thread is used
 (``OPENBLAS_NUM_THREADS=1``: on a shared machine the threaded BLAS slowed the
 small dense eigen-solutions twentyfold).
 """
@@ -502,10 +505,10 @@ def run_trial(st: Structure, kind: str | None, rng: np.random.Generator, workdir
         hidden, truth, model, size = draw_hidden(kind, st, rng, workdir, cache)
         p = _truth_p(truth, size)
     test = make_test(st, truth, p, model, rng)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = discover(model, test, **options)
-    elapsed = time.perf_counter() - t0
-    out = {"hidden": hidden, "elapsed_s": elapsed, "n_found": len(res.found),
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+    out = {"hidden": hidden, "elapsed_s": elapsed, "cpu_s": cpu, "n_found": len(res.found),
            "found": [s.candidate.name for s in res.found], "stop_reason": res.stop_reason,
            "pvalue_step0": res.states[0].test.pvalue,
            "unmatched_step0": [i for i, _ in res.gaps[0].unmatched],
@@ -564,6 +567,7 @@ def summarize_kind(rows: list[dict]) -> dict:
                        float(max(r["hidden"]["size"] for r in rows))],
         "elapsed_median_s": float(np.median([r["elapsed_s"] for r in rows])),
         "elapsed_max_s": float(np.max([r["elapsed_s"] for r in rows])),
+        "cpu_median_s": float(np.median([r["cpu_s"] for r in rows])),
         "misses": [{"hidden": {k: v for k, v in r["hidden"].items() if k != "k_ref"},
                     "found": r["found"], "ratio": r["ratio"], "stop": r["stop_reason"]}
                    for r in rows if not (r["right"] and r["ratio"] >= 5.0)],
@@ -612,10 +616,15 @@ def main(trials: int = 20, null_trials: int | None = None,
         "options": options}}
     with tempfile.TemporaryDirectory(prefix="discovery_rates_") as tmp:
         workdir = Path(tmp)
-        for s_name, s_seed in zip(structures, root.spawn(len(structures))):
+        structure_seeds = root.spawn(len(STRUCTURES))
+        for s_name in structures:
             st = STRUCTURE_BUILDERS[s_name]()
             cache: dict = {}
-            seeds = s_seed.spawn(len(kinds) + 1)
+            # seeds by name, not by position: a run of one structure or kind draws the
+            # same trials as the full run
+            s_seed = structure_seeds[STRUCTURES.index(s_name)]
+            all_seeds = s_seed.spawn(len(KINDS) + 1)
+            seeds = [all_seeds[KINDS.index(k)] for k in kinds] + [all_seeds[-1]]
             res: dict = {"kinds": {}, "grids": len(st.grids), "members": len(st.members),
                          "sensors": len(st.sensors), "n_modes": st.n_modes}
             for kind, ss in zip(kinds, seeds):
@@ -652,6 +661,8 @@ def main(trials: int = 20, null_trials: int | None = None,
                            "found": [f for r in null_rows for f in r["found"]],
                            "elapsed_median_s": float(np.median([r["elapsed_s"]
                                                                 for r in null_rows]))
+                           if null_rows else math.nan,
+                           "cpu_median_s": float(np.median([r["cpu_s"] for r in null_rows]))
                            if null_rows else math.nan}
             out["structures"][s_name] = res
     if ladder_trials:
@@ -662,7 +673,7 @@ def main(trials: int = 20, null_trials: int | None = None,
         he = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(he)
         lad = he.main(trials=ladder_trials, seed=seed, null_trials=ladder_null_trials,
-                      **options)
+                      progress=progress, **options)
         out["ladder"] = {"kinds": {k: {key: v for key, v in s.items() if key != "misses"}
                                    for k, s in lad["kinds"].items()},
                          "null": {k: v for k, v in lad["null"].items() if k != "pvalues_step0"},
@@ -674,7 +685,7 @@ def main(trials: int = 20, null_trials: int | None = None,
 def format_table(out: dict) -> str:
     """A plain-text summary: per structure and kind, and the LADDER beside."""
     head = (f"{'structure':<10}{'hidden kind':<17}{'trials':>7}{'right':>7}{'comp':>6}"
-            f"{'ratio>=5':>9}{'both':>6}{'ratio med':>10}{'extra':>6}{'s/trial':>8}")
+            f"{'ratio>=5':>9}{'both':>6}{'ratio med':>10}{'extra':>6}{'CPU-s':>8}")
     lines = [head]
     for s_name, res in out["structures"].items():
         for kind, s in res["kinds"].items():
@@ -685,23 +696,59 @@ def format_table(out: dict) -> str:
             lines.append(f"{s_name:<10}{kind:<17}{s['trials']:>7}{s['right_rate']:>7.2f}"
                          f"{s['component_rate']:>6.2f}{s['ratio_ge5_rate']:>9.2f}"
                          f"{s['success_rate']:>6.2f}{s['ratio_median']:>10.1f}"
-                         f"{s['extra_effects_rate']:>6.2f}{s['elapsed_median_s']:>8.1f}")
+                         f"{s['extra_effects_rate']:>6.2f}{s.get('cpu_median_s', math.nan):>8.1f}")
         n = res["null"]
         lines.append(f"{s_name:<10}{'nothing hidden':<17}{n['trials']:>7}  false alarms "
                      f"{n['false_alarms']}/{n['trials']} ({n['false_alarm_rate']:.2f}); "
-                     f"{n['elapsed_median_s']:.1f} s/trial")
+                     f"{n.get('cpu_median_s', math.nan):.1f} CPU-s/trial")
     if "ladder" in out:
         for kind, s in out["ladder"]["kinds"].items():
             lines.append(f"{'ladder':<10}{kind:<17}{s['trials']:>7}{s['right_rate']:>7.2f}"
                          f"{s['direction_rate']:>6.2f}{s['ratio_ge5_rate']:>9.2f}"
                          f"{s['success_rate']:>6.2f}{s['ratio_median']:>10.1f}"
-                         f"{s['extra_effects_rate']:>6.2f}{s['elapsed_median_s']:>8.1f}")
+                         f"{s['extra_effects_rate']:>6.2f}{s.get('cpu_median_s', math.nan):>8.1f}")
         n = out["ladder"]["null"]
         lines.append(f"{'ladder':<10}{'nothing hidden':<17}{n['trials']:>7}  false alarms "
                      f"{n['trials'] - n['nothing_missing']}/{n['trials']} "
                      f"({n['false_alarm_rate']:.2f})")
     lines.append(f"{out['elapsed_s']:.0f} s in all")
     return "\n".join(lines)
+
+
+def combine(parts: Sequence[dict]) -> dict:
+    """One result from runs of parts of the study (other structures, kinds or the LADDER).
+
+    Parameters
+    ----------
+    parts : sequence of dict
+        Results of :func:`main`; a structure's kinds and clean trials may come from
+        different parts, and their settings (but for the kinds) must agree.
+
+    Returns
+    -------
+    dict
+        As :func:`main`, ``elapsed_s`` the sum of the parts'.
+    """
+    def core(st: dict) -> dict:
+        return {k: v for k, v in st.items() if k != "kinds"}
+
+    out: dict = {"structures": {}, "settings": dict(parts[0]["settings"]), "elapsed_s": 0.0}
+    kinds: list[str] = []
+    for part in parts:
+        if core(part["settings"]) != core(out["settings"]):
+            raise ValueError("the parts were run with different settings: "
+                             f"{core(part['settings'])} against {core(out['settings'])}")
+        for s_name, res in part["structures"].items():
+            into = out["structures"].setdefault(s_name, {**res, "kinds": {}})
+            into["kinds"].update(res["kinds"])
+            if "null" in res and res["null"]["trials"]:
+                into["null"] = res["null"]
+        if "ladder" in part:
+            out["ladder"] = part["ladder"]
+        kinds += [k for k in part["settings"]["kinds"] if k not in kinds]
+        out["elapsed_s"] += part["elapsed_s"]
+    out["settings"]["kinds"] = kinds
+    return out
 
 
 if __name__ == "__main__":
@@ -715,9 +762,15 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results"
                                          / "discovery_rates.json"))
+    ap.add_argument("--combine", nargs="+", metavar="JSON",
+                    help="merge the results of runs of parts of the study and print the table")
     a = ap.parse_args()
-    result = main(a.trials, a.null_trials, a.structures.split(","), a.kinds.split(","),
-                  a.seed, a.ladder_trials, a.ladder_null_trials, progress=True)
+    if a.combine:
+        result = combine([json.loads(Path(f).read_text()) for f in a.combine])
+    else:
+        structures = [s for s in a.structures.split(",") if s and s != "none"]
+        result = main(a.trials, a.null_trials, structures, a.kinds.split(","),
+                      a.seed, a.ladder_trials, a.ladder_null_trials, progress=True)
     print(format_table(result))
     target = Path(a.out)
     target.parent.mkdir(parents=True, exist_ok=True)

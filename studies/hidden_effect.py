@@ -184,10 +184,10 @@ def run_trial(model, dofs, band: float, f0, kind: str | None, rng: np.random.Gen
     """One trial: draw, simulate, discover; the outcome as a flat dict."""
     truth = None if kind is None else draw_hidden(kind, model, rng, band, f0, mass_fraction)
     test = make_test(model, dofs, band, rng, None if truth is None else truth["spec"])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = discover(model, test, **options)
-    elapsed = time.perf_counter() - t0
-    out = {"hidden": truth, "elapsed_s": elapsed, "n_found": len(res.found),
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+    out = {"hidden": truth, "elapsed_s": elapsed, "cpu_s": cpu, "n_found": len(res.found),
            "found": [s.as_dict() for s in res.found], "stop_reason": res.stop_reason,
            "pvalue_step0": res.states[0].test.pvalue,
            "max_err_nominal": res.nominal_gap.max_freq_err_pct,
@@ -252,6 +252,7 @@ def summarize_kind(rows: list[dict]) -> dict:
         "effect_range_pct": [100 * min(r["hidden"]["effect"] for r in rows),
                              100 * max(r["hidden"]["effect"] for r in rows)],
         "elapsed_median_s": float(np.median([r["elapsed_s"] for r in rows])),
+        "cpu_median_s": float(np.median([r["cpu_s"] for r in rows])),
     }
     if rows and "fraction_of_local_mass" in rows[0]["hidden"]:
         fr = [r["hidden"]["fraction_of_local_mass"] for r in rows]
@@ -267,7 +268,7 @@ def summarize_kind(rows: list[dict]) -> dict:
 
 def main(trials: int = 50, kinds: Sequence[str] = KINDS, seed: int = 0, plot: bool = False,
          null_trials: int | None = None, mass_fraction: tuple[float, float] | None = None,
-         updated: Sequence[str] = UPDATED, **options) -> dict:
+         updated: Sequence[str] = UPDATED, progress: bool = False, **options) -> dict:
     """Run the study (module docstring) and return its numbers.
 
     Parameters
@@ -290,6 +291,8 @@ def main(trials: int = 50, kinds: Sequence[str] = KINDS, seed: int = 0, plot: bo
         set without K_ux, K_uz is ``("K_uy", "K_thx", "K_thy", "K_thz", "I1",
         "I2", "J")``); the others are held at nominal, and the truth of all
         of them is nominal.
+    progress : bool
+        One line per trial on stderr.
     **options
         Passed to :func:`bayesupdate.discovery.discover.discover`.
 
@@ -311,11 +314,23 @@ def main(trials: int = 50, kinds: Sequence[str] = KINDS, seed: int = 0, plot: bo
         "band_hz": band, "joint_factor": list(JOINT_FACTOR), "effect_size": list(EFFECT_SIZE),
         "support_max": SUPPORT_MAX, "mass_fraction": mass_fraction, "options": options}}
     for kind, ss in zip(kinds, seeds):
-        rows = [run_trial(model, dofs, band, f0, kind, np.random.default_rng(s),
-                          mass_fraction, **options) for s in ss.spawn(trials)]
+        rows = []
+        for k, s in enumerate(ss.spawn(trials)):
+            rows.append(run_trial(model, dofs, band, f0, kind, np.random.default_rng(s),
+                                  mass_fraction, **options))
+            if progress:
+                r = rows[-1]
+                print(f"ladder {kind} {k}: found={[f['parameter'] for f in r['found']]} "
+                      f"ratio={r['ratio']:.1f} {r['cpu_s']:.1f} CPU-s", file=sys.stderr)
         out["kinds"][kind] = summarize_kind(rows)
-    null_rows = [run_trial(model, dofs, band, f0, None, np.random.default_rng(s), **options)
-                 for s in seeds[-1].spawn(n_null)]
+    null_rows = []
+    for k, s in enumerate(seeds[-1].spawn(n_null)):
+        null_rows.append(run_trial(model, dofs, band, f0, None, np.random.default_rng(s),
+                                   **options))
+        if progress:
+            r = null_rows[-1]
+            print(f"ladder clean {k}: found={[f['parameter'] for f in r['found']]} "
+                  f"{r['cpu_s']:.1f} CPU-s", file=sys.stderr)
     nothing = [r["n_found"] == 0 for r in null_rows]
     out["null"] = {"trials": n_null, "nothing_missing": int(sum(nothing)),
                    "nothing_missing_rate": _rate(nothing),

@@ -58,3 +58,41 @@ def test_decks_and_sizes(study):
     assert study._effect(truth, size, st, f0, phi0) == pytest.approx(0.02, rel=1e-3)
     with pytest.raises(ValueError, match="unknown hidden kinds"):
         study.main(trials=1, kinds=("gremlin",), null_trials=0)
+
+
+def test_parts_combine(study):
+    """Parts run side by side merge into one result; parts of other settings are refused."""
+    settings = {"trials": 2, "null_trials": 2, "seed": 0, "kinds": ["added_mass"]}
+    a = {"structures": {"frame": {"grids": 27, "kinds": {"added_mass": {"trials": 2}},
+                                  "null": {"trials": 0}}},
+         "settings": settings, "elapsed_s": 1.0}
+    b = {"structures": {"frame": {"grids": 27, "kinds": {"joint_spring": {"trials": 2}},
+                                  "null": {"trials": 2, "false_alarms": 0}}},
+         "settings": {**settings, "kinds": ["joint_spring"]}, "elapsed_s": 2.0}
+    out = study.combine([a, b])
+    frame = out["structures"]["frame"]
+    assert set(frame["kinds"]) == {"added_mass", "joint_spring"}
+    assert frame["null"]["trials"] == 2 and out["elapsed_s"] == 3.0
+    assert out["settings"]["kinds"] == ["added_mass", "joint_spring"]
+    with pytest.raises(ValueError, match="different settings"):
+        study.combine([a, {**b, "settings": {**settings, "seed": 1}}])
+
+
+def test_seeds_by_name(study, monkeypatch):
+    """A kind or structure run alone draws the trials it draws in the full run."""
+    def fake_trial(st, kind, rng, workdir, cache, **options):
+        return {"draw": float(rng.random()), "n_found": 0, "pvalue_step0": 1.0,
+                "found": [], "elapsed_s": 0.0, "cpu_s": 0.0}
+
+    monkeypatch.setattr(study, "run_trial", fake_trial)
+    monkeypatch.setattr(study, "summarize_kind", lambda rows: {"draws": [r["draw"] for r in rows]})
+    monkeypatch.setattr(study, "STRUCTURE_BUILDERS",
+                        {name: (lambda name=name: study.Structure(name, {}, [], {}, {}))
+                         for name in study.STRUCTURES})
+    full = study.main(trials=2, null_trials=0, seed=3)
+    alone = study.main(trials=2, null_trials=0, seed=3, structures=("frame",),
+                       kinds=("missing_element",))
+    assert (alone["structures"]["frame"]["kinds"]["missing_element"]
+            == full["structures"]["frame"]["kinds"]["missing_element"])
+    assert (full["structures"]["frame"]["kinds"]["added_mass"]
+            != full["structures"]["grillage"]["kinds"]["added_mass"])
