@@ -31,6 +31,7 @@ _API = {
     "draw_noisy_modes": "testdata.synthetic", "to_sensor_units": "testdata.units",
     # kernel, estimate
     "ResidualProblem": "kernel.residual", "update": "estimate.update",
+    "UpdateOptions": "estimate.update",
     "UpdateResult": "estimate.results", "sandwich_covariance": "estimate.calibrated",
     # sampling
     "LogPosterior": "sampling.likelihood", "sample": "sampling.sample",

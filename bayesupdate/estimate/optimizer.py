@@ -1,16 +1,21 @@
 """Damped Gauss–Newton (Levenberg–Marquardt) on a whitened least-squares objective.
 
-The modal-data estimators (:mod:`bayesupdate.estimate.eigensens`,
-:mod:`bayesupdate.estimate.constrained`) minimize
+Every estimator minimizes
 
     J(p) = ‖r(p)‖² + (p − p₀)ᵀ Q_p⁻¹ (p − p₀),
 
 twice a negative log posterior up to a constant, with r the whitened data
-residual and Q_p the diagonal prior covariance.  This module holds the one
-loop they share: a Levenberg–Marquardt step on the Gauss–Newton curvature
-JᵀJ + Q_p⁻¹ with diagonal (Marquardt) scaling, accepted when J does not
-increase, positive parameters kept positive by shortening the step,
-convergence on the relative parameter step.
+residual and Q_p the diagonal prior covariance, and this module holds the one
+loop they share (:func:`levenberg_marquardt`): a step on the curvature H with
+diagonal (Marquardt) damping μ·diag(H), accepted when J falls by a fair
+fraction of the decrease the quadratic model predicts, positive parameters
+kept positive by shortening the step, convergence on the relative parameter
+step.  The modal-data estimators (:mod:`bayesupdate.estimate.eigensens`,
+:mod:`bayesupdate.estimate.constrained`, the evidence fits of
+:mod:`bayesupdate.discovery.evidence`) use the Gauss–Newton curvature
+JᵀJ + Q_p⁻¹; the paper's residual estimators (:mod:`bayesupdate.estimate.update`)
+pass their own (:class:`Curvature`: Table 1's B̂ᵀB̂, Eq. 35's Ḡ(β), or the
+exact Newton curvature where positive definite), undamped for Table 1.
 
 Optionally (``acceleration``, used by the constrained estimator) a trial step
 that raises J is tried again, before more damping, with the geodesic
@@ -43,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["OptimizerResult", "levenberg_marquardt", "keep_positive", "tiny_gradient",
+__all__ = ["Curvature", "OptimizerResult", "levenberg_marquardt", "keep_positive", "tiny_gradient",
            "inverse_or_nan", "is_pd"]
 
 
@@ -53,6 +58,28 @@ ACCEL_RATIO = 0.75
 #: Steps shorter than this many posterior σ go without acceleration: near the estimate
 #: r_vv is rounding, and Gauss–Newton converges there without it.
 ACCEL_MIN_SIGMA = 1e-2
+
+
+@dataclass(frozen=True)
+class Curvature:
+    """The quadratic model of J at the current point: one step's gradient and curvature.
+
+    Attributes
+    ----------
+    gradient : ndarray, shape (n_p,)
+        ½ ∂J/∂p (the prior term included).
+    hessian : ndarray, shape (n_p, n_p)
+        ½ ∂²J/∂p² or its approximation (Gauss–Newton, the paper's Ḡ of Eq. 35).
+    note : str
+        For the iteration record (e.g. "Newton curvature", a β back-off).
+    beta : float, optional
+        β of Eq. 35 behind ``hessian``, for the iteration record.
+    """
+
+    gradient: np.ndarray
+    hessian: np.ndarray
+    note: str = ""
+    beta: float | None = None
 
 
 @dataclass
@@ -81,10 +108,25 @@ class OptimizerResult:
     history: list
 
 
+#: A step is accepted when J falls by at least this fraction of the decrease the quadratic
+#: model predicts (a sufficient decrease; a step that leaves J unchanged is damped further).
+SUFFICIENT_DECREASE = 1e-4
+#: Relative rounding of J: a Newton decrement gᵀH⁻¹g below this times |J| cannot be seen in J.
+ROUNDING = 1e-13
+#: When no damped step lowers J, the run has still converged if the Newton step is
+#: shorter than this many posterior σ (√(gᵀH⁻¹g)): J is flat there to its rounding or
+#: to the noise of an iterative eigen-solution, and no statistic of the estimate can see
+#: the rest of the way.
+STALL_SIGMA = 1e-2
+#: A step shorter than ``tol`` taken with a damping μ at or above this is a stall, not
+#: convergence, unless the gradient vanishes.
+STALL_DAMPING = 1.0
+
+
 def levenberg_marquardt(
     fit: Any,
     trial_fit: Callable[[np.ndarray, Any], Any | None],
-    jacobian: Callable[[Any], None],
+    jacobian: Callable[[Any], Any | None],
     *,
     precision: np.ndarray,
     p0: np.ndarray,
@@ -95,8 +137,15 @@ def levenberg_marquardt(
     on_accept: Callable[[int, Any, Any], str] | None = None,
     sigma_tol: float = 0.0,
     acceleration: bool = False,
+    curvature: Callable[[Any], Curvature] | None = None,
+    damped: bool = True,
+    after_step: Callable[[float, Any], tuple[Any, str] | None] | None = None,
 ) -> OptimizerResult:
     """Minimize J(p) = ‖r(p)‖² + (p − p₀)ᵀ diag(precision) (p − p₀) by damped Gauss–Newton.
+
+    The one loop of every estimator: the modal-data ones (Gauss–Newton curvature
+    JᵀJ + Q_p⁻¹ from ``fit.jac``) and the paper's residual ones (their curvature
+    from ``curvature``; Table 1 undamped with ``damped=False``).
 
     Parameters
     ----------
@@ -106,9 +155,9 @@ def levenberg_marquardt(
         The fit at a trial point (``None`` where the model cannot be
         evaluated there); ``base_fit`` is the current accepted fit (a warm
         start for problems with latent state).
-    jacobian : callable ``(fit) -> None``
-        Fills ``fit.jac`` of an accepted fit (a no-op where ``trial_fit``
-        already did).
+    jacobian : callable ``(fit) -> fit or None``
+        Completes an accepted fit: fills its ``jac`` in place (returning
+        ``None``) or returns the complete fit, whose J is then taken.
     precision : ndarray, shape (n_p,)
         Diagonal prior precision Q_p⁻¹ (0 for no prior).
     p0 : ndarray, shape (n_p,)
@@ -122,18 +171,41 @@ def levenberg_marquardt(
         Called with every :class:`~bayesupdate.estimate.update.IterationRecord`.
     on_accept : callable ``(iteration, old_fit, new_fit) -> str``, optional
         A note for the iteration record (e.g. a change of mode pairing).
-    acceleration : bool
-        Retry a trial step that raised J with its geodesic acceleration before
-        damping more (module docstring; one more ``trial_fit`` per retry).
     sigma_tol : float
         Also converged when an accepted step is shorter than ``sigma_tol``
         posterior standard deviations, √(Δpᵀ H Δp) < sigma_tol with H the
         Gauss–Newton curvature (the inverse Laplace covariance): a step that
         no statistic of the estimate can see.  0 (the default) disables it.
+    acceleration : bool
+        Retry a trial step that raised J with its geodesic acceleration before
+        damping more (module docstring; one more ``trial_fit`` per retry).
+    curvature : callable ``(fit) -> Curvature``, optional
+        The gradient and curvature at a fit (default: Gauss–Newton from
+        ``fit.residual`` and ``fit.jac``).
+    damped : bool
+        Levenberg–Marquardt steps with the acceptance test (the default); with
+        ``False`` the full step Δp = −H⁻¹g is taken every iteration, as in the
+        paper's Table 1 (a singular H or a non-finite J after it stops the run).
+    after_step : callable ``(step, fit) -> (fit, note) or None``, optional
+        Called after each recorded step with its relative size; a returned fit
+        replaces the current one (its J is taken, the note added to the
+        record), e.g. the residual estimator freezing its Q_i.
 
     Returns
     -------
     OptimizerResult
+
+    Notes
+    -----
+    A damped step is accepted when J falls by at least
+    :data:`SUFFICIENT_DECREASE` of the predicted decrease (or, where the
+    Newton decrement is below J's rounding, when J does not rise); μ falls tenfold
+    after an accepted step and rises tenfold after a refused one.  When no
+    damped step is accepted, the run has converged if the Newton decrement
+    vanishes (:func:`tiny_gradient`) or the Newton step is shorter than
+    :data:`STALL_SIGMA` posterior σ, and stopped otherwise.  A step shorter
+    than ``tol`` (relative) is convergence unless it was taken with μ ≥
+    :data:`STALL_DAMPING` and the gradient does not vanish.
     """
     from .results import IterationRecord
 
@@ -143,76 +215,79 @@ def levenberg_marquardt(
         dp = f.p - p0
         return f.misfit + float(dp @ (precision * dp))
 
+    def gauss_newton(f) -> Curvature:
+        return Curvature(f.jac.T @ f.residual + precision * (f.p - p0),
+                         f.jac.T @ f.jac + np.diag(precision))
+
+    curvature = curvature or gauss_newton
     p = fit.p.copy()
     J = objective(fit)
     history: list = []
-    mu = 1e-4
+    mu = 1e-4 if damped else None
     converged = False
     reason = f"reached the iteration limit ({max_iter}) before the step fell below tol"
     it = 0
     for it in range(1, max_iter + 1):
-        r, Jr = fit.residual, fit.jac
-        g = Jr.T @ r + precision * (p - p0)
-        H = Jr.T @ Jr + np.diag(precision)
-        accepted = False
-        note = ""
-        dH = np.maximum(np.diag(H), 1e-300)
-        dp = np.zeros_like(p)
-        trial, J_trial = None, np.inf
-        for _ in range(30):
+        c = curvature(fit)
+        g, H = c.gradient, c.hessian
+        mu_used = mu
+        if not damped:
             try:
-                v = -np.linalg.solve(H + mu * np.diag(dH), g)
+                dp = -np.linalg.solve(H, g)
             except np.linalg.LinAlgError:
-                mu = max(mu * 10, 1e-8)
-                continue
-            # the plain step first; where it raises J, the same step with its geodesic
-            # acceleration before more damping
-            candidates = [v]
-            if acceleration and v @ (H @ v) > ACCEL_MIN_SIGMA**2:
-                candidates.append(None)
-            for dp in candidates:
-                if dp is None:
-                    dp = _accelerated(v, p, r, Jr, H + mu * np.diag(dH), dH, fit, trial_fit)
-                    if dp is None:
-                        break
-                    note = "geodesic acceleration"
-                dp, cut = keep_positive(p, dp, positive)
-                trial = trial_fit(p + dp, fit)
-                J_trial = objective(trial) if trial is not None else np.inf
-                if trial is not None and np.isfinite(J_trial) and J_trial <= J:
-                    accepted = True
-                    break
-            if accepted:
-                if cut:
-                    note = f"{note}; step shortened to stay positive" if note else (
-                        "step shortened to stay positive")
-                mu = max(mu / 10.0, 1e-12)
+                reason = "stopped: the curvature matrix is singular"
                 break
-            note = ""
-            mu = max(mu * 10.0, 1e-8)
-        if not accepted:
-            step = float(np.max(np.abs(dp) / np.maximum(np.abs(p), scale)))
-            history.append(IterationRecord(it, p.copy(), J, 0.0, None, mu, "no step decreases J"))
-            if step < 1e2 * tol or tiny_gradient(g, H):
-                converged, reason = True, "converged: no damped step decreases J (stationary)"
-            else:
-                reason = "stopped: no damped step decreases J (the objective may be non-smooth)"
-            break
+            dp, cut = keep_positive(p, dp, positive)
+            trial = trial_fit(p + dp, fit)
+            J_trial = objective(trial) if trial is not None else np.inf
+            if not np.isfinite(J_trial):
+                reason = "stopped: the objective is not finite after the step"
+                break
+            note = _join(c.note, "step shortened to stay positive" if cut else "")
+        else:
+            trial, dp, J_trial, note, mu_used = _damped_step(
+                fit, p, g, H, mu, J, objective, trial_fit, positive, acceleration, c.note)
+            if trial is None:
+                history.append(IterationRecord(it, p.copy(), J, 0.0, None, mu_used,
+                                               "no damped step decreases J"))
+                newton = newton_sigma(g, H)
+                if tiny_gradient(g, H):
+                    converged = True
+                    reason = "converged: the gradient vanishes (no damped step decreases J)"
+                elif newton < STALL_SIGMA:
+                    converged = True
+                    reason = (f"converged: no damped step decreases J, and the Newton step is "
+                              f"{newton:.1e} posterior sigma (J is flat to its rounding or "
+                              "noise here)")
+                else:
+                    reason = ("stopped: no damped step decreases J although the gradient is "
+                              "not small (the objective may be non-smooth here)")
+                break
+            mu = max(mu_used / 10.0, 1e-12)
         step = float(np.max(np.abs(dp) / np.maximum(np.abs(p), scale)))
         if on_accept is not None:
-            extra = on_accept(it, fit, trial)
-            if extra:
-                note = f"{note}; {extra}" if note else extra
+            note = _join(note, on_accept(it, fit, trial))
         p, fit, J = p + dp, trial, J_trial
-        jacobian(fit)
-        rec = IterationRecord(it, p.copy(), J, step, None, mu, note)
+        complete = jacobian(fit)
+        if complete is not None:
+            fit = complete
+            J = objective(fit)
+        rec = IterationRecord(it, p.copy(), J, step, c.beta, mu, note)
         history.append(rec)
         if callback is not None:
             callback(rec)
         if not np.all(np.isfinite(p)):
             reason = "stopped: parameters became non-finite"
             break
-        if step < tol:
+        if after_step is not None:
+            changed = after_step(step, fit)
+            if changed is not None:
+                fit, extra = changed
+                J = objective(fit)
+                history[-1] = IterationRecord(it, p.copy(), J, step, c.beta, mu,
+                                              _join(note, extra))
+        if step < tol and (mu_used is None or mu_used < STALL_DAMPING or tiny_gradient(g, H)):
+            # a tiny step taken under heavy damping is a stall, not convergence
             converged, reason = True, f"converged: relative step {step:.2e} < tol {tol:.1e}"
             break
         sigma_step = float(np.sqrt(max(dp @ (H @ dp), 0.0)))
@@ -221,6 +296,74 @@ def levenberg_marquardt(
                                        f"< {sigma_tol:.0e}")
             break
     return OptimizerResult(fit, p, J, converged, reason, it, history)
+
+
+def _join(note: str, extra: str) -> str:
+    return f"{note}; {extra}" if note and extra else (note or extra)
+
+
+def _sufficient(J: float, J_trial: float, g: np.ndarray, H: np.ndarray, dp: np.ndarray,
+                invisible: bool) -> bool:
+    """Whether J falls by :data:`SUFFICIENT_DECREASE` of the predicted decrease.
+
+    Where the whole decrease left, the Newton decrement gᵀH⁻¹g, is below J's
+    rounding (``invisible``), J cannot tell steps apart: a step that does not
+    raise J is accepted, so that the iteration refines the estimate to ``tol``
+    instead of stopping at √ε.
+    """
+    if invisible:
+        return J_trial <= J
+    predicted = -2.0 * float(g @ dp + 0.5 * dp @ (H @ dp))
+    return predicted > 0 and J - J_trial >= SUFFICIENT_DECREASE * predicted
+
+
+def _damped_step(fit, p, g, H, mu, J, objective, trial_fit, positive, acceleration,
+                 base_note):
+    """One accepted Levenberg–Marquardt step from ``p``, raising μ until J falls enough.
+
+    Returns
+    -------
+    trial : fit or None
+        The fit at the accepted point (``None``: no step in 30 dampings).
+    dp : ndarray, shape (n_p,)
+    J_trial : float
+    note : str
+    mu : float
+        The damping of the accepted step (the last one tried when none was).
+    """
+    dH = np.maximum(np.diag(H), 1e-300)
+    dp = np.zeros_like(p)
+    try:
+        invisible = float(g @ np.linalg.solve(H, g)) < ROUNDING * abs(J)
+    except np.linalg.LinAlgError:
+        invisible = False
+    for _ in range(30):
+        try:
+            v = -np.linalg.solve(H + mu * np.diag(dH), g)
+        except np.linalg.LinAlgError:
+            mu = max(mu * 10, 1e-8)
+            continue
+        # the plain step first; where it raises J, the same step with its geodesic
+        # acceleration before more damping
+        candidates = [v]
+        if acceleration and v @ (H @ v) > ACCEL_MIN_SIGMA**2:
+            candidates.append(None)
+        note = base_note
+        for dp in candidates:
+            if dp is None:
+                dp = _accelerated(v, p, fit.residual, fit.jac, H + mu * np.diag(dH), dH, fit,
+                                  trial_fit)
+                if dp is None:
+                    break
+                note = _join(base_note, "geodesic acceleration")
+            dp, cut = keep_positive(p, dp, positive)
+            trial = trial_fit(p + dp, fit)
+            J_trial = objective(trial) if trial is not None else np.inf
+            if np.isfinite(J_trial) and _sufficient(J, J_trial, g, H, dp, invisible):
+                return trial, dp, J_trial, _join(
+                    note, "step shortened to stay positive" if cut else ""), mu
+        mu = max(mu * 10.0, 1e-8)
+    return None, dp, np.inf, "", mu
 
 
 def _accelerated(v: np.ndarray, p: np.ndarray, r: np.ndarray, Jr: np.ndarray,
@@ -257,6 +400,14 @@ def inverse_or_nan(H: np.ndarray) -> np.ndarray:
         inv = np.linalg.inv(H)
         return 0.5 * (inv + inv.T)
     return np.full_like(H, np.nan)
+
+
+def newton_sigma(g: np.ndarray, H: np.ndarray) -> float:
+    """Length of the Newton step −H⁻¹g in posterior σ, √(gᵀH⁻¹g) (inf if H is singular)."""
+    try:
+        return float(np.sqrt(max(float(g @ np.linalg.solve(H, g)), 0.0)))
+    except np.linalg.LinAlgError:
+        return np.inf
 
 
 def tiny_gradient(g: np.ndarray, H: np.ndarray) -> bool:

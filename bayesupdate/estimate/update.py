@@ -19,7 +19,9 @@ Methods (see :meth:`bayesupdate.kernel.residual.KernelEvaluation.hessian`):
     and each back-off is recorded in the history.
 ``gauss-newton``
     The exact variable-projection Jacobian, JᵀJ (positive semidefinite), with
-    Levenberg–Marquardt damping and an acceptance test on J (the default).
+    Levenberg–Marquardt damping and the sufficient-decrease test on J of
+    :func:`bayesupdate.estimate.optimizer.levenberg_marquardt`, the loop every
+    estimator shares (``basic`` and ``consistent`` take its undamped steps).
     Where the exact Newton curvature Ḡ(β = 1) is positive definite it is used
     instead (``hybrid=True``): on noisy data the residual does not vanish at
     the solution and plain Gauss–Newton converges only linearly.
@@ -31,17 +33,18 @@ zero.  Convergence is declared when the relative parameter step is below
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation, ResidualProblem
 from ..testdata.modes import TestModes
+from .optimizer import Curvature, levenberg_marquardt
 from .optimizer import inverse_or_nan as _inverse_or_nan
 from .optimizer import is_pd as _is_pd
-from .optimizer import keep_positive as _keep_positive
-from .optimizer import tiny_gradient as _tiny_gradient
 from .results import (
     GoodnessOfFit,
     IterationRecord,
@@ -51,8 +54,8 @@ from .results import (
     prior_precision,
 )
 
-__all__ = ["METHODS", "RESIDUAL_METHODS", "GoodnessOfFit", "IterationRecord", "UpdateResult",
-           "update", "prior_precision", "fix_parameters", "goodness_of_fit"]
+__all__ = ["METHODS", "RESIDUAL_METHODS", "GoodnessOfFit", "IterationRecord", "UpdateOptions",
+           "UpdateResult", "update", "prior_precision", "fix_parameters", "goodness_of_fit"]
 
 #: The paper's estimators on the dynamic residual (Table 1 and its Gauss–Newton variant).
 RESIDUAL_METHODS = ("basic", "consistent", "gauss-newton")
@@ -60,25 +63,83 @@ RESIDUAL_METHODS = ("basic", "consistent", "gauss-newton")
 METHODS = ("constrained", *RESIDUAL_METHODS, "eigensensitivity")
 
 
+@dataclass(frozen=True)
+class UpdateOptions:
+    """How :func:`update` runs; each field is also a keyword of :func:`update`.
+
+    Attributes
+    ----------
+    method : {"constrained", "basic", "consistent", "gauss-newton", "eigensensitivity"}
+        ``constrained`` (the default): latent test modes with the dynamic
+        residual held as a constraint (:mod:`bayesupdate.estimate.constrained`, DESIGN
+        §4c), consistent when few DOFs are measured.  ``basic``,
+        ``consistent`` and ``gauss-newton`` minimize the paper's dynamic
+        residual (module docstring); ``eigensensitivity`` is the classical
+        peer (:mod:`bayesupdate.estimate.eigensens`).  ``beta``, ``weighting``,
+        ``backend``, ``q_freeze`` and ``hybrid`` apply to the residual methods
+        only.
+    max_iter : int
+    tol : float
+        Convergence threshold on the relative parameter step.
+    beta : float
+        β of Eq. 35 for ``consistent``.
+    weighting : str
+        W of Eq. 32 (:data:`bayesupdate.kernel.weighting.WEIGHTINGS`).
+    backend : {"auto", "dense", "sparse"}
+        The residual kernel's projector (:class:`~bayesupdate.kernel.residual.ResidualProblem`).
+    q_freeze : float
+        Once a relative step is below this, the residual variances Q_i are
+        held at their current values (recomputing them at every pass can make
+        the iteration cycle between two points); the estimate is then the
+        minimum of J for those Q_i, and Eq. 36 is evaluated with them.
+    hybrid : bool
+        ``gauss-newton``: the exact Newton curvature where it is positive definite.
+    keep_evaluation : bool
+        Keep the final kernel evaluation in the result.
+    correlate : bool
+        Also solve the model's modes at the initial parameters and at the
+        estimate and pair them with the test modes (Tables 4 and 6).
+    fit_test : bool
+        Also test the goodness of fit of the modal data at the estimate
+        (:func:`bayesupdate.estimate.constrained.modal_fit_test`; residual methods:
+        the latent modes are solved once there).  Skipped for perfect data.
+    """
+
+    method: str = "constrained"
+    max_iter: int = 200
+    tol: float = 1e-8
+    beta: float = 0.95
+    weighting: str = "flexibility"
+    backend: str = "auto"
+    q_freeze: float = 1e-3
+    hybrid: bool = True
+    keep_evaluation: bool = True
+    correlate: bool = False
+    fit_test: bool = True
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; use one of {', '.join(METHODS)}")
+
+    def with_changes(self, changes: dict[str, Any]) -> UpdateOptions:
+        """These options with some fields changed (an unknown name is a TypeError)."""
+        unknown = sorted(set(changes) - {f.name for f in fields(self)})
+        if unknown:
+            raise TypeError(f"update() got unexpected keyword arguments {unknown}; its options "
+                            f"are {[f.name for f in fields(self)]}")
+        return replace(self, **changes) if changes else self
+
+
 def update(
     model: ParametricModel,
     test: TestModes,
+    options: UpdateOptions | None = None,
     *,
-    method: str = "constrained",
-    beta: float = 0.95,
-    weighting: str = "flexibility",
-    max_iter: int = 200,
-    tol: float = 1e-8,
     fixed: Sequence[str] | dict | None = None,
     start: np.ndarray | None = None,
     problem: ResidualProblem | None = None,
-    backend: str = "auto",
-    keep_evaluation: bool = True,
-    q_freeze: float = 1e-3,
-    hybrid: bool = True,
-    correlate: bool = False,
-    callback=None,
-    fit_test: bool = True,
+    callback: Callable[[IterationRecord], None] | None = None,
+    **changes: Any,
 ) -> UpdateResult:
     """Update the parameters of ``model`` to the test modes ``test``.
 
@@ -89,54 +150,29 @@ def update(
         point; their ``prior_cov`` gives Q_p (diagonal, Appendix).
     test : TestModes
         Frequencies, shapes at the measured DOFs and the noise model (A1/A2).
-    method : {"constrained", "basic", "consistent", "gauss-newton", "eigensensitivity"}
-        ``constrained`` (the default): latent test modes with the dynamic
-        residual held as a constraint (:mod:`bayesupdate.estimate.constrained`, DESIGN
-        §4c), consistent when few DOFs are measured.  ``basic``,
-        ``consistent`` and ``gauss-newton`` minimize the paper's dynamic
-        residual (module docstring); ``eigensensitivity`` is the classical
-        peer (:mod:`bayesupdate.estimate.eigensens`).  ``beta``, ``weighting``,
-        ``problem``, ``backend``, ``q_freeze`` and ``hybrid`` apply to the
-        residual methods only.
-    beta : float
-        β of Eq. 35 for ``consistent``.
-    weighting : str
-        W of Eq. 32 (:data:`bayesupdate.kernel.weighting.WEIGHTINGS`).
-    max_iter : int
-    tol : float
-        Convergence threshold on the relative parameter step.
+    options : UpdateOptions, optional
+        The estimator and its settings (default :class:`UpdateOptions`()).
     fixed : sequence of str or dict, optional
         Parameters held at their initial values (or at the given values).
     start : ndarray, optional
         Starting point (default p₀).
     problem : ResidualProblem, optional
         A prepared kernel (reused across calls, e.g. in Monte Carlo runs), on
-        the model's free parameters: with ``fixed``, built on
-        ``fix_parameters(model, fixed)`` and passed with ``fixed=None``.
-    backend : {"auto", "dense", "sparse"}
-    keep_evaluation : bool
-        Keep the final kernel evaluation in the result.
-    q_freeze : float
-        Once a relative step is below this, the residual variances Q_i are
-        held at their current values (recomputing them at every pass can make
-        the iteration cycle between two points); the estimate is then the
-        minimum of J for those Q_i, and Eq. 36 is evaluated with them.
-    correlate : bool
-        Also solve the model's modes at the initial parameters and at the
-        estimate and pair them with the test modes (Tables 4 and 6).
+        the model's free parameters (residual methods; not with ``fixed``:
+        build it on ``fix_parameters(model, fixed)``).
     callback : callable, optional
         Called with every :class:`IterationRecord`.
-    fit_test : bool
-        Also test the goodness of fit of the modal data at the estimate
-        (:func:`bayesupdate.estimate.constrained.modal_fit_test`; residual methods:
-        the latent modes are solved once there).  Skipped for perfect data.
+    **changes
+        Fields of :class:`UpdateOptions` to change (``method="gauss-newton"``,
+        ``weighting="identity"``, ...).
 
     Returns
     -------
     UpdateResult
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    opts = (options or UpdateOptions()).with_changes(changes)
+    method, beta, max_iter, tol = opts.method, opts.beta, opts.max_iter, opts.tol
+    keep_evaluation, correlate = opts.keep_evaluation, opts.correlate
     if method in ("constrained", "eigensensitivity"):
         return _modal_update(model, test, method, max_iter=max_iter, tol=tol, fixed=fixed,
                              start=start, keep_evaluation=keep_evaluation,
@@ -148,17 +184,12 @@ def update(
                              "fixed), or no problem")
         model = fix_parameters(model, fixed, start)
     if problem is None:
-        problem = ResidualProblem(model, test, weighting=weighting, backend=backend)
+        problem = ResidualProblem(model, test, weighting=opts.weighting, backend=opts.backend)
     prec, prior_std = prior_precision(model)
     p0 = model.initial
     positive = np.array([q.positive for q in model.parameters])
-    scale = np.maximum(np.abs(p0), 1e-12)
-
-    def objective(ev: KernelEvaluation) -> float:
-        dp = ev.p - p0
-        return ev.misfit + float(dp @ (prec * dp))
-
     p = p0.copy() if start is None else model.check_p(start).copy()
+    perfect = problem.test.perfect
     # Q_i (Eq. 34) depends on p; recomputing it at every pass (Sec. IV) can make the
     # iteration cycle.  Once the relative step falls below q_freeze it is held fixed.
     q_frozen: list[np.ndarray] | None = None
@@ -166,114 +197,50 @@ def update(
     def evaluate(pp, jacobian=True, q=None):
         return problem.evaluate(pp, jacobian=jacobian, q_fixed=q if q is not None else q_frozen)
 
-    ev = evaluate(p)
-    J = objective(ev)
-    history: list[IterationRecord] = []
-    mu = 1e-4 if method == "gauss-newton" else None
-    mu_used = mu
-    converged = False
-    reason = f"reached the iteration limit ({max_iter}) before the step fell below tol"
-    it = 0
-    for it in range(1, max_iter + 1):
-        g = ev.gradient + prec * (p - p0)
-        note = ""
-        beta_used = None
+    def curvature(ev: KernelEvaluation) -> Curvature:
+        g = ev.gradient + prec * (ev.p - p0)
         if method == "basic":
-            H = ev.hessian("basic") + np.diag(prec)
-        elif method == "consistent":
-            beta_used = float(beta)
-            H = ev.hessian("consistent", beta_used) + np.diag(prec)
-            while not _is_pd(H) and beta_used > 1e-3:
-                beta_used *= 0.5
-                H = ev.hessian("consistent", beta_used) + np.diag(prec)
-                note = f"curvature not positive definite: beta backed off to {beta_used:.4g}"
-            if not _is_pd(H):
-                beta_used = 0.0
-                H = ev.hessian("basic") + np.diag(prec)
-                note = "curvature not positive definite: fell back to beta = 0"
-        else:
-            H = ev.hessian("gauss-newton") + np.diag(prec)
-            if hybrid:
-                # the exact (Newton) curvature, when positive definite, converges
-                # quadratically on noisy data where Gauss-Newton is only linear
-                H_newton = ev.hessian("consistent", 1.0) + np.diag(prec)
-                if _is_pd(H_newton):
-                    H = H_newton
-                    note = "Newton curvature"
+            return Curvature(g, ev.hessian("basic") + np.diag(prec))
+        if method == "consistent":
+            return _consistent_curvature(ev, g, prec, float(beta))
+        H = ev.hessian("gauss-newton") + np.diag(prec)
+        if opts.hybrid:
+            # the exact (Newton) curvature, when positive definite, converges
+            # quadratically on noisy data where Gauss-Newton is only linear
+            H_newton = ev.hessian("consistent", 1.0) + np.diag(prec)
+            if _is_pd(H_newton):
+                return Curvature(g, H_newton, "Newton curvature")
+        return Curvature(g, H)
 
-        if method == "gauss-newton":
-            # Levenberg-Marquardt on J with Q_i held at the current point (the paper
-            # recomputes Q_i once per pass, Sec. IV): accept a step when the actual
-            # decrease is a fair fraction of the one the quadratic model predicts.
-            q_now = None if problem.test.perfect else [m.q for m in ev.modes]
-            accepted = False
-            dH = np.maximum(np.diag(H), 1e-300)
-            mu_used = mu
-            for _ in range(30):
-                try:
-                    dp = -np.linalg.solve(H + mu * np.diag(dH), g)
-                except np.linalg.LinAlgError:
-                    mu = max(mu * 10, 1e-8)
-                    continue
-                dp, cut = _keep_positive(p, dp, positive)
-                trial = evaluate(p + dp, jacobian=False, q=q_now)
-                J_trial = objective(trial)
-                predicted = -2.0 * float(g @ dp + 0.5 * dp @ (H @ dp))
-                actual = J - J_trial
-                if np.isfinite(J_trial) and predicted > 0 and actual >= 1e-4 * predicted:
-                    accepted, mu_used = True, mu
-                    if cut:
-                        note = (note + "; " if note else "") + "step shortened to stay positive"
-                    mu = max(mu / 10.0, 1e-12)
-                    break
-                mu = max(mu * 10.0, 1e-8)
-            if not accepted:
-                history.append(IterationRecord(it, p.copy(), J, 0.0, None, mu,
-                                               "no damped step decreases J"))
-                if _tiny_gradient(g, H):
-                    converged = True
-                    reason = "converged: the gradient vanishes (no step decreases J)"
-                else:
-                    reason = ("stopped: no damped step decreases J although the gradient is not "
-                              "small (the objective may be non-smooth here)")
-                break
-            trial = evaluate(p + dp)  # the Jacobian and Q_i at the accepted point
-            J_trial = objective(trial)
-        else:
-            try:
-                dp = -np.linalg.solve(H, g)
-            except np.linalg.LinAlgError:
-                reason = "stopped: the curvature matrix is singular"
-                break
-            dp, cut = _keep_positive(p, dp, positive)
-            if cut:
-                note = (note + "; " if note else "") + "step shortened to stay positive"
-            trial = evaluate(p + dp)
-            J_trial = objective(trial)
-            if not np.isfinite(J_trial):
-                reason = "stopped: the objective is not finite after the step"
-                break
-        step = float(np.max(np.abs(dp) / np.maximum(np.abs(p), scale)))
-        p, ev, J = p + dp, trial, J_trial
-        rec = IterationRecord(it, p.copy(), J, step, beta_used,
-                              mu if method == "gauss-newton" else None, note)
-        history.append(rec)
-        if callback is not None:
-            callback(rec)
-        if not np.all(np.isfinite(p)):
-            reason = "stopped: parameters became non-finite"
-            break
-        if q_frozen is None and not problem.test.perfect and step < q_freeze:
-            q_frozen = [m.q for m in ev.modes]
-            ev = evaluate(p)
-            J = objective(ev)
-            rec = IterationRecord(it, p.copy(), J, step, beta_used, rec.damping,
-                                  (note + "; " if note else "") + "Q_i frozen from here on")
-            history[-1] = rec
-        if step < tol and (method != "gauss-newton" or mu_used < 1.0 or _tiny_gradient(g, H)):
-            # a tiny step taken under heavy damping is a stall, not convergence
-            converged, reason = True, f"converged: relative step {step:.2e} < tol {tol:.1e}"
-            break
+    damped = method == "gauss-newton"
+    if damped:
+        # Levenberg-Marquardt on J with Q_i held at the current point (the paper
+        # recomputes Q_i once per pass, Sec. IV) for the trial steps
+        def trial_fit(pp, base):
+            return evaluate(pp, jacobian=False, q=None if perfect else [m.q for m in base.modes])
+
+        def complete(ev):  # the Jacobian and Q_i at the accepted point
+            return evaluate(ev.p)
+    else:
+        def trial_fit(pp, base):
+            return evaluate(pp)
+
+        def complete(ev):
+            return None
+
+    def freeze(step: float, ev: KernelEvaluation):
+        nonlocal q_frozen
+        if q_frozen is not None or perfect or step >= opts.q_freeze:
+            return None
+        q_frozen = [m.q for m in ev.modes]
+        return evaluate(ev.p), "Q_i frozen from here on"
+
+    opt = levenberg_marquardt(evaluate(p), trial_fit, complete, precision=prec, p0=p0,
+                              positive=positive, max_iter=max_iter, tol=tol,
+                              callback=callback, curvature=curvature, damped=damped,
+                              after_step=freeze)
+    ev, p, J, it = opt.fit, opt.p, opt.objective, opt.iterations
+    converged, reason, history = opt.converged, opt.reason, opt.history
 
     H_newton = ev.hessian("consistent", 1.0) + np.diag(prec)
     H_gn = ev.hessian("gauss-newton") + np.diag(prec)
@@ -288,7 +255,7 @@ def update(
         before = correlate_modes(model, p0, test)
         after = correlate_modes(model, p, test)
     gof = None
-    if fit_test and not test.perfect:
+    if opts.fit_test and not test.perfect:
         from .constrained import modal_fit_test
 
         gof = modal_fit_test(model, test, p)
@@ -302,6 +269,22 @@ def update(
         residual_norms=np.array([np.linalg.norm(m.r) for m in ev.modes]),
         evaluation=ev if keep_evaluation else None, covariance_note=note,
     )
+
+
+def _consistent_curvature(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray,
+                          beta: float) -> Curvature:
+    """Ḡ = Σ (B̂ᵀB̂ − β cᵀd) + Q_p⁻¹ (Eqs. 28, 35), β halved until Ḡ is positive definite."""
+    beta_used = beta
+    H = ev.hessian("consistent", beta_used) + np.diag(prec)
+    note = ""
+    while not _is_pd(H) and beta_used > 1e-3:
+        beta_used *= 0.5
+        H = ev.hessian("consistent", beta_used) + np.diag(prec)
+        note = f"curvature not positive definite: beta backed off to {beta_used:.4g}"
+    if not _is_pd(H):
+        return Curvature(g, ev.hessian("basic") + np.diag(prec),
+                         "curvature not positive definite: fell back to beta = 0", 0.0)
+    return Curvature(g, H, note, beta_used)
 
 
 def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_evaluation,

@@ -44,13 +44,13 @@ import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
 from ..errors import InputError
 from ..estimate.calibrated import sandwich_covariance
-from ..estimate.update import RESIDUAL_METHODS, update
+from ..estimate.update import RESIDUAL_METHODS, UpdateOptions, update
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
 from ..testdata.synthetic import simulate
@@ -77,7 +77,6 @@ __all__ = [
 ]
 
 #: Options of :func:`update` that the Monte Carlo manages itself.
-_MANAGED = ("problem", "keep_evaluation", "callback", "fixed")
 #: Seconds to wait for a Dask scheduler given by its address.
 DASK_CONNECT_TIMEOUT = 30
 #: Environment variables that set the thread count of the usual BLAS libraries.
@@ -94,7 +93,7 @@ class _Chunk:
     n_modes: int
     sigma_omega: float | None
     expected_mac: float | None
-    update_options: dict
+    update_options: UpdateOptions
     calibrated_options: dict | None
     indices: tuple
     seeds: tuple
@@ -105,6 +104,20 @@ def _nan_outcome(index: int, n_p: int, reason: str) -> ReplicateOutcome:
     return ReplicateOutcome(index, np.full(n_p, np.nan), {f: nan for f in FORMS}, False, reason)
 
 
+def _update_options(given: UpdateOptions | dict | None) -> UpdateOptions:
+    """The estimator's options of a Monte Carlo run, a dict of fields checked by name."""
+    if isinstance(given, UpdateOptions):
+        return given
+    try:
+        return UpdateOptions().with_changes(dict(given or {}))
+    except TypeError:
+        bad = sorted(set(given) - {f.name for f in fields(UpdateOptions)})
+        raise InputError(f"update_options may not set {bad}: they are not options of update() "
+                         "(fix parameters on the model with model.fixed(...))") from None
+    except ValueError as exc:  # an unknown method
+        raise InputError(f"update_options: {exc}") from None
+
+
 def _run_chunk(chunk: _Chunk) -> list[ReplicateOutcome]:
     """Run the replicates of ``chunk`` (a picklable top-level function for executors).
 
@@ -113,11 +126,11 @@ def _run_chunk(chunk: _Chunk) -> list[ReplicateOutcome]:
     """
     model, n_p = chunk.model, chunk.model.n_params
     base: ResidualProblem | None = None
-    weighting = chunk.update_options.get("weighting", "flexibility")
+    opts = chunk.update_options
     # the paper's residual methods share one weighting operator and have a sandwich form;
     # the modal-data methods (the default constrained one) are maximum likelihood, whose
     # Laplace covariance is already the calibrated one under the data model
-    residual = chunk.update_options.get("method", "constrained") in RESIDUAL_METHODS
+    residual = opts.method in RESIDUAL_METHODS
     out = []
     for index, seed in zip(chunk.indices, chunk.seeds):
         problem = None
@@ -127,14 +140,14 @@ def _run_chunk(chunk: _Chunk) -> list[ReplicateOutcome]:
                             rng=np.random.default_rng(seed))[0]
             if residual:
                 if base is None:
-                    base = ResidualProblem(model, test, weighting=weighting,
-                                           backend=chunk.update_options.get("backend", "auto"))
+                    base = ResidualProblem(model, test, weighting=opts.weighting,
+                                           backend=opts.backend)
                     base.weight(model.initial)
                 problem = base.with_test(test)
-                res = update(model, test, problem=problem, keep_evaluation=False,
-                             fit_test=False, **chunk.update_options)
+                res = update(model, test, opts, problem=problem, keep_evaluation=False,
+                             fit_test=False)
             else:
-                res = update(model, test, keep_evaluation=False, **chunk.update_options)
+                res = update(model, test, opts, keep_evaluation=False)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             out.append(_nan_outcome(index, n_p, f"error: {exc}"))
             continue
@@ -145,7 +158,7 @@ def _run_chunk(chunk: _Chunk) -> list[ReplicateOutcome]:
                 and np.all(np.isfinite(res.estimate))):
             try:
                 cov["calibrated"] = sandwich_covariance(
-                    model, test, res.estimate, weighting=weighting, problem=problem,
+                    model, test, res.estimate, weighting=opts.weighting, problem=problem,
                     **chunk.calibrated_options)
             except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
                 reason += f"; calibrated covariance failed: {exc}"
@@ -270,7 +283,7 @@ def run_montecarlo(
     sigma_omega: float | None,
     expected_mac: float | None,
     seed: int,
-    update_options: dict | None = None,
+    update_options: UpdateOptions | dict | None = None,
     calibrated_options: dict | None = None,
     calibrated: bool = True,
     executor=None,
@@ -299,9 +312,10 @@ def run_montecarlo(
         Shape noise as E[MAC] (Eq. A2).
     seed : int
         Root seed; replicate r uses ``SeedSequence(seed).spawn(N)[r]``.
-    update_options : dict, optional
-        Keyword arguments of :func:`bayesupdate.estimate.update.update` (``method``,
-        ``weighting``, ``tol``, ...; not ``problem``, ``fixed``, ``callback``).
+    update_options : UpdateOptions or dict, optional
+        The estimator's options (:class:`~bayesupdate.estimate.update.UpdateOptions`,
+        or a dict of its fields: ``method``, ``weighting``, ``tol``, ...); the
+        Monte Carlo keeps no evaluation.  Fix parameters on the model instead.
     calibrated_options : dict, optional
         Keyword arguments of :func:`bayesupdate.estimate.calibrated.sandwich_covariance`
         (``h``, ``hold_q``, ``curvature``, ``prior_term``); ``{}`` by default.
@@ -329,11 +343,7 @@ def run_montecarlo(
     n = int(replicates)
     if n < 2:
         raise InputError("replicates must be at least 2 (a spread needs two estimates)")
-    opts = dict(update_options or {})
-    bad = [k for k in _MANAGED if k in opts]
-    if bad:
-        raise InputError(f"update_options may not set {bad}: the Monte Carlo manages them "
-                         "(fix parameters on the model with model.fixed(...))")
+    opts = _update_options(update_options)
     cal_opts = {} if calibrated_options is None else dict(calibrated_options)
     seeds = replicate_seeds(seed, n)
 
@@ -392,8 +402,7 @@ def run_montecarlo(
         "model": model.name, "truth": {k: float(v) for k, v in zip(model.names, truth)},
         "measured_dofs": [int(d) for d in dofs], "n_modes": int(n_modes),
         "sigma_omega": sigma_omega, "expected_mac": expected_mac, "seed": int(seed),
-        "update_options": {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                           for k, v in opts.items()},
+        "update_options": asdict(opts),
         "calibrated_options": cal_opts if calibrated else None,
     }
     return MonteCarloResult(
