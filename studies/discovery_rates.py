@@ -44,7 +44,9 @@ cards — never built by the effect library:
 The size is a parameter of the truth deck (PBUSH K, CELAS2 K, CONM2 M, MAT1
 E, MAT1 E and RHO), drawn per trial so that the largest change of the test
 modes' frequencies (truth against the updating model at nominal, modes paired
-by MAC) is s ~ U[1 %, 3 %] (bisection in log size): the detectable range of
+by MAC) is s ~ U[1 %, 3 %] (bisection in log size; a spring's or mass's
+effect rises and then falls as the mode it changes leaves the band, so the
+smallest such size): the detectable range of
 the LADDER study (8–23 σ_ω of a 40 Hz mode).  The joint's fixity
 γ = k/(k + k_ref) (k_ref = the member's own end stiffness in that direction)
 is kept in [0.05, 0.95], a loss and a missing member's share in
@@ -336,6 +338,23 @@ def _effect(truth, size, st, f0, phi0) -> float:
     return out
 
 
+def _first_crossing(fun, lo: float, hi: float, target: float, points: int = 10) -> float | None:
+    """The smallest size in [lo, hi] with fun(size) = target, fun rising from lo.
+
+    A support spring's or a mass's effect rises with its size and then falls: a
+    stiff enough spring pushes the mode it stiffens out of the band, and the
+    modes left change less.  A log grid of ``points`` sizes brackets the first
+    crossing, and bisection finds it.
+    """
+    grid = np.geomspace(lo, hi, points)
+    below = lo
+    for size in grid[1:]:
+        if fun(size) >= target:
+            return _bisect(fun, below, float(size), target, increasing=True)
+        below = float(size)
+    return None
+
+
 def _bisect(fun, lo: float, hi: float, target: float, increasing: bool) -> float | None:
     """Size in [lo, hi] with fun(size) = target (monotone), None if out of reach."""
     f_lo, f_hi = fun(lo), fun(hi)
@@ -428,9 +447,9 @@ def draw_hidden(kind: str, st: Structure, rng: np.random.Generator, workdir: Pat
             lo, hi = FIXITY[0] / (1 - FIXITY[0]), FIXITY[1] / (1 - FIXITY[1])
             size = _bisect(effect, lo, hi, target, increasing=False)
         elif kind == "support_spring":
-            size = _bisect(effect, 1e-2, 1e7, target, increasing=True)
+            size = _first_crossing(effect, 1e-2, 1e7, target)
         elif kind == "added_mass":
-            size = _bisect(effect, 1e-2, 1e3, target, increasing=True)
+            size = _first_crossing(effect, 1e-2, 1e3, target)
         elif kind == "stiffness_loss":
             size = _bisect(effect, 0.02, 0.98, target, increasing=False)
         else:  # the missing member's share of the section (E and RHO scaled together)
