@@ -425,6 +425,10 @@ class Candidate:
         vals = [self.zero + base * f for f in (0.3, 1.0, 3.0)]
         if self.share_unit is not None:
             vals += [self.share_unit * k for k in (0.01, 0.1, 1.0)]
+        else:
+            # and across the prior: a strongly non-linear effect (a missing member at a
+            # quarter of a full one) has a first-order step far below its value
+            vals += [self.zero + self.prior_std * k for k in (0.1, 0.3, 1.0)]
         if lift is not None and np.isfinite(lift) and lift > 0:
             # a lifted rigid-body mode must land within a few σ of its test frequency:
             # a fine grid about the first-order value (steps of 7 %)
