@@ -48,7 +48,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from bayesupdate.cli.sample import _final_stage, _start_method  # noqa: E402
+from bayesupdate.cli.sample import _start_method, final_stage  # noqa: E402
 from bayesupdate.io.casefile import load_case_any  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
 from bayesupdate.sampling.laplace import laplace_approximation  # noqa: E402
@@ -68,7 +68,7 @@ def setup(case=CASE, likelihood: str = "residual"):
     spec = load_case_any(case)
     spec = spec.with_solver(method=_start_method(spec, likelihood))
     t0 = time.process_time()  # the staged updates, then the last stage's
-    model, test, note, held, run_update = _final_stage(spec)
+    model, test, note, held, run_update = final_stage(spec)
     problem = ResidualProblem(model, test, weighting=spec.stages[-1].solver.weighting)
     res = run_update(problem)
     t_update = time.process_time() - t0

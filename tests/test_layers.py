@@ -120,3 +120,29 @@ def test_cycle_finder_finds_a_cycle():
 def test_no_import_cycles():
     cycles = _cycles(import_graph())
     assert not cycles, "import cycles: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def private_imports() -> list[str]:
+    """``from .x import _name`` anywhere in the package: a module reading another's privates."""
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and (
+                    node.level > 0 or (node.module or "").startswith("bayesupdate")):
+                found += [f"{path.relative_to(PACKAGE.parent)}:{node.lineno} {a.name}"
+                          for a in node.names
+                          if a.name.startswith("_") and not a.name.startswith("__")]
+    return found
+
+
+def test_no_module_imports_another_modules_private_names():
+    """The import twin of ruff's SLF001 (which sees attributes only)."""
+    assert private_imports() == []
+
+
+def test_private_import_finder_finds_one(tmp_path, monkeypatch):
+    pkg = tmp_path / "bayesupdate"
+    pkg.mkdir()
+    (pkg / "a.py").write_text("from .b import _hidden\nfrom .b import visible as _alias\n")
+    monkeypatch.setitem(globals(), "PACKAGE", pkg)
+    assert private_imports() == ["bayesupdate/a.py:1 _hidden"]

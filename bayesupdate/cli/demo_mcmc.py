@@ -102,10 +102,10 @@ def run_ladder_mcmc(spec, paper_results, *, seed: int = 1, min_ess: float = 1000
     from ..sampling.laplace import laplace_approximation
     from ..sampling.likelihood import LogPosterior
     from ..sampling.sample import sample
-    from .sample import _final_stage
+    from .sample import final_stage
 
     c0 = time.process_time()
-    model, test, _, held, run_update = _final_stage(spec.with_solver(method="constrained"))
+    model, test, _, held, run_update = final_stage(spec.with_solver(method="constrained"))
     problem = ResidualProblem(model, test, weighting=spec.stages[-1].solver.weighting)
     res = run_update(problem)
     mean, cov, _, _ = laplace_approximation(res)

@@ -225,7 +225,7 @@ def _write_json_atomic(path: Path, doc: dict) -> None:
     os.replace(tmp, path)
 
 
-def _final_stage(spec):
+def final_stage(spec):
     """The model and test of the density sampled: the case's last stage, full model.
 
     Returns ``(model, test, note, held, run_update)``: the stage's free
@@ -304,7 +304,7 @@ def cmd_sample(args) -> int:
         kind, options = _density_options(args, kind)
     q, logdet_q = options.get("q"), bool(options.get("logdet_q", False))
     spec = spec.with_solver(method=_start_method(spec, kind))
-    model, test, stage_note, held, run_update = _final_stage(spec)
+    model, test, stage_note, held, run_update = final_stage(spec)
     n_p = model.n_params
     if args.walkers is None:
         args.walkers = max(2 * n_p, 12)

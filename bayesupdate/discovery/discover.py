@@ -100,7 +100,7 @@ from .evidence import (
     modal_state,
 )
 from .findings import DiscoveryResult, Pruned, Step, format_report
-from .gap import Gap, _fl, gap_summary
+from .gap import Gap, finite_or_none, gap_summary
 from .hide import parse_hide
 from .localize import Localization, localize
 from .scoring import CandidateScore, score_candidates
@@ -383,7 +383,8 @@ def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_step
         verdict["unmatched_modes"] = [{"mode": i, "what": w} for i, w in gaps[-1].unmatched]
         best = next((r for r in last_ranking if r.qualified), None)
         verdict["best_candidate"] = None if best is None else {
-            "parameter": best.candidate.name, "log_evidence_gain": _fl(best.log_evidence_gain)}
+            "parameter": best.candidate.name,
+            "log_evidence_gain": finite_or_none(best.log_evidence_gain)}
         verdict["message"] = (
             "the model still disagrees with the test; no candidate of the library explains "
             f"{'it' if not found else 'the rest'}; the disagreement is largest at GRIDs "

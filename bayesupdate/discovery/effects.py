@@ -108,12 +108,12 @@ from ..fem.parametric import Parameter, ParametricModel
 from .matrices import (
     EffectError,
     ReleaseEnd,
-    _extend,
-    _remap,
     element_matrix,
+    extend_released,
     local_mass,
     node_dof_matrix,
     place,
+    remap_dofs,
     total_mass,
     translations,
 )
@@ -322,9 +322,9 @@ class Candidate:
         ``model``.  A release appends its coordinates and the parameter κ.
         """
         if self.release is not None:
-            return _extend(model, self)
-        dK = _remap(self.dK, self.dofs, model.dofs)
-        dM = _remap(self.dM, self.dofs, model.dofs)
+            return extend_released(model, self)
+        dK = remap_dofs(self.dK, self.dofs, model.dofs)
+        dM = remap_dofs(self.dM, self.dofs, model.dofs)
         at_zero = Parameter(self.name, float(self.zero), None, self.description, self.positive)
         tmp = model.add_parameter(at_zero, dK=dK, dM=dM)
         return tmp.with_parameters(tmp.parameters[:-1] + (self.parameter(),))

@@ -89,7 +89,7 @@ from .modal_fit import (
     ModalData,
     ModalProblem,
     RobustFit,
-    _as_data,
+    as_data,
 )
 
 __all__ = [
@@ -255,7 +255,7 @@ def modal_state(model: ParametricModel, test: TestModes | ModalData,
     -------
     ModalState
     """
-    data = _as_data(test)
+    data = as_data(test)
     problem = ModalProblem(model, data, n_extra_modes)
     prec, prior_std = prior_precision(model)
     p0 = model.initial
@@ -312,7 +312,7 @@ def modal_objective(model: ParametricModel, test: TestModes | ModalData, p: np.n
     when every test mode is paired inside the noise model; ``inf`` when the
     eigen-solution fails.
     """
-    data = _as_data(test)
+    data = as_data(test)
     try:
         fit = ModalProblem(model, data, n_extra_modes).fit(p)
     except (ModalError, np.linalg.LinAlgError):

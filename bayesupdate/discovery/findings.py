@@ -17,7 +17,7 @@ from ..estimate.update import UpdateResult
 from ..fem.parametric import ParametricModel
 from .effects import Candidate
 from .evidence import ModalState
-from .gap import Gap, _fl
+from .gap import Gap, finite_or_none
 from .localize import Localization
 from .scoring import CandidateScore
 
@@ -73,14 +73,14 @@ class Step:
         est, std = self._est()
         lo, hi = c.interval(est, std)
         return {"kind": c.kind, "node": c.node, "element": c.element, "dof": c.dof,
-                "step": self.index, "value": _fl(c.value(est)),
-                "interval_95": [_fl(lo), _fl(hi)],
-                "parameter": c.name, "estimate": _fl(est), "std": _fl(std),
+                "step": self.index, "value": finite_or_none(c.value(est)),
+                "interval_95": [finite_or_none(lo), finite_or_none(hi)],
+                "parameter": c.name, "estimate": finite_or_none(est), "std": finite_or_none(std),
                 "quantity": c.quantity, "description": self.description,
-                "log_evidence_gain": _fl(s.log_evidence_gain),
+                "log_evidence_gain": finite_or_none(s.log_evidence_gain),
                 "indistinguishable_from": [r.candidate.name for r in self.alternatives],
                 "runner_up": [{"parameter": r.candidate.name, "kind": r.candidate.kind,
-                               "log_evidence_gain": _fl(r.score)}
+                               "log_evidence_gain": finite_or_none(r.score)}
                               for r in self.ranking if r is not s][:3]}
 
 
@@ -96,7 +96,7 @@ class Pruned:
         """JSON-ready fields."""
         return {"parameter": self.step.candidate.name, "kind": self.step.candidate.kind,
                 "added_at_step": self.step.index, "removed_at_step": self.at_step,
-                "removal_cost": _fl(self.cost)}
+                "removal_cost": finite_or_none(self.cost)}
 
 
 @dataclass
@@ -174,15 +174,16 @@ class DiscoveryResult:
             "verdict": self.verdict,
             "pruned": [p.as_dict() for p in self.pruned],
             "suspect_modes": self.suspect_modes,
-            "tests": [{"statistic": _fl(s.test.statistic), "dof": _fl(s.test.dof),
-                       "pvalue": _fl(s.test.pvalue), "alpha": s.test.alpha,
+            "tests": [{"statistic": finite_or_none(s.test.statistic),
+                       "dof": finite_or_none(s.test.dof),
+                       "pvalue": finite_or_none(s.test.pvalue), "alpha": s.test.alpha,
                        "outlier_modes": [i + 1 for i in s.test.outliers],
                        "passed": s.test.passed} for s in self.states],
-            "parameters": [{"name": n, "estimate": _fl(v), "std": _fl(sd)}
+            "parameters": [{"name": n, "estimate": finite_or_none(v), "std": finite_or_none(sd)}
                            for n, v, sd in zip(final.result.names, final.estimate,
                                                final.result.std_gn)],
             "residual_estimate_step0": [] if self.initial_update is None else [
-                _fl(v) for v in self.initial_update.estimate],
+                finite_or_none(v) for v in self.initial_update.estimate],
             **({"meta": self.meta} if self.meta else {}),
         }
 

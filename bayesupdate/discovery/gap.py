@@ -68,18 +68,18 @@ class Gap:
 
     def as_dict(self) -> dict:
         """JSON-ready fields."""
-        return {"step": self.step, "max_freq_err_pct": _fl(self.max_freq_err_pct),
-                "mean_freq_err_pct": _fl(self.mean_freq_err_pct),
-                "mean_mac": _fl(self.mean_mac), "min_mac": _fl(self.min_mac),
-                "objective": _fl(self.objective),
-                "residual_objective": _fl(self.residual_objective),
-                "chi2_pvalue": _fl(self.chi2_pvalue),
-                "diff_pct": [_fl(v) for v in self.diff_pct],
-                "mac": [_fl(v) for v in self.mac],
+        return {"step": self.step, "max_freq_err_pct": finite_or_none(self.max_freq_err_pct),
+                "mean_freq_err_pct": finite_or_none(self.mean_freq_err_pct),
+                "mean_mac": finite_or_none(self.mean_mac), "min_mac": finite_or_none(self.min_mac),
+                "objective": finite_or_none(self.objective),
+                "residual_objective": finite_or_none(self.residual_objective),
+                "chi2_pvalue": finite_or_none(self.chi2_pvalue),
+                "diff_pct": [finite_or_none(v) for v in self.diff_pct],
+                "mac": [finite_or_none(v) for v in self.mac],
                 "unmatched": [{"mode": i, "what": w} for i, w in self.unmatched]}
 
 
-def _fl(x) -> float | None:
+def finite_or_none(x) -> float | None:
     if x is None:
         return None
     x = float(x)

@@ -37,19 +37,19 @@ from .effects import (
 )
 from .hide import field_direction, field_id, field_number
 from .matrices import (
-    _AXIS,
-    _COMPONENT_WORDS,
+    AXIS_NAMES,
+    COMPONENT_WORDS,
     EffectError,
-    _elements_at,
-    _free_index,
-    _geometry,
-    _global_hint,
-    _has_stiffness,
-    _is_joint,
-    _is_member,
-    _release_end,
-    _scatter,
-    _screen_matrices,
+    elements_at,
+    free_index,
+    global_hint,
+    has_stiffness,
+    is_joint,
+    is_member,
+    release_end,
+    require_geometry,
+    scatter,
+    screen_matrices,
 )
 
 __all__ = ["AddedMass", "JointSpring", "MissingElement", "StiffnessLoss", "SupportSpring"]
@@ -78,9 +78,9 @@ class JointSpring(EffectKind):
                 continue
             els = at.get(node, [])
             for el in els:
-                if _is_joint(el):
+                if is_joint(el):
                     out += self.spring(model, geo, node, el, seen)
-            members = [e for e in els if _is_member(e)]
+            members = [e for e in els if is_member(e)]
             if not members:
                 continue
             if Mdiag is None:
@@ -107,7 +107,7 @@ class JointSpring(EffectKind):
             if dK.nnz == 0:
                 continue
             seen.add((el.id, label))
-            axis = _AXIS[DOF_LABELS.index(label) % 3]
+            axis = AXIS_NAMES[DOF_LABELS.index(label) % 3]
             what = "rotational" if label.startswith("r") else "translational"
             prep = "about" if label.startswith("r") else "along"
             axes_note = ""
@@ -132,14 +132,14 @@ class JointSpring(EffectKind):
             sets = [s for s in RELEASE_SETS if el.kind == "beam3d" or s in ("123", "6")]
             for comps in sets:
                 try:
-                    end, mats = _release_end(model, el, geo, node, comps, cache, Mdiag)
+                    end, mats = release_end(model, el, geo, node, comps, cache, Mdiag)
                 except EffectError:
                     continue
                 if comps != "456" and comps != "123" and len(end.labels) != 1:
                     continue
-                dK, dM, blocks = _screen_matrices(n, [(end, mats)])
-                words = _COMPONENT_WORDS.get(comps, comps)
-                hint = _global_hint(el, geo, comps)
+                dK, dM, blocks = screen_matrices(n, [(end, mats)])
+                words = COMPONENT_WORDS.get(comps, comps)
+                hint = global_hint(el, geo, comps)
                 desc = (f"a semi-rigid joint: the end of {el.kind} member {el.id} at GRID "
                         f"{node} is released in {words} (components {comps} in element axes"
                         f"{hint}) into a spring")
@@ -161,7 +161,7 @@ class JointSpring(EffectKind):
             parts = []
             for el in members:
                 try:
-                    parts.append(_release_end(model, el, geo, node, comps, cache, Mdiag))
+                    parts.append(release_end(model, el, geo, node, comps, cache, Mdiag))
                 except EffectError:
                     continue
             if len(parts) < 2:
@@ -170,10 +170,10 @@ class JointSpring(EffectKind):
             parts.sort(key=lambda t: (-float(np.sum(t[0].k_ref)), t[0].element))
             free_parts = parts[1:]
             kept = parts[0][0].element
-            dK, dM, blocks = _screen_matrices(n, free_parts)
+            dK, dM, blocks = screen_matrices(n, free_parts)
             ids = ", ".join(str(p[0].element) for p in free_parts)
             desc = (f"a semi-rigid joint at GRID {node}: members {ids} are released in "
-                    f"{_COMPONENT_WORDS[comps]} relative to member {kept} (the whole joint)")
+                    f"{COMPONENT_WORDS[comps]} relative to member {kept} (the whole joint)")
             out.append(Candidate(
                 kind=self.name, name=f"joint_spring:{node}:{comps}", description=desc,
                 dK=dK, dM=dM, initial=0.0, prior_std=1.0, zero=0.0, quantity="fixity factor",
@@ -201,11 +201,11 @@ class JointSpring(EffectKind):
             raise EffectError("a joint spring needs a model with elements")
         if loc.strip()[:1].lower() == "e":
             eid = field_id(loc, "element")
-            els = ([geo.elements[eid]] if eid in geo.elements and _is_joint(geo.elements[eid])
+            els = ([geo.elements[eid]] if eid in geo.elements and is_joint(geo.elements[eid])
                    else [])
         else:
             node = field_id(loc, "node")
-            els = [e for e in _elements_at(geo, node) if _is_joint(e)]
+            els = [e for e in elements_at(geo, node) if is_joint(e)]
         cands = [c for e in els for c in self.spring(model, geo, e.nodes[0], e, set())
                  if c.dof == label]
         if len(cands) != 1:
@@ -276,7 +276,7 @@ class SupportSpring(EffectKind):
                 continue
             for lab in DOF_LABELS:
                 try:
-                    i = _free_index(model, node, lab)
+                    i = free_index(model, node, lab)
                 except EffectError:
                     continue
                 if i is None or diag[i] <= 0:
@@ -325,7 +325,7 @@ class StiffnessLoss(EffectKind):
         out = []
         for eid in dict.fromkeys(ids):
             el = geo.elements.get(eid)
-            if el is None or _is_joint(el) or not _has_stiffness(el, geo):
+            if el is None or is_joint(el) or not has_stiffness(el, geo):
                 continue
             try:
                 dK = element_matrix(model, eid)
@@ -423,7 +423,7 @@ class MissingElement(EffectKind):
         Me = sum(t.matrix for t in mass) if mass else np.zeros_like(Ke)
         pairs = [(n, lab) for n in (lo, hi) for lab in tmp.dofs]
         try:
-            dK, dM = _scatter(model, pairs, Ke), _scatter(model, pairs, Me)
+            dK, dM = scatter(model, pairs, Ke), scatter(model, pairs, Me)
         except EffectError:
             return None
         if dK.nnz == 0:
@@ -443,7 +443,7 @@ class MissingElement(EffectKind):
         block = ea_s / length * np.block([[ee, -ee], [-ee, ee]])
         pairs = [(a, lab) for lab in DOF_LABELS[:3]] + [(b, lab) for lab in DOF_LABELS[:3]]
         try:
-            dK = _scatter(model, pairs, block)
+            dK = scatter(model, pairs, block)
         except EffectError:
             return None
         if dK.nnz == 0:
@@ -464,7 +464,7 @@ class MissingElement(EffectKind):
             raise EffectError("the LOCATION of a missing element is A-B")
         a, b = field_id(a_txt, "node"), field_id(b_txt, "node")
         ea = field_number(fields[1], "EA")
-        geo = _geometry(model, "a missing element")
+        geo = require_geometry(model, "a missing element")
         if a not in geo.nodes or b not in geo.nodes or a == b:
             raise EffectError(f"nodes {a} and {b} must be two distinct nodes")
         length = float(np.linalg.norm(geo.nodes[b] - geo.nodes[a]))

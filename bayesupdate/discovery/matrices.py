@@ -27,7 +27,7 @@ __all__ = ["EffectError", "ReleaseEnd", "element_matrix", "local_mass", "node_do
            "place", "total_mass", "translations"]
 
 
-_AXIS = ("x", "y", "z")
+AXIS_NAMES = ("x", "y", "z")
 
 
 class EffectError(InputError):
@@ -76,7 +76,7 @@ class ReleaseEnd:
 
 
 # ------------------------------------------------------------------ matrices
-def _geometry(model: ParametricModel, what: str):
+def require_geometry(model: ParametricModel, what: str):
     geo = model.geometry
     if geo is None or not hasattr(geo, "elements"):
         raise EffectError(f"{what} needs the model's elements; this model has no geometry "
@@ -84,7 +84,7 @@ def _geometry(model: ParametricModel, what: str):
     return geo
 
 
-def _free_index(model: ParametricModel, node: int, label: str) -> int | None:
+def free_index(model: ParametricModel, node: int, label: str) -> int | None:
     """Global index of a DOF, None if constrained or absent; EffectError if rigid-link dependent."""
     key = (int(node), label)
     if key in model.dofs.constrained:
@@ -98,10 +98,10 @@ def _free_index(model: ParametricModel, node: int, label: str) -> int | None:
         return None
 
 
-def _scatter(model: ParametricModel, pairs: Sequence[tuple[int, str]],
+def scatter(model: ParametricModel, pairs: Sequence[tuple[int, str]],
              mat: np.ndarray) -> sp.csr_matrix:
     """A small matrix on (node, label) pairs placed in the model's free DOFs."""
-    idx = [_free_index(model, n, lab) for n, lab in pairs]
+    idx = [free_index(model, n, lab) for n, lab in pairs]
     keep = [k for k, i in enumerate(idx) if i is not None]
     rows = np.array([idx[k] for k in keep], dtype=int)
     sub = np.asarray(mat, dtype=float)[np.ix_(keep, keep)]
@@ -113,7 +113,7 @@ def _scatter(model: ParametricModel, pairs: Sequence[tuple[int, str]],
     return out
 
 
-def _remap(mat: sp.csr_matrix | None, src: DofMap | None, dst: DofMap) -> sp.csr_matrix | None:
+def remap_dofs(mat: sp.csr_matrix | None, src: DofMap | None, dst: DofMap) -> sp.csr_matrix | None:
     """``mat`` written on the DOF map ``src`` placed on ``dst`` by (node, label)."""
     if mat is None or src is None or src is dst or src.free == dst.free:
         if mat is not None and mat.shape != (dst.n_dof, dst.n_dof):
@@ -153,7 +153,7 @@ def element_matrix(model: ParametricModel, element_id: int, props: Iterable[str]
         At the nominal property values (parameters at 1), constrained DOFs
         dropped.
     """
-    geo = _geometry(model, "an element matrix")
+    geo = require_geometry(model, "an element matrix")
     if element_id not in geo.elements:
         raise EffectError(f"the model has no element {element_id}")
     el = geo.elements[element_id]
@@ -166,7 +166,7 @@ def element_matrix(model: ParametricModel, element_id: int, props: Iterable[str]
         if wanted is None or wanted & set(term.props):
             total += term.matrix
     pairs = [(n, lab) for n in el.nodes for lab in el.dofs]
-    return _scatter(model, pairs, total)
+    return scatter(model, pairs, total)
 
 
 def node_dof_matrix(model: ParametricModel, node: int, labels: Sequence[str],
@@ -174,7 +174,7 @@ def node_dof_matrix(model: ParametricModel, node: int, labels: Sequence[str],
     """``value`` on the diagonal at the given DOFs of one node, shape (n_dof, n_dof)."""
     idx = []
     for lab in labels:
-        i = _free_index(model, node, lab)
+        i = free_index(model, node, lab)
         if i is not None:
             idx.append(i)
     if not idx:
@@ -190,7 +190,7 @@ def translations(model: ParametricModel, node: int) -> list[str]:
         return out
     for lab in DOF_LABELS[:3]:
         try:
-            if _free_index(model, node, lab) is not None:
+            if free_index(model, node, lab) is not None:
                 out.append(lab)
         except EffectError:
             continue
@@ -227,26 +227,26 @@ def local_mass(model: ParametricModel, node: int, p: np.ndarray | None = None) -
     return float((M[model.dofs.index(node, lab)] @ e)[0])
 
 
-def _elements_at(geo, node: int) -> list:
+def elements_at(geo, node: int) -> list:
     return [e for e in geo.elements.values() if node in e.nodes]
 
 
-def _has_stiffness(el, geo) -> bool:
+def has_stiffness(el, geo) -> bool:
     stiffness, _ = el.terms(geo.coords(el.nodes))
     return bool(stiffness)
 
 
-def _is_joint(el) -> bool:
+def is_joint(el) -> bool:
     return isinstance(el, (Spring6, ScalarSpring)) and len(el.nodes) == 2
 
 
-def _is_member(el) -> bool:
+def is_member(el) -> bool:
     """A two-node beam (a frame member whose end can be semi-rigid).
 
     Not a bar: an axial spring in series with a truss bar is a loss of its
     stiffness (``stiffness_loss``), not a different effect.
     """
-    return len(el.nodes) == 2 and not _is_joint(el) and el.kind in ("beam3d", "beam2d")
+    return len(el.nodes) == 2 and not is_joint(el) and el.kind in ("beam3d", "beam2d")
 
 
 # ------------------------------------------------------- release machinery
@@ -328,7 +328,7 @@ def _end_matrices(model: ParametricModel, el, geo, end: int, components: str,
         Ke = sum((t.matrix for t in stiffness), np.zeros((n_e, n_e)))
         Me = sum((t.matrix for t in mass), np.zeros((n_e, n_e)))
         pairs = [(n, lab) for n in el.nodes for lab in el.dofs]
-        idx = np.array([-1 if (i := _free_index(model, n, lab)) is None else i
+        idx = np.array([-1 if (i := free_index(model, n, lab)) is None else i
                         for n, lab in pairs])
         if cache is not None:
             cache[key] = (Ke, Me, idx)
@@ -350,7 +350,7 @@ def _end_matrices(model: ParametricModel, el, geo, end: int, components: str,
         if not kr > 1e-12 * max(1.0, float(np.abs(Ke).max())):
             continue  # the member has no stiffness in that direction (a bar's shear)
         dirs.append((rotational, tuple(float(v) for v in d)))
-        labels.append(("r" if rotational else "u") + _AXIS[axis])
+        labels.append(("r" if rotational else "u") + AXIS_NAMES[axis])
         cols.append(col)
     if not cols:
         raise EffectError(f"member {el.id} has no stiffness in components {components}")
@@ -390,7 +390,7 @@ def _grid_keeps_mass(model: ParametricModel, el, end: int, C: np.ndarray, Me: np
     return True
 
 
-def _release_end(model: ParametricModel, el, geo, grid: int, components: str, cache, Mdiag):
+def release_end(model: ParametricModel, el, geo, grid: int, components: str, cache, Mdiag):
     end = list(el.nodes).index(grid)
     Ke, Me, idx, C, dirs, k_ref, labels = _end_matrices(model, el, geo, end, components, cache)
     if any(model.dofs.has(-(2 * el.id + end + 1), lab) for lab in labels):
@@ -400,7 +400,7 @@ def _release_end(model: ParametricModel, el, geo, grid: int, components: str, ca
     return ReleaseEnd(int(el.id), int(grid), end, dirs, k_ref, labels), (Ke, Me, idx, C)
 
 
-def _screen_matrices(n: int, parts) -> tuple[sp.csr_matrix, sp.csr_matrix, tuple]:
+def screen_matrices(n: int, parts) -> tuple[sp.csr_matrix, sp.csr_matrix, tuple]:
     """K and M linearized in the compliance q at rigid: −BᵀWB, −(PWB + BᵀWPᵀ); the blocks."""
     dK = sp.csr_matrix((n, n))
     dM = sp.csr_matrix((n, n))
@@ -428,16 +428,16 @@ def _padded(mat: sp.csr_matrix, n_new: int) -> sp.csr_matrix:
     return sp.csr_matrix((coo.data, (coo.row, coo.col)), shape=(n_new, n_new))
 
 
-def _extend(model: ParametricModel, cand: Candidate) -> ParametricModel:
+def extend_released(model: ParametricModel, cand: Candidate) -> ParametricModel:
     """The model with the candidate's member ends released (module docstring), exactly."""
-    geo = _geometry(model, "a released joint")
+    geo = require_geometry(model, "a released joint")
     rel = cand.release
     n = model.n_dof
     ends, blocks = [], []
     Mdiag = model.mass().diagonal()
     for e in rel.ends:
         el = geo.elements[e.element]
-        end, mats = _release_end(model, el, geo, e.grid, rel.components, None, Mdiag)
+        end, mats = release_end(model, el, geo, e.grid, rel.components, None, Mdiag)
         ends.append(end)
         blocks.append((el, mats))
     r_total = sum(len(e.labels) for e in ends)
@@ -476,18 +476,18 @@ def _extend(model: ParametricModel, cand: Candidate) -> ParametricModel:
 
 
 def _groups_text(geo, node: int) -> str:
-    groups = sorted({e.group or e.kind for e in _elements_at(geo, node)})
+    groups = sorted({e.group or e.kind for e in elements_at(geo, node)})
     return ", ".join(groups)
 
 
-_COMPONENT_WORDS = {
+COMPONENT_WORDS = {
     "456": "all rotations", "4": "torsion (rotation about its axis)",
     "5": "bending about its element y axis", "6": "bending about its element z axis",
     "123": "all translations",
 }
 
 
-def _global_hint(el, geo, components: str) -> str:
+def global_hint(el, geo, components: str) -> str:
     """For an axis-aligned member: the global direction of a single released axis."""
     if len(components) != 1:
         return ""
@@ -495,5 +495,5 @@ def _global_hint(el, geo, components: str) -> str:
     d = axes[(int(components) - 1) % 3]
     k = int(np.argmax(np.abs(d)))
     if abs(abs(d[k]) - 1.0) < 1e-9:
-        return f", global {'r' if int(components) >= 4 else 'u'}{_AXIS[k]}"
+        return f", global {'r' if int(components) >= 4 else 'u'}{AXIS_NAMES[k]}"
     return ""

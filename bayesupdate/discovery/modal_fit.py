@@ -58,7 +58,7 @@ CLOSE_GAP = 0.01
 PAIRING_WINDOW = 1.3
 
 
-def _dense_ok(model: ParametricModel) -> bool:
+def dense_ok(model: ParametricModel) -> bool:
     """Dense modal expansion: a small model whose every DOF carries mass.
 
     The complete modal basis of the dense path needs M positive definite; massless
@@ -81,7 +81,7 @@ def _dense_ok(model: ParametricModel) -> bool:
 
 
 #: Relative rigid-body tolerance of :func:`bayesupdate.modal.solve_modes`.
-_RIGID_TOL = 1e-6
+RIGID_TOL = 1e-6
 
 
 # ------------------------------------------------------------------ the data
@@ -125,7 +125,7 @@ def outlier_cost(test: TestModes, s_lambda: np.ndarray, s_phi: np.ndarray,
             - np.log(2.0 * math.pi * s_lambda**2) - (n - 1) * np.log(2.0 * math.pi * s_phi**2))
 
 
-def _as_data(test: TestModes | ModalData) -> ModalData:
+def as_data(test: TestModes | ModalData) -> ModalData:
     return test if isinstance(test, ModalData) else ModalData(test)
 
 
@@ -223,7 +223,7 @@ class RobustFit:
         return [int(i) for i in np.flatnonzero(~self.inlier)]
 
 
-def _paired_fit(data: ModalData, p, lam: np.ndarray, shapes, phi_m: np.ndarray,
+def paired_fit(data: ModalData, p, lam: np.ndarray, shapes, phi_m: np.ndarray,
                 n_candidates: int) -> RobustFit:
     """Pair every test mode with a model mode by MAC; per-mode χ², inliers (min with c_u)."""
     n_t = data.n_modes
@@ -261,7 +261,7 @@ class ModalProblem:
         self.model, self.data = model, data
         n_t = data.n_modes
         self.n = model.n_dof
-        self.dense = _dense_ok(model)
+        self.dense = dense_ok(model)
         self.n_candidates = n_t + int(n_extra_modes)
         self.n_solve = self.n_candidates + 1
         self.n_evaluations = 0
@@ -291,7 +291,7 @@ class ModalProblem:
             self._floor = math.sqrt(np.finfo(float).eps) * (
                 kmax / mmax if kmax > 0 and mmax > 0 else 1.0)
         ref = lam[:min(lam.size, self.n_solve + 10)]
-        thresh = _RIGID_TOL * max(float(np.max(np.abs(ref))), self._floor)
+        thresh = RIGID_TOL * max(float(np.max(np.abs(ref))), self._floor)
         if lam[0] < -thresh:
             raise ModalError(f"K is not positive semi-definite: eigenvalue {lam[0]:.6g} < 0")
         n_rigid = int(np.count_nonzero(np.abs(ref) < thresh))
@@ -330,7 +330,7 @@ class ModalProblem:
         p = np.array(p, dtype=float)
         lam, shapes = self._flexible(p)
         nc = max(self.n_candidates, int(np.count_nonzero(lam <= self.data.window_lambda)))
-        return _paired_fit(self.data, p, lam, shapes, shapes[self.data.m], nc)
+        return paired_fit(self.data, p, lam, shapes, shapes[self.data.m], nc)
 
     # ------------------------------------------------------- derivatives
     def _parameter_derivatives(self, p):

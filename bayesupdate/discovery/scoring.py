@@ -23,15 +23,15 @@ from ..testdata.modes import TestModes
 from .effects import Candidate
 from .evidence import ModalState, modal_state
 from .modal_fit import (
-    _RIGID_TOL,
     CLOSE_GAP,
+    RIGID_TOL,
     SCREEN_MAC,
     ModalData,
     ModalProblem,
     RobustFit,
-    _as_data,
-    _dense_ok,
-    _paired_fit,
+    as_data,
+    dense_ok,
+    paired_fit,
 )
 
 __all__ = ["CandidateScore", "score_candidates"]
@@ -230,7 +230,7 @@ class _Reanalysis:
         self.data = data
         self.n_candidates = data.n_modes + n_extra_modes
         self.n_solve = self.n_candidates + 1
-        self.dense = _dense_ok(model)
+        self.dense = dense_ok(model)
         n = model.n_dof
         if self.dense:
             K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
@@ -241,7 +241,7 @@ class _Reanalysis:
             lam = np.concatenate([np.zeros(sol.n_rigid), sol.eigenvalues])
             phi = np.hstack([sol.rigid_shapes, sol.shapes])
         ref = lam[:min(lam.size, self.n_solve + 10)]
-        self.thresh = _RIGID_TOL * float(np.max(np.abs(ref)))
+        self.thresh = RIGID_TOL * float(np.max(np.abs(ref)))
         n_rigid = int(np.count_nonzero(np.abs(ref) < self.thresh))
         self.cut = data.window_lambda
         n_win = int(np.count_nonzero(lam[n_rigid:] <= 1.3 * self.cut))
@@ -292,7 +292,7 @@ class _Reanalysis:
         except (np.linalg.LinAlgError, ValueError):
             return None
         ref = lam[:min(lam.size, self.n_solve + 10)]
-        thresh = _RIGID_TOL * float(np.max(np.abs(ref)))
+        thresh = RIGID_TOL * float(np.max(np.abs(ref)))
         if lam[0] < -thresh:
             return None
         flex = np.abs(lam) >= thresh
@@ -306,7 +306,7 @@ class _Reanalysis:
         if out is None:
             return math.inf
         nc = max(self.n_candidates, int(np.count_nonzero(out[0] <= self.cut)))
-        fit = _paired_fit(self.data, None, out[0], None, out[1], nc)
+        fit = paired_fit(self.data, None, out[0], None, out[1], nc)
         return fit.misfit
 
     def match(self, cand, V_m, V_r, Kr, modes: Sequence[int]) -> list[float]:
@@ -514,7 +514,7 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
     if not candidates:
         return []
     if state.data is None:
-        state.data = _as_data(test)
+        state.data = as_data(test)
     lines = [state.estimate]
     line_states = [state]
     first = _screen(state, list(candidates))

@@ -23,7 +23,7 @@ BDF_PARAMETER_KEYS = ("name", "card", "id", "field", "initial", "prior_cov", "de
 UFF_KEYS = ("sign_map", "direction_map")
 REDUCTIONS = ("none", "guyan", "craig-bampton")
 #: Per-mode entries of ``TestModes.meta`` (UFF reader, synthetic data) subset with the modes.
-_PER_MODE_META = ("uff_sets", "mode_numbers", "load_cases", "complex", "complexity", "damping",
+PER_MODE_META = ("uff_sets", "mode_numbers", "load_cases", "complex", "complexity", "damping",
                   "modal_mass", "frequencies_hz_estimator2", "frequencies_hz_true")
 BDF_SUFFIXES = (".bdf", ".dat", ".nas", ".blk")
 UFF_SUFFIXES = (".uff", ".unv")
@@ -33,7 +33,7 @@ class CaseFileError(InputError):
     """A case file that cannot be used (one line naming the file and the problem)."""
 
 
-class _Bad(Exception):
+class BadCase(Exception):
     """A problem found in the case file (wrapped with its name)."""
 
 

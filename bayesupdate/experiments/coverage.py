@@ -279,7 +279,7 @@ def summarize(names: Sequence[str], truth: np.ndarray,
     return out
 
 
-def _reason_key(reason: str) -> str:
+def reason_key(reason: str) -> str:
     return re.sub(r"[-+]?\d+(\.\d*)?([eE][-+]?\d+)?", "#", reason)
 
 

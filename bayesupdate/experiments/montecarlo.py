@@ -60,7 +60,7 @@ from .coverage import (
     MonteCarloResult,
     ParameterSummary,
     ReplicateOutcome,
-    _reason_key,
+    reason_key,
     replicate_seeds,
     summarize,
 )
@@ -397,7 +397,7 @@ def run_montecarlo(
                 res.close()
     outcomes = [results[i] for i in range(n)]
     bad_runs = [o for o in outcomes if not o.converged]
-    reasons = Counter(_reason_key(o.reason) for o in bad_runs)
+    reasons = Counter(reason_key(o.reason) for o in bad_runs)
     settings = {
         "model": model.name, "truth": {k: float(v) for k, v in zip(model.names, truth)},
         "measured_dofs": [int(d) for d in dofs], "n_modes": int(n_modes),

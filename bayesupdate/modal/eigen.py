@@ -158,7 +158,7 @@ def _check_symmetric(a: np.ndarray | sp.csr_matrix, name: str) -> None:
         raise ModalError(f"{name} is not symmetric (relative asymmetry {asym:.3g} > {_SYM_TOL:g})")
 
 
-def _check_pair(K: object, M: object) -> tuple[np.ndarray | sp.csr_matrix, ...]:
+def check_pair(K: object, M: object) -> tuple[np.ndarray | sp.csr_matrix, ...]:
     """Validate a stiffness/mass pair: real, finite, square, same shape, symmetric."""
     Kc = _as_matrix(K, "K")
     Mc = _as_matrix(M, "M")
@@ -206,7 +206,7 @@ def mass_normalize(phi: np.ndarray, M: np.ndarray | sp.spmatrix) -> np.ndarray:
     return out[:, 0] if one_d else out
 
 
-def _sign_convention(phi: np.ndarray) -> np.ndarray:
+def sign_convention(phi: np.ndarray) -> np.ndarray:
     """Flip each column so that its largest-magnitude component is positive.
 
     Among components within a relative 1e-6 of the largest magnitude, the one
@@ -242,7 +242,7 @@ def _default_shift(K: np.ndarray | sp.csr_matrix, M: np.ndarray | sp.csr_matrix)
     return -1e-10 * base
 
 
-def _sparse_lowest(
+def sparse_lowest(
     K: sp.csr_matrix,
     M: sp.csr_matrix,
     k: int,
@@ -378,7 +378,7 @@ def solve_modes(
         neither mass nor stiffness, a K with a clearly negative eigenvalue, or
         when the model has fewer than ``n_modes`` flexible modes.
     """
-    Kc, Mc = _check_pair(K, M)
+    Kc, Mc = check_pair(K, M)
     n = Kc.shape[0]
     if isinstance(n_modes, bool) or not isinstance(n_modes, int | np.integer) or n_modes < 1:
         raise ModalError(f"n_modes must be a positive integer, got {n_modes!r}")
@@ -414,7 +414,7 @@ def solve_modes(
         if not dense and k < n_finite - 1:
             at = sigma if about is None else about
             if split is None:
-                return _sparse_lowest(Kc, Mc, k, at)
+                return sparse_lowest(Kc, Mc, k, at)
             return sparse_condensed(split, k, at)
         if dense_solver is None:  # dense, or a sparse model asked for (nearly) all modes
             if split is None:
@@ -453,10 +453,10 @@ def solve_modes(
         )
     flex_idx = np.flatnonzero(~rigid)[:n_modes]
     rigid_idx = np.flatnonzero(rigid)
-    shapes = _sign_convention(mass_normalize(vecs[:, flex_idx], Mc))
+    shapes = sign_convention(mass_normalize(vecs[:, flex_idx], Mc))
     rshapes = vecs[:, rigid_idx]
     if rshapes.shape[1]:
-        rshapes = _sign_convention(mass_normalize(rshapes, Mc))
+        rshapes = sign_convention(mass_normalize(rshapes, Mc))
     eig = lam[flex_idx].copy()
     return ModalSolution(
         eigenvalues=eig,

@@ -30,10 +30,10 @@ import scipy.sparse.linalg as spla
 
 from .eigen import (
     ModalError,
-    _check_pair,
-    _sign_convention,
-    _sparse_lowest,
+    check_pair,
     mass_normalize,
+    sign_convention,
+    sparse_lowest,
 )
 from .pencil import check_positive_definite as _check_positive_definite
 
@@ -191,7 +191,7 @@ def guyan(
         On invalid matrices, kept indices out of range or repeated, or a
         singular K_oo ("the omitted DOFs are not restrained by the kept set").
     """
-    Kc, Mc = _check_pair(K, M)
+    Kc, Mc = check_pair(K, M)
     Kc, Mc = sp.csr_matrix(Kc), sp.csr_matrix(Mc)
     n = Kc.shape[0]
     kept_arr, omit = _check_kept(kept, n)
@@ -212,7 +212,7 @@ def _fixed_interface_modes(
     """Lowest ``n_modes`` eigenpairs of (K_oo, M_oo), mass-normalized, ascending."""
     n_o = Koo.shape[0]
     if n_o > dense_threshold and n_modes < n_o - 1:
-        lam, phi = _sparse_lowest(Koo, Moo, n_modes, 0.0, op_inv=solver.operator())
+        lam, phi = sparse_lowest(Koo, Moo, n_modes, 0.0, op_inv=solver.operator())
     else:
         Kd, Md = Koo.toarray(), Moo.toarray()
         try:
@@ -230,7 +230,7 @@ def _fixed_interface_modes(
                     f"frequency (massless DOFs), {n_modes} requested"
                 ) from None
             lam = 1.0 / mu
-    phi = _sign_convention(mass_normalize(phi, Moo))
+    phi = sign_convention(mass_normalize(phi, Moo))
     return lam, phi
 
 
@@ -277,7 +277,7 @@ def craig_bampton(
     ModalError
         As :func:`guyan`, and for an invalid ``n_modes``.
     """
-    Kc, Mc = _check_pair(K, M)
+    Kc, Mc = check_pair(K, M)
     Kc, Mc = sp.csr_matrix(Kc), sp.csr_matrix(Mc)
     n = Kc.shape[0]
     kept_arr, omit = _check_kept(kept, n)

@@ -131,16 +131,16 @@ def _physical(spec) -> dict[str, tuple[float, str]]:
 
 def _read_physical(spec, source: str) -> dict[str, tuple[float, str]]:
     try:
-        from ..io.nastran.read import _FIELDS, BulkParameter, _card_object, _load
+        from ..io.nastran.read import FIELDS, BulkParameter, card_object, load_bdf
 
-        bdf = _load(source)[0]
+        bdf = load_bdf(source)[0]
         out = {}
         for q in spec.model.parameters:
             field, _, rest = str(q.description).partition(" of ")
             card, _, ident = rest.partition(" ")
             bp = BulkParameter.coerce((q.name, card, int(ident), field))
-            attr, index = _FIELDS[bp.card][bp.field][1][0]
-            value = getattr(_card_object(bdf, bp, Path(source)), attr)
+            attr, index = FIELDS[bp.card][bp.field][1][0]
+            value = getattr(card_object(bdf, bp, Path(source)), attr)
             value = value if index is None else (list(value) + [None] * 6)[index]
             out[q.name] = (float(np.ravel(np.asarray(value, dtype=float))[0]),
                            _FIELD_UNITS.get(bp.field, ""))

@@ -23,7 +23,7 @@ __all__ = ["chain_diagnostics"]
 
 
 @contextmanager
-def _walkers_as_chains():
+def walkers_as_chains():
     """Silence arviz's shape guess "More chains than draws": our layout is explicit."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="More chains", category=UserWarning)
@@ -44,7 +44,7 @@ def chain_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     """
     import arviz as az
 
-    with _walkers_as_chains(), np.errstate(invalid="ignore", divide="ignore"):
+    with walkers_as_chains(), np.errstate(invalid="ignore", divide="ignore"):
         ds = az.convert_to_dataset({"p": np.transpose(chain, (1, 0, 2))})
         rhat = np.asarray(az.rhat(ds)["p"].values, dtype=float)
         ess = np.asarray(az.ess(ds, method="bulk")["p"].values, dtype=float)
@@ -59,7 +59,7 @@ def _integrated_time(chain: np.ndarray) -> np.ndarray:
                           dtype=float)
 
 
-def _tau_max(tau: np.ndarray) -> float:
+def largest_tau(tau: np.ndarray) -> float:
     """The largest τ, at least 1 step (a τ below 1 from a very short chain is not an estimate)."""
     return max(float(np.max(tau)), 1.0) if np.all(np.isfinite(tau)) else float("nan")
 
@@ -76,14 +76,14 @@ class _Assessment:
     needed: int
 
 
-def _assess(chain_z, transform, tau_factor, max_rhat, min_ess) -> _Assessment:
+def assess(chain_z, transform, tau_factor, max_rhat, min_ess) -> _Assessment:
     """τ, burn-in, R̂, ESS of a chain in z and whether it meets the criteria."""
     n = chain_z.shape[0]
     chain_p = transform.to_p(chain_z)
     tau = _integrated_time(chain_z)
     if not transform.is_identity:
         tau = np.fmax(tau, _integrated_time(chain_p)) if np.all(np.isfinite(tau)) else tau
-    tau_max = _tau_max(tau)
+    tau_max = largest_tau(tau)
     burn_in = int(min(math.ceil(2.0 * tau_max), n // 2)) if np.isfinite(tau_max) else n // 2
     rhat, ess, ess_tail = chain_diagnostics(chain_p[burn_in:])
     failures = []

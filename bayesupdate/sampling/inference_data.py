@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .convergence import _walkers_as_chains
+from .convergence import walkers_as_chains
 from .moves import LAPLACE_WEIGHTS
 
 if TYPE_CHECKING:
@@ -77,7 +77,7 @@ def to_inference_data(result: SampleResult, logpost, laplace_mean, laplace_cov, 
     }
     if logpost is not None and hasattr(logpost, "describe"):
         attrs.update({f"logpost_{k}": v for k, v in logpost.describe().items()})
-    with _walkers_as_chains():
+    with walkers_as_chains():
         idata = az.from_dict(posterior=posterior, sample_stats={"lp": lp},
                              observed_data=observed, dims=dims)
     idata.posterior.attrs.update(attrs)

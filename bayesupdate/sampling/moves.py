@@ -25,7 +25,7 @@ class _GaussianProposal:
     """x* = x + L ξ with an independent ξ ~ N(0, I) for every walker (symmetric)."""
 
     def __init__(self, cov: np.ndarray):
-        self.chol = _chol(np.asarray(cov, dtype=float), "the proposal covariance")
+        self.chol = cholesky_factor(np.asarray(cov, dtype=float), "the proposal covariance")
 
     def __call__(self, x0, random):
         return x0 + random.randn(*x0.shape) @ self.chol.T, np.zeros(len(x0))
@@ -109,7 +109,7 @@ def laplace_moves(cov_z: np.ndarray, weights=LAPLACE_WEIGHTS) -> list:
     return [(m, float(w)) for m, w in zip(made, weights) if w > 0]
 
 
-def _chol(cov: np.ndarray, what: str) -> np.ndarray:
+def cholesky_factor(cov: np.ndarray, what: str) -> np.ndarray:
     try:
         return np.linalg.cholesky(0.5 * (cov + cov.T))
     except np.linalg.LinAlgError:
@@ -166,7 +166,7 @@ def laplace_at_mode(logdensity, start: np.ndarray, cov: np.ndarray, *, step: flo
 
     start = np.asarray(start, dtype=float)
     cov = np.asarray(cov, dtype=float)
-    L = _chol(cov, "the start covariance")
+    L = cholesky_factor(cov, "the start covariance")
     count = [0]
 
     def f(u):

@@ -102,14 +102,14 @@ from dataclasses import dataclass, field
 import emcee
 import numpy as np
 
-from .convergence import _assess, _tau_max, chain_diagnostics
+from .convergence import assess, chain_diagnostics, largest_tau
 from .inference_data import to_inference_data
 from .likelihood import LogTransform, Unconstrained
 from .moves import (
     LAPLACE_WEIGHTS,
     GaussianMove,
     SnookerMove,
-    _chol,
+    cholesky_factor,
     laplace_at_mode,
     laplace_moves,
 )
@@ -275,7 +275,7 @@ def _resolve_transform(logpost, transform, n_p: int) -> LogTransform:
 
 def _initial_walkers(logpost, mean, cov, walkers, rng, evaluate):
     n_p = mean.size
-    L = _chol(cov, "start_cov")
+    L = cholesky_factor(cov, "start_cov")
     coords = mean + rng.standard_normal((walkers, n_p)) @ L.T
     lp = evaluate(coords)
     for _ in range(_REDRAW_ROUNDS):
@@ -468,7 +468,7 @@ def sample(
                 start_note = (f"mode and Hessian of the sampled density ({info['evaluations']} "
                               f"evaluations, mode {info['shift']:.2f} start sd away; "
                               f"{info['hessian']})")
-            _chol(cov_z, "start_cov")
+            cholesky_factor(cov_z, "start_cov")
             scheme = {"moves": moves_name, "positive": tf.positive.tolist(),
                       "weights": list(LAPLACE_WEIGHTS) if moves_name == "laplace" else
                       [1.0] if moves_name == "stretch" else None,
@@ -490,13 +490,13 @@ def sample(
         elif done < steps:
             sampler.run_mcmc(None, steps - done, progress=progress)
         n = sampler.iteration
-        status = _assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
+        status = assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
         while not status.met and max_steps is not None and n < max_steps:
             target = int(min(max_steps, max(math.ceil(1.1 * status.needed),
                                             n + max(100, n // 10))))
             sampler.run_mcmc(None, target - n, progress=progress)
             n = sampler.iteration
-            status = _assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
+            status = assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
         chain_z = sampler.get_chain()
         log_prob = sampler.get_log_prob()
         acc = np.asarray(sampler.acceptance_fraction, dtype=float)
@@ -508,7 +508,7 @@ def sample(
     if not tf.is_identity:
         log_prob = log_prob - tf.log_jacobian(chain_z)
     tau = status.tau
-    tau_max = _tau_max(tau)
+    tau_max = largest_tau(tau)
     if status.met:
         reason = (f"converged: {n} steps >= {tau_factor:g} x max tau = "
                   f"{tau_factor * tau_max:.0f}")

@@ -14,22 +14,22 @@ import numpy as np
 from ...errors import InputError
 from ...errors import one_line as _one_line
 from ...estimate.stages import (
-    _PER_MODE_META,
     BDF_PARAMETER_KEYS,
     BDF_SUFFIXES,
     EXAMPLE_PARAMETER_KEYS,
     MATRIX_PARAMETER_KEYS,
+    PER_MODE_META,
     REDUCTIONS,
     SOLVER_KEYS,
     STAGE_KEYS,
     TOP_KEYS,
     UFF_KEYS,
     UFF_SUFFIXES,
+    BadCase,
     CaseFileError,
     CaseSpec,
     SolverOptions,
     Stage,
-    _Bad,
 )
 from ...fem.dofs import DOF_LABELS, ModelError, label_index
 from ...fem.parametric import Parameter, ParametricModel
@@ -42,43 +42,43 @@ __all__ = ["load_case_any", "read_case_file"]
 def _check_keys(table: dict, allowed: Sequence[str], where: str) -> None:
     unknown = [k for k in table if k not in allowed]
     if unknown:
-        raise _Bad(f"unknown {where} key {unknown[0]!r} (allowed: {', '.join(allowed)})")
+        raise BadCase(f"unknown {where} key {unknown[0]!r} (allowed: {', '.join(allowed)})")
 
 
 def _table(value: object, where: str) -> dict:
     if not isinstance(value, dict):
-        raise _Bad(f"{where} must be a table, got {value!r}")
+        raise BadCase(f"{where} must be a table, got {value!r}")
     return value
 
 
 def _str(value: object, where: str) -> str:
     if not isinstance(value, str) or not value.strip():
-        raise _Bad(f"{where} = {value!r} must be a non-empty string")
+        raise BadCase(f"{where} = {value!r} must be a non-empty string")
     return value.strip()
 
 
 def _int(value: object, where: str, low: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise _Bad(f"{where} = {value!r} must be an integer >= {low}")
+        raise BadCase(f"{where} = {value!r} must be an integer >= {low}")
     return int(value)
 
 
 def _number(value: object, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _Bad(f"{where} = {value!r} must be a finite number")
+        raise BadCase(f"{where} = {value!r} must be a finite number")
     return float(value)
 
 
 def _positive(value: object, where: str) -> float:
     x = _number(value, where)
     if x <= 0:
-        raise _Bad(f"{where} = {value!r} must be positive")
+        raise BadCase(f"{where} = {value!r} must be positive")
     return x
 
 
 def _list(value: object, where: str) -> list:
     if not isinstance(value, list) or not value:
-        raise _Bad(f"{where} must be a non-empty list, got {value!r}")
+        raise BadCase(f"{where} must be a non-empty list, got {value!r}")
     return value
 
 
@@ -90,16 +90,16 @@ def _solver(table: dict, where: str, base: SolverOptions) -> SolverOptions:
     if "method" in table:
         out["method"] = _str(table["method"], f"{where} method")
         if out["method"] not in METHODS:
-            raise _Bad(f"{where} method = {out['method']!r} (use one of {', '.join(METHODS)})")
+            raise BadCase(f"{where} method = {out['method']!r} (use one of {', '.join(METHODS)})")
     if "weighting" in table:
         out["weighting"] = _str(table["weighting"], f"{where} weighting")
         if out["weighting"] not in WEIGHTINGS:
-            raise _Bad(f"{where} weighting = {out['weighting']!r} "
+            raise BadCase(f"{where} weighting = {out['weighting']!r} "
                        f"(use one of {', '.join(WEIGHTINGS)})")
     if "beta" in table:
         out["beta"] = _number(table["beta"], f"{where} beta")
         if not 0 <= out["beta"] <= 1:
-            raise _Bad(f"{where} beta = {table['beta']!r} must lie in [0, 1] (Eq. 35)")
+            raise BadCase(f"{where} beta = {table['beta']!r} must lie in [0, 1] (Eq. 35)")
     if "max_iter" in table:
         out["max_iter"] = _int(table["max_iter"], f"{where} max_iter")
     if "tol" in table:
@@ -113,26 +113,26 @@ def _entries(doc: dict, allowed: Sequence[str]) -> list[tuple[str, dict, str]] |
         return None
     raw = doc["parameter"]
     if not isinstance(raw, list) or not raw or not all(isinstance(e, dict) for e in raw):
-        raise _Bad("'parameter' must be an array of tables ([[parameter]])")
+        raise BadCase("'parameter' must be an array of tables ([[parameter]])")
     out = []
     names: set[str] = set()
     for i, e in enumerate(raw, start=1):
         where = f"[[parameter]] {i}"
         _check_keys(e, allowed, where)
         if "name" not in e:
-            raise _Bad(f"{where}: missing key 'name'")
+            raise BadCase(f"{where}: missing key 'name'")
         name = _str(e["name"], f"{where} name")
         if name in names:
-            raise _Bad(f"{where}: parameter name {name!r} is used twice")
+            raise BadCase(f"{where}: parameter name {name!r} is used twice")
         names.add(name)
         where = f"{where} ({name!r})"
         for key in ("prior_cov", "initial"):
             if key in e:
                 (_positive if key == "prior_cov" else _number)(e[key], f"{where} {key}")
         if "initial" in e and e["initial"] == 0:
-            raise _Bad(f"{where} initial = 0; a multiplier must be non-zero")
+            raise BadCase(f"{where} initial = 0; a multiplier must be non-zero")
         if "description" in e and not isinstance(e["description"], str):
-            raise _Bad(f"{where} description must be a string")
+            raise BadCase(f"{where} description must be a string")
         out.append((name, e, where))
     return out
 
@@ -142,13 +142,13 @@ def _example_model(doc: dict) -> tuple[ParametricModel, str]:
 
     name = _str(doc["example"], "example")
     if name not in EXAMPLES:
-        raise _Bad(f"example = {name!r} is not a built-in example (use one of "
+        raise BadCase(f"example = {name!r} is not a built-in example (use one of "
                    f"{', '.join(EXAMPLES)})")
     options = _table(doc.get("example_options", {}), "[example_options]")
     try:
         model = example(name, **options)
     except TypeError as err:
-        raise _Bad(f"[example_options] do not fit example {name!r} ({err})") from None
+        raise BadCase(f"[example_options] do not fit example {name!r} ({err})") from None
     entries = _entries(doc, EXAMPLE_PARAMETER_KEYS)
     if entries is None:
         return model.assemble(), f"example {name}"
@@ -159,16 +159,16 @@ def _example_model(doc: dict) -> tuple[ParametricModel, str]:
         try:
             if "property" in e:
                 if "parameter" in e:
-                    raise _Bad(f"{where}: give 'parameter' (an existing one) or 'property' "
+                    raise BadCase(f"{where}: give 'parameter' (an existing one) or 'property' "
                                "(a new one), not both")
                 prop = _str(e["property"], f"{where} property")
                 elements = e.get("elements", [])
                 if not isinstance(elements, list) or not all(
                         isinstance(x, int) and not isinstance(x, bool) for x in elements):
-                    raise _Bad(f"{where} elements must be a list of element ids")
+                    raise BadCase(f"{where} elements must be a list of element ids")
                 group = _str(e["group"], f"{where} group") if "group" in e else ""
                 if bool(elements) == bool(group):
-                    raise _Bad(f"{where}: a new parameter needs 'group' or 'elements' (one "
+                    raise BadCase(f"{where}: a new parameter needs 'group' or 'elements' (one "
                                "of them)")
                 model.add_parameter(pname, prop, elements=elements, group=group,
                                     initial=float(e.get("initial", 1.0)),
@@ -177,14 +177,14 @@ def _example_model(doc: dict) -> tuple[ParametricModel, str]:
             else:
                 for key in ("group", "elements"):
                     if key in e:
-                        raise _Bad(f"{where}: {key!r} needs 'property' (a new parameter)")
+                        raise BadCase(f"{where}: {key!r} needs 'property' (a new parameter)")
                 src = _str(e.get("parameter", pname), f"{where} parameter")
                 if src not in original:
-                    raise _Bad(f"{where}: {src!r} is not a parameter of example {name!r} "
+                    raise BadCase(f"{where}: {src!r} is not a parameter of example {name!r} "
                                f"(it has {', '.join(original)}); give 'property' and 'group' "
                                "for a new one")
                 if src in used:
-                    raise _Bad(f"{where}: example parameter {src!r} is selected twice")
+                    raise BadCase(f"{where}: example parameter {src!r} is selected twice")
                 used.add(src)
                 q = original[src]
                 model.add_parameter(pname, q.prop, elements=q.elements, group=q.group,
@@ -192,19 +192,19 @@ def _example_model(doc: dict) -> tuple[ParametricModel, str]:
                                     prior_cov=e.get("prior_cov", q.prior_cov),
                                     description=e.get("description", q.description))
         except ModelError as err:
-            raise _Bad(f"{where}: {err}") from None
+            raise BadCase(f"{where}: {err}") from None
     held = [q for n, q in original.items() if n not in used and q.initial != 1.0]
     for q in held:
         try:
             model.add_parameter(q.name, q.prop, elements=q.elements, group=q.group,
                                 initial=q.initial)
         except ModelError as err:
-            raise _Bad(f"[[parameter]]: example parameter {q.name!r} (held at its initial "
+            raise BadCase(f"[[parameter]]: example parameter {q.name!r} (held at its initial "
                        f"value {q.initial}) conflicts: {err}") from None
     try:
         pm = model.assemble()
     except ModelError as err:
-        raise _Bad(f"[[parameter]]: {err}") from None
+        raise BadCase(f"[[parameter]]: {err}") from None
     if held:
         pm = pm.fixed({q.name: q.initial for q in held})
     return pm, f"example {name}"
@@ -218,10 +218,10 @@ def _select_parameters(pm: ParametricModel, entries) -> ParametricModel:
     for pname, e, where in entries:
         src = _str(e.get("parameter", pname), f"{where} parameter")
         if src not in pm.names:
-            raise _Bad(f"{where}: {src!r} names no parameter of the matrix case (it has "
+            raise BadCase(f"{where}: {src!r} names no parameter of the matrix case (it has "
                        f"{', '.join(pm.names)})")
         if src in chosen:
-            raise _Bad(f"{where}: parameter {src!r} is selected twice")
+            raise BadCase(f"{where}: parameter {src!r} is selected twice")
         q = pm.parameters[pm.names.index(src)]
         chosen[src] = Parameter(pname, float(e.get("initial", q.initial)),
                                 e.get("prior_cov", q.prior_cov),
@@ -234,19 +234,19 @@ def _select_parameters(pm: ParametricModel, entries) -> ParametricModel:
 def _bdf_model(path: Path, doc: dict) -> ParametricModel:
     entries = _entries(doc, BDF_PARAMETER_KEYS)
     if entries is None:
-        raise _Bad(f"model = {doc['model']!r}: a bulk data model needs [[parameter]] entries "
+        raise BadCase(f"model = {doc['model']!r}: a bulk data model needs [[parameter]] entries "
                    "(name, card, id, field)")
     specs = []
     for _name, e, where in entries:
         for key in ("card", "id", "field"):
             if key not in e:
-                raise _Bad(f"{where}: missing key {key!r} (bulk data parameters need name, "
+                raise BadCase(f"{where}: missing key {key!r} (bulk data parameters need name, "
                            "card, id, field)")
         _str(e["card"], f"{where} card")
         _int(e["id"], f"{where} id")
         if not (isinstance(e["field"], str) and e["field"].strip()) and not (
                 isinstance(e["field"], int) and not isinstance(e["field"], bool)):
-            raise _Bad(f"{where} field = {e['field']!r} must be a field name or number")
+            raise BadCase(f"{where} field = {e['field']!r} must be a field name or number")
         specs.append(dict(e))
     from ..nastran import read_bdf_model  # lazily: pyNastran is heavy
     from ..nastran.read import check_has_mass
@@ -279,7 +279,7 @@ def _uff_maps(doc: dict) -> dict:
             elif isinstance(item, list) and len(item) == 2 and isinstance(item[0], str):
                 entries[item[0]] = item[1]
             else:
-                raise _Bad(f"[uff] {key} entry {item!r} must be [node, direction, {what}] or "
+                raise BadCase(f"[uff] {key} entry {item!r} must be [node, direction, {what}] or "
                            f"[direction, {what}]")
         out[key] = entries
     return out
@@ -292,17 +292,17 @@ def _wanted_modes(doc: dict) -> list[int] | None:
     for k in modes:
         _int(k, "modes entry")
     if len(set(modes)) != len(modes):
-        raise _Bad("modes: a mode is listed twice")
+        raise BadCase("modes: a mode is listed twice")
     return [int(k) for k in modes]
 
 
 def _read_test(path: Path, model: ParametricModel, doc: dict) -> TestModes:
     """The test file's modes, all of them (the selection is applied by _select_modes)."""
     if not path.exists():
-        raise _Bad(f"test = {doc['test']!r}: file not found ({path})")
+        raise BadCase(f"test = {doc['test']!r}: file not found ({path})")
     suffix = path.suffix.lower()
     if "uff" in doc and suffix not in UFF_SUFFIXES:
-        raise _Bad("[uff] applies to UFF test files (.uff, .unv) only")
+        raise BadCase("[uff] applies to UFF test files (.uff, .unv) only")
     if suffix == ".json":
         from ..jsonio import read_test_json
 
@@ -312,11 +312,11 @@ def _read_test(path: Path, model: ParametricModel, doc: dict) -> TestModes:
 
         test = read_uff_modes(path, model.dofs, **_uff_maps(doc))
     else:
-        raise _Bad(f"test = {doc['test']!r}: expected a .json, .uff or .unv file")
+        raise BadCase(f"test = {doc['test']!r}: expected a .json, .uff or .unv file")
     try:
         test.check_against(model.n_dof)
     except InputError as err:
-        raise _Bad(f"test = {doc['test']!r}: {str(err).removeprefix('test data: ')}") from None
+        raise BadCase(f"test = {doc['test']!r}: {str(err).removeprefix('test data: ')}") from None
     return test
 
 
@@ -331,12 +331,12 @@ def _select_modes(doc: dict, test: TestModes) -> tuple[TestModes, tuple[int, ...
         return test, tuple(range(1, test.n_modes + 1))
     for k in modes:
         if k > test.n_modes:
-            raise _Bad(f"modes: mode {k} is out of range (the test has {test.n_modes} modes, "
+            raise BadCase(f"modes: mode {k} is out of range (the test has {test.n_modes} modes, "
                        "numbered from 1)")
     idx = [k - 1 for k in modes]
     meta = dict(test.meta)
     for key, value in test.meta.items():
-        if key in _PER_MODE_META and isinstance(value, list | np.ndarray) and \
+        if key in PER_MODE_META and isinstance(value, list | np.ndarray) and \
                 len(value) == test.n_modes:
             meta[key] = [value[i] for i in idx] if isinstance(value, list) else value[idx]
     return replace(test.select(idx), meta=meta), tuple(modes)
@@ -350,19 +350,19 @@ def _extra_dofs(value: object, model: ParametricModel, where: str) -> tuple[int,
             try:
                 label = DOF_LABELS[label_index(item)]
             except ModelError as err:
-                raise _Bad(f"{where} extra_dofs: {err}") from None
+                raise BadCase(f"{where} extra_dofs: {err}") from None
             hits = [k for k, (_, lab) in enumerate(model.dofs.free) if lab == label]
             if not hits:
-                raise _Bad(f"{where} extra_dofs: the model has no {label} DOF")
+                raise BadCase(f"{where} extra_dofs: the model has no {label} DOF")
             out.extend(hits)
         elif (isinstance(item, list) and len(item) == 2 and isinstance(item[0], int)
               and isinstance(item[1], str)):
             try:
                 out.append(model.dofs.index(item[0], item[1]))
             except ModelError as err:
-                raise _Bad(f"{where} extra_dofs {item!r}: {err}") from None
+                raise BadCase(f"{where} extra_dofs {item!r}: {err}") from None
         else:
-            raise _Bad(f"{where} extra_dofs entry {item!r} must be a label (every node) or "
+            raise BadCase(f"{where} extra_dofs entry {item!r} must be a label (every node) or "
                        "[node, label]")
     return tuple(dict.fromkeys(out))
 
@@ -373,46 +373,46 @@ def _stages(doc: dict, model: ParametricModel, mode_numbers: tuple[int, ...],
         return (Stage("all", tuple(model.names), mode_numbers, solver=solver),)
     raw = doc["stage"]
     if not isinstance(raw, list) or not raw or not all(isinstance(e, dict) for e in raw):
-        raise _Bad("'stage' must be an array of tables ([[stage]])")
+        raise BadCase("'stage' must be an array of tables ([[stage]])")
     out = []
     for i, e in enumerate(raw, start=1):
         where = f"[[stage]] {i}"
         _check_keys(e, STAGE_KEYS, where)
         name = _str(e["name"], f"{where} name") if "name" in e else f"stage {i}"
         if "parameters" not in e:
-            raise _Bad(f"{where}: missing key 'parameters'")
+            raise BadCase(f"{where}: missing key 'parameters'")
         params = _list(e["parameters"], f"{where} parameters")
         for p in params:
             if not isinstance(p, str) or p not in model.names:
-                raise _Bad(f"{where} parameters: {p!r} is not a parameter of the case (it has "
+                raise BadCase(f"{where} parameters: {p!r} is not a parameter of the case (it has "
                            f"{', '.join(model.names)})")
         if len(set(params)) != len(params):
-            raise _Bad(f"{where} parameters: a parameter is listed twice")
+            raise BadCase(f"{where} parameters: a parameter is listed twice")
         modes = tuple(mode_numbers)
         if "modes" in e:
             modes = tuple(_list(e["modes"], f"{where} modes"))
             for k in modes:
                 _int(k, f"{where} modes entry")
                 if k not in mode_numbers:
-                    raise _Bad(f"{where} modes: mode {k} is not among the selected test modes "
+                    raise BadCase(f"{where} modes: mode {k} is not among the selected test modes "
                                f"{list(mode_numbers)}")
             if len(set(modes)) != len(modes):
-                raise _Bad(f"{where} modes: a mode is listed twice")
+                raise BadCase(f"{where} modes: a mode is listed twice")
         reduction = _str(e.get("reduction", "none"), f"{where} reduction")
         if reduction not in REDUCTIONS:
-            raise _Bad(f"{where} reduction = {reduction!r} (use one of {', '.join(REDUCTIONS)})")
+            raise BadCase(f"{where} reduction = {reduction!r} (use one of {', '.join(REDUCTIONS)})")
         n_modes = 0
         if reduction == "craig-bampton":
             if "n_modes" not in e:
-                raise _Bad(f"{where}: reduction 'craig-bampton' needs n_modes (fixed-interface "
+                raise BadCase(f"{where}: reduction 'craig-bampton' needs n_modes (fixed-interface "
                            "modes kept)")
             n_modes = _int(e["n_modes"], f"{where} n_modes")
         elif "n_modes" in e:
-            raise _Bad(f"{where}: n_modes applies to reduction 'craig-bampton' only")
+            raise BadCase(f"{where}: n_modes applies to reduction 'craig-bampton' only")
         extra: tuple[int, ...] = ()
         if "extra_dofs" in e:
             if reduction == "none":
-                raise _Bad(f"{where}: extra_dofs needs a reduction ('guyan' or 'craig-bampton')")
+                raise BadCase(f"{where}: extra_dofs needs a reduction ('guyan' or 'craig-bampton')")
             extra = _extra_dofs(e["extra_dofs"], model, where)
         stage_solver = _solver({k: e[k] for k in SOLVER_KEYS if k in e}, where, solver)
         ordered = tuple(n for n in model.names if n in params)
@@ -427,15 +427,15 @@ def _build(path: Path, doc: dict) -> CaseSpec:
     base = path.parent
     sources = [k for k in ("model", "example", "matrices") if k in doc]
     if len(sources) != 1:
-        raise _Bad("give exactly one of 'model', 'example', 'matrices' "
+        raise BadCase("give exactly one of 'model', 'example', 'matrices' "
                    f"(found {', '.join(sources) if sources else 'none'})")
     if "example_options" in doc and sources[0] != "example":
-        raise _Bad("[example_options] applies to 'example' only")
+        raise BadCase("[example_options] applies to 'example' only")
     solver = _solver(_check_solver(doc), "[solver]", SolverOptions())
     _wanted_modes(doc)
     description = doc.get("description", "")
     if not isinstance(description, str):
-        raise _Bad("description must be a string")
+        raise BadCase("description must be a string")
 
     default_test = None
     kind = sources[0]
@@ -446,17 +446,17 @@ def _build(path: Path, doc: dict) -> CaseSpec:
 
         root = _resolve(base, doc["matrices"], "matrices")
         if not root.is_dir():
-            raise _Bad(f"matrices = {doc['matrices']!r}: no such directory ({root})")
+            raise BadCase(f"matrices = {doc['matrices']!r}: no such directory ({root})")
         case = read_matrix_case(root)
         model = _select_parameters(case.model, _entries(doc, MATRIX_PARAMETER_KEYS))
         default_test, model_source = case.test, str(root)
     else:
         file = _resolve(base, doc["model"], "model")
         if file.suffix.lower() not in BDF_SUFFIXES:
-            raise _Bad(f"model = {doc['model']!r}: expected a NASTRAN bulk data file "
+            raise BadCase(f"model = {doc['model']!r}: expected a NASTRAN bulk data file "
                        f"({', '.join(BDF_SUFFIXES)}); use example = or matrices = otherwise")
         if not file.is_file():
-            raise _Bad(f"model = {doc['model']!r}: file not found ({file})")
+            raise BadCase(f"model = {doc['model']!r}: file not found ({file})")
         model, model_source = _bdf_model(file, doc), str(file)
 
     if "test" in doc:
@@ -464,21 +464,21 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         test, test_source = _read_test(test_path, model, doc), str(test_path)
     elif default_test is not None:
         if "uff" in doc:
-            raise _Bad("[uff] applies to UFF test files only")
+            raise BadCase("[uff] applies to UFF test files only")
         test, test_source = default_test, f"{model_source}/test.json"
     else:
-        raise _Bad("missing key 'test' (a test.json or UFF file)")
+        raise BadCase("missing key 'test' (a test.json or UFF file)")
     test, mode_numbers = _select_modes(doc, test)
     sigma = test.sigma_omega
     mac = test.expected_mac
     if "sigma_omega" in doc:
         sigma = _number(doc["sigma_omega"], "sigma_omega")
         if sigma < 0:
-            raise _Bad(f"sigma_omega = {doc['sigma_omega']!r} must be non-negative (rad/s)")
+            raise BadCase(f"sigma_omega = {doc['sigma_omega']!r} must be non-negative (rad/s)")
     if "expected_mac" in doc:
         mac = _number(doc["expected_mac"], "expected_mac")
         if not 0 < mac <= 1:
-            raise _Bad(f"expected_mac = {doc['expected_mac']!r} must lie in (0, 1]")
+            raise BadCase(f"expected_mac = {doc['expected_mac']!r} must lie in (0, 1]")
     test = test.with_noise(sigma, mac)
 
     truth = test.meta.get("truth")
@@ -486,7 +486,7 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         table = _table(doc["truth"], "[truth]")
         for name, value in table.items():
             if name not in model.names:
-                raise _Bad(f"[truth] {name!r} is not a parameter of the case (it has "
+                raise BadCase(f"[truth] {name!r} is not a parameter of the case (it has "
                            f"{', '.join(model.names)})")
             _number(value, f"[truth] {name}")
         truth = {k: float(v) for k, v in table.items()}
@@ -549,7 +549,7 @@ def read_case_file(path: str | os.PathLike) -> CaseSpec:
         raise CaseFileError(f"{path}: cannot read the file ({_one_line(err)})") from None
     try:
         return _build(path, doc)
-    except _Bad as err:
+    except BadCase as err:
         raise CaseFileError(f"{path}: {_one_line(err)}") from None
     except InputError as err:
         raise CaseFileError(f"{path}: {_one_line(err)}") from None

@@ -30,7 +30,7 @@ _BEAM_FIELDS = {"A": ("A", "A"), "I1": ("I1", "i1"), "I2": ("I2", "i2"), "J": ("
                 "NSM": ("nsm", "nsm")}
 _ROD_FIELDS = {"A": ("A", "A"), "NSM": ("nsm", "nsm")}
 # card -> field -> (Model property, pyNastran attribute(s) scaled on write; (attr, index))
-_FIELDS: dict[str, dict[str, tuple[str, tuple]]] = {
+FIELDS: dict[str, dict[str, tuple[str, tuple]]] = {
     "PBAR": {f: (p, ((a, None),)) for f, (p, a) in _BEAM_FIELDS.items()},
     "PBEAM": {f: (p, ((a, None),)) for f, (p, a) in _BEAM_FIELDS.items()},
     "PROD": {f: (p, ((a, None),)) for f, (p, a) in _ROD_FIELDS.items()},
@@ -104,9 +104,9 @@ class BulkParameter:
             raise InputError(f"bulk data parameter {obj!r}: give name, card, id, field "
                              f"(and prior_cov) ({exc})") from None
         card, field = str(spec.card).strip().upper(), str(spec.field).strip().upper()
-        if card not in _FIELDS:
+        if card not in FIELDS:
             raise InputError(f"parameter {spec.name!r}: card {spec.card!r} has no parameter "
-                             f"fields; use one of {', '.join(_FIELDS)}")
+                             f"fields; use one of {', '.join(FIELDS)}")
         if field.isdigit():
             numbers = _FIELD_NUMBERS[card]
             if int(field) not in numbers:
@@ -114,9 +114,9 @@ class BulkParameter:
                                  "parameter field; use one of "
                                  + ", ".join(f"{k} ({v})" for k, v in numbers.items()))
             field = numbers[int(field)]
-        if field not in _FIELDS[card]:
+        if field not in FIELDS[card]:
             raise InputError(f"parameter {spec.name!r}: {card} has no parameter field "
-                             f"{spec.field!r}; use one of {', '.join(_FIELDS[card])}")
+                             f"{spec.field!r}; use one of {', '.join(FIELDS[card])}")
         try:
             cov = None if spec.prior_cov is None else float(spec.prior_cov)
             initial = float(spec.initial)
@@ -162,7 +162,7 @@ def _bdf_class():
     return BDF
 
 
-def _quiet_bdf():
+def quiet_bdf():
     """A pyNastran BDF with its log silenced (its errors arrive as exceptions)."""
     from cpylog import SimpleLogger
 
@@ -181,7 +181,7 @@ def _one_line(exc: BaseException) -> str:
 
 
 @contextlib.contextmanager
-def _pynastran_call(path: Path, what: str):
+def pynastran_call(path: Path, what: str):
     """Capture pyNastran's prints; turn its exceptions into one-line InputErrors."""
     sink = io.StringIO()
     try:
@@ -218,7 +218,7 @@ def _defused_header(text: str) -> str | None:
     return "".join(lines) if changed else None
 
 
-def _load(path: str | os.PathLike):
+def load_bdf(path: str | os.PathLike):
     """Parse, check the card types and cross-reference a BDF."""
     path = Path(path)
     if not path.is_file():
@@ -250,15 +250,15 @@ def _load(path: str | os.PathLike):
                              "(executive control, CEND, case control, BEGIN BULK) or bulk "
                              "data only")
         source = io.StringIO(text[begin.end():].lstrip("\r\n"))
-    bdf = _quiet_bdf()
-    with _pynastran_call(path, "cannot read the bulk data"):
+    bdf = quiet_bdf()
+    with pynastran_call(path, "cannot read the bulk data"):
         bdf.read_bdf(source, xref=False, punch=not has_cend, validate=True)
     counts = Counter({k.upper(): v for k, v in bdf.card_count.items()})
     unsupported = {k: v for k, v in counts.items() if k not in SUPPORTED | IGNORED}
     if unsupported:
         listed = ", ".join(f"{k} ({v})" for k, v in sorted(unsupported.items()))
         raise InputError(f"{path}: unsupported bulk data cards: {listed}")
-    with _pynastran_call(path, "cross-reference error"):
+    with pynastran_call(path, "cross-reference error"):
         bdf.cross_reference()
     return bdf, path, counts
 
@@ -328,13 +328,13 @@ def read_bdf_deck(path: str | os.PathLike, *, parameters: Iterable[Any] | None =
     """
     if shear not in ("timoshenko", "neglect"):
         raise InputError(f"shear={shear!r}: use 'timoshenko' or 'neglect'")
-    bdf, path, counts = _load(path)
+    bdf, path, counts = load_bdf(path)
     reader = CardReader(bdf, path, counts, shear)
     reader.build()
     if shear == "neglect":
         reader.notes.append("shear flexibility neglected on request (shear='neglect'): "
                             "Euler-Bernoulli beams, K1/K2 ignored")
-    for spec in _coerce_all(parameters or (), path):
+    for spec in coerce_all(parameters or (), path):
         _add_parameter(reader, spec)
     return NastranDeck(path, reader.model, tuple(reader.notes), reader.coupled, reader.wtmass,
                        reader.spc_sets)
@@ -342,9 +342,9 @@ def read_bdf_deck(path: str | os.PathLike, *, parameters: Iterable[Any] | None =
 
 def _add_parameter(reader: CardReader, spec: BulkParameter) -> None:
     """Declare a bulk data parameter on the model read (elements of its card)."""
-    prop, _ = _FIELDS[spec.card][spec.field]
+    prop, _ = FIELDS[spec.card][spec.field]
     where = f"parameter {spec.name!r}"
-    _card_object(reader.bdf, spec, reader.path)
+    card_object(reader.bdf, spec, reader.path)
     if spec.card == "MAT1":
         elements = tuple(sorted(e for e, m in reader.material_of.items() if m == spec.id))
         if not elements:
@@ -364,7 +364,7 @@ def _add_parameter(reader: CardReader, spec: BulkParameter) -> None:
 
 
 
-def _card_object(bdf, spec: BulkParameter, path: Path):
+def card_object(bdf, spec: BulkParameter, path: Path):
     """The pyNastran card a parameter names (with a non-zero field), or an InputError."""
     store = {"MAT1": bdf.materials, "CONM2": bdf.masses}.get(
         spec.card, bdf.elements if spec.card in _ELEMENT_CARDS else bdf.properties)
@@ -373,7 +373,7 @@ def _card_object(bdf, spec: BulkParameter, path: Path):
         found = f" (id {spec.id} is a {card.type})" if card is not None else ""
         raise InputError(f"{path}: parameter {spec.name!r} names {spec.card} {spec.id}, which "
                          f"is not in the bulk data{found}")
-    attr, index = _FIELDS[spec.card][spec.field][1][0]
+    attr, index = FIELDS[spec.card][spec.field][1][0]
     value = getattr(card, attr)
     value = value if index is None else (list(value) + [None] * 6)[index]
     if value is None or not np.any(np.asarray(value, dtype=float) != 0.0):
@@ -382,7 +382,7 @@ def _card_object(bdf, spec: BulkParameter, path: Path):
     return card
 
 
-def _coerce_all(specs: Iterable[Any], path: Path) -> list[BulkParameter]:
+def coerce_all(specs: Iterable[Any], path: Path) -> list[BulkParameter]:
     try:
         return [BulkParameter.coerce(s) for s in specs]
     except InputError as exc:

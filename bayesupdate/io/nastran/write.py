@@ -13,7 +13,7 @@ import numpy as np
 from ...errors import InputError
 from ...fem.dofs import DOF_LABELS
 from ...fem.model import Model
-from .read import _FIELDS, _card_object, _coerce_all, _load, _pynastran_call, _quiet_bdf
+from .read import FIELDS, card_object, coerce_all, load_bdf, pynastran_call, quiet_bdf
 from .writers import BdfDeck, element_writer
 
 __all__ = ["LADDER_BDF_PARAMETERS", "ladder_bdf_path", "write_ladder_bdf", "write_model_bdf",
@@ -58,8 +58,8 @@ def write_updated_bdf(src_path: str | os.PathLike, out_path: str | os.PathLike,
     Path
         ``out_path``.
     """
-    bdf, src, _ = _load(src_path)
-    specs = _coerce_all(parameter_specs, src)
+    bdf, src, _ = load_bdf(src_path)
+    specs = coerce_all(parameter_specs, src)
     names = {s.name for s in specs}
     unknown = sorted(set(model_parameters) - names)
     missing = sorted(names - set(model_parameters))
@@ -71,8 +71,8 @@ def write_updated_bdf(src_path: str | os.PathLike, out_path: str | os.PathLike,
         value = float(model_parameters[spec.name])
         if not np.isfinite(value) or value <= 0:
             raise InputError(f"parameter {spec.name!r} = {value!r} must be a positive multiplier")
-        card = _card_object(bdf, spec, src)
-        for attr, index in _FIELDS[spec.card][spec.field][1]:
+        card = card_object(bdf, spec, src)
+        for attr, index in FIELDS[spec.card][spec.field][1]:
             key = (spec.card, spec.id, attr, index)
             if key in done:
                 raise InputError(f"parameters {done[key]!r} and {spec.name!r} both scale "
@@ -138,7 +138,7 @@ def _write_atomic(bdf, out: Path) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
     os.close(fd)
     try:
-        with _pynastran_call(out, "cannot write the bulk data"):
+        with pynastran_call(out, "cannot write the bulk data"):
             bdf.write_bdf(tmp, size=16, enddata=True)
         os.replace(tmp, out)
     finally:
@@ -177,7 +177,7 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
     """
     from pyNastran.bdf.case_control_deck import CaseControlDeck
 
-    bdf = _quiet_bdf()
+    bdf = quiet_bdf()
     path = Path(path)
     deck = BdfDeck(bdf)
     for nid, xyz in sorted(model.nodes.items()):
