@@ -73,24 +73,8 @@ missing_element) need the model's geometry (``ParametricModel.geometry``);
 ``added_mass`` and ``support_spring`` work on any DOF map (on a matrix case a
 "node" is a DOF index, and it is named so).
 
-Semi-rigid joints, exactly.  Let u_e = S_e u be the member's element DOFs and
-s the r release coordinates (relative rotations or displacements along the
-released element axes d_j).  The member sees u_e = S_e u + C_e s, C_e placing
-d_j at the released slots of its end, and the springs store ½ Σ κ k_ref,j s_j².
-The extended model on [u; s] adds, per parameter term of the member,
-[[0, S_eᵀK_eC_e], [C_eᵀK_eS_e, C_eᵀK_eC_e]] (and the same with M_e), and
-κ diag(k_ref) on s: exact, and the same model as a NASTRAN deck with the
-member on its own grid, an RBE2 on the other components and a CBUSH.  The s
-coordinates are appended after the model's DOFs, as DOFs of a pseudo node with
-a negative id (:func:`pseudo_owner` names its member and grid), so measured
-DOF indices stay valid.  For the score test the candidate is linearized in the
-compliance q = 1/κ at q = 0 (rigid): condensing s, K(q) = K − q BᵀWB + O(q²),
-B = C_eᵀK_eS_e, W = diag(1/k_ref), and M(q) = M − q (PWB + BᵀWPᵀ) + O(q²),
-P = S_eᵀM_eC_e.  The member's parameter terms follow the model's parameters
-by name; a parameter the model holds fixed is taken at the value in
-``Locations.fixed`` (default its initial value).  Other candidates already
-added on the released member (a stiffness loss of it) keep acting on its
-rigid connection: a documented approximation.
+Semi-rigid joints are exact: the released member end gets its own coordinates,
+tied to its grid by springs (:mod:`.matrices` derives the extended model).
 """
 
 from __future__ import annotations
@@ -113,6 +97,7 @@ from .matrices import (
     local_mass,
     node_dof_matrix,
     place,
+    pseudo_owner,
     remap_dofs,
     total_mass,
     translations,
@@ -179,19 +164,6 @@ class Release:
     ends: tuple[ReleaseEnd, ...]
     components: str
     grid: int
-
-
-def pseudo_owner(model: ParametricModel, node: int) -> tuple[int, int] | None:
-    """(element, grid) of a release pseudo node (negative id), None for a real node."""
-    node = int(node)
-    if node >= 0 or model.geometry is None:
-        return None
-    k = -node - 1
-    eid, end = k // 2, k % 2
-    el = getattr(model.geometry, "elements", {}).get(eid)
-    if el is None:
-        return None
-    return eid, int(el.nodes[end])
 
 
 @dataclass(frozen=True)
