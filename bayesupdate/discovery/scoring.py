@@ -36,6 +36,10 @@ from .modal_fit import (
 
 __all__ = ["CandidateScore", "score_candidates"]
 
+#: Candidates of each kind that the secant screen sees: the largest score-test magnitudes
+#: and the largest score-test gains.
+SHORT_MAGNITUDE, SHORT_GAIN = 32, 16
+
 
 @dataclass
 class CandidateScore:
@@ -554,8 +558,13 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
         by_mag = sorted(sc, key=lambda s: -s.magnitude)
         finite = [s for s in by_mag if np.isfinite(s.magnitude)]
         picks = finite[:n_short]
+        by_gain = sorted(finite, key=lambda s: -s.linear_gain)
         for kind in dict.fromkeys(s.candidate.kind for s in finite):
-            picks += [s for s in finite if s.candidate.kind == kind][:max(per_kind, 8)]
+            # many of a kind (every unjoined pair of nearby grids a missing member) and a
+            # strongly non-linear one among them: the score test ranks it ~10-25th of its kind
+            picks += [s for s in finite
+                      if s.candidate.kind == kind][:max(per_kind, SHORT_MAGNITUDE)]
+            picks += [s for s in by_gain if s.candidate.kind == kind][:SHORT_GAIN]
         picks += [s for s in finite if s.lift_value is not None][:max(per_kind, 4)]
         picks += _siblings(picks, finite)
         for s in picks:
