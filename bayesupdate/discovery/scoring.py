@@ -12,7 +12,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..estimate.eigensens import (
     EigensensitivityError,
@@ -24,15 +23,13 @@ from .effects import Candidate
 from .evidence import ModalState, modal_state
 from .modal_fit import (
     CLOSE_GAP,
-    RIGID_TOL,
     SCREEN_MAC,
     ModalData,
     ModalProblem,
     RobustFit,
     as_data,
-    dense_ok,
-    paired_fit,
 )
+from .reanalysis import Reanalysis
 
 __all__ = ["CandidateScore", "score_candidates"]
 
@@ -217,148 +214,6 @@ def _lift_screen(state: ModalState, candidates: Sequence[Candidate],
                                        magnitude=max(scores[k].magnitude, float(best[0])))
 
 
-class _Reanalysis:
-    """Modes of K + ΔK, M + ΔM for local changes ΔK, ΔM, by Rayleigh–Ritz.
-
-    The basis: the state's lowest modes (rigid-body modes included, so that a
-    lifted one is seen) and the static corrections (K − σM)⁻¹ E at the DOFs
-    the change touches (E: their unit vectors), M-orthonormalized against the
-    modes — the classical modal-plus-residual-flexibility reanalysis, exact
-    for a change of rank ≤ the corrections when every mode is kept, accurate
-    to O((λ/λ_cut)²) otherwise.
-    """
-
-    def __init__(self, state: ModalState, n_extra_modes: int = 4, n_more: int = 16):
-        model, data = state.model, state.data
-        p = state.estimate
-        self.data = data
-        self.n_candidates = data.n_modes + n_extra_modes
-        self.n_solve = self.n_candidates + 1
-        self.dense = dense_ok(model)
-        n = model.n_dof
-        if self.dense:
-            K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
-            lam, phi = sla.eigh(K, M, check_finite=False)
-        else:
-            K, M = model.stiffness(p).tocsc(), model.mass(p).tocsc()
-            sol = solve_modes(K, M, min(self.n_solve + n_more, n - 7))
-            lam = np.concatenate([np.zeros(sol.n_rigid), sol.eigenvalues])
-            phi = np.hstack([sol.rigid_shapes, sol.shapes])
-        ref = lam[:min(lam.size, self.n_solve + 10)]
-        self.thresh = RIGID_TOL * float(np.max(np.abs(ref)))
-        n_rigid = int(np.count_nonzero(np.abs(ref) < self.thresh))
-        self.cut = data.window_lambda
-        n_win = int(np.count_nonzero(lam[n_rigid:] <= 1.3 * self.cut))
-        m = min(lam.size, n_rigid + max(self.n_solve, n_win) + n_more)
-        self.lam, self.phi = lam[:m], phi[:, :m]
-        flex = lam[n_rigid:]
-        sigma = -0.5 * float(flex[0]) if flex.size and flex[0] > 0 else -1.0
-        self.K, self.M = K, M
-        if self.dense:
-            self.factor = sla.lu_factor(K - sigma * M, check_finite=False)
-        else:
-            from scipy.sparse.linalg import splu
-
-            self.factor = splu((K - sigma * M).tocsc())
-
-    def _solve(self, E: np.ndarray) -> np.ndarray:
-        if self.dense:
-            return sla.lu_solve(self.factor, E, check_finite=False)
-        return self.factor.solve(E)
-
-    def basis(self, rows: np.ndarray):
-        """The reduced basis for changes on ``rows``: (V at the sensors, V at rows, K_r, n)."""
-        n = self.K.shape[0]
-        E = np.zeros((n, rows.size))
-        E[rows, np.arange(rows.size)] = 1.0
-        Y = self._solve(E)
-        MY = self.M @ Y
-        Y = Y - self.phi @ (self.phi.T @ MY)
-        G = Y.T @ (self.M @ Y)
-        G = 0.5 * (G + G.T)
-        w, U = np.linalg.eigh(G)
-        keep = w > 1e-12 * max(float(w.max()), 1e-300)
-        Y = Y @ (U[:, keep] / np.sqrt(w[keep]))
-        KY = self.K @ Y
-        Kpy = self.phi.T @ KY
-        Kyy = Y.T @ KY
-        Kr = np.block([[np.diag(self.lam), Kpy], [Kpy.T, 0.5 * (Kyy + Kyy.T)]])
-        V_m = np.hstack([self.phi[self.data.m], Y[self.data.m]])
-        V_r = np.hstack([self.phi[rows], Y[rows]])
-        return V_m, V_r, Kr
-
-    def modes(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray):
-        """Flexible eigenvalues and sensor shapes of the changed model (None if it fails)."""
-        Kc = Kr + V_r.T @ dk @ V_r
-        Mc = np.eye(Kr.shape[0]) + V_r.T @ dm @ V_r
-        try:
-            lam, y = sla.eigh(0.5 * (Kc + Kc.T), 0.5 * (Mc + Mc.T), check_finite=False)
-        except (np.linalg.LinAlgError, ValueError):
-            return None
-        ref = lam[:min(lam.size, self.n_solve + 10)]
-        thresh = RIGID_TOL * float(np.max(np.abs(ref)))
-        if lam[0] < -thresh:
-            return None
-        flex = np.abs(lam) >= thresh
-        lam_f = lam[flex]
-        keep = max(self.n_solve, int(np.count_nonzero(lam_f <= self.cut)) + 1)
-        return lam_f[:keep], V_m @ y[:, flex][:, :keep]
-
-    def misfit(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray) -> float:
-        """Σ min(χ², c_u) of the changed model (the base parameters held)."""
-        out = self.modes(V_m, V_r, Kr, dk, dm)
-        if out is None:
-            return math.inf
-        nc = max(self.n_candidates, int(np.count_nonzero(out[0] <= self.cut)))
-        fit = paired_fit(self.data, None, out[0], None, out[1], nc)
-        return fit.misfit
-
-    def match(self, cand, V_m, V_r, Kr, modes: Sequence[int]) -> list[float]:
-        """Values of an added quantity that put a model mode on each unmatched test mode.
-
-        Along a log grid of the value (six decades about its prior scale) the
-        model mode of largest MAC with the test mode (MAC ≥ 0.5) is followed;
-        where its eigenvalue crosses the test eigenvalue, bisection finds the
-        value.  An unmatched mode is matched only inside a few σ of its
-        frequency, a basin a coarse search misses.
-        """
-        data = self.data
-        top = 3 if cand.share_unit is None else 3 + math.log10(cand.share_unit)
-        grid = cand.prior_std * np.logspace(-3, top, int(6 * (top + 3)) + 1)
-
-        def track(v, i):
-            _, dk, dm = cand.local_change(v)
-            out = self.modes(V_m, V_r, Kr, dk, dm)
-            if out is None:
-                return None
-            lam, a = out
-            aa = np.sum(a**2, axis=0)
-            mac = (data.t[:, i] @ a) ** 2 / np.where(aa > 0, aa, 1.0)
-            k = int(np.argmax(mac))
-            return (float(lam[k] - data.lam_t[i]), float(mac[k])) if mac[k] >= 0.5 else None
-
-        found = []
-        for i in modes:
-            prev = None
-            for v in grid:
-                cur = track(v, i)
-                if cur is not None and prev is not None and np.sign(cur[0]) != np.sign(prev[1][0]):
-                    lo, hi, f_lo = prev[0], v, prev[1][0]
-                    for _ in range(14):
-                        mid = math.sqrt(lo * hi)
-                        t = track(mid, i)
-                        if t is None:
-                            break
-                        if np.sign(t[0]) == np.sign(f_lo):
-                            lo, f_lo = mid, t[0]
-                        else:
-                            hi = mid
-                    found.append(math.sqrt(lo * hi))
-                    break
-                prev = (v, cur) if cur is not None else None
-        return found
-
-
 def _secant_screen(state: ModalState, scores: list[CandidateScore],
                    base: float | None = None) -> dict[str, tuple]:
     """Reduced-basis (secant) screen: {name: (gain, best value)} for the scored candidates.
@@ -375,7 +230,7 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
     if not scores:
         return out
     try:
-        re = _Reanalysis(state)
+        re = Reanalysis(state)
     except (ModalError, np.linalg.LinAlgError, ValueError, RuntimeError):
         return out
     base = state.fit.misfit if base is None else float(base)
