@@ -33,6 +33,7 @@ _API = {
     "ResidualProblem": "kernel.residual", "update": "estimate.update",
     "UpdateOptions": "estimate.update",
     "UpdateResult": "estimate.results", "sandwich_covariance": "estimate.calibrated",
+    "SandwichOptions": "estimate.calibrated",
     # sampling
     "LogPosterior": "sampling.likelihood", "sample": "sampling.sample",
     "laplace_approximation": "sampling.laplace", "compare": "sampling.compare",

@@ -71,6 +71,7 @@ The prior
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -78,9 +79,11 @@ from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation, ResidualProblem
 from ..testdata.covariance import shape_variance
 from ..testdata.modes import TestModes
+from .options import Options
 from .results import prior_precision
 
 __all__ = [
+    "SandwichOptions",
     "SandwichParts",
     "sandwich_covariance",
     "sandwich_parts",
@@ -182,19 +185,58 @@ def _curvature_fd(problem: ResidualProblem, p: np.ndarray, prec: np.ndarray,
     return H
 
 
+@dataclass(frozen=True)
+class SandwichOptions(Options):
+    """How :func:`sandwich_covariance` differentiates; each field is also its keyword.
+
+    Attributes
+    ----------
+    weighting : str
+        W of Eq. 32, as used by the estimator.
+    h : float
+        Finite-difference step in standard deviations of each data item.
+    hold_q : bool
+        Hold Q_i at its value at (p̂, y) while differentiating (default), or
+        recompute it from the perturbed data.
+    curvature : {"newton", "fd"}
+        H: Ḡ(β = 1) + Q_p⁻¹ (the matrix of Eq. 36), or a finite-difference
+        Jacobian of g in p.
+    prior_term : bool
+        Add Q_p⁻¹ to the meat (covariance of p̂ − p for p drawn from the prior).
+    batch_modes : bool
+        Perturb one data item of every mode at once (the modes' kernels are
+        independent), or mode by mode.
+    scheme : {"central", "forward"}
+        Finite differences in the data: 2 or 1 kernel evaluations per item.
+    """
+
+    weighting: str = "flexibility"
+    h: float = DEFAULT_H
+    hold_q: bool = True
+    curvature: str = "newton"
+    prior_term: bool = False
+    batch_modes: bool = True
+    scheme: str = "central"
+
+    owner = "sandwich_covariance()"
+
+    def __post_init__(self) -> None:
+        if self.scheme not in ("central", "forward"):
+            raise ValueError(f"unknown scheme {self.scheme!r}; use 'central' or 'forward'")
+        if self.curvature not in ("newton", "fd"):
+            raise ValueError(f"unknown curvature {self.curvature!r}; use 'newton' or 'fd'")
+        if not (np.isfinite(self.h) and self.h > 0):
+            raise ValueError("h must be a positive number of standard deviations")
+
+
 def sandwich_parts(
     model: ParametricModel,
     test: TestModes,
     estimate: np.ndarray,
+    options: SandwichOptions | None = None,
     *,
-    weighting: str = "flexibility",
-    h: float = DEFAULT_H,
-    hold_q: bool = True,
-    curvature: str = "newton",
-    prior_term: bool = False,
-    batch_modes: bool = True,
-    scheme: str = "central",
     problem: ResidualProblem | None = None,
+    **changes: Any,
 ) -> SandwichParts:
     """The sandwich covariance with its ingredients; see :func:`sandwich_covariance`.
 
@@ -202,12 +244,9 @@ def sandwich_parts(
     -------
     SandwichParts
     """
-    if scheme not in ("central", "forward"):
-        raise ValueError(f"unknown scheme {scheme!r}; use 'central' or 'forward'")
-    if curvature not in ("newton", "fd"):
-        raise ValueError(f"unknown curvature {curvature!r}; use 'newton' or 'fd'")
-    if not (np.isfinite(h) and h > 0):
-        raise ValueError("h must be a positive number of standard deviations")
+    opts = (options or SandwichOptions()).with_changes(changes)
+    weighting, h, hold_q, curvature = opts.weighting, opts.h, opts.hold_q, opts.curvature
+    prior_term, batch_modes, scheme = opts.prior_term, opts.batch_modes, opts.scheme
     p = model.check_p(estimate)
     if problem is None:
         problem = ResidualProblem(model, test, weighting=weighting)
@@ -284,14 +323,10 @@ def sandwich_covariance(
     model: ParametricModel,
     test: TestModes,
     estimate: np.ndarray,
+    options: SandwichOptions | None = None,
     *,
-    weighting: str = "flexibility",
-    h: float = DEFAULT_H,
-    hold_q: bool = True,
-    curvature: str = "newton",
-    prior_term: bool = False,
-    scheme: str = "central",
     problem: ResidualProblem | None = None,
+    **changes: Any,
 ) -> np.ndarray:
     """Calibrated covariance of the estimate: H⁻¹ (∂g/∂y) Σ_y (∂g/∂y)ᵀ H⁻ᵀ.
 
@@ -309,32 +344,20 @@ def sandwich_covariance(
         ``expected_mac`` (perfect data give a zero matrix).
     estimate : ndarray, shape (n_p,)
         The converged estimate p̂.
-    weighting : str
-        W of Eq. 32, as used by the estimator.
-    h : float
-        Finite-difference step in standard deviations of each data item.
-    hold_q : bool
-        Hold Q_i at its value at (p̂, y) while differentiating (default), or
-        recompute it from the perturbed data.
-    curvature : {"newton", "fd"}
-        H: Ḡ(β = 1) + Q_p⁻¹ (the matrix of Eq. 36), or a finite-difference
-        Jacobian of g in p.
-    prior_term : bool
-        Add Q_p⁻¹ to the meat (covariance of p̂ − p for p drawn from the prior).
-    scheme : {"central", "forward"}
-        Finite differences in the data: 2 or 1 kernel evaluations per item.
+    options : SandwichOptions, optional
+        The finite-difference settings (default :class:`SandwichOptions`()).
     problem : ResidualProblem, optional
         A prepared kernel whose weighting operator is reused (any test data at
         the same DOFs); its weighting, backend and floor are used and
         ``weighting`` is then ignored.
+    **changes
+        Fields of :class:`SandwichOptions` to change (``h=0.5``, ``hold_q=False``, ...).
 
     Returns
     -------
     ndarray, shape (n_p, n_p)
     """
-    return sandwich_parts(model, test, estimate, weighting=weighting, h=h, hold_q=hold_q,
-                          curvature=curvature, prior_term=prior_term, scheme=scheme,
-                          problem=problem).covariance
+    return sandwich_parts(model, test, estimate, options, problem=problem, **changes).covariance
 
 
 def residual_covariance_check(parts: SandwichParts, test: TestModes) -> dict:

@@ -490,24 +490,12 @@ def update_constrained(
 
     Parameters
     ----------
-    model : ParametricModel
-        Parameters' ``initial`` values are the prior mean p₀ and the starting
-        point; their ``prior_cov`` gives Q_p (diagonal).
-    test : TestModes
-        Test frequencies, shapes at the measured DOFs and the noise model (both
-        of A1/A2, or neither for perfect data with relative weights).
-    max_iter : int
-        Largest number of Gauss–Newton iterations.
-    tol : float
-        Convergence threshold on the relative parameter step.
-    fixed : sequence of str or dict, optional
-        Parameters held at their initial values (or at the given values).
-    start : ndarray, shape (n_p,), optional
-        Starting point (default p₀).
+    model, test, max_iter, tol, fixed, start, callback
+        As in :func:`~bayesupdate.estimate.update.update` (the test with both
+        of A1/A2, or neither for perfect data with relative weights; ``max_iter``
+        caps the Gauss–Newton iterations).
     keep_evaluation : bool
         Keep the final :class:`LatentFit` in ``diagnostics.fit``.
-    callback : callable, optional
-        Called with every :class:`~bayesupdate.estimate.update.IterationRecord`.
     sigma_tol : float
         Also converged when a step is shorter than this many posterior
         standard deviations (:func:`~bayesupdate.estimate.optimizer.levenberg_marquardt`).

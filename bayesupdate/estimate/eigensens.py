@@ -477,28 +477,16 @@ def update_eigensensitivity(
 
     Parameters
     ----------
-    model : ParametricModel
-        Parameters' ``initial`` values are the prior mean p₀ and the starting
-        point; their ``prior_cov`` gives Q_p (diagonal).
-    test : TestModes
-        Test frequencies, shapes at the measured DOFs and the noise model
-        (both of A1/A2, or neither).
-    max_iter : int
-        Largest number of Gauss–Newton iterations.
-    tol : float
-        Convergence threshold on the relative parameter step.
-    fixed : sequence of str or dict, optional
-        Parameters held at their initial values (or at the given values).
-    start : ndarray, shape (n_p,), optional
-        Starting point (default p₀).
+    model, test, max_iter, tol, fixed, start, callback
+        As in :func:`~bayesupdate.estimate.update.update` (the test with both
+        of A1/A2, or neither for perfect data with relative weights; ``max_iter``
+        caps the Gauss–Newton iterations).
     n_extra_modes : int
         Model modes computed beyond the number of test modes, as candidates
         for the MAC pairing.
     keep_evaluation : bool
         Keep the final :class:`ModalFit` in ``diagnostics.fit``
         (``evaluation`` is always ``None``: there is no residual kernel).
-    callback : callable, optional
-        Called with every :class:`~bayesupdate.estimate.update.IterationRecord`.
 
     Returns
     -------

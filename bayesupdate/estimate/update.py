@@ -34,7 +34,7 @@ zero.  Convergence is declared when the relative parameter step is below
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,7 @@ from ..testdata.modes import TestModes
 from .optimizer import Curvature, levenberg_marquardt
 from .optimizer import inverse_or_nan as _inverse_or_nan
 from .optimizer import is_pd as _is_pd
+from .options import Options
 from .results import (
     GoodnessOfFit,
     IterationRecord,
@@ -64,7 +65,7 @@ METHODS = ("constrained", *RESIDUAL_METHODS, "eigensensitivity")
 
 
 @dataclass(frozen=True)
-class UpdateOptions:
+class UpdateOptions(Options):
     """How :func:`update` runs; each field is also a keyword of :func:`update`.
 
     Attributes
@@ -117,17 +118,11 @@ class UpdateOptions:
     correlate: bool = False
     fit_test: bool = True
 
+    owner = "update()"
+
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}; use one of {', '.join(METHODS)}")
-
-    def with_changes(self, changes: dict[str, Any]) -> UpdateOptions:
-        """These options with some fields changed (an unknown name is a TypeError)."""
-        unknown = sorted(set(changes) - {f.name for f in fields(self)})
-        if unknown:
-            raise TypeError(f"update() got unexpected keyword arguments {unknown}; its options "
-                            f"are {[f.name for f in fields(self)]}")
-        return replace(self, **changes) if changes else self
 
 
 def update(
