@@ -96,6 +96,7 @@ import json
 import math
 import multiprocessing
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -116,6 +117,9 @@ from .moves import (
 
 __all__ = ["LAPLACE_WEIGHTS", "MOVES", "GaussianMove", "SampleResult", "SnookerMove", "sample",
            "chain_diagnostics", "laplace_at_mode", "laplace_moves", "to_inference_data"]
+
+#: Seconds between progress-bar updates when stderr is not a terminal.
+PROGRESS_INTERVAL = 30.0
 
 #: Rounds of redrawing the starting walkers that fall outside the support.
 _REDRAW_ROUNDS = 100
@@ -478,6 +482,9 @@ def sample(
                 backend.reset(walkers, n_p)
                 _write_scheme(backend, scheme)
         emcee_moves = _moves_of(scheme, moves)
+        # redirected to a file or a CI log, the bar writes a line every 30 s, not every step
+        tty = getattr(sys.stderr, "isatty", None)
+        bar = None if tty is not None and tty() else {"mininterval": PROGRESS_INTERVAL}
         sampler = emcee.EnsembleSampler(walkers, n_p, fn, pool=pool, backend=backend,
                                         vectorize=vectorize, moves=emcee_moves)
         if done == 0:
@@ -486,15 +493,15 @@ def sample(
             emcee_seed = int(rng.integers(0, 2**32 - 1))
             rstate = np.random.RandomState(emcee_seed).get_state()  # noqa: NPY002 (emcee's API)
             state = emcee.State(coords, log_prob=lp, random_state=rstate)
-            sampler.run_mcmc(state, steps, progress=progress)
+            sampler.run_mcmc(state, steps, progress=progress, progress_kwargs=bar)
         elif done < steps:
-            sampler.run_mcmc(None, steps - done, progress=progress)
+            sampler.run_mcmc(None, steps - done, progress=progress, progress_kwargs=bar)
         n = sampler.iteration
         status = assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
         while not status.met and max_steps is not None and n < max_steps:
             target = int(min(max_steps, max(math.ceil(1.1 * status.needed),
                                             n + max(100, n // 10))))
-            sampler.run_mcmc(None, target - n, progress=progress)
+            sampler.run_mcmc(None, target - n, progress=progress, progress_kwargs=bar)
             n = sampler.iteration
             status = assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
         chain_z = sampler.get_chain()

@@ -364,3 +364,18 @@ def test_inference_data_netcdf_round_trip_keeps_laplace(tmp_path, rng):
     np.testing.assert_array_equal(back.posterior.attrs["tau"], res.tau)
     assert az.rhat(back.posterior)["k_a"].values == pytest.approx(res.rhat[0], rel=1e-12)
     back.close()
+
+
+def test_progress_bar_is_quiet_when_redirected():
+    """Redirected to a file (not a terminal), the bar is not redrawn at every step."""
+    import contextlib
+    import io
+
+    def logpost(p):
+        return -0.5 * float(p @ p)
+
+    buf = io.StringIO()
+    with contextlib.redirect_stderr(buf):
+        sample(logpost, start_mean=np.zeros(2), start_cov=np.eye(2), walkers=8, steps=300,
+               seed=0, progress=True, names=["a", "b"])
+    assert buf.getvalue().count("\r") <= 3  # the first and last draws (tqdm redraws per step)
