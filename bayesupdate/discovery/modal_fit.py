@@ -23,6 +23,7 @@ from scipy import special
 from ..estimate.eigensens import (
     REPEATED_RTOL,
     EigensensitivityError,
+    ModalFit,
     modal_jacobian,
     modal_residuals,
     modal_weights,
@@ -130,22 +131,15 @@ def as_data(test: TestModes | ModalData) -> ModalData:
 
 
 # ------------------------------------------------------------------- the fit
-@dataclass
-class RobustFit:
+@dataclass(kw_only=True)
+class RobustFit(ModalFit):
     """Model modes paired with every test mode at one parameter vector.
+
+    The fields of :class:`~bayesupdate.estimate.eigensens.ModalFit` (``pairing``
+    −1 for a test mode without partner), and:
 
     Attributes
     ----------
-    p : ndarray, shape (n_p,)
-    eigenvalues : ndarray, shape (n_model,)
-        Flexible eigenvalues computed, ascending.
-    shapes : ndarray, shape (n_dof, n_model)
-        Their mass-normalized shapes.
-    pairing : ndarray of int, shape (n_test,)
-        Model mode paired with each test mode by MAC (−1: none).
-    mac, msf : ndarray, shape (n_test,)
-    r_lambda : ndarray, shape (n_test,)
-    r_phi : ndarray, shape (n_meas, n_test)
     chi2 : ndarray, shape (n_test,)
         r_λ,i² + ‖r_φ,i‖² (∞ for a mode without partner).
     inlier : ndarray of bool, shape (n_test,)
@@ -155,22 +149,15 @@ class RobustFit:
     jac, jac_in : ndarray, shape (n_test (1 + n_meas), n_p) or None
         ∂r/∂p over the paired modes (``jac``, the fit's guide) and over the
         inliers (``jac_in``, the evidence's curvature); other rows zero.
+    basis : tuple or None
+        (all eigenvalues, all shapes, index of each paired mode).
     """
 
-    p: np.ndarray
-    eigenvalues: np.ndarray
-    shapes: np.ndarray
-    pairing: np.ndarray
-    mac: np.ndarray
-    msf: np.ndarray
-    r_lambda: np.ndarray
-    r_phi: np.ndarray
     chi2: np.ndarray
     inlier: np.ndarray
     c_u: np.ndarray
-    jac: np.ndarray | None = None
     jac_in: np.ndarray | None = None
-    basis: tuple | None = None  # (all eigenvalues, all shapes, index of each paired mode)
+    basis: tuple | None = None
 
     @property
     def screen_rows(self) -> np.ndarray:
@@ -250,7 +237,8 @@ def paired_fit(data: ModalData, p, lam: np.ndarray, shapes, phi_m: np.ndarray,
     chi2 = np.where(ok, r_l**2 + np.sum(r_p**2, axis=0), np.inf)
     mac = np.where(ok, mac, 0.0)
     inlier = ok & (mac >= SCREEN_MAC) & (chi2 < data.c_u)
-    return RobustFit(p, lam, shapes, pairing, mac, msf, r_l, r_p, chi2, inlier, data.c_u)
+    return RobustFit(p, lam, shapes, pairing, mac, msf, r_l, r_p, chi2=chi2, inlier=inlier,
+                     c_u=data.c_u)
 
 
 class ModalProblem:
