@@ -156,10 +156,8 @@ def marginal_plot(
 
     Parameters
     ----------
-    samples : ndarray, shape (n, n_p)
-        Posterior samples after the burn-in.
-    names : sequence of str
-        The n_p parameter names.
+    samples, names
+        As in :func:`pair_plot`.
     gaussians : sequence of (label, mean (n_p,), cov (n_p, n_p))
         Laplace approximations to draw (e.g. the default estimator's and the paper's).
     path : path
