@@ -235,7 +235,8 @@ def write_deck(st: Structure, path: Path, hidden: dict | None = None,
     size itself is a bulk-data parameter of the truth deck (:func:`truth_model`).
     ``drop`` leaves a member out (the updating deck of a missing member).
     """
-    lines = ["SOL 103", "CEND", "BEGIN BULK"]
+    # the SPC1 set must be selected in case control, or NASTRAN (and the reader) ignore it
+    lines = ["SOL 103", "CEND", *(["SPC = 1"] if st.fixed else []), "BEGIN BULK"]
     for g, (x, y, z) in sorted(st.grids.items()):
         lines.append(f"GRID,{g},,{x:.3f},{y:.3f},{z:.3f}")
     lines.append(f"MAT1,1,{_num(E_STEEL)},,{NU},{_num(RHO)}")

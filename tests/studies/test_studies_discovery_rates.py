@@ -96,3 +96,11 @@ def test_seeds_by_name(study, monkeypatch):
             == full["structures"]["frame"]["kinds"]["missing_element"])
     assert (full["structures"]["frame"]["kinds"]["added_mass"]
             != full["structures"]["grillage"]["kinds"]["added_mass"])
+
+
+def test_the_frame_is_fixed_at_its_base(study):
+    """The deck selects its SPC1 set in case control: no DOF is left at a base grid."""
+    st = study.frame()
+    model = study.updating_model(st, Path(tempfile.mkdtemp()))
+    assert st.fixed and not any(model.dofs.has(g, "ux") for g in st.fixed)
+    assert model.n_dof == 6 * (len(st.grids) - len(st.fixed))
