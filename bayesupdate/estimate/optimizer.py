@@ -230,6 +230,8 @@ def levenberg_marquardt(
     for it in range(1, max_iter + 1):
         c = curvature(fit)
         g, H = c.gradient, c.hessian
+        # once per damped iteration: its acceptance, stall and convergence tests
+        dec = newton_decrement(g, H) if damped else np.nan
         mu_used = mu
         if not damped:
             try:
@@ -246,12 +248,12 @@ def levenberg_marquardt(
             note = _join(c.note, "step shortened to stay positive" if cut else "")
         else:
             trial, dp, J_trial, note, mu_used = _damped_step(
-                fit, p, g, H, mu, J, objective, trial_fit, positive, acceleration, c.note)
+                fit, p, g, H, dec, mu, J, objective, trial_fit, positive, acceleration, c.note)
             if trial is None:
                 history.append(IterationRecord(it, p.copy(), J, 0.0, None, mu_used,
                                                "no damped step decreases J"))
-                newton = newton_sigma(g, H)
-                if tiny_gradient(g, H):
+                newton = _sigma(dec)
+                if _tiny(dec, H):
                     converged = True
                     reason = "converged: the gradient vanishes (no damped step decreases J)"
                 elif newton < STALL_SIGMA:
@@ -286,7 +288,7 @@ def levenberg_marquardt(
                 J = objective(fit)
                 history[-1] = IterationRecord(it, p.copy(), J, step, c.beta, mu,
                                               _join(note, extra))
-        if step < tol and (mu_used is None or mu_used < STALL_DAMPING or tiny_gradient(g, H)):
+        if step < tol and (mu_used is None or mu_used < STALL_DAMPING or _tiny(dec, H)):
             # a tiny step taken under heavy damping is a stall, not convergence
             converged, reason = True, f"converged: relative step {step:.2e} < tol {tol:.1e}"
             break
@@ -317,7 +319,7 @@ def _sufficient(J: float, J_trial: float, g: np.ndarray, H: np.ndarray, dp: np.n
     return predicted > 0 and J - J_trial >= SUFFICIENT_DECREASE * predicted
 
 
-def _damped_step(fit, p, g, H, mu, J, objective, trial_fit, positive, acceleration,
+def _damped_step(fit, p, g, H, dec, mu, J, objective, trial_fit, positive, acceleration,
                  base_note):
     """One accepted Levenberg–Marquardt step from ``p``, raising μ until J falls enough.
 
@@ -333,10 +335,7 @@ def _damped_step(fit, p, g, H, mu, J, objective, trial_fit, positive, accelerati
     """
     dH = np.maximum(np.diag(H), 1e-300)
     dp = np.zeros_like(p)
-    try:
-        invisible = float(g @ np.linalg.solve(H, g)) < ROUNDING * abs(J)
-    except np.linalg.LinAlgError:
-        invisible = False
+    invisible = dec < ROUNDING * abs(J)
     for _ in range(30):
         try:
             v = -np.linalg.solve(H + mu * np.diag(dH), g)
@@ -402,20 +401,29 @@ def inverse_or_nan(H: np.ndarray) -> np.ndarray:
     return np.full_like(H, np.nan)
 
 
-def newton_sigma(g: np.ndarray, H: np.ndarray) -> float:
-    """Length of the Newton step −H⁻¹g in posterior σ, √(gᵀH⁻¹g) (inf if H is singular)."""
+def newton_decrement(g: np.ndarray, H: np.ndarray) -> float:
+    """The Newton decrement gᵀH⁻¹g (inf if H is singular)."""
     try:
-        return float(np.sqrt(max(float(g @ np.linalg.solve(H, g)), 0.0)))
+        return float(g @ np.linalg.solve(H, g))
     except np.linalg.LinAlgError:
         return np.inf
 
 
+def newton_sigma(g: np.ndarray, H: np.ndarray) -> float:
+    """Length of the Newton step −H⁻¹g in posterior σ, √(gᵀH⁻¹g) (inf if H is singular)."""
+    return _sigma(newton_decrement(g, H))
+
+
 def tiny_gradient(g: np.ndarray, H: np.ndarray) -> bool:
     """Newton decrement g H⁻¹ g is negligible (J cannot decrease by rounding)."""
-    try:
-        dec = float(g @ np.linalg.solve(H, g))
-    except np.linalg.LinAlgError:
-        return False
+    return _tiny(newton_decrement(g, H), H)
+
+
+def _sigma(dec: float) -> float:
+    return float(np.sqrt(max(dec, 0.0)))
+
+
+def _tiny(dec: float, H: np.ndarray) -> bool:
     return dec < 1e-14 * max(1.0, float(np.abs(np.diag(H)).max()))
 
 
