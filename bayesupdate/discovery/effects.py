@@ -42,7 +42,9 @@ DOFs (below).  Kinds (the registry :data:`EFFECTS`; add one with
     m_s = 5 % of the model's total mass, p = mass / m_s ≥ 0, a half-normal
     prior with std 1 (that is, m_s); start and prior mean ε = 10⁻³.
 ``support_spring``
-    A spring to ground on one DOF of a node: dK = k_s e_d e_dᵀ, with
+    A spring to ground on one DOF of a node (a translation; a rotation only at
+    a grid with a constrained component, where a moment connection to ground
+    exists — a semi-rigid support): dK = k_s e_d e_dᵀ, with
     k_s = 10⁻³ K_dd (a fraction of the diagonal of K at that DOF), p = k / k_s
     ≥ 0; the prior is uniform in the spring's share k/(k + K_dd) of the
     stiffness there (from a soft suspension to a support as stiff as the

@@ -261,7 +261,12 @@ class AddedMass(EffectKind):
 
 
 class SupportSpring(EffectKind):
-    """A spring to ground on one DOF of a node."""
+    """A spring to ground on one DOF of a node.
+
+    Translations at every node; rotations only at a support (a grid with a
+    constrained component: a semi-rigid base), where a moment connection to
+    ground exists.  On a matrix case (no geometry) every DOF.
+    """
 
     name = "support_spring"
     def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
@@ -270,11 +275,15 @@ class SupportSpring(EffectKind):
             return []
         diag = model.stiffness().diagonal()
         geo = model.geometry is not None
+        supports = {n for n, _ in model.dofs.constrained}
         out = []
         for node in dict.fromkeys(locations.nodes):
             if int(node) < 0:
                 continue
-            for lab in DOF_LABELS:
+            # a rotational restraint to ground needs a moment connection: offered at a
+            # support (a grid with a constrained component), not at a free grid
+            labels = DOF_LABELS if not geo or node in supports else DOF_LABELS[:3]
+            for lab in labels:
                 try:
                     i = free_index(model, node, lab)
                 except EffectError:

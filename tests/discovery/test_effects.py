@@ -97,7 +97,8 @@ def test_candidates_at_a_joint_node(ladder):
     assert kinds == {"joint_spring", "added_mass", "support_spring", "stiffness_loss",
                      "missing_element"}
     support = [c for c in cands if c.kind == "support_spring"]
-    assert [c.dof for c in support] == ["ux", "uy", "uz", "rx", "ry", "rz"]
+    # a free grid: springs to ground on its translations only (no moment connection)
+    assert [c.dof for c in support] == ["ux", "uy", "uz"]
     diag = ladder.stiffness().diagonal()
     for c in support:
         i = ladder.dofs.index(1002, c.dof)
@@ -207,6 +208,16 @@ def test_whole_joint_release_where_three_members_meet():
                          new.mass(np.append(pm.initial, 0.1)), 4).frequencies_hz
     np.testing.assert_allclose(f_stiff, f0, rtol=1e-4)
     assert np.all(f_soft < f0 * (1 + 1e-9))
+
+
+def test_rotational_support_springs_only_at_a_support():
+    """A pinned grid may be semi-rigid in rotation; a free grid is restrained in translation."""
+    model = _two_groups()
+    model.fix(1, ("ux", "uy", "uz"))
+    pm = model.assemble()
+    cands = generate_candidates(pm, Locations(nodes=(1, 2)), kinds=["support_spring"])
+    assert [c.dof for c in cands if c.node == 1] == ["rx", "ry", "rz"]
+    assert [c.dof for c in cands if c.node == 2] == ["ux", "uy", "uz"]
 
 
 def test_rigid_link_dofs_are_refused():
