@@ -61,10 +61,17 @@ support spring and mass: the grid; loss: the element; missing member: its
 two grids), or a place the data cannot tell from it (the true candidate
 within ``min_gain`` nats of the first pick, listed as not told apart — a ux
 spring at either end of an axially rigid x beam; ``right_strict_rate``
-counts the exact place only), the rate of the right component too (joint: the released axis,
-alone or within ``456``; support: the component), the gap shrink ratio
+counts the exact place only; ``right_or_tied_rate`` counts too a first pick
+of another kind that the data cannot tell from the truth — a ux spring and a
+thin brace to the fixed base beside it), the rate of the right component too
+(joint: the released axis, alone or within ``456``; support: the component),
+the gap shrink ratio
 (largest frequency error over the paired modes at step 0 over that after the
-effects found), both (right and ratio ≥ 5), the rate of extra effects kept,
+effects found), both (right and ratio ≥ 5), the same ratio of the model's
+error alone — against the truth's noise-free frequencies (``model_ratio``;
+the test's gap cannot fall below the noise, whose largest over the 10 modes,
+``noise_floor_pct``, is as large as the gap after the right effect), both
+again (right and model ratio ≥ 5), the rate of extra effects kept,
 and the run time of each discovery; on clean data the false-alarm rate (any
 effect reported).  With ``ladder_trials`` the LADDER's own rates are run
 beside them (``studies/hidden_effect.py`` with the same options).
@@ -89,7 +96,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -98,6 +105,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from bayesupdate.discovery.discover import discover  # noqa: E402
+from bayesupdate.discovery.gap import gap_summary  # noqa: E402
 from bayesupdate.io.nastran import read_bdf_model  # noqa: E402
 from bayesupdate.modal.correlation import mac as mac_matrix  # noqa: E402
 from bayesupdate.modal.eigen import solve_modes  # noqa: E402
@@ -512,6 +520,25 @@ def _right(hidden: dict, cand) -> tuple[bool, bool]:
     return place, place
 
 
+def model_error(res, test: TestModes) -> dict:
+    """The gap the model's error leaves, against the truth's noise-free frequencies.
+
+    The gap of the discovery (``max_err_*``) is against the noisy test: after the
+    right effect it falls to the noise (its largest over the modes), not to zero,
+    and its shrink ratio is bounded by the gap before over that floor.  Here the
+    same largest frequency error over the paired modes is taken against the
+    truth's own frequencies, at the step-0 model and at the final one, with the
+    noise floor itself (largest |f_test − f_true| / f_true, %).
+    """
+    f_true = np.asarray(test.meta["frequencies_hz_true"], dtype=float)
+    truth = replace(test, frequencies_hz=f_true)
+    before, after = (gap_summary(s.model, s.estimate, truth).max_freq_err_pct
+                     for s in (res.states[0], res.states[-1]))
+    return {"model_err_before": before, "model_err_after": after,
+            "model_ratio": before / after if after > 0 else math.inf,
+            "noise_floor_pct": float(100 * np.max(np.abs(test.frequencies_hz - f_true) / f_true))}
+
+
 def run_trial(st: Structure, kind: str | None, rng: np.random.Generator, workdir: Path,
               cache: dict, **options) -> dict:
     """One trial: draw, write the truth deck, simulate, discover; the outcome as a flat dict."""
@@ -537,6 +564,7 @@ def run_trial(st: Structure, kind: str | None, rng: np.random.Generator, workdir
            "agrees": bool(res.verdict.get("agrees")),
            "pruned": [p.step.candidate.name for p in res.pruned]}
     out["ratio"] = out["max_err_before"] / out["max_err_after"]
+    out.update(model_error(res, test))
     if hidden is not None:
         if res.found:
             first = res.found[0]
@@ -547,10 +575,12 @@ def run_trial(st: Structure, kind: str | None, rng: np.random.Generator, workdir
             tied = bool(set(_true_names(hidden)) & {r.candidate.name for r in first.alternatives})
             out.update(kind_ok=first.candidate.kind == kind, right_strict=place,
                        right=place or (tied and first.candidate.kind == kind),
+                       right_or_tied=place or tied,
                        component_ok=comp, value=first.as_dict()["value"],
                        first_alternatives=[r.candidate.name for r in first.alternatives])
         else:
-            out.update(kind_ok=False, right=False, right_strict=False, component_ok=False,
+            out.update(kind_ok=False, right=False, right_strict=False, right_or_tied=False,
+                       component_ok=False,
                        value=None, first_alternatives=[])
     return out
 
@@ -564,16 +594,22 @@ def summarize_kind(rows: list[dict]) -> dict:
     ratio = np.array([r["ratio"] for r in rows], dtype=float)
     right = [r["right"] for r in rows]
     ok5 = [bool(x >= 5.0) for x in ratio]
+    model_ok5 = [bool(r["model_ratio"] >= 5.0) for r in rows]
     found_ratio = ratio[np.array(right, dtype=bool)] if any(right) else np.array([])
     return {
         "trials": len(rows),
         "right_kind_and_place": int(sum(right)),
         "right_rate": _rate(right),
         "right_strict_rate": _rate([r["right_strict"] for r in rows]),
+        "right_or_tied_rate": _rate([r["right_or_tied"] for r in rows]),
         "kind_rate": _rate([r["kind_ok"] for r in rows]),
         "component_rate": _rate([r["component_ok"] for r in rows]),
         "ratio_ge5_rate": _rate(ok5),
         "success_rate": _rate([a and b for a, b in zip(right, ok5)]),
+        "model_ratio_ge5_rate": _rate(model_ok5),
+        "model_success_rate": _rate([a and b for a, b in zip(right, model_ok5)]),
+        "model_ratio_median": float(np.median([r["model_ratio"] for r in rows])),
+        "noise_floor_median_pct": float(np.median([r["noise_floor_pct"] for r in rows])),
         "ratio_median": float(np.median(ratio)) if ratio.size else math.nan,
         "ratio_median_when_found": float(np.median(found_ratio)) if found_ratio.size
         else math.nan,
@@ -589,7 +625,8 @@ def summarize_kind(rows: list[dict]) -> dict:
         "elapsed_max_s": float(np.max([r["elapsed_s"] for r in rows])),
         "cpu_median_s": float(np.median([r["cpu_s"] for r in rows])),
         "misses": [{"hidden": {k: v for k, v in r["hidden"].items() if k != "k_ref"},
-                    "found": r["found"], "ratio": r["ratio"], "stop": r["stop_reason"]}
+                    "found": r["found"], "ratio": r["ratio"], "model_ratio": r["model_ratio"],
+                    "stop": r["stop_reason"]}
                    for r in rows if not (r["right"] and r["ratio"] >= 5.0)],
     }
 
@@ -662,7 +699,8 @@ def main(trials: int = 20, null_trials: int | None = None,
                     if progress:
                         r = rows[-1]
                         print(f"{s_name} {kind} {k}: right={r['right']} found={r['found']} "
-                              f"ratio={r['ratio']:.1f} {r['elapsed_s']:.1f}s", file=sys.stderr)
+                              f"ratio={r['ratio']:.1f} model ratio={r['model_ratio']:.1f} "
+                              f"{r['elapsed_s']:.1f}s", file=sys.stderr)
                 res["kinds"][kind] = summarize_kind(rows) if rows else {}
                 res["kinds"][kind]["undrawn"] = undrawn
             null_rows = []
@@ -705,7 +743,8 @@ def main(trials: int = 20, null_trials: int | None = None,
 def format_table(out: dict) -> str:
     """A plain-text summary: per structure and kind, and the LADDER beside."""
     head = (f"{'structure':<10}{'hidden kind':<17}{'trials':>7}{'right':>7}{'comp':>6}"
-            f"{'ratio>=5':>9}{'both':>6}{'ratio med':>10}{'extra':>6}{'CPU-s':>8}")
+            f"{'ratio>=5':>9}{'both':>6}{'ratio med':>10}{'model>=5':>9}{'both':>6}"
+            f"{'extra':>6}{'CPU-s':>8}")
     lines = [head]
     for s_name, res in out["structures"].items():
         for kind, s in res["kinds"].items():
@@ -716,6 +755,8 @@ def format_table(out: dict) -> str:
             lines.append(f"{s_name:<10}{kind:<17}{s['trials']:>7}{s['right_rate']:>7.2f}"
                          f"{s['component_rate']:>6.2f}{s['ratio_ge5_rate']:>9.2f}"
                          f"{s['success_rate']:>6.2f}{s['ratio_median']:>10.1f}"
+                         f"{s.get('model_ratio_ge5_rate', math.nan):>9.2f}"
+                         f"{s.get('model_success_rate', math.nan):>6.2f}"
                          f"{s['extra_effects_rate']:>6.2f}{s.get('cpu_median_s', math.nan):>8.1f}")
         n = res["null"]
         lines.append(f"{s_name:<10}{'nothing hidden':<17}{n['trials']:>7}  false alarms "
@@ -726,6 +767,7 @@ def format_table(out: dict) -> str:
             lines.append(f"{'ladder':<10}{kind:<17}{s['trials']:>7}{s['right_rate']:>7.2f}"
                          f"{s['direction_rate']:>6.2f}{s['ratio_ge5_rate']:>9.2f}"
                          f"{s['success_rate']:>6.2f}{s['ratio_median']:>10.1f}"
+                         f"{'':>9}{'':>6}"
                          f"{s['extra_effects_rate']:>6.2f}{s.get('cpu_median_s', math.nan):>8.1f}")
         n = out["ladder"]["null"]
         lines.append(f"{'ladder':<10}{'nothing hidden':<17}{n['trials']:>7}  false alarms "

@@ -31,8 +31,12 @@ def test_small_run(study):
     s = res["kinds"]["joint_spring"]
     for key in ("trials", "right_rate", "right_strict_rate", "component_rate",
                 "ratio_ge5_rate", "success_rate", "ratio_median", "extra_effects_rate",
-                "elapsed_median_s", "size_range", "misses"):
+                "elapsed_median_s", "size_range", "misses", "right_or_tied_rate",
+                "model_ratio_ge5_rate", "model_success_rate", "noise_floor_median_pct"):
         assert key in s
+    # the test's gap after the right effect is the noise's; the model's own error is smaller
+    assert 0.0 < s["noise_floor_median_pct"] < 1.0
+    assert s["model_ratio_median"] >= s["ratio_median"]
     assert s["trials"] == 1 and s["right_rate"] == 1.0 and s["ratio_median"] >= 5.0
     lo, hi = s["size_range"]  # κ = k/k_ref with the fixity in [0.05, 0.95]
     assert 0.05 / 0.95 <= lo <= hi <= 0.95 / 0.05
