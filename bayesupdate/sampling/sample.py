@@ -315,6 +315,17 @@ def _moves_of(scheme: dict, custom):
     return custom
 
 
+def _status_line(status, n: int, names: list[str], c_start: float) -> str:
+    """One line on an unconverged chain: its length, the worst τ, ESS and R̂, and why not yet."""
+    tau = np.asarray(status.tau, dtype=float)
+    worst = int(np.nanargmax(tau)) if np.any(np.isfinite(tau)) else 0
+    cpu = time.process_time() - c_start
+    ess = np.asarray(status.ess, dtype=float)
+    return (f"sample: {n} steps, {cpu:.0f} CPU-s: max tau {largest_tau(tau):.1f} "
+            f"({names[worst]}), min ESS {np.nanmin(ess):.0f}, "
+            f"max R-hat {np.nanmax(status.rhat):.4f}; not yet: {'; '.join(status.failures)}")
+
+
 def sample(
     logpost,
     *,
@@ -501,6 +512,9 @@ def sample(
         while not status.met and max_steps is not None and n < max_steps:
             target = int(min(max_steps, max(math.ceil(1.1 * status.needed),
                                             n + max(100, n // 10))))
+            if progress:
+                print(_status_line(status, n, names, c_start) + f"; extending to {target}",
+                      file=sys.stderr, flush=True)
             sampler.run_mcmc(None, target - n, progress=progress, progress_kwargs=bar)
             n = sampler.iteration
             status = assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)

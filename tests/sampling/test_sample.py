@@ -379,3 +379,25 @@ def test_progress_bar_is_quiet_when_redirected():
         sample(logpost, start_mean=np.zeros(2), start_cov=np.eye(2), walkers=8, steps=300,
                seed=0, progress=True, names=["a", "b"])
     assert buf.getvalue().count("\r") <= 3  # the first and last draws (tqdm redraws per step)
+
+
+def test_each_extension_reports_tau_ess_and_rhat():
+    """An unconverged chain that is extended says how far it is, at every extension."""
+    import contextlib
+    import io
+
+    g = Gauss(TOY_MEAN, TOY_COV)
+    buf = io.StringIO()
+    with contextlib.redirect_stderr(buf):
+        res = sample(g, start_mean=TOY_MEAN, start_cov=TOY_COV, walkers=16, steps=100,
+                     max_steps=20000, seed=3, vectorize=True, progress=True)
+    lines = [line for line in buf.getvalue().splitlines() if line.startswith("sample: ")]
+    assert res.converged and lines  # 100 steps are short of 50 tau: extended at least once
+    first = lines[0]
+    assert first.startswith("sample: 100 steps") and "max tau" in first and "min ESS" in first
+    assert "max R-hat" in first and "extending to" in first
+    quiet = io.StringIO()
+    with contextlib.redirect_stderr(quiet):
+        sample(g, start_mean=TOY_MEAN, start_cov=TOY_COV, walkers=16, steps=100,
+               max_steps=20000, seed=3, vectorize=True, progress=False)
+    assert "sample: " not in quiet.getvalue()
