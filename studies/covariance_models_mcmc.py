@@ -110,8 +110,12 @@ def noise_models(cfg: dict, replicates: int, seed: int) -> tuple[dict, float]:
 
 def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float = 1000.0,
               max_rhat: float = 1.01, steps: int = 1000, max_steps: int = 100000,
-              models: Sequence[str] = NOISE_MODELS) -> dict:
-    """Sample every noise model of one study model; returns its rows and run facts."""
+              models: Sequence[str] = NOISE_MODELS, progress: bool = False) -> dict:
+    """Sample every noise model of one study model; returns its rows and run facts.
+
+    ``progress`` prints the sampler's line at every extension of a chain (its
+    length, CPU time, τ, ESS, R̂), so that a run stopped by hand leaves its figures.
+    """
     cfg = setup(name)
     pm = cfg["model"]
     tests, a3 = noise_models(cfg, replicates, seed)
@@ -136,7 +140,7 @@ def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float =
         else:
             logpost = LogPosterior(problem, "residual", q="map", q_at=mean)
         r = sample(logpost, start_mean=mean, start_cov=cov, walkers=max(2 * pm.n_params, 12),
-                   steps=steps, max_steps=max_steps, seed=seed + 1, progress=False,
+                   steps=steps, max_steps=max_steps, seed=seed + 1, progress=progress,
                    refine_start=label == "modal", max_rhat=max_rhat,
                    min_ess=min_ess or None)
         s = r.samples()
@@ -180,7 +184,7 @@ def _rows(name: str, entry: dict) -> list[dict]:
 def main(models: Sequence[str] = ("planar-truss", "ladder"), *, replicates: int = 5,
          seed: int = 0, min_ess: float = 1000.0, max_rhat: float = 1.01, steps: int = 1000,
          max_steps: int = 100000, noise: Sequence[str] = NOISE_MODELS, plot: bool = False,
-         out: str | Path | None = None) -> dict:
+         out: str | Path | None = None, progress: bool = False) -> dict:
     """Run the study; returns ``{"models": {name: run_model(...)}, "table": rows, "wall_s"}``.
 
     A row: ``model, noise, parameter, truth, laplace_mean, laplace_std, mcmc_mean,
@@ -193,7 +197,8 @@ def main(models: Sequence[str] = ("planar-truss", "ladder"), *, replicates: int 
     doc: dict = {"models": {}, "table": [], "seed": seed, "replicates": replicates}
     for name in models:
         entry = run_model(name, replicates=replicates, seed=seed, min_ess=min_ess,
-                          max_rhat=max_rhat, steps=steps, max_steps=max_steps, models=noise)
+                          max_rhat=max_rhat, steps=steps, max_steps=max_steps, models=noise,
+                          progress=progress)
         doc["models"][name] = entry
         doc["table"].extend(_rows(name, entry))
     doc["wall_s"] = time.perf_counter() - t0
@@ -312,6 +317,8 @@ if __name__ == "__main__":
                     help="stop extending an unconverged chain at this length")
     ap.add_argument("--plot", action="store_true", help="write the table and the JSON")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--progress", action="store_true",
+                    help="print the sampler's tau, ESS and R-hat at every extension of a chain")
     ap.add_argument("--combine", nargs="+", default=None, metavar="JSON",
                     help="write the tables of these study JSON files together (no sampling)")
     a = ap.parse_args()
@@ -326,6 +333,6 @@ if __name__ == "__main__":
         raise SystemExit(0)
     result = main(a.models, replicates=a.replicates, seed=a.seed, min_ess=a.min_ess,
                   max_rhat=a.max_rhat, steps=a.steps, max_steps=a.max_steps, noise=a.noise,
-                  plot=a.plot, out=a.out)
+                  plot=a.plot, out=a.out, progress=a.progress)
     print(format_table(result))
     print(f"wall time {result['wall_s']:.0f} s")
