@@ -237,8 +237,8 @@ def paired_fit(data: ModalData, p, lam: np.ndarray, shapes, phi_m: np.ndarray,
     chi2 = np.where(ok, r_l**2 + np.sum(r_p**2, axis=0), np.inf)
     mac = np.where(ok, mac, 0.0)
     inlier = ok & (mac >= SCREEN_MAC) & (chi2 < data.c_u)
-    return RobustFit(p, lam, shapes, pairing, mac, msf, r_l, r_p, chi2=chi2, inlier=inlier,
-                     c_u=data.c_u)
+    return RobustFit(p=p, eigenvalues=lam, shapes=shapes, mac=mac, msf=msf, r_lambda=r_l,
+                     r_phi=r_p, pairing=pairing, chi2=chi2, inlier=inlier, c_u=data.c_u)
 
 
 class ModalProblem:

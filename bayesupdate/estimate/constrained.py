@@ -136,18 +136,12 @@ class ConstrainedError(EigensensitivityError):
 class LatentFit(ModalResiduals):
     """Latent model modes tracking the test modes at one parameter vector.
 
+    The fields of :class:`~bayesupdate.estimate.eigensens.ModalResiduals`
+    (``eigenvalues``, ``shapes``: the latent λ̃_i and mass-normalized χ_i, one
+    per test mode), and:
+
     Attributes
     ----------
-    p : ndarray, shape (n_p,)
-    eigenvalues : ndarray, shape (n_test,)
-        Latent eigenvalues λ̃_i, (rad/s)².
-    shapes : ndarray, shape (n_dof, n_test)
-        Latent mass-normalized shapes χ_i.
-    msf, mac : ndarray, shape (n_test,)
-        Modal scale factors α_i and MAC of χ_i,m with the test shapes.
-    r_lambda : ndarray, shape (n_test,)
-    r_phi : ndarray, shape (n_meas, n_test)
-        Whitened residuals.
     constraint : ndarray, shape (n_test,)
         Relative constraint residual of each latent mode.
     dlam : ndarray, shape (n_test, n_p)
@@ -158,18 +152,10 @@ class LatentFit(ModalResiduals):
         ∂r/∂p of :attr:`residual`.
     """
 
-    p: np.ndarray
-    eigenvalues: np.ndarray
-    shapes: np.ndarray
-    msf: np.ndarray
-    mac: np.ndarray
-    r_lambda: np.ndarray
-    r_phi: np.ndarray
     constraint: np.ndarray
     dlam: np.ndarray | None = field(repr=False, default=None)
     dshapes: np.ndarray | None = field(repr=False, default=None)
     jac: np.ndarray | None = field(repr=False, default=None)
-
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -329,7 +315,8 @@ class _LatentProblem:
             lam[i], chi[:, i] = li, ci
         r_lambda, r_phi, msf, mac = modal_residuals(lam, chi[self.m], self.lam_t, self.t,
                                                     self.s_lambda, self.s_phi)
-        return LatentFit(np.array(p, dtype=float), lam, chi, msf, mac, r_lambda, r_phi, rel)
+        return LatentFit(p=np.array(p, dtype=float), eigenvalues=lam, shapes=chi, mac=mac,
+                         msf=msf, r_lambda=r_lambda, r_phi=r_phi, constraint=rel)
 
     def polished(self, fit: LatentFit) -> LatentFit:
         """``fit`` with its latent modes Newton-polished to the floor of the arithmetic.

@@ -312,13 +312,35 @@ def modal_jacobian(
 
 
 # ------------------------------------------------------------------ the fit
+@dataclass
 class ModalResiduals:
-    """The stacked whitened modal residuals of a fit (``r_lambda``, ``r_phi`` attributes).
+    """Modes fitted to the test modes at one parameter vector, and their whitened residuals.
 
-    Shared by :class:`ModalFit` (eigen-solutions) and
+    The fields shared by :class:`ModalFit` (eigen-solutions) and
     :class:`~bayesupdate.estimate.constrained.LatentFit` (latent modes).
+
+    Attributes
+    ----------
+    p : ndarray, shape (n_p,)
+    eigenvalues : ndarray
+        Eigenvalues, (rad/s)² (:class:`ModalFit`: every flexible one computed,
+        ascending, shape (n_model,); a latent fit: one per test mode).
+    shapes : ndarray, shape (n_dof, len(eigenvalues))
+        Their mass-normalized shapes.
+    mac, msf : ndarray, shape (n_test,)
+        MAC of each test mode with its partner at the measured DOFs, and the
+        modal scale factor α_i (partner to unit test shape).
+    r_lambda : ndarray, shape (n_test,)
+        Whitened eigenvalue residuals.
+    r_phi : ndarray, shape (n_meas, n_test)
+        Whitened shape residuals.
     """
 
+    p: np.ndarray
+    eigenvalues: np.ndarray
+    shapes: np.ndarray
+    mac: np.ndarray
+    msf: np.ndarray
     r_lambda: np.ndarray
     r_phi: np.ndarray
 
@@ -342,37 +364,18 @@ class ModalResiduals:
 class ModalFit(ModalResiduals):
     """Model modes paired with the test modes at one parameter vector.
 
+    The fields of :class:`ModalResiduals`, and:
+
     Attributes
     ----------
-    p : ndarray, shape (n_p,)
-    eigenvalues : ndarray, shape (n_model,)
-        Model flexible eigenvalues computed, (rad/s)², ascending.
-    shapes : ndarray, shape (n_dof, n_model)
-        Their mass-normalized shapes.
     pairing : ndarray of int, shape (n_test,)
         0-based model mode paired with each test mode.
-    mac : ndarray, shape (n_test,)
-        MAC of each pair at the measured DOFs.
-    msf : ndarray, shape (n_test,)
-        Modal scale factors α_i (model to unit test shape).
-    r_lambda : ndarray, shape (n_test,)
-        Weighted eigenvalue residuals.
-    r_phi : ndarray, shape (n_meas, n_test)
-        Weighted shape residuals.
     jac : ndarray, shape (n_test (1 + n_meas), n_p) or None
         ∂r/∂p of :attr:`residual`, once computed.
     """
 
-    p: np.ndarray
-    eigenvalues: np.ndarray
-    shapes: np.ndarray
     pairing: np.ndarray
-    mac: np.ndarray
-    msf: np.ndarray
-    r_lambda: np.ndarray
-    r_phi: np.ndarray
     jac: np.ndarray | None = None
-
 
 
 class _ModalProblem:
@@ -418,8 +421,8 @@ class _ModalProblem:
             raise EigensensitivityError("a test mode found no model partner")
         r_lambda, r_phi, msf, mac = modal_residuals(
             lam[pairing], phi_m[:, pairing], self.lam_t, self.t, self.s_lambda, self.s_phi)
-        return ModalFit(np.array(p, dtype=float), lam, shapes, pairing, mac, msf,
-                        r_lambda, r_phi)
+        return ModalFit(p=np.array(p, dtype=float), eigenvalues=lam, shapes=shapes, mac=mac,
+                        msf=msf, r_lambda=r_lambda, r_phi=r_phi, pairing=pairing)
 
     def jacobian(self, fit: ModalFit) -> None:
         """Fill ``fit.jac`` (Fox–Kapoor, Nelson and the MSF derivative)."""
