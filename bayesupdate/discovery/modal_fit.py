@@ -21,9 +21,8 @@ import scipy.sparse as sp
 from scipy import special
 
 from ..estimate.eigensens import (
-    REPEATED_RTOL,
-    EigensensitivityError,
     ModalFit,
+    check_distinct,
     modal_jacobian,
     modal_residuals,
     modal_weights,
@@ -340,16 +339,6 @@ class ModalProblem:
         fit.basis = (lam, vec, idx)
         return fit.basis
 
-    def _check_distinct(self, i: int, j: int, lam: np.ndarray) -> None:
-        for k in (j - 1, j + 1):
-            if 0 <= k < lam.size and abs(lam[k] - lam[j]) <= REPEATED_RTOL * abs(lam[j]):
-                raise EigensensitivityError(
-                    f"test mode {self.data.test.labels[i]} is paired with a model mode whose "
-                    f"eigenvalue is repeated (relative gap "
-                    f"{abs(lam[k] - lam[j]) / abs(lam[j]):.2g} < {REPEATED_RTOL:g}); the "
-                    "eigenvector derivative needs distinct eigenvalues: drop one of these "
-                    "test modes or break the symmetry")
-
     def columns(self, fit: RobustFit, dK: Sequence, dM: Sequence,
                 rows: np.ndarray | None = None) -> np.ndarray:
         """∂r/∂θ for matrices ∂K/∂θ, ∂M/∂θ, shape (n_test (1 + n_meas), len(dK)).
@@ -374,7 +363,7 @@ class ModalProblem:
             j = int(fit.pairing[i])
             if self.dense:
                 g = int(idx[i])
-                self._check_distinct(i, g, lam_all)
+                check_distinct(self.data.test.labels[i], g, lam_all)
                 lam_i, phi = float(lam_all[g]), phi_all[:, g]
                 Fk = (SK @ phi).reshape(n_c, self.n) if SK is not None else None
                 Fm = (SM @ phi).reshape(n_c, self.n) if SM is not None else None
@@ -391,7 +380,7 @@ class ModalProblem:
                 da = phi_m_all @ C
                 a = phi[data.m]
             else:
-                self._check_distinct(i, j, fit.eigenvalues)
+                check_distinct(self.data.test.labels[i], j, fit.eigenvalues)
                 dlam, dphi = nelson_derivatives(K, M, float(fit.eigenvalues[j]),
                                                 fit.shapes[:, j], list(_dense_list(dK, self.n)),
                                                 list(_dense_list(dM, self.n)))

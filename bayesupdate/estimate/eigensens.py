@@ -442,14 +442,29 @@ class _ModalProblem:
         fit.jac = jac.reshape(n_t * (1 + n_m), n_p)
 
     def _check_distinct(self, i: int, j: int, lam: np.ndarray) -> None:
-        for k in (j - 1, j + 1):
-            if 0 <= k < lam.size and abs(lam[k] - lam[j]) <= REPEATED_RTOL * abs(lam[j]):
-                raise EigensensitivityError(
-                    f"test mode {self.test.labels[i]} is paired with model mode {j + 1}, whose "
-                    f"eigenvalue is repeated (model modes {min(j, k) + 1} and {max(j, k) + 1} "
-                    f"differ by {abs(lam[k] - lam[j]) / abs(lam[j]):.2g} relative, below "
-                    f"{REPEATED_RTOL:g}); Nelson's eigenvector derivative needs distinct "
-                    "eigenvalues: drop one of these test modes or break the symmetry")
+        check_distinct(self.test.labels[i], j, lam)
+
+
+def check_distinct(label: str, j: int, lam: np.ndarray) -> None:
+    """Refuse a test mode paired with a repeated model eigenvalue (Nelson needs distinct ones).
+
+    Parameters
+    ----------
+    label : str
+        The test mode's name.
+    j : int
+        0-based index of its partner in ``lam``.
+    lam : ndarray, shape (n_model,)
+        The model's eigenvalues, ascending, (rad/s)².
+    """
+    for k in (j - 1, j + 1):
+        if 0 <= k < lam.size and abs(lam[k] - lam[j]) <= REPEATED_RTOL * abs(lam[j]):
+            raise EigensensitivityError(
+                f"test mode {label} is paired with model mode {j + 1}, whose "
+                f"eigenvalue is repeated (model modes {min(j, k) + 1} and {max(j, k) + 1} "
+                f"differ by {abs(lam[k] - lam[j]) / abs(lam[j]):.2g} relative, below "
+                f"{REPEATED_RTOL:g}); Nelson's eigenvector derivative needs distinct "
+                "eigenvalues: drop one of these test modes or break the symmetry")
 
 
 def _pairing_note(old: np.ndarray, new: np.ndarray, mac: np.ndarray, labels) -> str:
