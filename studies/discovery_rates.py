@@ -784,15 +784,16 @@ def combine(parts: Sequence[dict]) -> dict:
     ----------
     parts : sequence of dict
         Results of :func:`main`; a structure's kinds and clean trials may come from
-        different parts, and their settings (but for the kinds) must agree.
+        different parts, and their settings (but for the kinds and the number of
+        clean trials) must agree.
 
     Returns
     -------
     dict
         As :func:`main`, ``elapsed_s`` the sum of the parts'.
     """
-    def core(st: dict) -> dict:
-        return {k: v for k, v in st.items() if k != "kinds"}
+    def core(st: dict) -> dict:  # a part runs its own kinds and clean trials
+        return {k: v for k, v in st.items() if k not in ("kinds", "null_trials")}
 
     out: dict = {"structures": {}, "settings": dict(parts[0]["settings"]), "elapsed_s": 0.0}
     kinds: list[str] = []
@@ -808,6 +809,8 @@ def combine(parts: Sequence[dict]) -> dict:
         if "ladder" in part:
             out["ladder"] = part["ladder"]
         kinds += [k for k in part["settings"]["kinds"] if k not in kinds]
+        out["settings"]["null_trials"] = max(out["settings"]["null_trials"],
+                                             part["settings"]["null_trials"])
         out["elapsed_s"] += part["elapsed_s"]
     out["settings"]["kinds"] = kinds
     return out

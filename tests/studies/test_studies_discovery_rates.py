@@ -69,7 +69,7 @@ def test_parts_combine(study):
     settings = {"trials": 2, "null_trials": 2, "seed": 0, "kinds": ["added_mass"]}
     a = {"structures": {"frame": {"grids": 27, "kinds": {"added_mass": {"trials": 2}},
                                   "null": {"trials": 0}}},
-         "settings": settings, "elapsed_s": 1.0}
+         "settings": {**settings, "null_trials": 0}, "elapsed_s": 1.0}
     b = {"structures": {"frame": {"grids": 27, "kinds": {"joint_spring": {"trials": 2}},
                                   "null": {"trials": 2, "false_alarms": 0}}},
          "settings": {**settings, "kinds": ["joint_spring"]}, "elapsed_s": 2.0}
@@ -78,6 +78,7 @@ def test_parts_combine(study):
     assert set(frame["kinds"]) == {"added_mass", "joint_spring"}
     assert frame["null"]["trials"] == 2 and out["elapsed_s"] == 3.0
     assert out["settings"]["kinds"] == ["added_mass", "joint_spring"]
+    assert out["settings"]["null_trials"] == 2
     with pytest.raises(ValueError, match="different settings"):
         study.combine([a, {**b, "settings": {**settings, "seed": 1}}])
 
