@@ -43,11 +43,15 @@ cards — never built by the effect library:
 
 The size is a parameter of the truth deck (PBUSH K, CELAS2 K, CONM2 M, MAT1
 E, MAT1 E and RHO), drawn per trial so that the largest change of the test
-modes' frequencies (truth against the updating model at nominal, modes paired
-by MAC) is s ~ U[1 %, 3 %] (bisection in log size; a spring's or mass's
-effect rises and then falls as the mode it changes leaves the band, so the
-smallest such size): the detectable range of
-the LADDER study (8–23 σ_ω of a 40 Hz mode).  The joint's fixity
+modes' frequencies that an update of E cannot absorb (truth against the
+updating model at nominal, modes paired by MAC; ln f less its mean weighted
+by ω², the uniform shift an E update makes — :func:`_effect`) is
+s ~ U[1 %, 3 %] (bisection in log size; a spring's or mass's effect rises and
+then falls as the mode it changes leaves the band, so the smallest such
+size): the detectable range of the LADDER study (8–23 σ_ω of a 40 Hz mode).
+An effect that is mostly a uniform shift is not detectable as a local one: E
+takes it up and the fit test passes, as it did in 2 of 20 frame support-spring
+trials when the size was set by the raw change.  The joint's fixity
 γ = k/(k + k_ref) (k_ref = the member's own end stiffness in that direction)
 is kept in [0.05, 0.95], a loss and a missing member's share in
 [0.02, 0.98] and [0.02, 1]; a draw outside is redrawn at another place.
@@ -336,15 +340,25 @@ def _visible_modes(model, p, st: Structure, n_modes: int):
 
 
 def _effect(truth, size, st, f0, phi0) -> float:
-    """Largest |f_truth/f_model − 1| over the modes paired by MAC (≥ 0.8)."""
+    """The largest change of the frequencies that an update of E cannot absorb.
+
+    Over the modes paired by MAC (≥ 0.8), d_i = ln(f_truth,i / f_model,i) less
+    its mean weighted by ω_i²: E scales every frequency alike, and with σ_ω the
+    same for every mode ln f_i is known to σ_ω/ω_i, so that mean is the shift
+    an update of E makes.  Returns max_i |d_i − d̄|.
+    """
     f, phi = _visible_modes(truth, _truth_p(truth, size), st, st.n_modes)
     mm = mac_matrix(phi, phi0)
-    out = 0.0
+    d, w = [], []
     for i in range(f.size):
         j = int(np.argmax(mm[i]))
         if mm[i, j] >= 0.8:
-            out = max(out, abs(f[i] / f0[j] - 1.0))
-    return out
+            d.append(math.log(f[i] / f0[j]))
+            w.append(f0[j] ** 2)
+    if not d:
+        return 0.0
+    d_arr = np.asarray(d)
+    return float(np.max(np.abs(d_arr - np.average(d_arr, weights=w))))
 
 
 def _first_crossing(fun, lo: float, hi: float, target: float, points: int = 10) -> float | None:
@@ -498,26 +512,27 @@ def _true_names(hidden: dict) -> list[str]:
 
 
 def _right(hidden: dict, cand) -> tuple[bool, bool]:
-    """(right kind and place, right component too) of the first candidate found."""
+    """(right kind and place, right component) of the first candidate found.
+
+    The component is judged apart from the place, so that a pick the data cannot
+    tell from the truth's place (a spring at the other end of a rigid beam) is
+    judged on its component too.
+    """
     kind = hidden["kind"]
     if cand.kind != kind:
         return False, False
     if kind == "joint_spring":
         place = cand.element == hidden["element"] and cand.node == hidden["grid"]
-        comp = place and cand.dof is not None and (
+        comp = cand.dof is not None and (
             hidden["element_component"] in cand.dof and set(cand.dof) <= set("456"))
         return place, comp
     if kind == "support_spring":
-        place = cand.node == hidden["grid"]
-        return place, place and cand.dof == hidden["label"]
+        return cand.node == hidden["grid"], cand.dof == hidden["label"]
     if kind == "added_mass":
-        place = cand.node == hidden["grid"]
-        return place, place
+        return cand.node == hidden["grid"], True
     if kind == "stiffness_loss":
-        place = cand.element == hidden["element"]
-        return place, place
-    place = tuple(sorted(cand.nodes)) == tuple(hidden["grids"])
-    return place, place
+        return cand.element == hidden["element"], True
+    return tuple(sorted(cand.nodes)) == tuple(hidden["grids"]), True
 
 
 def model_error(res, test: TestModes) -> dict:
@@ -573,10 +588,10 @@ def run_trial(st: Structure, kind: str | None, rng: np.random.Generator, workdir
             # the place is right up to an equivalent one (a spring at either end of an
             # axially rigid member, say) — counted apart
             tied = bool(set(_true_names(hidden)) & {r.candidate.name for r in first.alternatives})
+            right = place or (tied and first.candidate.kind == kind)
             out.update(kind_ok=first.candidate.kind == kind, right_strict=place,
-                       right=place or (tied and first.candidate.kind == kind),
-                       right_or_tied=place or tied,
-                       component_ok=comp, value=first.as_dict()["value"],
+                       right=right, right_or_tied=place or tied,
+                       component_ok=right and comp, value=first.as_dict()["value"],
                        first_alternatives=[r.candidate.name for r in first.alternatives])
         else:
             out.update(kind_ok=False, right=False, right_strict=False, right_or_tied=False,
