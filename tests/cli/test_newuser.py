@@ -325,6 +325,7 @@ def test_an_spc_set_case_control_does_not_select_is_said(tmp_path, capsys):
     captured = capsys.readouterr()
     notes = [ln for ln in captured.err.splitlines() if ln.startswith("note: ")]
     assert len(notes) == 1 and "SPC sets [1] not selected by case control" in notes[0], notes
+    assert "WARNING: no boundary condition" in notes[0] and "'SPC = 1'" in notes[0]
     assert "rigid-body modes" in captured.out
     deck.write_text(bdf_text())
     assert main(["modes", str(deck), "--n", "3"]) == 0

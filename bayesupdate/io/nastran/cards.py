@@ -475,7 +475,13 @@ class CardReader:
             sid = picked.pop()
             chosen = [] if sid is None else [sid]
             unused = [s for s in present if s != sid]
-            if unused:
+            if unused and sid is None:
+                self.notes.append(
+                    f"SPC sets {unused} not selected by case control: not applied — "
+                    "WARNING: no boundary condition is applied and the model is free "
+                    "(rigid-body modes), as in NASTRAN; put 'SPC = "
+                    f"{unused[0]}' in case control (after CEND) to apply it")
+            elif unused:
                 self.notes.append(f"SPC sets {unused} not selected by case control: not applied")
         sets = []
         for sid in chosen:
