@@ -26,6 +26,13 @@ the paper's staging also has); the replicates are drawn from the case's model at
 its ``[truth]``, at the case's sensor DOFs, in the case's sensor units
 (rotations × ``rotation_length``, as the case file is read).
 
+A residual noise model whose estimator does not converge has no Laplace
+approximation and is not sampled: its row says why (:func:`no_posterior`: the
+misfit at the truth, the share of it on rows at the variance floor, the
+estimate with the floor halved).  On the LADDER this is A1 alone — its Q_i
+(σ_λ² (W M φ)², Eq. 34 without A2) vanishes where W M φ does, and the
+density there is set by the floor, a numerical constant, not by the data.
+
 Run ``python studies/covariance_models_mcmc.py [--models planar-truss ladder]
 [--min-ess 1000] [--plot]``; with ``--plot`` the table and the JSON go to
 ``studies/results/covariance_models_mcmc.*`` (``.md`` the markdown table).
@@ -134,6 +141,12 @@ def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float =
             res = update(pm, test, method="gauss-newton", problem=problem,
                          weighting=cfg["weighting"])
         cpu_update = time.process_time() - c0
+        if label != "modal" and not res.converged:
+            out["runs"][label] = no_posterior(cfg, test, res, problem)
+            cell = out["runs"][label]
+            print(f"{name} {label}: no posterior ({res.reason}); misfit at the truth "
+                  f"{cell['misfit_truth']:.3g} over {cell['n_terms']} terms", flush=True)
+            continue
         mean, cov, form, _ = laplace_approximation(res)
         if label == "modal":
             logpost = LogPosterior(problem, "modal")
@@ -162,11 +175,38 @@ def run_model(name: str, *, replicates: int = 5, seed: int = 0, min_ess: float =
     return out
 
 
+def no_posterior(cfg: dict, test, res, problem: ResidualProblem) -> dict:
+    """What a residual noise model says when its estimator finds no mode.
+
+    The misfit Σ_i ‖R̂_i‖² at the truth against its number of terms (about one
+    each under a right noise model), the share of it on the rows whose
+    variance is the floor ``q_floor × max(q)`` (A1 alone: q = σ_λ² (W M φ)²
+    vanishes where W M φ does, so those rows are weighted by the floor, an
+    arbitrary constant), and the estimate again with the floor halved: a
+    density that depends on the floor is not a noise model of the data, and it
+    is not sampled.
+    """
+    pm = cfg["model"]
+    ev = problem.evaluate(cfg["truth"], jacobian=False)
+    total = sum(float(m.r @ m.r) for m in ev.modes)
+    at_floor = sum(float(np.sum(m.r[m.q <= problem.q_floor * m.q.max() * (1 + 1e-9)] ** 2))
+                   for m in ev.modes)
+    half = ResidualProblem(pm, test, weighting=cfg["weighting"], q_floor=problem.q_floor / 2)
+    res_half = update(pm, test, method="gauss-newton", problem=half, weighting=cfg["weighting"])
+    return {"no_posterior": True, "laplace_method": res.method, "update_converged": False,
+            "reason": res.reason, "estimate": res.estimate.tolist(),
+            "estimate_half_floor": res_half.estimate.tolist(), "misfit_truth": total,
+            "n_terms": int(sum(m.r.size for m in ev.modes)),
+            "floor_share_of_misfit": at_floor / total if total > 0 else float("nan")}
+
+
 def _rows(name: str, entry: dict) -> list[dict]:
     """The table rows of one model's runs (:func:`main`'s docstring)."""
     rows = []
     ref = entry["runs"].get("modal")
     for label, run in entry["runs"].items():
+        if run.get("no_posterior"):
+            continue
         for j, pname in enumerate(entry["parameters"]):
             row = {"model": name, "noise": label, "parameter": pname,
                    "truth": entry["truth"][j],
@@ -238,6 +278,8 @@ def format_markdown(doc: dict) -> str:
         runs = entry["runs"]
         ref = runs.get("modal")
         for label, run in runs.items():
+            if run.get("no_posterior"):
+                continue
             for j, pname in enumerate(entry["parameters"]):
                 lap = f"{run['laplace_mean'][j]:.5g} ± {run['laplace_std'][j]:.3g}"
                 mean = _pm(run["mcmc_mean"][j], run["se_mean"][j])
@@ -261,8 +303,22 @@ def format_markdown(doc: dict) -> str:
         out += ["", "Laplace: " + "; ".join(
             f"{label} from {run['laplace_method']} ({run['laplace_covariance']}"
             f"{'' if run['update_converged'] else ', update NOT converged'})"
-            for label, run in runs.items()), ""]
+            for label, run in runs.items() if not run.get("no_posterior")), ""]
+        out += [_no_posterior_line(label, run, entry["parameters"])
+                for label, run in runs.items() if run.get("no_posterior")]
     return "\n".join(out)
+
+
+def _no_posterior_line(label: str, run: dict, names: Sequence[str]) -> str:
+    """One line on a noise model that gives no posterior (:func:`no_posterior`)."""
+    def vec(v):
+        return ", ".join(f"{n} {x:.3g}" for n, x in zip(names, v))
+
+    return (f"{label}: no posterior, not sampled. The paper's estimator does not converge "
+            f"({run['reason']}); it ends at {vec(run['estimate'])}, and with the variance "
+            f"floor halved at {vec(run['estimate_half_floor'])}. The misfit at the truth is "
+            f"{run['misfit_truth']:.3g} over {run['n_terms']} terms, "
+            f"{100 * run['floor_share_of_misfit']:.0f} % of it on rows at the floor.")
 
 
 def format_table(doc: dict) -> str:
@@ -279,6 +335,9 @@ def format_table(doc: dict) -> str:
             f"{r.get('std_vs_modal', float('nan')):>10.3f}"
             f"{r.get('shift_vs_modal', float('nan')):>12.2f}{r['ess']:>7.0f}{r['rhat']:>7.3f} "
             f"{'yes' if r['converged'] else 'no'}")
+    for name, entry in doc["models"].items():
+        lines += [f"{name} " + _no_posterior_line(label, run, entry["parameters"])
+                  for label, run in entry["runs"].items() if run.get("no_posterior")]
     return "\n".join(lines)
 
 

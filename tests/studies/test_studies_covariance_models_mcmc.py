@@ -49,3 +49,28 @@ def test_small_truss_run(study, tmp_path):
     assert md.count("| planar-truss") == 0 and md.count("\n| A1 | E") == 2
     # the table rebuilt from the document (runs made apart are combined this way)
     assert study.combine([doc])["table"] == doc["table"]
+
+
+def test_ladder_a1_alone_is_no_noise_model_of_the_data(study):
+    """A1 alone on the LADDER: the residual's variance vanishes where W M φ does.
+
+    Those rows get the floor ``q_floor × max(q)``, an arbitrary constant; the
+    misfit at the truth is then ~10⁷ per term (about one under a right noise
+    model: A1 + A2 gives less than one), the estimator does not converge, and
+    where it ends moves with the floor.  The study says so instead of sampling.
+    """
+    out = study.run_model("ladder", models=("A1",))
+    run = out["runs"]["A1"]
+    assert run["no_posterior"] and not run["update_converged"]
+    assert run["misfit_truth"] / run["n_terms"] > 1e3
+    assert run["floor_share_of_misfit"] > 0.5
+    est, half = np.array(run["estimate"]), np.array(run["estimate_half_floor"])
+    assert np.max(np.abs(est - half) / np.maximum(np.abs(est), 1e-3)) > 0.1
+    cfg = study.setup("ladder")
+    tests, _ = study.noise_models(cfg, 5, 0)
+    a2 = study.ResidualProblem(cfg["model"], tests["A1+A2"], weighting=cfg["weighting"])
+    ev = a2.evaluate(cfg["truth"], jacobian=False)
+    assert sum(float(m.r @ m.r) for m in ev.modes) < run["n_terms"]
+    doc = {"models": {"ladder": out}, "table": []}
+    assert "A1: no posterior, not sampled" in study.format_table(doc)
+    assert "no posterior" in study.format_markdown(doc)
