@@ -110,7 +110,16 @@ __all__ = [
 # ---------------------------------------------------------- the modal judge
 @dataclass(frozen=True)
 class FitTest:
-    """The "is anything missing?" test: the modal χ² at its maximum.
+    """The "is anything missing?" test: the modal χ² at its maximum, and its frequencies alone.
+
+    Two statistics at the estimate, over the paired (inlier) test modes: the
+    whole χ² T (eigenvalue and shape terms, n_in N_m of them) and the
+    eigenvalue terms alone T_f (n_in).  One mode's frequency off by several
+    σ_λ adds a few tens to T, within the spread (√(2ν) ≈ 40 for ν = 800) of
+    hundreds of shape terms, but not to T_f; the frequencies are the most
+    precise data of a test.  Something is missing when either rejects at
+    level α/2 (Bonferroni: the level of the pair stays α), or when a test
+    mode is an outlier.
 
     Attributes
     ----------
@@ -119,12 +128,17 @@ class FitTest:
     dof : float
         ν = n_paired N_m − tr((DᵀD + Q_p⁻¹)⁻¹DᵀD).
     pvalue : float
-        P(χ²_ν ≥ T).
+        min(1, 2 min(p_T, p_f)): the pair's p-value (Bonferroni).
     alpha : float
         Level: something is missing when p < alpha or a test mode is an outlier.
     outliers : tuple of int
         0-based test modes outside the noise model (χ²_i ≥ c_u,i: no partner,
         or a partner too far for the noise model).
+    chi2_pvalue : float
+        p_T = P(χ²_ν ≥ T).
+    frequency_statistic, frequency_dof, frequency_pvalue : float
+        T_f = Σ r_λ,i² over the paired modes, ν_f = n_paired − (the eigenvalue
+        rows' share of the hat matrix's trace), p_f = P(χ²_ν_f ≥ T_f).
     """
 
     statistic: float
@@ -132,11 +146,46 @@ class FitTest:
     pvalue: float
     alpha: float
     outliers: tuple[int, ...] = ()
+    chi2_pvalue: float = math.nan
+    frequency_statistic: float = math.nan
+    frequency_dof: float = math.nan
+    frequency_pvalue: float = math.nan
 
     @property
     def passed(self) -> bool:
         """True when nothing is missing at level ``alpha``."""
         return self.pvalue >= self.alpha and not self.outliers
+
+
+def fit_test(fit: RobustFit, H: np.ndarray, hat: float, n_meas: int, alpha: float) -> FitTest:
+    """The :class:`FitTest` of a robust fit at its estimate.
+
+    Parameters
+    ----------
+    fit : RobustFit
+        At the estimate, with ``jac_in`` (rows of the inliers; others zero).
+    H : ndarray, shape (n_p, n_p)
+        DᵀD + Q_p⁻¹ over the inliers (the Laplace precision).
+    hat : float
+        tr(H⁻¹DᵀD), the parameters' share of the fit.
+    n_meas : int
+        N_m, the terms of one mode in T.
+    alpha : float
+    """
+    n_in = int(np.count_nonzero(fit.inlier))
+    dof = max(n_in * n_meas - hat, 1.0)
+    p_t = float(stats.chi2.sf(fit.statistic, dof))
+    rows = np.flatnonzero(fit.inlier) * (1 + fit.r_phi.shape[0])  # r_λ,i rows of jac_in
+    t_f = float(np.sum(fit.r_lambda[fit.inlier] ** 2))
+    try:
+        d = fit.jac_in[rows]
+        hat_f = float(np.trace(d @ np.linalg.solve(H, d.T))) if d.size else 0.0
+    except np.linalg.LinAlgError:
+        hat_f = 0.0
+    dof_f = max(n_in - hat_f, 1.0)
+    p_f = float(stats.chi2.sf(t_f, dof_f))
+    return FitTest(fit.statistic, float(dof), min(1.0, 2.0 * min(p_t, p_f)), alpha,
+                   tuple(fit.unmatched), p_t, t_f, float(dof_f), p_f)
 
 
 @dataclass
@@ -296,10 +345,7 @@ def modal_state(model: ParametricModel, test: TestModes | ModalData,
         hat = float(np.trace(np.linalg.solve(H, Hd))) if model.n_params else 0.0
     except np.linalg.LinAlgError:
         hat = float(model.n_params)
-    n_in = int(np.count_nonzero(fit.inlier))
-    dof = max(n_in * data.test.n_meas - hat, 1.0)
-    t = FitTest(fit.statistic, float(dof), float(stats.chi2.sf(fit.statistic, dof)), alpha,
-                tuple(fit.unmatched))
+    t = fit_test(fit, H, hat, data.test.n_meas, alpha)
     extras = dict(extras or {})
     return ModalState(model, result, t, log_evidence(model, result, extras), extras, data)
 

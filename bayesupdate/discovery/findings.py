@@ -177,6 +177,10 @@ class DiscoveryResult:
             "tests": [{"statistic": finite_or_none(s.test.statistic),
                        "dof": finite_or_none(s.test.dof),
                        "pvalue": finite_or_none(s.test.pvalue), "alpha": s.test.alpha,
+                       "chi2_pvalue": finite_or_none(s.test.chi2_pvalue),
+                       "frequency_statistic": finite_or_none(s.test.frequency_statistic),
+                       "frequency_dof": finite_or_none(s.test.frequency_dof),
+                       "frequency_pvalue": finite_or_none(s.test.frequency_pvalue),
                        "outlier_modes": [i + 1 for i in s.test.outliers],
                        "passed": s.test.passed} for s in self.states],
             "parameters": [{"name": n, "estimate": finite_or_none(v), "std": finite_or_none(sd)}
@@ -207,8 +211,11 @@ def format_report(result: DiscoveryResult, doc: dict | None = None) -> str:
                   f"paired mode to test.", ""]
     else:
         lines += [f"Fit test (modal χ² at its maximum, over the paired modes): step 0 T = "
-                  f"{t0.statistic:.5g} with ν = {t0.dof:.5g}, p = {t0.pvalue:.3g} (level "
-                  f"{t0.alpha})" + (f"; test modes outside the noise model (χ² above the "
+                  f"{t0.statistic:.5g} with ν = {t0.dof:.5g} (p = {t0.chi2_pvalue:.3g}), the "
+                  f"frequencies alone T_f = {t0.frequency_statistic:.4g} with ν_f = "
+                  f"{t0.frequency_dof:.3g} (p = {t0.frequency_pvalue:.3g}); both: p = "
+                  f"{t0.pvalue:.3g} (level {t0.alpha})"
+                  + (f"; test modes outside the noise model (χ² above the "
                                     f"cost of an unmatched mode): "
                                     f"{[i + 1 for i in t0.outliers]}"
                                     if t0.outliers else "") + ".", ""]

@@ -95,6 +95,26 @@ def test_fit_statistic_has_its_chi2_dof(ladder, rng):
     assert st.test.passed
 
 
+def test_one_frequency_off_by_several_sigma_is_missing_something(ladder, rng):
+    """The frequencies alone are tested too: one mode 8 σ_ω off hides in T, not in T_f.
+
+    T has 14 · 96 ≈ 1340 terms (spread √(2ν) ≈ 52): 64 more leave p_T
+    unremarkable; T_f has 14 terms, and 64 more reject.  The level of the pair
+    stays α (Bonferroni).
+    """
+    model = ladder[0]
+    test = _test_data(ladder, rng)
+    clean = modal_state(model, test, model.initial).test
+    assert clean.passed and clean.frequency_dof == pytest.approx(N_MODES - 3, abs=1.0)
+    omega = 2 * np.pi * test.frequencies_hz
+    omega[5] += 8 * APPENDIX_SIGMA_OMEGA
+    shifted = dataclasses.replace(test, frequencies_hz=omega / (2 * np.pi))
+    t = modal_state(model, shifted, model.initial).test
+    assert t.chi2_pvalue > 0.01  # the whole χ² cannot tell
+    assert t.frequency_pvalue < 1e-6 and t.pvalue == pytest.approx(2 * t.frequency_pvalue)
+    assert not t.passed
+
+
 @pytest.mark.parametrize("hide, kind, where, dof", [
     ("joint_spring:e46:rz:0.12", "joint_spring", ("element", 46), "rz"),
     ("added_mass:3004:4e-4", "added_mass", ("node", 3004), None),
