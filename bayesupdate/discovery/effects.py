@@ -398,7 +398,7 @@ class Candidate:
         base = float(step) if np.isfinite(step) and step > 0 else 0.3 * self.prior_std
         vals = [self.zero + base * f for f in (0.3, 1.0, 3.0)]
         if self.share_unit is not None:
-            vals += [self.share_unit * k for k in (0.01, 0.1, 1.0)]
+            vals += [self.share_unit * k for k in (0.01, 0.1, 1.0, 4.0)]
         else:
             # and across the prior: a strongly non-linear effect (a missing member at a
             # quarter of a full one) has a first-order step far below its value
