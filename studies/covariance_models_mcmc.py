@@ -188,7 +188,7 @@ def no_posterior(cfg: dict, test, res, problem: ResidualProblem) -> dict:
     """
     pm = cfg["model"]
     ev = problem.evaluate(cfg["truth"], jacobian=False)
-    total = sum(float(m.r @ m.r) for m in ev.modes)
+    total = ev.misfit
     at_floor = sum(float(np.sum(m.r[m.q <= problem.q_floor * m.q.max() * (1 + 1e-9)] ** 2))
                    for m in ev.modes)
     half = ResidualProblem(pm, test, weighting=cfg["weighting"], q_floor=problem.q_floor / 2)

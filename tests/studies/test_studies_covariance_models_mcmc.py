@@ -70,7 +70,7 @@ def test_ladder_a1_alone_is_no_noise_model_of_the_data(study):
     tests, _ = study.noise_models(cfg, 5, 0)
     a2 = study.ResidualProblem(cfg["model"], tests["A1+A2"], weighting=cfg["weighting"])
     ev = a2.evaluate(cfg["truth"], jacobian=False)
-    assert sum(float(m.r @ m.r) for m in ev.modes) < run["n_terms"]
+    assert ev.misfit < run["n_terms"]
     doc = {"models": {"ladder": out}, "table": []}
     assert "A1: no posterior, not sampled" in study.format_table(doc)
     assert "no posterior" in study.format_markdown(doc)
