@@ -136,6 +136,10 @@ SUPPORT_FRACTION = 1e-3
 ADDITIVE_START = 1e-3
 #: Search radius of ``missing_element``, in median element lengths.
 MISSING_RADIUS = 1.5
+#: Smallest share of its neighbour's section a missing member may have: a member under 1 % as
+#: stiff as the members beside it is a tie or a spring, and a fit that wants one is evidence
+#: for a spring (a thin brace to a fixed grid fits as well as a support spring at its end)
+MIN_MEMBER_SHARE = 0.01
 #: Fixity above which a release is taken as wanting to stay rigid (out of bounds).
 RIGID_FIXITY = 0.995
 #: Component sets of a member-end release, in element axes (NASTRAN pin flags).
@@ -424,7 +428,8 @@ class Candidate:
             return (f"the estimate {p:.3g} × nominal {what} is above the range (0, "
                     f"{self.upper:g}]: a stiffening, not a loss — evidence for another effect")
         if p < self.lower:
-            return f"the estimate {p:.3g} is below the range ({self.lower:g}, ...)"
+            return (f"the estimate {p:.3g} is below the range [{self.lower:g}, ...): "
+                    "evidence for another effect")
         if not self.multiplier and p < 1e-4 * self.prior_std:
             return "the estimate is at its lower bound 0: the data want no such effect"
         return ""

@@ -20,6 +20,7 @@ from .effects import (
     JOINT_PRIOR_COV,
     LOSS_PRIOR_COV,
     MASS_FRACTION,
+    MIN_MEMBER_SHARE,
     MISSING_RADIUS,
     RELEASE_SETS,
     SUPPORT_FRACTION,
@@ -443,7 +444,7 @@ class MissingElement(EffectKind):
                          f"section of member {best.id})"),
             dK=dK, dM=dM if dM.nnz else None, initial=ADDITIVE_START, prior_std=1.0, zero=0.0,
             scale=1.0, quantity=f"share of member {best.id}'s section", node=int(a),
-            nodes=(lo, hi), reference=1.0, dofs=model.dofs)
+            nodes=(lo, hi), reference=1.0, lower=MIN_MEMBER_SHARE, dofs=model.dofs)
 
     def bar(self, model, geo, a, b, length, ea_s) -> Candidate | None:
         """The bar candidate of stiffness scale ``ea_s`` from node ``a`` to ``b`` (or None)."""
@@ -462,7 +463,8 @@ class MissingElement(EffectKind):
             kind=self.name, name=f"missing_element:{lo}-{hi}",
             description=f"a missing bar between GRIDs {lo} and {hi} (length {length:.3g})",
             dK=dK, dM=None, initial=ADDITIVE_START, prior_std=1.0, zero=0.0, scale=ea_s,
-            quantity="EA", node=int(a), nodes=(lo, hi), reference=ea_s, dofs=model.dofs)
+            quantity="EA", node=int(a), nodes=(lo, hi), reference=ea_s,
+            lower=MIN_MEMBER_SHARE, dofs=model.dofs)
 
     hide_syntax = "missing_element:A-B:EA"
 

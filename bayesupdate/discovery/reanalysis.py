@@ -16,7 +16,7 @@ import scipy.linalg as sla
 
 from ..modal.eigen import solve_modes
 from .evidence import ModalState
-from .modal_fit import RIGID_TOL, dense_ok, paired_fit
+from .modal_fit import RIGID_TOL, RobustFit, dense_ok, paired_fit
 
 __all__ = ["Reanalysis"]
 
@@ -108,14 +108,21 @@ class Reanalysis:
         keep = max(self.n_solve, int(np.count_nonzero(lam_f <= self.cut)) + 1)
         return lam_f[:keep], V_m @ y[:, flex][:, :keep]
 
-    def misfit(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray) -> float:
-        """Σ min(χ², c_u) of the changed model (the base parameters held)."""
+    def fit(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray) -> RobustFit | None:
+        """The changed model's modes paired with the test (the base parameters held).
+
+        None where the changed pencil cannot be solved or is indefinite.
+        """
         out = self.modes(V_m, V_r, Kr, dk, dm)
         if out is None:
-            return math.inf
+            return None
         nc = max(self.n_candidates, int(np.count_nonzero(out[0] <= self.cut)))
-        fit = paired_fit(self.data, None, out[0], None, out[1], nc)
-        return fit.misfit
+        return paired_fit(self.data, None, out[0], None, out[1], nc)
+
+    def misfit(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray) -> float:
+        """The fit's guide misfit of the changed model (∞ where it cannot be solved)."""
+        fit = self.fit(V_m, V_r, Kr, dk, dm)
+        return math.inf if fit is None else fit.misfit
 
     def match(self, cand, V_m, V_r, Kr, modes: Sequence[int]) -> list[float]:
         """Values of an added quantity that put a model mode on each unmatched test mode.

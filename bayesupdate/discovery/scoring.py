@@ -36,6 +36,8 @@ __all__ = ["CandidateScore", "score_candidates"]
 #: Candidates of each kind that the secant screen sees: the largest score-test magnitudes
 #: and the largest score-test gains.
 SHORT_MAGNITUDE, SHORT_GAIN = 32, 16
+#: Secant gains within SCREEN_TIE (nats) of a family's last pick are fitted too, MAX_TIES of them.
+SCREEN_TIE, MAX_TIES = 1.0, 4
 
 
 @dataclass
@@ -61,6 +63,12 @@ class CandidateScore:
         Why a refinement failed or the candidate was disqualified.
     disqualified : bool
         The estimate left the kind's physical range.
+    lift_value : float or None
+        The value the lift screen puts an unmatched mode at.
+    magnitude : float
+        ½ g²/s of the score test, whatever the sign of its step.
+    secant_gain, secant_value : float
+        The secant screen's best gain and value, the base parameters held.
     """
 
     candidate: Candidate
@@ -92,6 +100,16 @@ class CandidateScore:
         """Refined, within its bounds, with a finite gain."""
         return (self.log_evidence_gain is not None and not self.disqualified
                 and np.isfinite(self.log_evidence_gain))
+
+
+def _family(c: Candidate) -> str:
+    """The group a candidate is short-listed and picked in: its kind, releases apart.
+
+    A modelled joint's stiffness and a member end released into a spring are
+    both joint springs, but a model has a few of the first and hundreds of
+    the second: ranked together, a soft modelled joint is crowded out.
+    """
+    return c.kind if c.release is None else f"{c.kind}/release"
 
 
 def _screen_mask(fit: RobustFit, data: ModalData) -> np.ndarray:
@@ -222,9 +240,10 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
     with the current parameters held: gain = ½ (J − J_c(v) − prior_c(v)) at
     the best v, no Occam term (a ranking, not the evidence).  Robust where the
     score test is not — close modes that mix, a strongly non-linear joint, a
-    rigid-body mode lifted onto an unmatched test mode.  ``base`` is the
-    misfit the gain is measured from (default the state's: another line's
-    state is screened against the current model's misfit).
+    rigid-body mode lifted onto an unmatched test mode.  A multiplier's best
+    grid value is refined by a golden-section search (:func:`_golden`).
+    ``base`` is the misfit the gain is measured from (default the state's:
+    another line's state is screened against the current model's misfit).
     """
     out: dict[str, tuple] = {}
     if not scores:
@@ -249,21 +268,91 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
         values = list(c.secant_values(s.step, s.lift_value))
         if lost and c.release is None and not c.multiplier:
             values += re.match(c, V_m, V_r, Kr, lost)
-        for v in values:
+
+        def held(v, c=c, V_m=V_m, V_r=V_r, Kr=Kr):
+            """2 × (−gain) at v with the base parameters held, and the fit."""
             try:
                 _, dk, dm = c.local_change(v)
             except np.linalg.LinAlgError:
-                continue
-            j = re.misfit(V_m, V_r, Kr, dk, dm)
+                return math.inf, None
+            f = re.fit(V_m, V_r, Kr, dk, dm)
+            if f is None:
+                return math.inf, None
             if not c.gaussian_prior:
                 prior = -2.0 * c.evidence_term(v)
             else:
                 prior = ((v - c.initial) / c.prior_std) ** 2
-            g = 0.5 * (base - j - prior)
-            if g > best[0]:
-                best = (g, v)
+            return f.misfit + prior - base, f
+
+        evaluated = [(v, *held(v)) for v in values]
+        if c.multiplier:  # a narrow basin between the grid's values (see _golden)
+            start = min(((j, v) for v, j, _ in evaluated), key=lambda t: t[0])
+            if np.isfinite(start[0]):
+                v = _golden(lambda v: held(v)[0], start, values, c.upper)[1]
+                evaluated.append((v, *held(v)))
+        for v, j, f in evaluated:
+            if f is None:
+                continue
+            if -0.5 * j > best[0]:
+                best = (-0.5 * j, v)
         out[c.name] = best
     return out
+
+
+def _golden(fun, start: tuple[float, float], values: Sequence[float], top: float = math.inf,
+            n_iter: int = 8) -> tuple[float, float]:
+    """Golden-section search of ln v between the grid's neighbours of its best value.
+
+    A multiplier's misfit can have a basin narrower than the grid's steps
+    (a soft joint at 0.27 whose modes cross: 1.4·10³ there, 4·10⁴ at the
+    grid's 0.25).
+
+    Parameters
+    ----------
+    fun : callable
+        v ↦ the misfit to minimize.
+    start : (float, float)
+        The grid's best (misfit, v).
+    values : sequence of float
+        The grid.
+    top : float
+        The parameter's upper bound.
+
+    Returns
+    -------
+    (float, float)
+        The best (misfit, v) found, ``start`` if none is better.
+    """
+    grid = sorted(v for v in dict.fromkeys(values) if v > 0)
+    v0 = start[1]
+    if v0 <= 0 or v0 not in grid:
+        return start
+    k = grid.index(v0)
+    lo = math.log(grid[k - 1]) if k > 0 else math.log(v0) - 0.5
+    hi = math.log(grid[k + 1]) if k + 1 < len(grid) else math.log(v0) + 0.1
+    hi = min(hi, math.log(top)) if top > v0 else math.log(v0)
+    best = [start]
+
+    def f(x: float) -> float:
+        v = math.exp(x)
+        j = fun(v)
+        if j < best[0][0]:
+            best[0] = (j, v)
+        return j
+
+    r = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = hi - r * (hi - lo), lo + r * (hi - lo)
+    fa, fb = f(a), f(b)
+    for _ in range(n_iter):
+        if fa < fb:
+            hi, b, fb = b, a, fa
+            a = hi - r * (hi - lo)
+            fa = f(a)
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + r * (hi - lo)
+            fb = f(b)
+    return best[0]
 
 
 def _refine(state: ModalState, score: CandidateScore, lines: Sequence, max_iter: int,
@@ -279,16 +368,24 @@ def _refine(state: ModalState, score: CandidateScore, lines: Sequence, max_iter:
         float(v) for v in extra_values if np.isfinite(v)]
     problem = ModalProblem(new, data)
     prec, _ = prior_precision(new)
+
+    def objective(base: np.ndarray, v: float) -> float:
+        pp = np.append(base, v)
+        try:
+            f = problem.fit(pp)
+        except (ModalError, np.linalg.LinAlgError):
+            return math.inf
+        dp = pp - new.initial
+        return f.misfit + float(dp @ (prec * dp))
+
     trials = []
     for li, base in enumerate(lines):
-        for v in values:
-            pp = np.append(base, v)
-            try:
-                f = problem.fit(pp)
-            except (ModalError, np.linalg.LinAlgError):
-                continue
-            dp = pp - new.initial
-            trials.append((f.misfit + float(dp @ (prec * dp)), li, pp))
+        line = [(objective(base, v), v) for v in values]
+        line = [t for t in line if np.isfinite(t[0])]
+        if line and c.multiplier:
+            line.append(_golden(lambda v, base=base: objective(base, v),
+                                min(line, key=lambda t: t[0]), values, c.upper))
+        trials += [(j, li, np.append(base, v)) for j, v in line]
     if not trials:
         return CandidateScore(c, score.linear_gain, score.step, -math.inf,
                               note="the model cannot be solved at any trial value")
@@ -409,19 +506,25 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
     # shortlist: the largest score-test magnitudes (whatever the sign of the step),
     # the best of each kind, the lift picks and the siblings of picked releases
     short: dict[str, CandidateScore] = {}
-    for sc in screens:
+    for ls, sc in zip(line_states, screens):
         by_mag = sorted(sc, key=lambda s: -s.magnitude)
         finite = [s for s in by_mag if np.isfinite(s.magnitude)]
         picks = finite[:n_short]
         by_gain = sorted(finite, key=lambda s: -s.linear_gain)
-        for kind in dict.fromkeys(s.candidate.kind for s in finite):
+        for kind in dict.fromkeys(_family(s.candidate) for s in finite):
             # many of a kind (every unjoined pair of nearby grids a missing member) and a
             # strongly non-linear one among them: the score test ranks it ~10-25th of its kind
             picks += [s for s in finite
-                      if s.candidate.kind == kind][:max(per_kind, SHORT_MAGNITUDE)]
-            picks += [s for s in by_gain if s.candidate.kind == kind][:SHORT_GAIN]
+                      if _family(s.candidate) == kind][:max(per_kind, SHORT_MAGNITUDE)]
+            picks += [s for s in by_gain if _family(s.candidate) == kind][:SHORT_GAIN]
         picks += [s for s in finite if s.lift_value is not None][:max(per_kind, 4)]
         picks += _siblings(picks, finite)
+        if any(ls.fit.mac[i] < SCREEN_MAC for i in ls.fit.unmatched):
+            # test modes the model has lost: the score test is blind to what would bring
+            # them back (a stiff spring pinning a free grid moves every mode), the
+            # secant screen's matching values are not — every added quantity is screened
+            picks += [s for s in sc if s.candidate.release is None
+                      and not s.candidate.multiplier]
         for s in picks:
             old = short.get(s.candidate.name)
             if old is None or s.linear_gain > old.linear_gain:
@@ -436,12 +539,18 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
     chosen: dict[str, CandidateScore] = {}
     picks = ranked[:n_refine]
     by_linear = sorted(ranked, key=lambda s: -s.linear_gain)
-    for kind in dict.fromkeys(s.candidate.kind for s in ranked):
-        picks += [s for s in ranked if s.candidate.kind == kind][:per_kind]
+    for kind in dict.fromkeys(_family(s.candidate) for s in ranked):
+        family = [s for s in ranked if _family(s.candidate) == kind]
+        picks += family[:per_kind]
+        # and those the screen cannot tell from them (a spring at either end of an
+        # axially rigid member): the fits decide, and the report names the ties
+        if len(family) > per_kind and np.isfinite(family[per_kind - 1].secant_gain):
+            floor = family[per_kind - 1].secant_gain - SCREEN_TIE
+            picks += [s for s in family[per_kind:] if s.secant_gain >= floor][:MAX_TIES]
         # and the kind's best score test: the secant screen holds the current parameters,
         # so an effect they have absorbed (a missing mass that a lower modulus imitates at
         # step 0) screens badly there, while the score test moves them with it
-        picks += [s for s in by_linear if s.candidate.kind == kind
+        picks += [s for s in by_linear if _family(s.candidate) == kind
                   and np.isfinite(s.linear_gain)][:1]
     for s in picks:
         chosen.setdefault(s.candidate.name, s)
