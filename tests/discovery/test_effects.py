@@ -19,6 +19,7 @@ from bayesupdate.discovery.effects import (
     ADDITIVE_START,
     EFFECTS,
     MASS_FRACTION,
+    MIN_MEMBER_SHARE,
     SUPPORT_FRACTION,
     EffectError,
     EffectKind,
@@ -155,6 +156,24 @@ def test_missing_element_only_between_unconnected_neighbours(ladder):
     e = np.zeros(ladder.n_dof)
     e[[ladder.dofs.index(n, "uy") for n in ladder.geometry.nodes]] = 1.0
     assert np.abs(c.dK @ e).max() <= 1e-9 * np.abs(K).max()
+
+
+def test_a_missing_member_thinner_than_one_percent_is_evidence_for_another_effect(ladder):
+    """A brace of 0.3 % of a beam from a fixed grid fits as a support spring at its end.
+
+    A fit that wants a member under MIN_MEMBER_SHARE of its neighbour's section
+    disqualifies the candidate (a tie or a spring, not a missing member); one of
+    a few % is a member.
+    """
+    (c,) = [c for c in generate_candidates(ladder, Locations(nodes=(1002,)),
+                                           kinds=["missing_element"]) if c.nodes == (1002, 3001)]
+    assert c.lower == MIN_MEMBER_SHARE == 0.01
+    assert "evidence for another effect" in c.out_of_bounds(0.003)
+    assert c.out_of_bounds(0.02) == "" and c.out_of_bounds(1.0) == ""
+    truss = example("planar-truss").assemble()
+    bar = generate_candidates(truss, Locations(nodes=tuple(truss.geometry.nodes)),
+                              kinds=["missing_element"])[0]
+    assert bar.out_of_bounds(0.003) and not bar.out_of_bounds(0.05)
 
 
 def test_missing_bar_on_a_truss():

@@ -109,3 +109,41 @@ def test_the_frame_is_fixed_at_its_base(study):
     model = study.updating_model(st, Path(tempfile.mkdtemp()))
     assert st.fixed and not any(model.dofs.has(g, "ux") for g in st.fixed)
     assert model.n_dof == 6 * (len(st.grids) - len(st.fixed))
+
+
+def _seeded_trial(study, structure: str, kind: str, k: int, tmp: Path) -> dict:
+    """Trial ``k`` of ``kind`` on ``structure``, drawn as the full study draws it (seed 0)."""
+    st = study.STRUCTURE_BUILDERS[structure]()
+    s_seed = np.random.SeedSequence(0).spawn(len(study.STRUCTURES))[
+        study.STRUCTURES.index(st.name)]
+    ss = s_seed.spawn(len(study.KINDS) + 1)[study.KINDS.index(kind)].spawn(k + 1)
+    return study.run_trial(st, kind, np.random.default_rng(ss[k]), tmp, {})
+
+
+def test_a_stiff_spring_pinning_a_free_grid_is_found(study, tmp_path):
+    """Grillage trial 3: a spring of 6.8·10⁵ N/mm pins interior grid 11.
+
+    At step 0 test modes 4 and 10 have no partner and none of the ten is
+    inside the noise model, so the score test is blind.  Before, the right
+    spring was never short-listed, and a spring at grid 21 of 10³⁴ N/mm
+    "explained" nothing (10 modes outside the noise model after).
+    """
+    r = _seeded_trial(study, "grillage", "support_spring", 3, tmp_path)
+    assert r["hidden"]["grid"] == 11 and r["hidden"]["size"] > 1e5
+    assert r["unmatched_step0"] == [4, 10]
+    assert r["found"] == ["support_spring:11:uz"] and r["agrees"]
+    assert r["model_ratio"] >= 5.0
+
+
+def test_a_support_spring_tied_with_its_neighbours_is_fitted(study, tmp_path):
+    """Frame trial 14: a spring at 23 ux, as good as one at 22 or 24 along a rigid beam.
+
+    The screen ranks the three within 1 nat; the truth is fitted and named as
+    a tie of the first pick. Before, it was not fitted, and with the first
+    draws of the study a brace of 0.3 % of a beam from a base grid won.
+    """
+    r = _seeded_trial(study, "frame", "support_spring", 14, tmp_path)
+    assert (r["hidden"]["grid"], r["hidden"]["label"]) == (23, "ux")
+    assert r["found"][0].startswith("support_spring:") and r["found"][0].endswith(":ux")
+    assert "support_spring:23:ux" in [r["found"][0], *r["first_alternatives"]]
+    assert r["right"] and r["agrees"]
