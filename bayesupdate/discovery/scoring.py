@@ -36,8 +36,10 @@ __all__ = ["CandidateScore", "score_candidates"]
 #: Candidates of each kind that the secant screen sees: the largest score-test magnitudes
 #: and the largest score-test gains.
 SHORT_MAGNITUDE, SHORT_GAIN = 32, 16
-#: Secant gains within SCREEN_TIE (nats) of a family's last pick are fitted too, MAX_TIES of them.
-SCREEN_TIE, MAX_TIES = 1.0, 4
+#: Secant gains within SCREEN_TIE nats or a share SCREEN_REL of a family's last pick are fitted
+#: too, MAX_TIES of them: the screen holds the other parameters and reduces the basis, and a
+#: missing member 4 % below the pick was the truth (grillage trial 15)
+SCREEN_TIE, SCREEN_REL, MAX_TIES = 1.0, 0.05, 4
 
 
 @dataclass
@@ -240,8 +242,8 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
     with the current parameters held: gain = ½ (J − J_c(v) − prior_c(v)) at
     the best v, no Occam term (a ranking, not the evidence).  Robust where the
     score test is not — close modes that mix, a strongly non-linear joint, a
-    rigid-body mode lifted onto an unmatched test mode.  A multiplier's best
-    grid value is refined by a golden-section search (:func:`_golden`).
+    rigid-body mode lifted onto an unmatched test mode.  The best of the few
+    values is refined by a golden-section search (:func:`_golden`).
     ``base`` is the misfit the gain is measured from (default the state's:
     another line's state is screened against the current model's misfit).
     """
@@ -285,11 +287,12 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
             return f.misfit + prior - base, f
 
         evaluated = [(v, *held(v)) for v in values]
-        if c.multiplier:  # a narrow basin between the grid's values (see _golden)
-            start = min(((j, v) for v, j, _ in evaluated), key=lambda t: t[0])
-            if np.isfinite(start[0]):
-                v = _golden(lambda v: held(v)[0], start, values, c.upper)[1]
-                evaluated.append((v, *held(v)))
+        # a narrow basin between the grid's values (see _golden), for every kind alike:
+        # a finer search for some kinds only would rank them above the others
+        start = min(((j, v) for v, j, _ in evaluated), key=lambda t: t[0])
+        if np.isfinite(start[0]):
+            v = _golden(lambda v: held(v)[0], start, values, c.upper)[1]
+            evaluated.append((v, *held(v)))
         for v, j, f in evaluated:
             if f is None:
                 continue
@@ -543,9 +546,12 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
         family = [s for s in ranked if _family(s.candidate) == kind]
         picks += family[:per_kind]
         # and those the screen cannot tell from them (a spring at either end of an
-        # axially rigid member): the fits decide, and the report names the ties
-        if len(family) > per_kind and np.isfinite(family[per_kind - 1].secant_gain):
-            floor = family[per_kind - 1].secant_gain - SCREEN_TIE
+        # axially rigid member): the fits decide, and the report names the ties —
+        # ties of a gain, not of candidates that change nothing (an in-plane spring
+        # on a grillage measured out of plane)
+        last = family[per_kind - 1].secant_gain if len(family) > per_kind else -math.inf
+        if last > SCREEN_TIE:
+            floor = last - max(SCREEN_TIE, SCREEN_REL * last)
             picks += [s for s in family[per_kind:] if s.secant_gain >= floor][:MAX_TIES]
         # and the kind's best score test: the secant screen holds the current parameters,
         # so an effect they have absorbed (a missing mass that a lower modulus imitates at
