@@ -61,6 +61,7 @@ import numpy as np  # noqa: E402
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.sampling.compare import format_with_error  # noqa: E402
 from bayesupdate.sampling.laplace import laplace_approximation  # noqa: E402
 from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
 from bayesupdate.sampling.sample import sample  # noqa: E402
@@ -251,14 +252,6 @@ def main(models: Sequence[str] = ("planar-truss", "ladder"), *, replicates: int 
     return doc
 
 
-def _pm(value: float, err: float) -> str:
-    """``value ± err`` with the value to the error's second significant digit."""
-    if not (np.isfinite(err) and err > 0):
-        return f"{value:.5g}"
-    digits = max(0, 1 - int(np.floor(np.log10(err))))
-    return f"{value:.{digits}f} ± {err:.2g}"
-
-
 def format_markdown(doc: dict) -> str:
     """The study table as markdown: one table per model, a row per noise model and parameter.
 
@@ -282,8 +275,8 @@ def format_markdown(doc: dict) -> str:
                 continue
             for j, pname in enumerate(entry["parameters"]):
                 lap = f"{run['laplace_mean'][j]:.5g} ± {run['laplace_std'][j]:.3g}"
-                mean = _pm(run["mcmc_mean"][j], run["se_mean"][j])
-                std = _pm(run["mcmc_std"][j], run["se_std"][j])
+                mean = format_with_error(run["mcmc_mean"][j], run["se_mean"][j])
+                std = format_with_error(run["mcmc_std"][j], run["se_std"][j])
                 ratio = shift = ""
                 if ref is not None:
                     rs, rse = ref["mcmc_std"][j], ref["se_std"][j]
@@ -291,11 +284,11 @@ def format_markdown(doc: dict) -> str:
                     # error of a ratio of independent estimates (0 for the modal row itself)
                     qe = 0.0 if run is ref else q * np.hypot(run["se_std"][j] / run["mcmc_std"][j],
                                                              rse / rs)
-                    ratio = _pm(q, qe) if qe > 0 else f"{q:.3f}"
+                    ratio = format_with_error(q, qe) if qe > 0 else f"{q:.3f}"
                     d = (run["mcmc_mean"][j] - ref["mcmc_mean"][j]) / rs
                     de = 0.0 if run is ref else np.hypot(run["se_mean"][j],
                                                          ref["se_mean"][j]) / rs
-                    shift = _pm(d, de) if de > 0 else f"{d:.2f}"
+                    shift = format_with_error(d, de) if de > 0 else f"{d:.2f}"
                 out.append(f"| {label} | {pname} | {entry['truth'][j]:.4g} | {lap} | {mean} | "
                            f"{std} | {ratio} | {shift} | {run['ess'][j]:.0f} | "
                            f"{run['rhat'][j]:.4f} | {run['cpu_s']:.0f} | "

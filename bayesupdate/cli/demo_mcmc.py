@@ -124,16 +124,10 @@ def run_ladder_mcmc(spec, paper_results, *, seed: int = 1, min_ess: float = 1000
                       result, bool(res.converged), time.process_time() - c0)
 
 
-def _sig(x: float, err: float) -> str:
-    """``x ± err`` rounded to the error's second significant digit."""
-    if not (np.isfinite(err) and err > 0):
-        return f"{x:.5g}"
-    digits = max(0, 1 - int(np.floor(np.log10(err))))
-    return f"{x:.{digits}f} ± {err:.2g}"
-
-
 def comparison_markdown(lm: LadderMcmc) -> str:
     """The Laplace-versus-MCMC table (markdown) and a line on the run."""
+    from ..sampling.compare import format_with_error as pm
+
     r = lm.result
     s = r.samples()
     m, sd = s.mean(axis=0), s.std(axis=0, ddof=1)
@@ -147,10 +141,10 @@ def comparison_markdown(lm: LadderMcmc) -> str:
     for j, name in enumerate(lm.names):
         t = lm.truth[j]
         lines.append(
-            f"| {name} | {'' if t is None else f'{t:g}'} | {_sig(m[j], se_m[j])} | "
-            f"{_sig(sd[j], se_s[j])} | [{q025[j]:.5g}, {q975[j]:.5g}] | "
+            f"| {name} | {'' if t is None else f'{t:g}'} | {pm(m[j], se_m[j])} | "
+            f"{pm(sd[j], se_s[j])} | [{q025[j]:.5g}, {q975[j]:.5g}] | "
             f"{lm.laplace_mean[j]:.5g} ± {lsd[j]:.2g} | "
-            f"{_sig(sd[j] / lsd[j], se_s[j] / lsd[j])} | "
+            f"{pm(sd[j] / lsd[j], se_s[j] / lsd[j])} | "
             f"{lm.paper_mean[j]:.5g} ± {psd[j]:.2g} | {(lm.paper_mean[j] - m[j]) / sd[j]:+.1f} |")
     held = ", ".join(f"{k} = {v:.4g}" for k, v in lm.held.items())
     held = f"; held: {held}" if held else ""

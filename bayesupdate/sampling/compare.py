@@ -43,6 +43,7 @@ __all__ = [
     "compare_laplace_mcmc",
     "compare",
     "format_comparison_table",
+    "format_with_error",
 ]
 
 
@@ -255,6 +256,28 @@ def compare(result, laplace_mean: np.ndarray, laplace_cov: np.ndarray) -> Compar
     return compare_laplace_mcmc(result.samples(), laplace_mean, laplace_cov,
                                 names=result.names, rhat=result.rhat, ess=result.ess,
                                 tau=result.tau, converged=result.converged)
+
+
+def format_with_error(x: float, err: float) -> str:
+    """``x ± err`` with ``x`` rounded to the error's second significant digit.
+
+    Parameters
+    ----------
+    x : float
+        A Monte Carlo estimate (a mean, a std, a ratio).
+    err : float
+        Its Monte Carlo standard error (e.g. ``se_mean``, ``se_std``).
+
+    Returns
+    -------
+    str
+        ``"x ± err"``, or ``x`` to 5 significant digits alone when ``err`` is
+        not a positive finite number.
+    """
+    if not (np.isfinite(err) and err > 0):
+        return f"{x:.5g}"
+    digits = max(0, 1 - int(np.floor(np.log10(err))))
+    return f"{x:.{digits}f} ± {err:.2g}"
 
 
 def format_comparison_table(comparison: Comparison, title: str = "") -> str:

@@ -12,11 +12,23 @@ from bayesupdate.sampling.compare import (
     compare,
     compare_laplace_mcmc,
     format_comparison_table,
+    format_with_error,
     gaussian_kl,
     gaussian_w2,
 )
 from bayesupdate.sampling.sample import sample
 from tests.sampling.test_sample import TOY_COV, TOY_MEAN, Gauss
+
+
+@pytest.mark.parametrize("x, err, text", [
+    (1.23456, 0.0123, "1.235 ± 0.012"),  # two significant digits of the error
+    (123.456, 4.5, "123.5 ± 4.5"),
+    (123.456, 45.0, "123 ± 45"),  # no negative decimals
+    (0.5, 0.0, "0.5"),  # no error: the value alone
+    (0.123456789, float("nan"), "0.12346"),
+])
+def test_format_with_error_rounds_to_the_error(x, err, text):
+    assert format_with_error(x, err) == text
 
 
 def test_gaussian_kl_closed_forms(rng):
