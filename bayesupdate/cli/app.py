@@ -207,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ..estimate.update import METHODS
     from ..io.loaders import example_names
     from ..kernel.weighting import WEIGHTINGS
+    from .montecarlo import add_noise_options
 
     parser = argparse.ArgumentParser(
         prog="bayesupdate",
@@ -236,12 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "test.json; simulate and montecarlo use them)")
     p.add_argument("--modes", type=int, default=None,
                    help="number of test modes (default: the example's)")
-    p.add_argument("--sigma-omega", type=float, default=None,
-                   help="frequency noise, rad/s, >= 0 (Eq. A1; default: none)")
-    p.add_argument("--expected-mac", type=float, default=None,
-                   help="shape noise as E[MAC] in (0, 1] (Eq. A2; default: none)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the noise (default 0)")
+    add_noise_options(p, default="none", seed="seed of the noise")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=cmd_export_case)
 

@@ -18,7 +18,7 @@ from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..testdata.synthetic import simulate
 
-__all__ = ["add_subcommands", "cmd_montecarlo", "cmd_simulate"]
+__all__ = ["add_noise_options", "add_subcommands", "cmd_montecarlo", "cmd_simulate"]
 
 
 def _parse_truth(items: Sequence[str] | None) -> dict[str, float]:
@@ -152,14 +152,26 @@ def cmd_montecarlo(args) -> int:
     return 0
 
 
-def _noise_and_seed(p) -> None:
-    """The options shared by ``simulate`` and ``montecarlo``: the noise and the root seed."""
+def add_noise_options(p, *, default: str = "the case's",
+                      seed: str = "root seed; replicate r uses SeedSequence(seed).spawn(N)[r]"
+                      ) -> None:
+    """Add the noise and seed options of ``export-case``, ``simulate`` and ``montecarlo``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser; gets ``--sigma-omega`` (A1), ``--expected-mac``
+        (A2), both ``None`` by default, and ``--seed`` (0 by default).
+    default : str
+        Where the noise comes from without the option, for the help text.
+    seed : str
+        What the seed seeds, for the help text.
+    """
     p.add_argument("--sigma-omega", type=float, default=None,
-                   help="frequency noise, rad/s (A1; default: the case's)")
+                   help=f"frequency noise, rad/s, >= 0 (Eq. A1; default: {default})")
     p.add_argument("--expected-mac", type=float, default=None,
-                   help="shape noise as E[MAC] (A2; default: the case's)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="root seed; replicate r uses SeedSequence(seed).spawn(N)[r] (default 0)")
+                   help=f"shape noise as E[MAC] in (0, 1] (Eq. A2; default: {default})")
+    p.add_argument("--seed", type=int, default=0, help=f"{seed} (default 0)")
 
 
 def add_subcommands(sub) -> None:
@@ -173,7 +185,7 @@ def add_subcommands(sub) -> None:
                                    "initial values; --truth overrides single values.")
     p.add_argument("case", help="matrix case directory or .toml case file")
     p.add_argument("--replicates", type=int, required=True, help="number of test files")
-    _noise_and_seed(p)
+    add_noise_options(p)
     p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
                    help="true parameter values (default: the case's recorded truth, else "
                         "its initial values)")
@@ -192,7 +204,7 @@ def add_subcommands(sub) -> None:
     p.add_argument("case", help="matrix case directory or .toml case file that records a truth")
     p.add_argument("--replicates", type=int, required=True,
                    help="number of synthetic tests (at least 2)")
-    _noise_and_seed(p)
+    add_noise_options(p)
     p.add_argument("--out", required=True, help="output directory for coverage.json and the "
                                                 "figures (refused if non-empty, unless --force)")
     p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
