@@ -7,6 +7,7 @@ import json
 import pytest
 
 from bayesupdate.cli import main
+from tests.truss_case import export_truss_case
 
 
 def test_modes_planar_truss_json(capsys):
@@ -26,8 +27,7 @@ def test_modes_ladder_frame_json(capsys):
 
 def test_export_case_then_update_recovers_truth(tmp_path, capsys):
     case, out = tmp_path / "case", tmp_path / "out"
-    assert main(["export-case", "planar-truss", str(case), "--truth", "E1=0.6", "E2=1.4",
-                 "--quiet"]) == 0
+    export_truss_case(case)
     assert main(["update", str(case), "--out", str(out), "--no-report"]) == 0
     text = capsys.readouterr().out
     assert "Table 4" in text and "Table 5" in text and "Table 6" in text

@@ -14,6 +14,7 @@ import pytest
 from bayesupdate import __version__
 from bayesupdate.cli import build_parser, main
 from tests.cantilever import bdf_text, write_case
+from tests.truss_case import export_truss_case
 
 ROOT = Path(__file__).resolve().parents[2]
 OWN_COMMANDS = ("modes", "export-case", "update", "simulate", "montecarlo", "demo")
@@ -40,9 +41,7 @@ def test_export_case_bad_noise_is_one_line(tmp_path, capsys, option, value, word
 @pytest.fixture(scope="module")
 def truss_case(tmp_path_factory):
     case = tmp_path_factory.mktemp("nu") / "case"
-    assert main(["export-case", "planar-truss", str(case), "--truth", "E1=0.6", "E2=1.4",
-                 "--quiet"]) == 0
-    return case
+    return export_truss_case(case)
 
 
 @pytest.mark.parametrize("beta", ["0", "-0.5", "1.5", "nan"])

@@ -21,6 +21,7 @@ from bayesupdate.cli.sample import CHAIN, MANIFEST, PRODUCTS, add_subcommands
 from bayesupdate.errors import InputError
 from bayesupdate.estimate.update import update
 from bayesupdate.io.casefile import load_case_any
+from tests.truss_case import export_truss_case
 
 PARAM_KEYS = {"name", "laplace_mean", "laplace_std", "mcmc_mean", "mcmc_std", "mcmc_q025",
               "mcmc_q975", "rhat", "ess"}
@@ -48,9 +49,7 @@ def chain_of(out) -> np.ndarray:
 @pytest.fixture(scope="module")
 def case(tmp_path_factory):
     path = tmp_path_factory.mktemp("sample_cli") / "truss"
-    assert main(["export-case", "planar-truss", str(path), "--truth", "E1=0.6", "E2=1.4",
-                 "--sigma-omega", "0.3376", "--expected-mac", "0.999", "--quiet"]) == 0
-    return path
+    return export_truss_case(path, sigma_omega="0.3376", expected_mac="0.999")
 
 
 def test_writes_the_three_products_with_the_laplace_approximation(case, tmp_path, capsys):
@@ -147,7 +146,7 @@ def test_bad_input_raises_input_error_and_writes_nothing(case, tmp_path):
         run(sample_args(case, out, 20, "--q", "map", likelihood="modal"))
     # the modal likelihood needs the frequency noise, which a noise-free case lacks
     clean = tmp_path / "clean"
-    assert main(["export-case", "planar-truss", str(clean), "--quiet"]) == 0
+    export_truss_case(clean, ())
     with pytest.raises(InputError, match="sigma_omega"):
         run(sample_args(clean, out, 20, likelihood="modal"))
     assert not out.exists()
@@ -226,7 +225,7 @@ def test_wired_command_line_exits_2_with_one_line(case, tmp_path, capsys):
 def test_a_case_without_a_noise_model_is_refused_in_one_line(tmp_path):
     """Perfect data (no sigma_omega, no E[MAC]): Q_i = I, an improper density (issue 13)."""
     clean = tmp_path / "clean"
-    assert main(["export-case", "planar-truss", str(clean), "--quiet"]) == 0
+    export_truss_case(clean, ())
     out = tmp_path / "out"
     with pytest.raises(InputError, match="needs a noise model") as err:
         run(sample_args(clean, out, 20))

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from bayesupdate.cli import main
+from tests.truss_case import export_truss_case
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
@@ -60,9 +60,7 @@ def _alive(pid: int) -> bool:
 @pytest.fixture(scope="module")
 def truss_case(tmp_path_factory):
     case = tmp_path_factory.mktemp("sig") / "case"
-    assert main(["export-case", "planar-truss", str(case), "--truth", "E1=0.9", "E2=1.1",
-                 "--sigma-omega", "0.34", "--expected-mac", "0.999", "--quiet"]) == 0
-    return case
+    return export_truss_case(case, ("E1=0.9", "E2=1.1"), sigma_omega="0.34", expected_mac="0.999")
 
 
 @pytest.mark.parametrize("how, code", [("SIGINT", 130), ("SIGTERM", 143)])

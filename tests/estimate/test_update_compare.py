@@ -7,13 +7,12 @@ import json
 import numpy as np
 
 from bayesupdate.cli import main
+from tests.truss_case import export_truss_case
 
 
 def _case(tmp_path, capsys):
     case = tmp_path / "case"
-    assert main(["export-case", "planar-truss", str(case), "--truth", "E1=0.6", "E2=1.4",
-                 "--sigma-omega", "0.3376", "--expected-mac", "0.999", "--seed", "3",
-                 "--quiet"]) == 0
+    export_truss_case(case, sigma_omega="0.3376", expected_mac="0.999", seed="3")
     capsys.readouterr()
     return case
 
