@@ -252,18 +252,26 @@ def _(tmp_path, truss, building):
     return root / "K.mtx", lambda p: read_matrix_case(p.parent)
 
 
-@case("matrix-M-not-positive-definite", r"M\.mtx: matrix is not positive definite")
-def _(tmp_path, truss, building):
-    root = _matrix_case(tmp_path, building)
-    _replace(root / "M.mtx", "\n3 3 2E5", "\n3 3 -2E5")
-    return root / "M.mtx", lambda p: read_matrix_case(p.parent)
+# One text replaced in one file of the matrix case: (name, pattern, file, old, new).
+MATRIX_EDITS = [
+    ("matrix-M-not-positive-definite", r"M\.mtx: matrix is not positive definite",
+     "M.mtx", "\n3 3 2E5", "\n3 3 -2E5"),
+    ("matrix-K-nan", r"K\.mtx: matrix contains NaN or inf", "K.mtx", "\n2 2 8E8", "\n2 2 nan"),
+    ("matrix-malformed-parameters-csv", r"parameters\.csv:3: initial and prior_cov must be "
+                                        r"numbers", "parameters.csv", "k2,1.0,", "k2,one,"),
+]
 
 
-@case("matrix-K-nan", r"K\.mtx: matrix contains NaN or inf")
-def _(tmp_path, truss, building):
-    root = _matrix_case(tmp_path, building)
-    _replace(root / "K.mtx", "\n2 2 8E8", "\n2 2 nan")
-    return root / "K.mtx", lambda p: read_matrix_case(p.parent)
+def _matrix_edit_builder(name: str, old: str, new: str):
+    def build(tmp_path, truss, building):
+        root = _matrix_case(tmp_path, building)
+        _replace(root / name, old, new)
+        return root / name, lambda p: read_matrix_case(p.parent)
+    return build
+
+
+for _name, _pattern, _file, _old, _new in MATRIX_EDITS:
+    case(_name, _pattern)(_matrix_edit_builder(_file, _old, _new))
 
 
 @case("matrix-test-dof-out-of-range", r"test\.json: .*DOF index 7 is out of range for a model "
@@ -285,14 +293,6 @@ def _(tmp_path, truss, building):
     return root, read_matrix_case
 
 
-@case("matrix-malformed-parameters-csv", r"parameters\.csv:3: initial and prior_cov must be "
-                                         r"numbers")
-def _(tmp_path, truss, building):
-    root = _matrix_case(tmp_path, building)
-    _replace(root / "parameters.csv", "k2,1.0,", "k2,one,")
-    return root / "parameters.csv", lambda p: read_matrix_case(p.parent)
-
-
 @case("matrix-malformed-mtx", r"dK_k3\.mtx: not a readable Matrix Market file")
 def _(tmp_path, truss, building):
     root = _matrix_case(tmp_path, building)
@@ -300,50 +300,37 @@ def _(tmp_path, truss, building):
     return root / "dK_k3.mtx", lambda p: read_matrix_case(p.parent)
 
 
-@case("case-unknown-key", r"unknown top-level key 'tset'")
-def _(tmp_path, truss, building):
-    return _case_file(tmp_path, truss, 'example = "planar-truss"\ntset = "t.json"\n'), \
-        read_case_file
+# TOML case files: (name, pattern, the file's text, whether t.json is written beside it).
+CASE_FILES = [
+    ("case-unknown-key", r"unknown top-level key 'tset'",
+     'example = "planar-truss"\ntset = "t.json"\n', True),
+    ("case-parameter-naming-no-property", r"\[\[parameter\]\] 1 \('Ex'\): parameter 'Ex': none "
+                                          r"of its elements has property 'I1'",
+     'example = "planar-truss"\ntest = "t.json"\n[[parameter]]\nname = "Ex"\n'
+     'property = "I1"\ngroup = "top"\n', True),
+    ("case-missing-test-file", r"test = 'modes\.uff': file not found",
+     'example = "planar-truss"\ntest = "modes.uff"\n', False),
+    ("case-stage-unknown-parameter", r"\[\[stage\]\] 2 parameters: 'E3' is not a parameter of "
+                                     r"the case \(it has E1, E2\)",
+     'example = "planar-truss"\ntest = "t.json"\n[[stage]]\nparameters = ["E1"]\n'
+     '[[stage]]\nparameters = ["E1", "E3"]\n', True),
+    ("case-modes-out-of-range", r"modes: mode 6 is out of range \(the test has 5 modes",
+     'example = "planar-truss"\ntest = "t.json"\nmodes = [1, 6]\n', True),
+    ("case-unknown-solver-key", r"unknown \[solver\] key 'iterations'",
+     'example = "planar-truss"\ntest = "t.json"\n[solver]\niterations = 5\n', True),
+    ("case-invalid-toml", r"invalid TOML: .*line 2",
+     'example = "planar-truss"\ntest = t.json\n', True),
+]
 
 
-@case("case-parameter-naming-no-property", r"\[\[parameter\]\] 1 \('Ex'\): parameter 'Ex': none "
-                                           r"of its elements has property 'I1'")
-def _(tmp_path, truss, building):
-    body = ('example = "planar-truss"\ntest = "t.json"\n[[parameter]]\nname = "Ex"\n'
-            'property = "I1"\ngroup = "top"\n')
-    return _case_file(tmp_path, truss, body), read_case_file
+def _case_file_builder(body: str, with_test: bool):
+    def build(tmp_path, truss, building):
+        return _case_file(tmp_path, truss, body, with_test=with_test), read_case_file
+    return build
 
 
-@case("case-missing-test-file", r"test = 'modes\.uff': file not found")
-def _(tmp_path, truss, building):
-    body = 'example = "planar-truss"\ntest = "modes.uff"\n'
-    return _case_file(tmp_path, truss, body, with_test=False), read_case_file
-
-
-@case("case-stage-unknown-parameter", r"\[\[stage\]\] 2 parameters: 'E3' is not a parameter of "
-                                      r"the case \(it has E1, E2\)")
-def _(tmp_path, truss, building):
-    body = ('example = "planar-truss"\ntest = "t.json"\n[[stage]]\nparameters = ["E1"]\n'
-            '[[stage]]\nparameters = ["E1", "E3"]\n')
-    return _case_file(tmp_path, truss, body), read_case_file
-
-
-@case("case-modes-out-of-range", r"modes: mode 6 is out of range \(the test has 5 modes")
-def _(tmp_path, truss, building):
-    body = 'example = "planar-truss"\ntest = "t.json"\nmodes = [1, 6]\n'
-    return _case_file(tmp_path, truss, body), read_case_file
-
-
-@case("case-unknown-solver-key", r"unknown \[solver\] key 'iterations'")
-def _(tmp_path, truss, building):
-    body = 'example = "planar-truss"\ntest = "t.json"\n[solver]\niterations = 5\n'
-    return _case_file(tmp_path, truss, body), read_case_file
-
-
-@case("case-invalid-toml", r"invalid TOML: .*line 2")
-def _(tmp_path, truss, building):
-    body = 'example = "planar-truss"\ntest = t.json\n'
-    return _case_file(tmp_path, truss, body), read_case_file
+for _name, _pattern, _body, _with_test in CASE_FILES:
+    case(_name, _pattern)(_case_file_builder(_body, _with_test))
 
 
 @case("case-bad-uff-test", r"case\.toml: .*bad\.uff: truncated file")
