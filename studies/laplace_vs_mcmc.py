@@ -80,9 +80,12 @@ from bayesupdate.sampling.laplace import laplace_approximation  # noqa: E402
 from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
 from bayesupdate.sampling.sample import sample  # noqa: E402
 from bayesupdate.testdata import simulate  # noqa: E402
+from bayesupdate.testdata.synthetic import (  # noqa: E402
+    APPENDIX_EXPECTED_MAC,
+    APPENDIX_SIGMA_OMEGA2,
+    appendix_noise,
+)
 
-APPENDIX_SIGMA2 = 0.1140  # (rad/s)^2, Eq. A1
-APPENDIX_EMAC = 0.999  # Eq. A2
 NOISE_FACTORS = (0.1, 1.0, 10.0, 100.0)
 LIKELIHOODS = ("residual", "modal")
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -112,11 +115,6 @@ def setup(name: str) -> dict:
             "dofs": pm.dofs.indices(measured_dofs(name)), "n_modes": n_modes}
 
 
-def noise(factor: float) -> tuple[float, float]:
-    """(σ_ω in rad/s, E[MAC]) at ``factor`` times the Appendix variances."""
-    return float(np.sqrt(factor * APPENDIX_SIGMA2)), 1.0 - factor * (1.0 - APPENDIX_EMAC)
-
-
 def _size(value, name: str, index: int) -> int:
     if value is None:
         return DEFAULT_SIZES[name][index]
@@ -143,7 +141,7 @@ def run_level(cfg: dict, factor: float, *, walkers: int, steps: int, seed: int,
         chain's ``n_steps``, ``burn_in``, ``reason``, ``acceptance``, ``wall_s``.
     """
     pm = cfg["model"]
-    sigma, emac = noise(factor)
+    sigma, emac = appendix_noise(factor)
     test = simulate(pm, cfg["dofs"], cfg["n_modes"], truth=cfg["truth"], sigma_omega=sigma,
                     expected_mac=emac, rng=np.random.default_rng(seed))[0]
     problem = ResidualProblem(pm, test, weighting="flexibility")
@@ -246,7 +244,8 @@ def main(
     """
     t_start = time.perf_counter()
     doc: dict = {"noise_factors": [float(f) for f in noise_factors], "seed": int(seed),
-                 "appendix": {"sigma_omega2": APPENDIX_SIGMA2, "expected_mac": APPENDIX_EMAC},
+                 "appendix": {"sigma_omega2": APPENDIX_SIGMA_OMEGA2,
+                              "expected_mac": APPENDIX_EXPECTED_MAC},
                  "models": {}, "table": []}
     for name in models:
         cfg = setup(name)

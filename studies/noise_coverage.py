@@ -66,9 +66,12 @@ from bayesupdate.estimate.update import RESIDUAL_METHODS, update
 from bayesupdate.experiments.montecarlo import FORMS, replicate_seeds, run_montecarlo
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.testdata import simulate
+from bayesupdate.testdata.synthetic import (
+    APPENDIX_EXPECTED_MAC,
+    APPENDIX_SIGMA_OMEGA2,
+    appendix_noise,
+)
 
-APPENDIX_SIGMA2 = 0.1140  # (rad/s)^2
-APPENDIX_EMAC = 0.999
 LEVELS = (0.1, 1.0, 10.0)
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -96,11 +99,6 @@ def setup(name: str) -> dict:
         return {"model": pm, "truth": np.array([LADDER_TRUTH[n] for n in pm.names]),
                 "dofs": dofs, "n_modes": 12, "calibrated_options": {"scheme": "forward"}}
     raise ValueError(f"no study set-up for {name!r}")
-
-
-def noise(level: float) -> tuple[float, float]:
-    """(σ_ω in rad/s, E[MAC]) at ``level`` times the Appendix variances."""
-    return float(np.sqrt(level * APPENDIX_SIGMA2)), 1.0 - level * (1.0 - APPENDIX_EMAC)
 
 
 def _form(s) -> dict:
@@ -184,8 +182,8 @@ def main(
     """
     executor = "serial" if workers == 1 else "process"
     out_dir = Path(out) if out is not None else RESULTS
-    doc: dict = {"levels": list(levels), "appendix": {"sigma_omega2": APPENDIX_SIGMA2,
-                                                      "expected_mac": APPENDIX_EMAC},
+    doc: dict = {"levels": list(levels), "appendix": {"sigma_omega2": APPENDIX_SIGMA_OMEGA2,
+                                                      "expected_mac": APPENDIX_EXPECTED_MAC},
                  "seed": seed, "models": {}, "table": []}
     runs = {}
 
@@ -212,7 +210,7 @@ def main(
             n = n_for(name, level)
             if n < 2:
                 continue
-            sigma, emac = noise(level)
+            sigma, emac = appendix_noise(level)
             t0 = time.perf_counter()
             res = go(cfg, sigma, emac, n)
             runs[(name, level)] = res
@@ -232,7 +230,7 @@ def main(
                                      con.coverage_95, con.std_ratio, c.bias / c.empirical_std])
         if explain and name == "planar-truss" and 1.0 in levels and n_for(name, 1.0) >= 2:
             n = n_for(name, 1.0)
-            sigma, emac = noise(1.0)
+            sigma, emac = appendix_noise(1.0)
             entry["explain"] = {
                 "frequency_noise_only": _run_summary(go(cfg, sigma, None, n)),
                 "shape_noise_only": _run_summary(go(cfg, None, emac, n)),

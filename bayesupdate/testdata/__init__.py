@@ -9,12 +9,13 @@ from .covariance import (
     sigma_omega_from_estimators,
 )
 from .modes import TestDataError, TestModes
-from .synthetic import draw_noisy_modes, simulate
+from .synthetic import appendix_noise, draw_noisy_modes, simulate
 
 __all__ = [
     "TestDataError",
     "TestModes",
     "align_replicates",
+    "appendix_noise",
     "draw_noisy_modes",
     "expected_mac",
     "frequency_covariance",

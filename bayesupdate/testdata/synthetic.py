@@ -35,7 +35,13 @@ from ..fem.parametric import ParametricModel
 from .covariance import shape_variance
 from .modes import TestModes
 
-__all__ = ["draw_noisy_modes", "simulate"]
+__all__ = ["APPENDIX_EXPECTED_MAC", "APPENDIX_SIGMA_OMEGA2", "appendix_noise", "draw_noisy_modes",
+           "simulate"]
+
+#: The Appendix's frequency noise: σ_ω² = 0.1140 (rad/s)² (Eq. A1).
+APPENDIX_SIGMA_OMEGA2 = 0.1140
+#: The Appendix's shape noise: E[MAC] = 0.999 (Eq. A2).
+APPENDIX_EXPECTED_MAC = 0.999
 
 #: Range of the random log-uniform scale given to each noisy shape.
 SCALE_RANGE = (0.5, 2.0)
@@ -47,6 +53,26 @@ def _as_rng(rng: np.random.Generator | int) -> np.random.Generator:
     if isinstance(rng, np.random.Generator):
         return rng
     return np.random.default_rng(rng)
+
+
+def appendix_noise(factor: float = 1.0) -> tuple[float, float]:
+    """The Appendix noise with its variances scaled by ``factor``.
+
+    Parameters
+    ----------
+    factor : float
+        Multiple of the Appendix variances: σ_ω² = factor × 0.1140 (rad/s)²
+        (Eq. A1) and 1 − E[MAC] = factor × 0.001 (Eq. A2).
+
+    Returns
+    -------
+    sigma_omega : float
+        σ_ω, rad/s.
+    expected_mac : float
+        E[MAC].
+    """
+    return (float(np.sqrt(factor * APPENDIX_SIGMA_OMEGA2)),
+            1.0 - factor * (1.0 - APPENDIX_EXPECTED_MAC))
 
 
 def draw_noisy_modes(

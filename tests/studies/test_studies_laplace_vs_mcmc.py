@@ -12,20 +12,13 @@ import numpy as np
 import pytest
 
 from bayesupdate.estimate.update import update
-from bayesupdate.testdata import simulate
+from bayesupdate.testdata import appendix_noise, simulate
 from tests._scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def study():
     return load_script("studies/laplace_vs_mcmc.py", "laplace_vs_mcmc")
-
-
-def test_noise_factors_scale_the_appendix_variances(study):
-    s, e = study.noise(0.1)
-    assert s**2 == pytest.approx(0.01140) and e == pytest.approx(0.9999)
-    s, e = study.noise(100.0)
-    assert s**2 == pytest.approx(11.40) and e == pytest.approx(0.9)
 
 
 def test_small_truss_run(study, tmp_path):
@@ -41,7 +34,7 @@ def test_small_truss_run(study, tmp_path):
 
     # the Laplace approximation is the update on the study's synthetic test
     cfg = study.setup("planar-truss")
-    sigma, emac = study.noise(0.1)
+    sigma, emac = appendix_noise(0.1)
     test = simulate(cfg["model"], cfg["dofs"], 5, truth=cfg["truth"], sigma_omega=sigma,
                     expected_mac=emac, rng=np.random.default_rng(0))[0]
     res = update(cfg["model"], test, method="gauss-newton", weighting="flexibility")

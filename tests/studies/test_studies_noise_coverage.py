@@ -20,13 +20,6 @@ def study():
     return load_script("studies/noise_coverage.py", "noise_coverage")
 
 
-def test_noise_levels_scale_the_appendix_variances(study):
-    s, e = study.noise(1.0)
-    assert s**2 == pytest.approx(0.1140) and e == pytest.approx(0.999)
-    s, e = study.noise(10.0)
-    assert s**2 == pytest.approx(1.140) and e == pytest.approx(0.99)
-
-
 def test_small_run(study, tmp_path):
     doc = study.main(replicates=8, levels=(1.0,), models=("planar-truss",), out=tmp_path,
                      workers=1, explain=False, diagnostics=True)

@@ -9,6 +9,7 @@ from scipy import stats
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.testdata import (
     TestModes,
+    appendix_noise,
     draw_noisy_modes,
     mac_expectation,
     shape_variance,
@@ -60,6 +61,19 @@ def fixed_free_chain_hz(n, k, m):
 
 
 # ----------------------------------------------------------------- simulate
+# The noise levels of studies/laplace_vs_mcmc.py (factors 0.1, 100) and
+# studies/noise_coverage.py (levels 1, 10), both set by appendix_noise.
+@pytest.mark.parametrize("factor, sigma2, emac", [
+    (0.1, 0.01140, 0.9999),
+    (1.0, 0.1140, 0.999),
+    (10.0, 1.140, 0.99),
+    (100.0, 11.40, 0.9),
+])
+def test_appendix_noise_scales_the_appendix_variances(factor, sigma2, emac):
+    s, e = appendix_noise(factor)
+    assert s**2 == pytest.approx(sigma2) and e == pytest.approx(emac)
+
+
 def test_simulate_perfect_data_matches_closed_form(rng):
     model = chain()
     dofs = np.array([1, 3, 5])
