@@ -25,7 +25,8 @@ import time
 import numpy as np
 import scipy.sparse.linalg as sla
 
-from bayesupdate.fem import Beam3D, Model
+from bayesupdate.fem import Model
+from bayesupdate.fem.examples import space_frame
 
 # 300 mm x 300 mm x 10 mm steel box section, N-mm-t-s units
 TUBE = {"E": 2.0e5, "A": 1.16e4, "I1": 1.6e8, "I2": 1.6e8, "J": 2.4e8, "rho": 7.85e-9}
@@ -45,30 +46,8 @@ def grid_shape(target_dofs: int) -> tuple[int, int, int]:
 
 def build_frame(nx: int, ny: int, nz: int, bay: float = 3000.0) -> Model:
     """Space frame of ``nx*ny*nz`` nodes, beams along x, y, z, base clamped."""
-    model = Model(name=f"frame {nx}x{ny}x{nz}")
-
-    def nid(i, j, k):
-        return 1 + i + nx * (j + ny * k)
-
-    for k in range(nz):
-        for j in range(ny):
-            for i in range(nx):
-                model.add_node(nid(i, j, k), i * bay, j * bay, k * bay)
-    eid = 0
-    for k in range(nz):
-        for j in range(ny):
-            for i in range(nx):
-                a = nid(i, j, k)
-                for di, dj, dk, v, group in ((1, 0, 0, (0, 0, 1), "beam-x"),
-                                             (0, 1, 0, (0, 0, 1), "beam-y"),
-                                             (0, 0, 1, (1, 0, 0), "column")):
-                    if i + di < nx and j + dj < ny and k + dk < nz:
-                        eid += 1
-                        model.add(Beam3D(eid, (a, nid(i + di, j + dj, k + dk)), dict(TUBE),
-                                         group=group, v=v))
-    for j in range(ny):
-        for i in range(nx):
-            model.fix(nid(i, j, 0))
+    names = {"x": "beam-x", "y": "beam-y", "z": "column"}
+    model = space_frame(nx, ny, nz, TUBE, group=lambda axis, i, j, k: names[axis], bay=bay)
     model.add_parameter("E_col", "E", group="column")
     model.add_parameter("I_beam", "I1", group="beam-x")
     return model

@@ -25,7 +25,8 @@ import tracemalloc
 
 import numpy as np
 
-from bayesupdate.fem import Beam3D, Model
+from bayesupdate.fem import Model
+from bayesupdate.fem.examples import space_frame, space_frame_node
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.testdata import TestModes
@@ -38,34 +39,14 @@ def build_frame(target_dofs: int) -> tuple[Model, list[tuple[int, str]]]:
     """A long space frame, clamped at the base, with 9 parameter groups and 96 sensors."""
     per_slice = 6 * NY * (NZ - 1)
     nx = max(16, round(target_dofs / per_slice))
-    model = Model(name=f"frame {nx}x{NY}x{NZ}")
-
-    def nid(i, j, k):
-        return 1 + i + nx * (j + NY * k)
-
-    for k in range(NZ):
-        for j in range(NY):
-            for i in range(nx):
-                model.add_node(nid(i, j, k), i * 3000.0, j * 3000.0, k * 3000.0)
-    eid = 0
-    for k in range(NZ):
-        for j in range(NY):
-            for i in range(nx):
-                third = min(2, 3 * i // nx)
-                for di, dj, dk, v, kind in ((1, 0, 0, (0, 0, 1), "bx"), (0, 1, 0, (0, 0, 1), "by"),
-                                            (0, 0, 1, (1, 0, 0), "col")):
-                    if i + di < nx and j + dj < NY and k + dk < NZ:
-                        eid += 1
-                        model.add(Beam3D(eid, (nid(i, j, k), nid(i + di, j + dj, k + dk)),
-                                         dict(TUBE), group=f"{kind}{third}", v=v))
-    for j in range(NY):
-        for i in range(nx):
-            model.fix(nid(i, j, 0))
+    kinds = {"x": "bx", "y": "by", "z": "col"}
+    model = space_frame(nx, NY, NZ, TUBE,
+                        group=lambda axis, i, j, k: f"{kinds[axis]}{min(2, 3 * i // nx)}")
     for kind, prop in (("bx", "I1"), ("by", "I2"), ("col", "E")):
         for third in range(3):
             model.add_parameter(f"{prop}_{kind}{third}", prop, group=f"{kind}{third}")
     xs = np.linspace(0, nx - 1, 8).round().astype(int)
-    sensors = [(nid(i, j, NZ - 1), lab) for i in xs for j in (0, NY - 1)
+    sensors = [(space_frame_node(i, j, NZ - 1, nx, NY), lab) for i in xs for j in (0, NY - 1)
                for lab in ("ux", "uy", "uz", "rx", "ry", "rz")]
     return model, sensors
 

@@ -34,7 +34,7 @@ from .model import Model
 
 __all__ = [
     "EXAMPLES", "example", "measured_dofs", "planar_truss", "ladder_frame", "shear_building",
-    "frame_tower", "tube_section",
+    "frame_tower", "space_frame", "space_frame_node", "tube_section",
 ]
 
 # ------------------------------------------------------------------ planar truss
@@ -342,6 +342,66 @@ def _tower_sensor_dofs(levels: int) -> list[tuple[int, str]]:
     corners = [(0, 0), (TOWER_NX - 1, 0), (0, TOWER_NY - 1), (TOWER_NX - 1, TOWER_NY - 1)]
     return [(_tower_node(i, j, int(k)), lab)
             for k in ks for i, j in corners for lab in ("ux", "uy", "uz")]
+
+
+# ------------------------------------------------------------------ space frame
+def space_frame_node(i: int, j: int, k: int, nx: int, ny: int) -> int:
+    """Node number of grid point ``(i, j, k)`` of an ``nx × ny × nz`` :func:`space_frame`."""
+    return 1 + i + nx * (j + ny * k)
+
+
+def space_frame(nx: int, ny: int, nz: int, section: dict[str, float], *,
+                group: Callable[[str, int, int, int], str], bay: float = 3000.0) -> Model:
+    """A rectangular space frame of ``nx × ny × nz`` nodes, Beam3D along x, y, z, base clamped.
+
+    The scale benchmarks' long low frames (``benchmarks/bench_assembly.py``,
+    ``benchmarks/bench_kernel.py``).  Node ``(i, j, k)`` is
+    :func:`space_frame_node` at ``(i, j, k) × bay``; from each node in turn
+    (``k`` outermost, then ``j``, then ``i``) a beam runs to its +x, +y and +z
+    neighbour, in that order, numbered from 1: x- and y-beams with
+    ``v = (0, 0, 1)``, columns (+z) with ``v = (1, 0, 0)``.  The nodes of level
+    ``k = 0`` are clamped.  No parameters are added.
+
+    Parameters
+    ----------
+    nx, ny, nz : int
+        Nodes along x, y and z.
+    section : dict
+        Beam3D properties of every member (copied per element).
+    group : callable
+        ``group(axis, i, j, k)``: the group of the member from node
+        ``(i, j, k)`` along ``axis`` (``"x"``, ``"y"`` or ``"z"``).
+    bay : float
+        Node spacing in x, y and z (mm for the N-mm-t-s sections).
+
+    Returns
+    -------
+    Model
+        Named ``"frame {nx}x{ny}x{nz}"``.
+    """
+    model = Model(name=f"frame {nx}x{ny}x{nz}")
+
+    def nid(i, j, k):
+        return space_frame_node(i, j, k, nx, ny)
+
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                model.add_node(nid(i, j, k), i * bay, j * bay, k * bay)
+    eid = 0
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                for di, dj, dk, v, axis in ((1, 0, 0, (0, 0, 1), "x"), (0, 1, 0, (0, 0, 1), "y"),
+                                            (0, 0, 1, (1, 0, 0), "z")):
+                    if i + di < nx and j + dj < ny and k + dk < nz:
+                        eid += 1
+                        model.add(Beam3D(eid, (nid(i, j, k), nid(i + di, j + dj, k + dk)),
+                                         dict(section), group=group(axis, i, j, k), v=v))
+    for j in range(ny):
+        for i in range(nx):
+            model.fix(nid(i, j, 0))
+    return model
 
 
 # ----------------------------------------------------------------------- registry

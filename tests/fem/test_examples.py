@@ -12,6 +12,8 @@ from bayesupdate.fem.examples import (
     example,
     measured_dofs,
     shear_building,
+    space_frame,
+    space_frame_node,
     tube_section,
 )
 
@@ -24,6 +26,23 @@ def spectrum(pm, p=None):
 def n_rigid(lam: np.ndarray) -> int:
     # rigid-body eigenvalues are round-off; flexible ones are > 1e-8 of the largest
     return int(np.sum(np.abs(lam) < 1e-10 * lam[-1]))
+
+
+def test_space_frame_counts_numbering_and_clamped_base():
+    nx, ny, nz = 3, 2, 2
+    model = space_frame(nx, ny, nz, {"E": 2.0e5, "A": 1.0e4, "I1": 1.0e8, "I2": 1.0e8,
+                                     "J": 2.0e8, "rho": 7.85e-9},
+                        group=lambda axis, i, j, k: axis, bay=1000.0)
+    assert len(model.nodes) == nx * ny * nz
+    # members: (nx-1) ny nz along x, nx (ny-1) nz along y, nx ny (nz-1) along z
+    groups = [el.group for el in model.elements.values()]
+    assert [groups.count(a) for a in "xyz"] == [8, 6, 6]
+    np.testing.assert_array_equal(model.nodes[space_frame_node(2, 1, 1, nx, ny)],
+                                  [2000.0, 1000.0, 1000.0])
+    model.add_parameter("E", "E", group="z")
+    pm = model.assemble()
+    assert pm.n_dof == 6 * nx * ny * (nz - 1)  # the base level clamped
+    assert n_rigid(spectrum(pm)[0]) == 0
 
 
 @pytest.mark.parametrize("name", list(EXAMPLES))
