@@ -654,20 +654,15 @@ def main(trials: int = 20, null_trials: int | None = None,
 
     Parameters
     ----------
-    trials : int
-        Trials per hidden kind and structure.
-    null_trials : int, optional
-        Trials with nothing hidden per structure (default ``trials``).
+    trials, null_trials : int
+        Trials per hidden kind and structure, and with nothing hidden per
+        structure (default ``trials``).
     structures, kinds : sequence of str
-    seed : int
-        Root of the ``SeedSequence`` of every trial.
-    ladder_trials : int
-        Trials per kind of ``studies/hidden_effect.py`` run beside (0: none).
-    ladder_null_trials : int, optional
-    progress : bool
-        One line per trial on stderr.
-    **options
-        Passed to :func:`bayesupdate.discovery.discover.discover`.
+    ladder_trials, ladder_null_trials : int
+        Trials per kind of ``studies/hidden_effect.py`` run beside (0: none),
+        and its clean trials.
+    seed, progress, **options
+        As in ``studies/hidden_effect.py``'s ``main``.
 
     Returns
     -------

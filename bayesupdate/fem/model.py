@@ -50,15 +50,13 @@ class ParameterSpec:
 
     Parameters
     ----------
-    name : str
-        Parameter name.
     prop : str
         The property it multiplies (see the module docstring for aliases).
     elements : tuple of int
         Element ids, or empty to use ``group``.
     group : str
         Element group name (used when ``elements`` is empty).
-    initial, prior_cov, description
+    name, initial, prior_cov, description
         As in :class:`~bayesupdate.fem.parametric.Parameter`.
     """
 

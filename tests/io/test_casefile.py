@@ -46,6 +46,12 @@ def _case(tmp_path, text, name="case.toml"):
     return path
 
 
+def _truss_case(tmp_path, test, body: str = ""):
+    """Read a planar-truss case file with ``test`` as its t.json and ``body`` after the source."""
+    write_test_json(tmp_path / "t.json", test)
+    return read_case_file(_case(tmp_path, 'example = "planar-truss"\ntest = "t.json"\n' + body))
+
+
 def _ladder_test(pm, rng, n_modes=14):
     dofs = pm.dofs.indices(measured_dofs("ladder-frame"))
     return TestModes(np.sort(rng.uniform(70.0, 700.0, n_modes)),
@@ -137,10 +143,7 @@ E1 = 0.61
 
 def test_solver_table_and_stage_overrides(tmp_path, truss):
     pm, test = truss
-    write_test_json(tmp_path / "t.json", test)
-    spec = read_case_file(_case(tmp_path, """
-example = "planar-truss"
-test = "t.json"
+    spec = _truss_case(tmp_path, test, """\
 [solver]
 method = "consistent"
 beta = 0.9
@@ -155,7 +158,7 @@ modes = [1, 2, 3]
 reduction = "craig-bampton"
 n_modes = 2
 extra_dofs = [[5, "uy"], "ux"]
-"""))
+""")
     assert spec.solver == SolverOptions("consistent", 0.9, "flexibility", 50, 1e-8)
     one, two = spec.stages
     assert one.name == "stage 1" and one.solver == SolverOptions("consistent", 0.9, "identity",
@@ -201,12 +204,9 @@ def test_load_case_any(tmp_path, truss):
 # --------------------------------------------------------------------- stages
 def test_run_stages_holds_starts_and_keeps_the_original_prior(tmp_path, truss, monkeypatch):
     pm, test = truss
-    write_test_json(tmp_path / "t.json", test)
     # A noise model (Eq. 34 weights) makes the prior and the data commensurate; with
     # Q_i = I the residual units are arbitrary and a 50 % prior would dominate.
-    spec = read_case_file(_case(tmp_path, """
-example = "planar-truss"
-test = "t.json"
+    spec = _truss_case(tmp_path, test, """\
 sigma_omega = 0.01
 expected_mac = 0.99999
 [[parameter]]
@@ -225,7 +225,7 @@ reduction = "craig-bampton"
 n_modes = 3
 [[stage]]
 parameters = ["E1", "E2"]
-"""))
+""")
     calls = []
     real = bayesupdate.estimate.update.update
 
@@ -260,8 +260,7 @@ parameters = ["E1", "E2"]
 
 def test_default_stage_matches_a_plain_update(tmp_path, truss):
     pm, test = truss
-    write_test_json(tmp_path / "t.json", test)
-    spec = read_case_file(_case(tmp_path, 'example = "planar-truss"\ntest = "t.json"\n'))
+    spec = _truss_case(tmp_path, test)
     ((stage, result),) = run_stages(spec)
     plain = bayesupdate.estimate.update.update(pm, test)
     np.testing.assert_allclose(result.estimate, plain.estimate, rtol=1e-12)
@@ -270,25 +269,14 @@ def test_default_stage_matches_a_plain_update(tmp_path, truss):
 
 def test_ladder_stages_of_section_5b_are_read(tmp_path, ladder, rng):
     write_test_json(tmp_path / "t.json", _ladder_test(ladder, rng))
-    spec = read_case_file(_case(tmp_path, """
+    # the seven parameters of Table 3 but K_ux, K_uz, each selected by name
+    selected = "".join(f'[[parameter]]\nname = "{name}"\n'
+                       for name in ("K_uy", "K_thx", "K_thy", "K_thz", "I1", "I2", "J"))
+    spec = read_case_file(_case(tmp_path, f"""
 example = "ladder-frame"
 test = "t.json"
 modes = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]
-[[parameter]]
-name = "K_uy"
-[[parameter]]
-name = "K_thx"
-[[parameter]]
-name = "K_thy"
-[[parameter]]
-name = "K_thz"
-[[parameter]]
-name = "I1"
-[[parameter]]
-name = "I2"
-[[parameter]]
-name = "J"
-[[stage]]
+{selected}[[stage]]
 name = "joint rotations"
 parameters = ["K_thx", "K_thy", "K_thz"]
 modes = [1, 2, 3, 4, 5, 6, 7, 8]
@@ -313,15 +301,12 @@ extra_dofs = ["rx"]
 
 def test_a_failing_stage_is_named(tmp_path, truss, monkeypatch):
     pm, test = truss
-    write_test_json(tmp_path / "t.json", test)
-    spec = read_case_file(_case(tmp_path, """
-example = "planar-truss"
-test = "t.json"
+    spec = _truss_case(tmp_path, test, """\
 [[stage]]
 name = "reduced"
 parameters = ["E1"]
 reduction = "guyan"
-"""))
+""")
 
     def singular(*args, **kwargs):
         raise InputError("K_oo is singular")
@@ -427,10 +412,7 @@ prior_cov = 0.03
 
 
 def test_command_line_overrides_reach_every_stage(tmp_path, truss):
-    write_test_json(tmp_path / "t.json", truss[1])
-    spec = read_case_file(_case(tmp_path, """
-example = "planar-truss"
-test = "t.json"
+    spec = _truss_case(tmp_path, truss[1], """\
 [solver]
 max_iter = 40
 [[stage]]
@@ -438,7 +420,7 @@ parameters = ["E1"]
 method = "basic"
 [[stage]]
 parameters = ["E2"]
-"""))
+""")
     new = spec.with_solver(weighting="identity", method=None, tol=None)
     assert new.solver == SolverOptions(max_iter=40, weighting="identity")
     # a stage without a method takes the default estimator (constrained, issue 16)

@@ -64,8 +64,6 @@ class BulkParameter:
 
     Parameters
     ----------
-    name : str
-        Parameter name.
     card : str
         ``PBAR``, ``PBEAM`` (A, I1, I2, J, NSM), ``PROD``, ``CONROD`` (A, NSM),
         ``MAT1`` (E, G, RHO), ``PBUSH`` (K1..K6), ``PELAS``, ``CELAS2`` (K) or
@@ -75,7 +73,7 @@ class BulkParameter:
     field : str or int
         Field name on that card, or its field number on the first line
         (``PBEAM`` 5 is I1, ``MAT1`` 3 is E, ``PBUSH`` 4..9 are K1..K6).
-    prior_cov, initial, description
+    name, prior_cov, initial, description
         As in :class:`~bayesupdate.fem.parametric.Parameter`.
     """
 
