@@ -369,6 +369,9 @@ def test_updated_bdf_writes_added_effects(tmp_path):
     (cantilever_bulk().replace("CBEAM,3,10,3,4,0.,0.,1.", "CBEAM,3,10,3,4,0.,0.,1.\n"
                                ",,,0.,0.,5."), ["CBEAM 3", "offsets WA/WB"]),
     ("GRID,1,,abc,0.,0.\n", ["cannot read the bulk data", "x1"]),
+    # pyNastran drops fields past the ninth of a free-field line: grids 8-10 unconstrained
+    (cantilever_bulk() + "SPC1,2,246,2,3,4,5,6,7,8,9,10\n",
+     ["SPC1 has 12 free-field fields on one line", "continuation line"]),
     ("GRID,1,,0.,0.,0.\nCROD,1,5,1,2\nPROD,5,1,1.\nMAT1,1,1.,,.3\n",
      ["cross-reference error", "nid=2"]),
     ("GRID,1,,0.,0.,0.\nGRID,2,,1.,0.,0.\nCBEAM,1,10,1,2,0.,0.,1.\n"
