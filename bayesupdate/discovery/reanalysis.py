@@ -13,8 +13,9 @@ from collections.abc import Sequence
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 
-from ..modal.eigen import solve_modes
+from ..modal.eigen import ModalError, solve_modes
 from .evidence import ModalState
 from .modal_fit import RIGID_TOL, RobustFit, dense_ok, paired_fit
 
@@ -39,13 +40,25 @@ class Reanalysis:
         self.n_candidates = data.n_modes + n_extra_modes
         self.n_solve = self.n_candidates + 1
         self.dense = dense_ok(model)
+        self.exact = 0  # > 0: few modes; every change is solved in full for that many
         n = model.n_dof
         if self.dense:
             K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
             lam, phi = sla.eigh(K, M, check_finite=False)
         else:
             K, M = model.stiffness(p).tocsc(), model.mass(p).tocsc()
-            sol = solve_modes(K, M, min(self.n_solve + n_more, n - 7))
+            k = min(self.n_solve + n_more, n - 7)
+            while True:  # massless DOFs (lumped CBAR rotations): fewer modes than DOFs
+                try:
+                    sol = solve_modes(K, M, k)
+                    break
+                except ModalError:
+                    if k <= self.n_solve:
+                        raise
+                    k -= 1
+                    # every mode is in the basis: a static correction M-orthogonal to
+                    # them has no mass, and the reduced pencil is numerical noise
+                    self.exact = k
             lam = np.concatenate([np.zeros(sol.n_rigid), sol.eigenvalues])
             phi = np.hstack([sol.rigid_shapes, sol.shapes])
         ref = lam[:min(lam.size, self.n_solve + 10)]
@@ -71,7 +84,13 @@ class Reanalysis:
         return self.factor.solve(E)
 
     def basis(self, rows: np.ndarray):
-        """The reduced basis for changes on ``rows``: (V at the sensors, V at rows, K_r, n)."""
+        """The reduced basis for changes on ``rows``: (V at the sensors, V at rows, K_r).
+
+        On a model with fewer modes than the basis wants (:attr:`exact`) there
+        is no reduction: (None, rows, None), and :meth:`modes` solves in full.
+        """
+        if self.exact:
+            return None, np.asarray(rows), None
         n = self.K.shape[0]
         E = np.zeros((n, rows.size))
         E[rows, np.arange(rows.size)] = 1.0
@@ -93,6 +112,8 @@ class Reanalysis:
 
     def modes(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray):
         """Flexible eigenvalues and sensor shapes of the changed model (None if it fails)."""
+        if Kr is None:
+            return self._full_modes(V_r, dk, dm)
         Kc = Kr + V_r.T @ dk @ V_r
         Mc = np.eye(Kr.shape[0]) + V_r.T @ dm @ V_r
         try:
@@ -118,6 +139,19 @@ class Reanalysis:
             return None
         nc = max(self.n_candidates, int(np.count_nonzero(out[0] <= self.cut)))
         return paired_fit(self.data, None, out[0], None, out[1], nc)
+
+    def _full_modes(self, rows: np.ndarray, dk: np.ndarray, dm: np.ndarray):
+        """The changed model's modes by a full eigen-solution (a small model)."""
+        n = self.K.shape[0]
+        P = sp.csr_matrix((np.ones(rows.size), (rows, np.arange(rows.size))),
+                          shape=(n, rows.size))
+        K = self.K + P @ sp.csr_matrix(dk) @ P.T
+        M = self.M + P @ sp.csr_matrix(dm) @ P.T
+        try:
+            sol = solve_modes(K.tocsc(), M.tocsc(), self.exact)
+        except (ModalError, np.linalg.LinAlgError, ValueError, RuntimeError):
+            return None
+        return sol.eigenvalues, sol.shapes[self.data.m]
 
     def misfit(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray) -> float:
         """The fit's guide misfit of the changed model (∞ where it cannot be solved)."""

@@ -135,13 +135,18 @@ def plot_discovery(result, out_dir: str | os.PathLike) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(7.5, 4.0))
     gaps = [result.nominal_gap, *result.gaps]
+    # the effect each step added, kept or pruned later (then found is shorter than the steps)
+    added = {s.index: s for s in [*result.found, *(p.step for p in result.pruned)]}
     for g in gaps:
         if g.step < 0:
             label = "prior mean"
         elif g.step == 0:
             label = "step 0 (updated)"
         else:
-            label = f"step {g.step}: {result.found[g.step - 1].candidate.name}"
+            step = added.get(g.step)
+            label = f"step {g.step}" + (f": {step.candidate.name}" if step else "")
+            if step is not None and step not in result.found:
+                label += " (pruned)"
         modes = np.arange(1, len(g.diff_pct) + 1)
         ax.plot(modes, g.diff_pct, marker="o", ms=4, label=label)
     ax.axhline(0.0, color="k", lw=0.6)
