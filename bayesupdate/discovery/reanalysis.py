@@ -71,7 +71,9 @@ class Reanalysis:
         flex = lam[n_rigid:]
         sigma = -0.5 * float(flex[0]) if flex.size and flex[0] > 0 else -1.0
         self.K, self.M = K, M
-        if self.dense:
+        if self.exact:  # no static corrections (basis), no factor
+            self.factor = None
+        elif self.dense:
             self.factor = sla.lu_factor(K - sigma * M, check_finite=False)
         else:
             from scipy.sparse.linalg import splu
@@ -152,11 +154,6 @@ class Reanalysis:
         except (ModalError, np.linalg.LinAlgError, ValueError, RuntimeError):
             return None
         return sol.eigenvalues, sol.shapes[self.data.m]
-
-    def misfit(self, V_m, V_r, Kr, dk: np.ndarray, dm: np.ndarray) -> float:
-        """The fit's guide misfit of the changed model (∞ where it cannot be solved)."""
-        fit = self.fit(V_m, V_r, Kr, dk, dm)
-        return math.inf if fit is None else fit.misfit
 
     def match(self, cand, V_m, V_r, Kr, modes: Sequence[int]) -> list[float]:
         """Values of an added quantity that put a model mode on each unmatched test mode.
