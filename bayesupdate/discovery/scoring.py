@@ -266,39 +266,33 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
             V_m, V_r, Kr = re.basis(rows)
         except (np.linalg.LinAlgError, ValueError, IndexError):
             continue
-        best = (-math.inf, math.nan)
         values = list(c.secant_values(s.step, s.lift_value))
         if lost and c.release is None and not c.multiplier:
             values += re.match(c, V_m, V_r, Kr, lost)
 
-        def held(v, c=c, V_m=V_m, V_r=V_r, Kr=Kr):
-            """2 × (−gain) at v with the base parameters held, and the fit."""
+        def held(v, c=c, V_m=V_m, V_r=V_r, Kr=Kr) -> float:
+            """2 × (−gain) at v with the base parameters held (∞ where it cannot be solved)."""
             try:
                 _, dk, dm = c.local_change(v)
             except np.linalg.LinAlgError:
-                return math.inf, None
+                return math.inf
             f = re.fit(V_m, V_r, Kr, dk, dm)
             if f is None:
-                return math.inf, None
+                return math.inf
             if not c.gaussian_prior:
                 prior = -2.0 * c.evidence_term(v)
             else:
                 prior = ((v - c.initial) / c.prior_std) ** 2
-            return f.misfit + prior - base, f
+            return f.misfit + prior - base
 
-        evaluated = [(v, *held(v)) for v in values]
+        evaluated = [(held(v), v) for v in values]
         # a narrow basin between the grid's values (see _golden), for every kind alike:
         # a finer search for some kinds only would rank them above the others
-        start = min(((j, v) for v, j, _ in evaluated), key=lambda t: t[0])
+        start = min(evaluated, key=lambda t: t[0])
         if np.isfinite(start[0]):
-            v = _golden(lambda v: held(v)[0], start, values, c.upper)[1]
-            evaluated.append((v, *held(v)))
-        for v, j, f in evaluated:
-            if f is None:
-                continue
-            if -0.5 * j > best[0]:
-                best = (-0.5 * j, v)
-        out[c.name] = best
+            evaluated.append(_golden(held, start, values, c.upper))
+        j, v = min(evaluated, key=lambda t: t[0])
+        out[c.name] = (-0.5 * j, v) if np.isfinite(j) else (-math.inf, math.nan)
     return out
 
 
