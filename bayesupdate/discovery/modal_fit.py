@@ -163,6 +163,11 @@ class RobustFit(ModalFit):
         """Test modes with a partner: paired with MAC ≥ :data:`SCREEN_MAC`."""
         return (self.pairing >= 0) & (self.mac >= SCREEN_MAC)
 
+    @property
+    def lost(self) -> list[int]:
+        """0-based test modes without a partner of MAC ≥ :data:`SCREEN_MAC` (not screen rows)."""
+        return [int(i) for i in np.flatnonzero(~self.screen_rows)]
+
     def _stack(self, mask: np.ndarray) -> np.ndarray:
         rl = np.where(mask, self.r_lambda, 0.0)
         rp = np.where(mask[None, :], self.r_phi, 0.0)

@@ -23,7 +23,6 @@ from .effects import Candidate
 from .evidence import ModalState, modal_state
 from .modal_fit import (
     CLOSE_GAP,
-    SCREEN_MAC,
     ModalData,
     ModalProblem,
     RobustFit,
@@ -256,7 +255,7 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
         return out
     base = state.fit.misfit if base is None else float(base)
     fit = state.fit
-    lost = [i for i in fit.unmatched if fit.mac[i] < SCREEN_MAC]
+    lost = fit.lost
     for s in scores:
         c = s.candidate
         try:
@@ -516,7 +515,7 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
             picks += [s for s in by_gain if _family(s.candidate) == kind][:SHORT_GAIN]
         picks += [s for s in finite if s.lift_value is not None][:max(per_kind, 4)]
         picks += _siblings(picks, finite)
-        if any(ls.fit.mac[i] < SCREEN_MAC for i in ls.fit.unmatched):
+        if ls.fit.lost:
             # test modes the model has lost: the score test is blind to what would bring
             # them back (a stiff spring pinning a free grid moves every mode), the
             # secant screen's matching values are not — every added quantity is screened
