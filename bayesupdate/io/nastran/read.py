@@ -216,26 +216,24 @@ def _defused_header(text: str) -> str | None:
     return "".join(lines) if changed else None
 
 
-def _long_free_field_line(text: str) -> str | None:
+def _long_free_field_line(text: str, begin: re.Match | None) -> str | None:
     """The first bulk data line in free field with data past its ninth field, or None.
 
     A NASTRAN line holds ten fields: the card name, eight data fields and a
     continuation field; the data of a longer free-field line go on
     continuation lines.  pyNastran drops the fields past the ninth without a
     word (``SPC1,1,246,2,3,4,5,6,7,8,9,10`` constrains grids 2–7 only), so such
-    a line is refused.  Returns ``"line N: CARD has K fields ..."``.
+    a line is refused.  ``begin`` is the deck's BEGIN BULK line (None: all
+    bulk data).  Returns ``"line N: CARD has K fields ..."``.
     """
-    begin = re.search(r"^[ \t]*BEGIN[ \t]+BULK.*$", text, re.I | re.M)
-    start = begin.end() if begin else 0
-    first = text[:start].count("\n") + 1 if begin else 1
-    for k, line in enumerate(text[start:].splitlines()[1 if begin else 0:]):
+    first = text[:begin.end()].count("\n") + 1 if begin else 0  # lines before the bulk data
+    for n, line in enumerate(text.splitlines()[first:], start=first + 1):
         body = line.split("$", 1)[0]
         if "," not in body[:10] or body.lstrip()[:1] in ("$", ""):
             continue
         fields = [f.strip() for f in body.split(",")]
-        extra = fields[9:] if len(fields) > 9 else []
+        extra = fields[9:]
         if len(extra) > 1 or (extra and extra[0] and extra[0][:1] not in "+*"):
-            n = first + k + (1 if begin else 0)
             return (f"line {n}: {fields[0] or 'a continuation'} has {len(fields)} free-field "
                     f"fields on one line, and NASTRAN reads ten (name, 8 data, continuation): "
                     f"put the fields past the ninth on a continuation line")
@@ -274,7 +272,7 @@ def load_bdf(path: str | os.PathLike):
                              "(executive control, CEND, case control, BEGIN BULK) or bulk "
                              "data only")
         source = io.StringIO(text[begin.end():].lstrip("\r\n"))
-    long_line = _long_free_field_line(text)
+    long_line = _long_free_field_line(text, begin)
     if long_line:
         raise InputError(f"{path}: {long_line}")
     bdf = quiet_bdf()
