@@ -30,7 +30,7 @@ from ..estimate.eigensens import (
 )
 from ..fem.parametric import ParametricModel
 from ..modal.correlation import pair_modes
-from ..modal.eigen import ModalError, solve_modes
+from ..modal.eigen import FewerModesError, ModalError, solve_modes
 from ..testdata.modes import TestModes
 
 __all__ = [
@@ -259,6 +259,7 @@ class ModalProblem:
         self.n_evaluations = 0
         self._derivs = None
         self._floor = None
+        self._most: int | None = None  # fewer modes than this exist (massless DOFs)
 
     # ------------------------------------------------------------ eigen
     def _matrices(self, p):
@@ -304,18 +305,25 @@ class ModalProblem:
                 k = min(self.n, 2 * k)
             keep = max(self.n_solve, int(np.count_nonzero(flex <= cut)) + 1)
             return flex[:keep], vec[:, n_rigid:][:, :keep]
-        n_solve = self.n_solve
+        most = self.n - 12 if self._most is None else self._most
+        n_solve = min(self.n_solve, most) if self._most is not None else self.n_solve
+        done = None
         while True:
             try:
                 sol = solve_modes(K, M, n_solve)
-            except ModalError:
+            except FewerModesError:
                 if n_solve <= self.data.n_modes:
                     raise
+                # massless DOFs: fewer modes than DOFs, a count M's pattern fixes for every p
+                most = self._most = n_solve - 1
+                if done is not None and done.eigenvalues.size >= most:
+                    return done.eigenvalues, done.shapes
                 n_solve -= 1
                 continue
-            if sol.eigenvalues[-1] > cut or n_solve >= self.n - 12:
+            if sol.eigenvalues[-1] > cut or n_solve >= most:
                 return sol.eigenvalues, sol.shapes
-            n_solve = min(2 * n_solve, self.n - 12)
+            done = sol
+            n_solve = min(2 * n_solve, most)
 
     def fit(self, p) -> RobustFit:
         """Model modes at ``p``, every test mode paired by MAC, per-mode χ² and inliers."""

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..modal.eigen import ModalError, solve_modes
+from ..modal.eigen import FewerModesError, ModalError, solve_modes
 from .evidence import ModalState
 from .modal_fit import RIGID_TOL, RobustFit, dense_ok, paired_fit
 
@@ -52,7 +52,7 @@ class Reanalysis:
                 try:
                     sol = solve_modes(K, M, k)
                     break
-                except ModalError:
+                except FewerModesError:
                     if k <= self.n_solve:
                         raise
                     k -= 1

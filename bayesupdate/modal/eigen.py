@@ -56,7 +56,16 @@ from .pencil import ModalError
 from .pencil import dense_lowest as _dense_lowest
 from .pencil import is_definite as _is_definite
 
-__all__ = ["ModalError", "ModalSolution", "mass_normalize", "solve_modes"]
+__all__ = ["FewerModesError", "ModalError", "ModalSolution", "mass_normalize", "solve_modes"]
+
+
+class FewerModesError(ModalError):
+    """The model has fewer flexible modes (or DOFs) than were asked for.
+
+    A caller that asks for spare modes may ask for fewer; every other
+    :class:`ModalError` (an indefinite K, an unrestrained massless set) says the
+    model itself cannot be solved, and asking for fewer modes only hides it.
+    """
 
 #: Rigid-body modes set apart beyond the requested flexible ones (a free 3-D body has 6).
 _MAX_RIGID = 6
@@ -376,7 +385,8 @@ def solve_modes(
         On non-square, mismatched, non-finite or non-symmetric matrices, an M
         that is not positive semi-definite, a DOF (or massless motion) with
         neither mass nor stiffness, a K with a clearly negative eigenvalue, or
-        when the model has fewer than ``n_modes`` flexible modes.
+        when the model has fewer than ``n_modes`` flexible modes (then the
+        subclass :class:`FewerModesError`).
     """
     Kc, Mc = check_pair(K, M)
     n = Kc.shape[0]
@@ -386,7 +396,7 @@ def solve_modes(
         raise ModalError(f"rigid_tol must be positive, got {rigid_tol!r}")
     n_modes = int(n_modes)
     if n_modes > n:
-        raise ModalError(f"n_modes = {n_modes} exceeds the number of DOFs ({n})")
+        raise FewerModesError(f"n_modes = {n_modes} exceeds the number of DOFs ({n})")
     from .massless import (
         MAX_BLOCK,
         check_mass_diagonal,
@@ -447,7 +457,7 @@ def solve_modes(
 
     if n_flex < n_modes:
         massless = f", {n_massless} massless" if n_massless else ""
-        raise ModalError(
+        raise FewerModesError(
             f"the model has only {n_flex} flexible modes ({int(rigid.sum())} rigid-body"
             f"{massless}), {n_modes} requested"
         )
