@@ -480,8 +480,12 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
         _, std = prior_precision(state.model)
         with np.errstate(invalid="ignore", divide="ignore"):
             far = np.abs(state.estimate[idx] - p[idx]) / std[idx]
-        if np.any(far > 2.0) or np.any(~np.isfinite(std[idx]) & ~np.isclose(
-                state.estimate[idx], p[idx], rtol=1e-3)):
+        moved = ~np.isclose(state.estimate[idx], p[idx], rtol=1e-3)
+        # an estimate that has absorbed the effect (far from its prior), or one fitted
+        # to a test whose modes the model has lost (mis-paired: grillage support trial
+        # 12 lowers E 3.5 % and the true spring screens 300× worse there)
+        if np.any(far > 2.0) or np.any(~np.isfinite(std[idx]) & moved) or (
+                state.fit.lost and np.any(moved)):
             extra_lines.append(p)
     if neutral:
         p = state.estimate.copy()

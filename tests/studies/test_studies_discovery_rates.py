@@ -147,3 +147,21 @@ def test_a_support_spring_tied_with_its_neighbours_is_fitted(study, tmp_path):
     assert r["found"][0].startswith("support_spring:") and r["found"][0].endswith(":ux")
     assert "support_spring:23:ux" in [r["found"][0], *r["first_alternatives"]]
     assert r["right"] and r["agrees"]
+
+
+def test_a_spring_that_pins_a_corner_is_screened_at_the_prior_mean(study, tmp_path):
+    """Grillage trial 12: a spring of 3.3·10⁵ N/mm at corner grid 30, uz.
+
+    At step 0 test modes 1, 4 and 7 have no partner, and the fit to the rest
+    lowers E by 3.5 %; there the true spring leaves a misfit of 1.0·10⁵, at
+    the prior mean 3.4·10².  The secant screen now runs on the prior-mean line
+    too when modes are lost.  Before, a spring at grid 18 of 4·10³² N/mm was
+    picked and ten modes stayed outside the noise model; and one trial value
+    of a member-end release made K indefinite, which the mode-count search
+    retried for ever (the trial ran past 13 CPU-minutes).
+    """
+    r = _seeded_trial(study, "grillage", "support_spring", 12, tmp_path)
+    assert (r["hidden"]["grid"], r["hidden"]["label"]) == (30, "uz")
+    assert r["unmatched_step0"] == [1, 4, 7]  # 1-based
+    assert r["found"] == ["support_spring:30:uz"] and r["agrees"]
+    assert r["model_ratio"] >= 5.0
