@@ -105,6 +105,7 @@ from .results import (
     UpdateResult,
     fix_parameters,
     goodness_of_fit,
+    modal_data_result,
     prior_precision,
 )
 
@@ -506,7 +507,7 @@ def update_constrained(
     if fixed:
         model = fix_parameters(model, fixed, start)
     problem = _LatentProblem(model, test)
-    prec, prior_std = prior_precision(model)
+    prec, _ = prior_precision(model)
     p0 = model.initial
     positive = np.array([q.positive for q in model.parameters])
     p = p0.copy() if start is None else model.check_p(start).copy()
@@ -538,26 +539,12 @@ def update_constrained(
                 jacobian(better, FINAL_RTOL)
                 fit = better
                 H = fit.jac.T @ fit.jac + np.diag(prec)
-    cov = inverse_or_nan(H)
-    note = "Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1"
-    if test.perfect:
-        note += "; perfect data: the weights are relative, not variances, so it is not calibrated"
-    if not np.all(np.isfinite(cov)):
-        note += "; the curvature is not positive definite at the estimate"
-    dp = fit.p - p0
-    J = fit.misfit + float(dp @ (prec * dp))
-    gof = (None if test.perfect
-           else goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec))
     diagnostics = ModalDiagnostics(
         fit=fit if keep_evaluation else None, mac=fit.mac.copy(),
         model_frequencies_hz=fit.frequencies_hz, start=problem.start,
         factorizations=problem.n_factorizations, newton_steps=problem.n_newton,
         weights=problem.weights)
-    return UpdateResult(
-        names=model.names, initial=p0, estimate=fit.p.copy(), prior_std=prior_std,
-        covariance=cov, covariance_gn=cov.copy(), converged=opt.converged, reason=opt.reason,
-        iterations=opt.iterations, method="constrained", weighting="n/a", beta=None,
-        history=opt.history, objective=J, misfit=fit.misfit, residual_norms=fit.residual_norms,
-        evaluation=None, covariance_note=note, diagnostics=diagnostics,
-        goodness_of_fit=gof,
-    )
+    return modal_data_result(
+        model, test, opt, fit, method="constrained", covariance=inverse_or_nan(H),
+        note="Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1",
+        diagnostics=diagnostics)

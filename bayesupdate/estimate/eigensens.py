@@ -82,7 +82,7 @@ from .results import (
     ModalDiagnostics,
     UpdateResult,
     fix_parameters,
-    goodness_of_fit,
+    modal_data_result,
     prior_precision,
 )
 
@@ -524,7 +524,7 @@ def update_eigensensitivity(
     if fixed:
         model = fix_parameters(model, fixed, start)
     problem = _ModalProblem(model, test, n_extra_modes)
-    prec, prior_std = prior_precision(model)
+    prec, _ = prior_precision(model)
     p0 = model.initial
     positive = np.array([q.positive for q in model.parameters])
 
@@ -552,16 +552,7 @@ def update_eigensensitivity(
     opt = levenberg_marquardt(fit, trial_fit, problem.jacobian, precision=prec, p0=p0,
                               positive=positive, max_iter=max_iter, tol=tol, callback=callback,
                               on_accept=on_accept)
-    fit, p, J = opt.fit, opt.p, opt.objective
-    converged, reason, it, history = opt.converged, opt.reason, opt.iterations, opt.history
-
-    H_gn = fit.jac.T @ fit.jac + np.diag(prec)
-    cov = inverse_or_nan(H_gn)
-    note = ("Gauss-Newton (Laplace) covariance (J^T W J + Q_p^-1)^-1 in both fields")
-    if test.perfect:
-        note += "; perfect data: the weights are relative, not variances, so it is not calibrated"
-    if not np.all(np.isfinite(cov)):
-        note += "; the curvature is not positive definite at the estimate"
+    fit = opt.fit
     diagnostics = ModalDiagnostics(
         fit=fit if keep_evaluation else None,
         pairing=fit.pairing.copy(),
@@ -573,12 +564,8 @@ def update_eigensensitivity(
         eigensolutions=problem.n_eigensolutions,
         factorizations=problem.n_factorizations,
     )
-    return UpdateResult(
-        names=model.names, initial=p0, estimate=p, prior_std=prior_std, covariance=cov,
-        covariance_gn=cov.copy(), converged=converged, reason=reason, iterations=it,
-        method="eigensensitivity", weighting="n/a", beta=None, history=history,
-        objective=J, misfit=fit.misfit, residual_norms=fit.residual_norms,
-        evaluation=None, covariance_note=note, diagnostics=diagnostics,
-        goodness_of_fit=(None if test.perfect else
-                         goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec)),
-    )
+    return modal_data_result(
+        model, test, opt, fit, method="eigensensitivity",
+        covariance=inverse_or_nan(fit.jac.T @ fit.jac + np.diag(prec)),
+        note="Gauss-Newton (Laplace) covariance (J^T W J + Q_p^-1)^-1 in both fields",
+        diagnostics=diagnostics)

@@ -9,15 +9,20 @@ discovery judge report their pairing and counts in :class:`ModalDiagnostics`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import stats
 
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation
+from ..testdata.modes import TestModes
+
+if TYPE_CHECKING:
+    from .optimizer import OptimizerResult
 
 __all__ = ["GoodnessOfFit", "IterationRecord", "ModalDiagnostics", "UpdateResult",
-           "fix_parameters", "goodness_of_fit", "prior_precision"]
+           "fix_parameters", "goodness_of_fit", "modal_data_result", "prior_precision"]
 
 
 @dataclass(frozen=True)
@@ -288,6 +293,54 @@ def goodness_of_fit(misfit: float, n_data: int, jac: np.ndarray, precision: np.n
         n_eff = float(jac.shape[1])
     dof = max(float(n_data) - n_eff, 1.0)
     return GoodnessOfFit(chi2=float(misfit), dof=dof, p_value=float(stats.chi2.sf(misfit, dof)))
+
+
+def modal_data_result(model: ParametricModel, test: TestModes, opt: OptimizerResult, fit, *,
+                      method: str, covariance: np.ndarray, note: str,
+                      diagnostics: ModalDiagnostics) -> UpdateResult:
+    """The :class:`UpdateResult` of a modal-data estimator (constrained, eigensensitivity).
+
+    Their common form: the one covariance in both fields, no weighting W, no β
+    and no kernel evaluation; J recomputed at ``fit`` (Eq. 34 form: misfit
+    plus prior term); the χ² test unless the data are perfect.
+
+    Parameters
+    ----------
+    model : ParametricModel
+        The model estimated (its ``fixed`` parameters removed): p₀ and Q_p.
+    test : TestModes
+    opt : OptimizerResult
+        The run that ended at ``fit`` (convergence, reason, iterations, history).
+    fit : object
+        The fit at the estimate: ``p``, ``misfit``, ``jac``, ``residual_norms``.
+    method : str
+    covariance : ndarray, shape (n_p, n_p)
+        The Laplace covariance (NaN-filled where the curvature is not positive definite).
+    note : str
+        What ``covariance`` is; what makes it uncalibrated or NaN is added.
+    diagnostics : ModalDiagnostics
+
+    Returns
+    -------
+    UpdateResult
+    """
+    prec, prior_std = prior_precision(model)
+    if test.perfect:
+        note += "; perfect data: the weights are relative, not variances, so it is not calibrated"
+    if not np.all(np.isfinite(covariance)):
+        note += "; the curvature is not positive definite at the estimate"
+    p0 = model.initial
+    dp = fit.p - p0
+    return UpdateResult(
+        names=model.names, initial=p0, estimate=fit.p.copy(), prior_std=prior_std,
+        covariance=covariance, covariance_gn=covariance.copy(), converged=opt.converged,
+        reason=opt.reason, iterations=opt.iterations, method=method, weighting="n/a",
+        beta=None, history=opt.history, objective=fit.misfit + float(dp @ (prec * dp)),
+        misfit=fit.misfit, residual_norms=fit.residual_norms, evaluation=None,
+        covariance_note=note, diagnostics=diagnostics,
+        goodness_of_fit=None if test.perfect else goodness_of_fit(
+            fit.misfit, test.n_modes * test.n_meas, fit.jac, prec),
+    )
 
 
 def prior_precision(model: ParametricModel) -> tuple[np.ndarray, np.ndarray]:
