@@ -227,22 +227,16 @@ class LogPosterior:
 
     # ------------------------------------------------------------ building
     @classmethod
-    def build(
-        cls,
-        model: ParametricModel,
-        test: TestModes,
-        kind: str = "residual",
-        *,
-        weighting: str = "identity",
-        backend: str = "auto",
-        **options,
-    ) -> LogPosterior:
+    def build(cls, model: ParametricModel, test: TestModes, kind: str = "residual",
+              **options) -> LogPosterior:
         """A log posterior on a new :class:`ResidualProblem` of ``model`` and ``test``.
 
-        ``options`` are passed to the constructor (``q``, ``logdet_q``, ``q_at``, ...).
+        ``weighting`` and ``backend`` in ``options`` go to the
+        :class:`ResidualProblem` (its defaults where not given), the other
+        options to the constructor (``q``, ``logdet_q``, ``q_at``, ...).
         """
-        return cls(ResidualProblem(model, test, weighting=weighting, backend=backend), kind,
-                   **options)
+        kernel = {key: options.pop(key) for key in ("weighting", "backend") if key in options}
+        return cls(ResidualProblem(model, test, **kernel), kind, **options)
 
     # ---------------------------------------------------------- evaluation
     def __call__(self, p) -> float:
