@@ -21,7 +21,6 @@ Prints a table and writes ``benchmarks/results/robustness.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
@@ -165,8 +164,9 @@ def main(n_truss: int = 100, n_shear: int = 100, n_ladder: int = 30, seed: int =
     doc = {"rows": rows, "summary": summary, "wall_time_s": time.perf_counter() - t0,
            "gauss_newton_rate": sum(r["converged"] for r in gn) / max(len(gn), 1)}
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(doc, indent=1))
+        from bayesupdate.io.outputs import write_json
+
+        write_json(out, doc)
     return doc
 
 

@@ -47,7 +47,6 @@ costs ~1 CPU-minute a fit; about two CPU-hours) to print the table and write
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +57,7 @@ from bayesupdate.estimate.update import update
 from bayesupdate.fem.elements import Bar
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.fem.model import Model
+from bayesupdate.io.outputs import write_json
 from bayesupdate.modal import solve_modes
 from bayesupdate.testdata import simulate
 
@@ -290,8 +290,7 @@ def main(sizes: dict[str, list[int]] | None = None, replicates: int = 30,
             records.append(rec)
             print(format_record(rec), flush=True)
     if out is not None:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(json.dumps(records, indent=2))
+        write_json(out, records, indent=2)
     return records
 
 

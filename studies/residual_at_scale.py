@@ -31,7 +31,6 @@ the table and write ``studies/results/residual_at_scale.json``;
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -41,6 +40,7 @@ from bayesupdate.estimate.constrained import update_constrained
 from bayesupdate.estimate.eigensens import update_eigensensitivity
 from bayesupdate.estimate.update import prior_precision, update
 from bayesupdate.fem.examples import example, measured_dofs
+from bayesupdate.io.outputs import write_json
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.modal import solve_modes
 from bayesupdate.testdata import simulate
@@ -112,8 +112,7 @@ def main(levels=(14, 42, 139), seeds=(0, 1), max_iter: int = 40,
                       f"{r['max_abs_z']:>10.3g}{r['max_rel_error']:>9.1%}{r['time_s']:>7.1f}",
                       flush=True)
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(rows, indent=1))
+        write_json(out, rows)
     return rows
 
 

@@ -11,10 +11,14 @@ directory without ``force``, is refused with one line before any work; with
 stderr.  Callers that pass no ``force`` keep the old behaviour (replace
 silently), for the commands that manage their own directories (``sample
 --resume``).
+
+:func:`write_json` writes one JSON document, its folder created: the
+results file of a study or benchmark.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import sys
@@ -25,7 +29,7 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["staged_output", "check_output_dir"]
+__all__ = ["staged_output", "check_output_dir", "write_json"]
 
 
 def check_output_dir(out: str | os.PathLike, force: bool | None) -> None:
@@ -76,3 +80,26 @@ def staged_output(out: str | os.PathLike, force: bool | None = None) -> Iterator
         print(f"bayesupdate: replaced {len(replaced)} existing file(s) in {out} "
               f"({', '.join(sorted(replaced)[:5])}{', ...' if len(replaced) > 5 else ''})",
               file=sys.stderr)
+
+
+def write_json(path: str | os.PathLike, doc: object, *, indent: int = 1) -> Path:
+    """Write ``doc`` to ``path`` as JSON, creating the folder it goes in.
+
+    Parameters
+    ----------
+    path : path-like
+        The file (replaced if it exists).
+    doc : object
+        Anything :func:`json.dumps` takes.
+    indent : int
+        Spaces per level.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=indent))
+    return path
