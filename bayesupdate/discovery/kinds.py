@@ -53,19 +53,39 @@ from .matrices import (
     screen_matrices,
 )
 
-__all__ = ["AddedMass", "JointSpring", "MissingElement", "StiffnessLoss", "SupportSpring"]
+__all__ = ["AddedMass", "ElementKind", "JointSpring", "MissingElement", "StiffnessLoss",
+           "SupportSpring"]
+
+
+class ElementKind(EffectKind):
+    """An effect kind on the model's elements: no candidates on a model without them.
+
+    A matrix case has no geometry, and a geometry may have nodes only;
+    subclasses implement :meth:`element_candidates`, called with the
+    elements' geometry when there is one.
+    """
+
+    def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
+        """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
+        geo = model.geometry
+        if geo is None or not hasattr(geo, "elements"):
+            return []
+        return self.element_candidates(model, geo, locations)
+
+    def element_candidates(self, model: ParametricModel, geo,
+                           locations: Locations) -> list[Candidate]:
+        """:meth:`candidates` on a model whose geometry ``geo`` has ``elements``."""
+        raise NotImplementedError
 
 
 # --------------------------------------------------------------------- kinds
-class JointSpring(EffectKind):
+class JointSpring(ElementKind):
     """A connection is more compliant than modelled (see the module docstring)."""
 
     name = "joint_spring"
-    def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
-        """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
-        if model.geometry is None or not hasattr(model.geometry, "elements"):
-            return []
-        geo = model.geometry
+    def element_candidates(self, model: ParametricModel, geo,
+                           locations: Locations) -> list[Candidate]:
+        """Candidates of this kind at the locations (see :meth:`ElementKind.element_candidates`)."""
         out: list[Candidate] = []
         seen: set[tuple] = set()
         cache: dict = {}
@@ -319,15 +339,13 @@ class SupportSpring(EffectKind):
 
 
 
-class StiffnessLoss(EffectKind):
+class StiffnessLoss(ElementKind):
     """A local stiffness loss of one element (not a two-node joint spring)."""
 
     name = "stiffness_loss"
-    def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
-        """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
-        if model.geometry is None or not hasattr(model.geometry, "elements"):
-            return []
-        geo = model.geometry
+    def element_candidates(self, model: ParametricModel, geo,
+                           locations: Locations) -> list[Candidate]:
+        """Candidates of this kind at the locations (see :meth:`ElementKind.element_candidates`)."""
         ids = list(locations.elements)
         wanted = set(locations.nodes)
         if wanted:
@@ -364,16 +382,15 @@ class StiffnessLoss(EffectKind):
 
 
 
-class MissingElement(EffectKind):
+class MissingElement(ElementKind):
     """A member the model lacks between two nearby unconnected nodes."""
 
     name = "missing_element"
-    def candidates(self, model: ParametricModel, locations: Locations) -> list[Candidate]:
-        """Candidates of this kind at the locations (see :meth:`EffectKind.candidates`)."""
-        if model.geometry is None or not locations.nodes or not hasattr(
-                model.geometry, "elements"):
+    def element_candidates(self, model: ParametricModel, geo,
+                           locations: Locations) -> list[Candidate]:
+        """Candidates of this kind at the locations (see :meth:`ElementKind.element_candidates`)."""
+        if not locations.nodes:
             return []
-        geo = model.geometry
         lengths, ea = [], []
         connected: set[frozenset] = set()
         beams = []

@@ -31,6 +31,7 @@ from bayesupdate.discovery.effects import (
     total_mass,
 )
 from bayesupdate.discovery.hide import parse_hide
+from bayesupdate.discovery.kinds import ElementKind
 from bayesupdate.errors import InputError
 from bayesupdate.fem import Beam3D, Model, Spring6
 from bayesupdate.fem.examples import (
@@ -323,3 +324,13 @@ def test_parse_hide_without_geometry():
         parse_hide("joint_spring:0:ux:0.5", pm)
     with pytest.raises(InputError, match="no geometry"):
         parse_hide("stiffness_loss:1:0.5", pm)
+
+
+def test_element_kinds_offer_nothing_without_elements():
+    pm = ParametricModel.from_matrices(np.diag([2.0, 2.0]), np.eye(2))
+    where = Locations(nodes=(0, 1), elements=(1,))
+    for name in ("joint_spring", "stiffness_loss", "missing_element"):
+        assert isinstance(EFFECTS[name], ElementKind)
+        assert EFFECTS[name].candidates(pm, where) == []
+    assert [c.kind for c in generate_candidates(pm, where)] == ["added_mass"] * 2 + [
+        "support_spring"] * 2
