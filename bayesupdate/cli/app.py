@@ -207,7 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ..estimate.update import METHODS
     from ..io.loaders import example_names
     from ..kernel.weighting import WEIGHTINGS
-    from .montecarlo import add_noise_options
+    from .options import add_noise_options, add_output_options
 
     parser = argparse.ArgumentParser(
         prog="bayesupdate",
@@ -243,11 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("update", help="update a case's parameters from its test data")
     p.add_argument("case", help="matrix case directory or .toml case file")
-    p.add_argument("--out", required=True,
-                   help="output directory for result.json and the report (refused if "
-                        "non-empty, unless --force)")
-    p.add_argument("--force", action="store_true",
-                   help="replace the files of a non-empty --out")
+    add_output_options(p, "result.json and the report")
     p.add_argument("--method", choices=METHODS, default=None,
                    help="estimator (default: the case's, else constrained, the latent-mode "
                         "estimator; gauss-newton, consistent and basic are the paper's, "

@@ -80,6 +80,7 @@ from pathlib import Path
 import numpy as np
 
 from ..testdata.units import rotation_scale, to_sensor_units
+from .options import add_output_options
 
 __all__ = [
     "DEMO_SEED", "LADDER_TRUTH", "LADDER_SIGMA_OMEGA", "LADDER_EXPECTED_MAC",
@@ -474,9 +475,8 @@ def add_subcommands(sub) -> None:
     """Add ``demo [--out DIR] [--quiet]`` to the subparsers of ``bayesupdate``."""
     p = sub.add_parser("demo", help="run the LADDER example (Alvin 1997, Sec. V.B) and "
                                     "write an HTML report")
-    p.add_argument("--out", default="bayesupdate-demo",
-                   help="output directory (default ./bayesupdate-demo)")
-    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
+    add_output_options(p, "report.html with figures/, report.md, result.json, ladder_updated.bdf",
+                       default="bayesupdate-demo")
     p.add_argument("--quiet", action="store_true",
                    help="print only the report's path (no progress lines on stderr)")
     p.add_argument("--mcmc", action="store_true",

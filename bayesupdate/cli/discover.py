@@ -21,6 +21,7 @@ from ..errors import InputError
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..testdata.modes import TestModes
+from .options import add_output_options
 
 __all__ = ["add_subcommands", "cmd_discover"]
 
@@ -128,10 +129,7 @@ def add_subcommands(sub) -> None:
                                  "test data)")
     p.add_argument("--test", default=None, help="test.json or a universal file (.uff/.unv); "
                                                 "required unless MODEL is a .toml case file")
-    p.add_argument("--out", required=True, help="output directory for discovery.json, "
-                                                "report.md and the figures (refused if "
-                                                "non-empty, unless --force)")
-    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
+    add_output_options(p, "discovery.json, report.md and the figures")
     p.add_argument("--sigma-omega", type=float, default=None,
                    help="frequency noise, rad/s (A1; default: the test file's, else the "
                         f"Appendix's {APPENDIX_SIGMA_OMEGA:.4f})")

@@ -17,8 +17,9 @@ from ..experiments.montecarlo import format_summary, replicate_seeds, run_montec
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..testdata.synthetic import simulate
+from .options import add_noise_options, add_output_options
 
-__all__ = ["add_noise_options", "add_subcommands", "cmd_montecarlo", "cmd_simulate"]
+__all__ = ["add_subcommands", "cmd_montecarlo", "cmd_simulate"]
 
 
 def _parse_truth(items: Sequence[str] | None) -> dict[str, float]:
@@ -152,28 +153,6 @@ def cmd_montecarlo(args) -> int:
     return 0
 
 
-def add_noise_options(p, *, default: str = "the case's",
-                      seed: str = "root seed; replicate r uses SeedSequence(seed).spawn(N)[r]"
-                      ) -> None:
-    """Add the noise and seed options of ``export-case``, ``simulate`` and ``montecarlo``.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The subcommand's parser; gets ``--sigma-omega`` (A1), ``--expected-mac``
-        (A2), both ``None`` by default, and ``--seed`` (0 by default).
-    default : str
-        Where the noise comes from without the option, for the help text.
-    seed : str
-        What the seed seeds, for the help text.
-    """
-    p.add_argument("--sigma-omega", type=float, default=None,
-                   help=f"frequency noise, rad/s, >= 0 (Eq. A1; default: {default})")
-    p.add_argument("--expected-mac", type=float, default=None,
-                   help=f"shape noise as E[MAC] in (0, 1] (Eq. A2; default: {default})")
-    p.add_argument("--seed", type=int, default=0, help=f"{seed} (default 0)")
-
-
 def add_subcommands(sub) -> None:
     """Add the ``simulate`` and ``montecarlo`` subcommands to an argparse subparsers action."""
     from ..estimate.update import METHODS
@@ -194,9 +173,7 @@ def add_subcommands(sub) -> None:
     p.add_argument("--hide", action="append", default=[], metavar="KIND:LOCATION:VALUE",
                    help="an effect in the truth model that the case's model lacks, e.g. "
                         "joint_spring:1002:rz:0.1 or added_mass:7:0.5 (repeatable)")
-    p.add_argument("--out", required=True, help="output directory for test_000.json ... "
-                                                "(refused if non-empty, unless --force)")
-    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
+    add_output_options(p, "test_000.json ...")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=cmd_simulate)
 
@@ -205,9 +182,7 @@ def add_subcommands(sub) -> None:
     p.add_argument("--replicates", type=int, required=True,
                    help="number of synthetic tests (at least 2)")
     add_noise_options(p)
-    p.add_argument("--out", required=True, help="output directory for coverage.json and the "
-                                                "figures (refused if non-empty, unless --force)")
-    p.add_argument("--force", action="store_true", help="replace the files of a non-empty --out")
+    add_output_options(p, "coverage.json and the figures")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: CPU count; 1 runs in this process)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",

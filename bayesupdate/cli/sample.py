@@ -105,6 +105,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..sampling.laplace import laplace_approximation
+from .options import add_output_options
 
 __all__ = ["add_subcommands", "cmd_sample", "laplace_approximation", "CHAIN", "MANIFEST",
            "PRODUCTS"]
@@ -525,12 +526,9 @@ def add_subcommands(sub) -> None:
     p = sub.add_parser("sample", help="MCMC of a case's posterior against its Laplace "
                                       "approximation (Eq. 36)")
     p.add_argument("case", help="matrix case directory or .toml case file")
-    p.add_argument("--out", default="bayesupdate-sample",
-                   help="output directory (chain.h5, posterior.nc, comparison.json, pairs.png; "
-                        "default ./bayesupdate-sample; refused if non-empty, unless --force "
-                        "or --resume)")
-    p.add_argument("--force", action="store_true",
-                   help="replace the files (and the chain) of a non-empty --out")
+    add_output_options(p, "chain.h5, posterior.nc, comparison.json, pairs.png",
+                       default="bayesupdate-sample", replaces="the files (and the chain)",
+                       unless="--force or --resume")
     p.add_argument("--walkers", type=int, default=None,
                    help="emcee walkers (>= 2 n_p; default max(2 n_p, 12))")
     p.add_argument("--steps", type=int, default=None,
