@@ -93,6 +93,7 @@ from ..fem.dofs import DofMap
 from ..fem.parametric import Parameter, ParametricModel
 from .matrices import (
     EffectError,
+    Release,
     ReleaseEnd,
     element_matrix,
     extend_released,
@@ -161,15 +162,6 @@ class Locations:
     nodes: tuple[int, ...] = ()
     elements: tuple[int, ...] = ()
     fixed: Mapping[str, float] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Release:
-    """A semi-rigid joint: member ends released into springs of one relative stiffness κ."""
-
-    ends: tuple[ReleaseEnd, ...]
-    components: str
-    grid: int
 
 
 @dataclass(frozen=True)

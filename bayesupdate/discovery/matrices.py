@@ -42,8 +42,8 @@ from ..fem.parametric import ParametricModel
 if TYPE_CHECKING:
     from .effects import Candidate
 
-__all__ = ["EffectError", "ReleaseEnd", "element_matrix", "local_mass", "node_dof_matrix",
-           "place", "pseudo_owner", "total_mass", "translations"]
+__all__ = ["EffectError", "Release", "ReleaseEnd", "element_matrix", "local_mass",
+           "node_dof_matrix", "place", "pseudo_owner", "total_mass", "translations"]
 
 
 AXIS_NAMES = ("x", "y", "z")
@@ -105,6 +105,15 @@ class ReleaseEnd:
     def pseudo(self) -> int:
         """The pseudo node id carrying the release coordinates (negative)."""
         return -(2 * int(self.element) + int(self.end) + 1)
+
+
+@dataclass(frozen=True)
+class Release:
+    """A semi-rigid joint: member ends released into springs of one relative stiffness κ."""
+
+    ends: tuple[ReleaseEnd, ...]
+    components: str
+    grid: int
 
 
 # ------------------------------------------------------------------ matrices
