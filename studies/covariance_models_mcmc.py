@@ -61,6 +61,7 @@ import numpy as np  # noqa: E402
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.report.text import Column, text_table  # noqa: E402
 from bayesupdate.sampling.compare import format_with_error  # noqa: E402
 from bayesupdate.sampling.laplace import laplace_approximation  # noqa: E402
 from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
@@ -314,20 +315,23 @@ def _no_posterior_line(label: str, run: dict, names: Sequence[str]) -> str:
             f"{100 * run['floor_share_of_misfit']:.0f} % of it on rows at the floor.")
 
 
+#: The columns of :func:`format_table` (a missing ratio to the modal run prints nan).
+TABLE_COLUMNS = (
+    Column("model", "model", "<13"), Column("noise", "noise", "<7"),
+    Column("param", "parameter", "<7"), Column("truth", "truth", ">8.4g"),
+    Column("Lap.mean", "laplace_mean", ">10.5g"), Column("Lap.std", "laplace_std", ">10.3g"),
+    Column("MCMC mean", "mcmc_mean", ">11.5g"), Column("+-", "se_mean", ">9.2g"),
+    Column("MCMC std", "mcmc_std", ">10.3g"), Column("+-", "se_std", ">9.2g"),
+    Column("std/modal", "std_vs_modal", ">10.3f"),
+    Column("shift/modal", "shift_vs_modal", ">12.2f"), Column("ESS", "ess", ">7.0f"),
+    Column("Rhat", "rhat", ">7.3f"),
+    Column("conv", lambda r: "yes" if r["converged"] else "no", gap=1),
+)
+
+
 def format_table(doc: dict) -> str:
     """The study table as text, one row per model, noise model and parameter."""
-    head = (f"{'model':<13}{'noise':<7}{'param':<7}{'truth':>8}{'Lap.mean':>10}{'Lap.std':>10}"
-            f"{'MCMC mean':>11}{'+-':>9}{'MCMC std':>10}{'+-':>9}{'std/modal':>10}"
-            f"{'shift/modal':>12}{'ESS':>7}{'Rhat':>7} conv")
-    lines = [head, "-" * len(head)]
-    for r in doc["table"]:
-        lines.append(
-            f"{r['model']:<13}{r['noise']:<7}{r['parameter']:<7}{r['truth']:>8.4g}"
-            f"{r['laplace_mean']:>10.5g}{r['laplace_std']:>10.3g}{r['mcmc_mean']:>11.5g}"
-            f"{r['se_mean']:>9.2g}{r['mcmc_std']:>10.3g}{r['se_std']:>9.2g}"
-            f"{r.get('std_vs_modal', float('nan')):>10.3f}"
-            f"{r.get('shift_vs_modal', float('nan')):>12.2f}{r['ess']:>7.0f}{r['rhat']:>7.3f} "
-            f"{'yes' if r['converged'] else 'no'}")
+    lines = text_table(TABLE_COLUMNS, doc["table"])
     for name, entry in doc["models"].items():
         lines += [f"{name} " + _no_posterior_line(label, run, entry["parameters"])
                   for label, run in entry["runs"].items() if run.get("no_posterior")]

@@ -75,6 +75,7 @@ import numpy as np  # noqa: E402
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.report.text import Column, text_table  # noqa: E402
 from bayesupdate.sampling.compare import compare, gaussian_kl  # noqa: E402
 from bayesupdate.sampling.laplace import laplace_approximation  # noqa: E402
 from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
@@ -304,25 +305,23 @@ def write_results(doc: dict, out: str | Path | None = None) -> Path:
     return out_dir
 
 
+#: The columns of :func:`format_table` (a value a run could not give, None, prints nan).
+TABLE_COLUMNS = (
+    Column("model", "model", "<13"), Column("f", "factor", ">6g"),
+    Column("likelihood", "likelihood", "<11", gap=1), Column("param", "parameter", "<7"),
+    Column("truth", "truth", ">7.4g"), Column("Lap.mean", "laplace_mean", "9.4f"),
+    Column("Lap.std", "laplace_std", "9.2e"), Column("MCMC mean", "mcmc_mean", "10.4f"),
+    Column("MCMC std", "mcmc_std", "9.2e"), Column("ratio", "std_ratio", "6.2f"),
+    Column("+-", "std_ratio_se", "5.2f"), Column("shift", "mean_shift", "7.2f"),
+    Column("KL", "kl", "8.3f"), Column("W2", "w2", "9.2e"), Column("ESS", "ess", "6.0f"),
+    Column("Rhat", "rhat", "6.2f"),
+    Column("conv", lambda r: "yes" if r["converged"] else "no", gap=1),
+)
+
+
 def format_table(doc: dict) -> str:
     """The study table as text: one row per model, noise factor, likelihood and parameter."""
-    head = (f"{'model':<13}{'f':>6} {'likelihood':<11}{'param':<7}{'truth':>7}{'Lap.mean':>9}"
-            f"{'Lap.std':>9}{'MCMC mean':>10}{'MCMC std':>9}{'ratio':>6}{'+-':>5}"
-            f"{'shift':>7}{'KL':>8}{'W2':>9}{'ESS':>6}{'Rhat':>6} conv")
-
-    def g(x, fmt):
-        return format(x, fmt) if x is not None else format("nan", ">" + fmt.split(".")[0])
-
-    lines = [head, "-" * len(head)]
-    for r in doc["table"]:
-        lines.append(
-            f"{r['model']:<13}{r['factor']:>6g} {r['likelihood']:<11}{r['parameter']:<7}"
-            f"{r['truth']:>7.4g}{g(r['laplace_mean'], '9.4f')}{g(r['laplace_std'], '9.2e')}"
-            f"{g(r['mcmc_mean'], '10.4f')}{g(r['mcmc_std'], '9.2e')}{g(r['std_ratio'], '6.2f')}"
-            f"{g(r['std_ratio_se'], '5.2f')}{g(r['mean_shift'], '7.2f')}{g(r['kl'], '8.3f')}"
-            f"{g(r['w2'], '9.2e')}{g(r['ess'], '6.0f')}{g(r['rhat'], '6.2f')} "
-            f"{'yes' if r['converged'] else 'no'}")
-    return "\n".join(lines)
+    return "\n".join(text_table(TABLE_COLUMNS, doc["table"]))
 
 
 def plot_study(doc: dict, path: str | Path) -> str:
