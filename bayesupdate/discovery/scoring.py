@@ -39,6 +39,9 @@ SHORT_MAGNITUDE, SHORT_GAIN = 32, 16
 #: too, MAX_TIES of them: the screen holds the other parameters and reduces the basis, and a
 #: missing member 4 % below the pick was the truth (grillage trial 15)
 SCREEN_TIE, SCREEN_REL, MAX_TIES = 1.0, 0.05, 4
+#: Candidates of each family whose best secant-screen value is refined by a golden-section
+#: search (more than a family's picks, ``per_kind`` = 2, and its ties)
+GOLDEN_TOP = 6
 
 
 @dataclass
@@ -241,8 +244,9 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
     with the current parameters held: gain = ½ (J − J_c(v) − prior_c(v)) at
     the best v, no Occam term (a ranking, not the evidence).  Robust where the
     score test is not — close modes that mix, a strongly non-linear joint, a
-    rigid-body mode lifted onto an unmatched test mode.  The best of the few
-    values is refined by a golden-section search (:func:`_golden`).
+    rigid-body mode lifted onto an unmatched test mode.  For the
+    :data:`GOLDEN_TOP` best of each family, the best of the few values is
+    refined by a golden-section search (:func:`_golden`).
     ``base`` is the misfit the gain is measured from (default the state's:
     another line's state is screened against the current model's misfit).
     """
@@ -256,6 +260,7 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
     base = state.fit.misfit if base is None else float(base)
     fit = state.fit
     lost = fit.lost
+    grid: dict[str, tuple] = {}  # name: (best (J, v) of the grid, J(v), grid, bound, family)
     for s in scores:
         c = s.candidate
         try:
@@ -284,14 +289,20 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
                 prior = ((v - c.initial) / c.prior_std) ** 2
             return f.misfit + prior - base
 
-        evaluated = [(held(v), v) for v in values]
-        # a narrow basin between the grid's values (see _golden), for every kind alike:
-        # a finer search for some kinds only would rank them above the others
-        start = min(evaluated, key=lambda t: t[0])
-        if np.isfinite(start[0]):
-            evaluated.append(_golden(held, start, values, c.upper))
-        j, v = min(evaluated, key=lambda t: t[0])
-        out[c.name] = (-0.5 * j, v) if np.isfinite(j) else (-math.inf, math.nan)
+        best = min(((held(v), v) for v in values), key=lambda t: t[0])
+        grid[c.name] = (best, held, values, c.upper, _family(c))
+    # a narrow basin between the grid's values (see _golden), searched for the best few
+    # of every family alike: a finer search for some kinds only would rank them above
+    # the others; below a family's best few (its picks and ties) it would rarely pick one
+    for fam in dict.fromkeys(g[4] for g in grid.values()):
+        members = sorted((name for name, g in grid.items() if g[4] == fam),
+                         key=lambda name: grid[name][0][0])
+        for name in members[:GOLDEN_TOP]:
+            start, held, values, top, _ = grid[name]
+            if np.isfinite(start[0]):
+                grid[name] = (_golden(held, start, values, top), *grid[name][1:])
+    for name, ((j, v), *_) in grid.items():
+        out[name] = (-0.5 * j, v) if np.isfinite(j) else (-math.inf, math.nan)
     return out
 
 
