@@ -40,8 +40,10 @@ SHORT_MAGNITUDE, SHORT_GAIN = 32, 16
 #: missing member 4 % below the pick was the truth (grillage trial 15)
 SCREEN_TIE, SCREEN_REL, MAX_TIES = 1.0, 0.05, 4
 #: Candidates of each family whose best secant-screen value is refined by a golden-section
-#: search (more than a family's picks, ``per_kind`` = 2, and its ties)
-GOLDEN_TOP = 6
+#: search: the GOLDEN_TOP best (more than a family's picks, ``per_kind`` = 2, and its ties),
+#: and any within a share GOLDEN_REL of the best gain (frame joint trial 10: the true release
+#: screened 5 % below a dozen look-alikes on the grid, and only its refined value ties them)
+GOLDEN_TOP, GOLDEN_REL = 6, 0.10
 
 
 @dataclass
@@ -245,8 +247,9 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
     the best v, no Occam term (a ranking, not the evidence).  Robust where the
     score test is not — close modes that mix, a strongly non-linear joint, a
     rigid-body mode lifted onto an unmatched test mode.  For the
-    :data:`GOLDEN_TOP` best of each family, the best of the few values is
-    refined by a golden-section search (:func:`_golden`).
+    :data:`GOLDEN_TOP` best of each family and those within
+    :data:`GOLDEN_REL` of its best, the best of the few values is refined by a
+    golden-section search (:func:`_golden`).
     ``base`` is the misfit the gain is measured from (default the state's:
     another line's state is screened against the current model's misfit).
     """
@@ -293,11 +296,14 @@ def _secant_screen(state: ModalState, scores: list[CandidateScore],
         grid[c.name] = (best, held, values, c.upper, _family(c))
     # a narrow basin between the grid's values (see _golden), searched for the best few
     # of every family alike: a finer search for some kinds only would rank them above
-    # the others; below a family's best few (its picks and ties) it would rarely pick one
+    # the others; far below a family's best (its picks and ties) it would rarely pick one
     for fam in dict.fromkeys(g[4] for g in grid.values()):
         members = sorted((name for name, g in grid.items() if g[4] == fam),
                          key=lambda name: grid[name][0][0])
-        for name in members[:GOLDEN_TOP]:
+        lead = -0.5 * grid[members[0]][0][0]  # the family's best grid gain
+        near = [name for name in members[GOLDEN_TOP:]
+                if lead > 0 and -0.5 * grid[name][0][0] >= (1.0 - GOLDEN_REL) * lead]
+        for name in members[:GOLDEN_TOP] + near:
             start, held, values, top, _ = grid[name]
             if np.isfinite(start[0]):
                 grid[name] = (_golden(held, start, values, top), *grid[name][1:])
