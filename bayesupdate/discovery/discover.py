@@ -322,7 +322,9 @@ def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_step
             maps.append(Localization(np.zeros(st.model.n_dof), {}, {}))
         gaps.append(gap_summary(st.model, st.estimate, test, step=step,
                                 objective=st.result.objective, residual_objective=res_j,
-                                pvalue=st.test.pvalue, fit=st.fit))
+                                # no mode inside the noise model: nothing to test
+                                pvalue=st.test.pvalue if np.any(st.fit.inlier) else math.nan,
+                                fit=st.fit))
         states.append(st)
 
     record(state, 0)
@@ -362,11 +364,14 @@ def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_step
         s.estimate = float(state.estimate[n_base + k])
         s.std = float(state.result.std_gn[n_base + k])
     p = state.test.pvalue
+    # the pair's p is Bonferroni's 2 min(p_T, p_f), capped at 1: both are named
+    both = (f"p = {p:.3g}: χ² p = {state.test.chi2_pvalue:.3g}, "
+            f"frequency p = {state.test.frequency_pvalue:.3g}")
     if not reason:
         if state.test.passed and not found and not pruned:
-            reason = f"the fit test passes at step 0 (p = {p:.3g} >= {alpha})"
+            reason = f"the fit test passes at step 0 ({both}; level {alpha})"
         elif state.test.passed:
-            reason = f"the fit test passes with {len(found)} added effect(s) (p = {p:.3g})"
+            reason = f"the fit test passes with {len(found)} added effect(s) ({both})"
         else:
             reason = (f"stopped after {max_steps} added effect(s); the model still disagrees "
                       f"with the test (p = {p:.3g} < {alpha}"
