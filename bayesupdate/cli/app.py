@@ -135,7 +135,7 @@ def cmd_update(args) -> int:
     estimate = staged_estimate(spec, results)
     after = correlate(spec.model, estimate, spec.test)
     doc = update_document(spec, results, estimate, before, after)
-    sections = []
+    sections, notices = [], []
     if not args.no_compare:
         from ..estimate.judge import judge_case
 
@@ -143,23 +143,23 @@ def cmd_update(args) -> int:
         comparison = judge_case(spec, results)
         doc["paper_comparison"] = comparison.as_dict()
         sections.append(("The paper's estimator beside the default", comparison.markdown(), []))
-        for line in comparison.warnings():
-            print(line, file=sys.stderr)
+        notices += comparison.warnings()
     from ..estimate.judge import fit_test_lines
 
     fit_lines = fit_test_lines(results)
     if fit_lines:
         sections.append(("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), []))
-    for line in fit_lines:
-        if line.startswith("warning"):
-            print(line, file=sys.stderr)
+    notices += [t for t in fit_lines if t.startswith("warning")]
+    for line in notices:
+        print(line, file=sys.stderr)
     with staged_output(args.out, force=args.force) as tmp:
         (tmp / "result.json").write_text(json.dumps(doc, indent=2))
         if not args.no_report:
             from ..report.document import write_update_report
 
             write_update_report(tmp, spec=spec, results=results, estimate=estimate,
-                                before=before, after=after, extra_sections=sections)
+                                before=before, after=after, extra_sections=sections,
+                                notices=[n.removeprefix("warning: ") for n in notices])
     _print(args, format_correlation_table(before, "Initial model-test comparison (Table 4 form)"))
     _print(args, "")
     for st, res in results:

@@ -405,7 +405,8 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     comparison = judge_case(spec, run.results)
     doc["paper_comparison"] = comparison.as_dict()
     fit_lines = fit_test_lines(run.results)
-    for line in comparison.warnings() + [t for t in fit_lines if t.startswith("warning")]:
+    notices = comparison.warnings() + [t for t in fit_lines if t.startswith("warning")]
+    for line in notices:
         say(line)
     sections = [("The paper's estimator beside the default", comparison.markdown() + "\n\n"
                  + LADDER_PRIOR_NOTE, []),
@@ -426,7 +427,8 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
             (tmp / "figures").mkdir(parents=True, exist_ok=True)
             sections.append(mcmc_section(lm, tmp / "figures"))
         write_update_report(tmp, spec=spec, results=run.results, estimate=run.estimate,
-                            before=run.before, after=run.after, extra_sections=sections)
+                            before=run.before, after=run.after, extra_sections=sections,
+                            notices=[n.removeprefix("warning: ") for n in notices])
         write_updated_bdf(ladder_bdf_path(), tmp / "ladder_updated.bdf", values,
                           _bdf_specs(ladder_case_path()))
         doc["seconds"] = {"stages": run.seconds, "total": time.perf_counter() - t0}

@@ -418,6 +418,7 @@ def write_update_report(
     before: Sequence,
     after: Sequence,
     extra_sections: Iterable[tuple[str, str, Sequence]] = (),
+    notices: Sequence[str] = (),
 ) -> dict[str, Path]:
     """Write ``report.md``, ``report.html`` and ``figures/*.png`` into ``out_dir``.
 
@@ -439,6 +440,10 @@ def write_update_report(
         in HTML, see :func:`markdown_to_html`) and PNG files (copied into
         ``figures/`` unless already there), each a path or a (path, caption)
         pair (without a caption the file name is the caption).
+    notices : sequence of str
+        The caller's warnings (a failed fit test, estimators that disagree),
+        listed under "Warnings" before the tables, so that no estimate is read
+        without them.
 
     Returns
     -------
@@ -456,6 +461,8 @@ def write_update_report(
     labels = [f"{m}*" if m in withheld else str(m) for m in spec.mode_numbers]
 
     blocks = _header(spec, results)
+    if notices:
+        blocks += [("h2", "Warnings"), ("md", "\n".join(f"* ⚠ {t}" for t in notices))]
     blocks += [("h2", "Initial model–test comparison"),
                _correlation_table(before, spec, "Table 4 Initial model test comparison"),
                ("p", "Initial: " + _summary(before, spec))]

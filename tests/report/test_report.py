@@ -58,7 +58,8 @@ def report(tmp_path_factory):
                                 before=before, after=after,
                                 extra_sections=[("MCMC comparison", "Laplace vs **MCMC**:\n\n"
                                                  "- item one\n\n| a | b |\n|---|---|\n| 1 | 2 |",
-                                                 [extra_fig])])
+                                                 [extra_fig])],
+                                notices=["the model cannot fit the test data (p = 0)"])
     return spec, paths, out, results, estimate
 
 
@@ -117,6 +118,14 @@ def test_extra_section_rendered(report):
     assert "<h2>MCMC comparison</h2>" in page and "<strong>MCMC</strong>" in page
     assert "<li>item one</li>" in page and "<th>a</th>" in page
     assert "MCMC comparison" in paths["markdown"].read_text()
+
+
+def test_warnings_come_before_the_tables(report):
+    """The caller's warnings are read before any estimate (update and demo pass them)."""
+    _, paths, *_ = report
+    for text in (paths["markdown"].read_text(), paths["html"].read_text()):
+        warn = text.index("the model cannot fit the test data (p = 0)")
+        assert text.index("Warnings") < warn < text.index("Table 4") < text.index("Table 5")
 
 
 def test_markdown_subset():
