@@ -57,9 +57,10 @@ def _read_test(path: str, model: ParametricModel) -> TestModes:
 
 
 def cmd_discover(args) -> int:
-    """``discover MODEL --test TEST --out OUT [...]``: discovery.json, report.md, figures."""
+    """``discover MODEL --test TEST --out OUT [...]``: discovery.json, report.md/.html, figures."""
     from ..io.loaders import load_model
     from ..io.outputs import check_output_dir, staged_output
+    from ..report.document import markdown_page
     from ..report.plots_discover import plot_discovery
 
     check_output_dir(args.out, args.force)
@@ -114,10 +115,11 @@ def cmd_discover(args) -> int:
     with staged_output(args.out, force=args.force) as tmp:
         (tmp / "discovery.json").write_text(json.dumps(doc, indent=2))
         (tmp / "report.md").write_text(report)
-        plot_discovery(result, tmp)
+        figures = plot_discovery(result, tmp)
+        (tmp / "report.html").write_text(markdown_page(report, figures, tmp), encoding="utf-8")
     if not args.quiet:
         print(report)
-        print(f"wrote {args.out}/discovery.json, report.md and figures")
+        print(f"wrote {args.out}/discovery.json, report.md, report.html and figures")
     return 0
 
 
@@ -129,7 +131,7 @@ def add_subcommands(sub) -> None:
                                  "test data)")
     p.add_argument("--test", default=None, help="test.json or a universal file (.uff/.unv); "
                                                 "required unless MODEL is a .toml case file")
-    add_output_options(p, "discovery.json, report.md and the figures")
+    add_output_options(p, "discovery.json, report.md, report.html and the figures")
     p.add_argument("--sigma-omega", type=float, default=None,
                    help="frequency noise, rad/s (A1; default: the test file's, else the "
                         f"Appendix's {APPENDIX_SIGMA_OMEGA:.4f})")

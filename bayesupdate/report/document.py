@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_update_report", "withheld_modes", "markdown_to_html"]
+__all__ = ["markdown_page", "write_update_report", "withheld_modes", "markdown_to_html"]
 
 _CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',Helvetica,Arial,sans-serif;max-width:70em;
@@ -390,6 +390,33 @@ def _render(blocks: list, out_dir: Path) -> tuple[str, str]:
             f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
             + "\n".join(body) + "\n</body></html>\n")
     return "\n\n".join(md) + "\n", page
+
+
+def markdown_page(markdown: str, figures: Sequence[str | os.PathLike],
+                  out_dir: str | os.PathLike) -> str:
+    """A self-contained HTML page of a Markdown report and its figures.
+
+    Parameters
+    ----------
+    markdown : str
+        The report; a first line ``# Title`` is the page's title.
+    figures : sequence of path-like
+        PNG files inside ``out_dir``, embedded after the text, each captioned
+        by its file name.
+    out_dir : path-like
+        The folder the figures are in.
+
+    Returns
+    -------
+    str
+        The page (the CSS of the update report, the figures base64-embedded).
+    """
+    lines = markdown.splitlines()
+    title = lines[0][2:].strip() if lines and lines[0].startswith("# ") else "Report"
+    body = "\n".join(lines[1:] if lines and lines[0].startswith("# ") else lines)
+    blocks = [("h1", title), ("md", body)]
+    blocks += [("figure", Path(f), Path(f).stem.replace("_", " ")) for f in figures]
+    return _render(blocks, Path(out_dir))[1]
 
 
 # ------------------------------------------------------------------ main

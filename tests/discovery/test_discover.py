@@ -210,6 +210,9 @@ def test_command_line_writes_the_report(tmp_path, rng):
     assert (out / "report.md").read_text().startswith("# Missing-effect discovery")
     assert (out / "residual_map.png").stat().st_size > 0
     assert (out / "frequency_errors.png").stat().st_size > 0
+    page = (out / "report.html").read_text()  # the same report, self-contained
+    assert "<h1>Missing-effect discovery</h1>" in page and "stiffness_loss:e33" in page
+    assert page.count('src="data:image/png;base64,') == 2 and "<table>" in page
     for bad, match in ((["--modes", "0-2"], "mode numbers"), (["--expected-mac", "1.5"],
                                                                "expected-mac"),
                        (["--fix", "E9"], "unknown parameter")):
