@@ -305,8 +305,11 @@ class ModalProblem:
                 k = min(self.n, 2 * k)
             keep = max(self.n_solve, int(np.count_nonzero(flex <= cut)) + 1)
             return flex[:keep], vec[:, n_rigid:][:, :keep]
-        most = self.n - 12 if self._most is None else self._most
-        n_solve = min(self.n_solve, most) if self._most is not None else self.n_solve
+        if self._most is None:
+            most, n_solve = self.n - 12, self.n_solve
+        else:  # a count found by an earlier fit
+            most = self._most
+            n_solve = min(self.n_solve, most)
         done = None
         while True:
             try:

@@ -412,8 +412,9 @@ def markdown_page(markdown: str, figures: Sequence[str | os.PathLike],
         The page (the CSS of the update report, the figures base64-embedded).
     """
     lines = markdown.splitlines()
-    title = lines[0][2:].strip() if lines and lines[0].startswith("# ") else "Report"
-    body = "\n".join(lines[1:] if lines and lines[0].startswith("# ") else lines)
+    titled = bool(lines) and lines[0].startswith("# ")
+    title = lines[0][2:].strip() if titled else "Report"
+    body = "\n".join(lines[1:] if titled else lines)
     blocks = [("h1", title), ("md", body)]
     blocks += [("figure", Path(f), Path(f).stem.replace("_", " ")) for f in figures]
     return _render(blocks, Path(out_dir))[1]
