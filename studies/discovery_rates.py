@@ -70,12 +70,13 @@ of another kind that the data cannot tell from the truth — a ux spring and a
 thin brace to the fixed base beside it), the rate of the right component too
 (joint: the released axis, alone or within ``456``; support: the component),
 the gap shrink ratio
-(largest frequency error over the paired modes at step 0 over that after the
-effects found), both (right and ratio ≥ 5), the same ratio of the model's
-error alone — against the truth's noise-free frequencies (``model_ratio``;
-the test's gap cannot fall below the noise, whose largest over the 10 modes,
-``noise_floor_pct``, is as large as the gap after the right effect), both
-again (right and model ratio ≥ 5), the rate of extra effects kept,
+(largest frequency error at step 0 over that after the effects found, over
+the modes paired at both steps: :func:`gap_shrink`), both (right and ratio ≥ 5),
+the same ratio of the model's error alone — against the truth's noise-free
+frequencies (``model_ratio``; the test's gap cannot fall below the noise,
+which the truth itself leaves, ``noise_floor_pct``, so the test's ratio is
+bounded near ``ratio_bound``, the gap before over that floor), both again
+(right and model ratio ≥ 5), the rate of extra effects kept,
 and the run time of each discovery; on clean data the false-alarm rate (any
 effect reported).  With ``ladder_trials`` the LADDER's own rates are run
 beside them (``studies/hidden_effect.py`` with the same options).
@@ -535,23 +536,54 @@ def _right(hidden: dict, cand) -> tuple[bool, bool]:
     return tuple(sorted(cand.nodes)) == tuple(hidden["grids"]), True
 
 
-def model_error(res, test: TestModes) -> dict:
-    """The gap the model's error leaves, against the truth's noise-free frequencies.
+def gap_shrink(res, test: TestModes) -> dict:
+    """How far the effects found close the gap, on the modes paired before and after.
 
-    The gap of the discovery (``max_err_*``) is against the noisy test: after the
-    right effect it falls to the noise (its largest over the modes), not to zero,
-    and its shrink ratio is bounded by the gap before over that floor.  Here the
-    same largest frequency error over the paired modes is taken against the
-    truth's own frequencies, at the step-0 model and at the final one, with the
-    noise floor itself (largest |f_test − f_true| / f_true, %).
+    Two measures, each the largest |frequency error| (%) over the same modes at
+    the step-0 model and at the final one, and their ratio:
+
+    * against the noisy test (``max_err_*``, ``ratio``): the discovery's own gap.
+      It cannot fall below the noise, and the truth itself leaves
+      ``noise_floor_pct`` (largest |f_test − f_true| / f_test over those modes),
+      so ``ratio`` is bounded near ``ratio_bound`` = gap before over that floor.
+    * against the truth's noise-free frequencies (``model_err_*``,
+      ``model_ratio``): the model's own error, which the right effect takes to
+      the estimate's uncertainty.
+
+    The modes compared are those paired (MAC ≥ 0.5) at both steps, against the
+    test and against the truth: a test mode without a model partner at step 0 —
+    a rigid-body mode of the model lifted to a test frequency, say — has no
+    frequency error before, and comparing the gap over nine modes before with
+    one over ten after would not measure a shrink.  Such modes, paired after,
+    are counted in ``resolved_unmatched``.  ``ratio_each_paired`` is the ratio
+    of each step's own largest error (the gap table's), for comparison.
     """
     f_true = np.asarray(test.meta["frequencies_hz_true"], dtype=float)
     truth = replace(test, frequencies_hz=f_true)
-    before, after = (gap_summary(s.model, s.estimate, truth).max_freq_err_pct
-                     for s in (res.states[0], res.states[-1]))
-    return {"model_err_before": before, "model_err_after": after,
-            "model_ratio": before / after if after > 0 else math.inf,
-            "noise_floor_pct": float(100 * np.max(np.abs(test.frequencies_hz - f_true) / f_true))}
+    vs_test = [np.asarray(g.diff_pct, dtype=float) for g in (res.gaps[0], res.gaps[-1])]
+    vs_true = [np.asarray(gap_summary(s.model, s.estimate, truth).diff_pct, dtype=float)
+               for s in (res.states[0], res.states[-1])]
+    both = np.all(np.isfinite(np.vstack(vs_test + vs_true)), axis=0)
+    if not both.any():
+        raise RuntimeError("no test mode is paired at both steps; the shrink is undefined")
+    before, after = (float(np.max(np.abs(d[both]))) for d in vs_test)
+    m_before, m_after = (float(np.max(np.abs(d[both]))) for d in vs_true)
+    f_test = test.frequencies_hz
+    floor = float(100 * np.max(np.abs(f_test - f_true)[both] / f_test[both]))
+    each = [res.gaps[0].max_freq_err_pct, res.gaps[-1].max_freq_err_pct]
+    return {"modes_compared": [int(i) + 1 for i in np.flatnonzero(both)],
+            "resolved_unmatched": [int(i) + 1 for i in
+                                   np.flatnonzero(~np.isfinite(vs_test[0])
+                                                  & np.isfinite(vs_test[1]))],
+            "max_err_before": before, "max_err_after": after,
+            "ratio": before / after if after > 0 else math.inf,
+            "ratio_each_paired": each[0] / each[1] if each[1] > 0 else math.inf,
+            "noise_floor_pct": floor,
+            "ratio_bound": before / floor if floor > 0 else math.inf,
+            "model_err_before": m_before, "model_err_after": m_after,
+            "model_ratio": m_before / m_after if m_after > 0 else math.inf,
+            "diff_test_pct": [d.tolist() for d in vs_test],
+            "diff_true_pct": [d.tolist() for d in vs_true]}
 
 
 def run_trial(st: Structure, kind: str | None, rng: np.random.Generator, workdir: Path,
@@ -574,12 +606,9 @@ def run_trial(st: Structure, kind: str | None, rng: np.random.Generator, workdir
            "found": [s.candidate.name for s in res.found], "stop_reason": res.stop_reason,
            "pvalue_step0": res.states[0].test.pvalue,
            "unmatched_step0": [i for i, _ in res.gaps[0].unmatched],
-           "max_err_before": res.gaps[0].max_freq_err_pct,
-           "max_err_after": res.gaps[-1].max_freq_err_pct,
            "agrees": bool(res.verdict.get("agrees")),
            "pruned": [p.step.candidate.name for p in res.pruned]}
-    out["ratio"] = out["max_err_before"] / out["max_err_after"]
-    out.update(model_error(res, test))
+    out.update(gap_shrink(res, test))
     if hidden is not None:
         if res.found:
             first = res.found[0]
@@ -624,6 +653,11 @@ def summarize_kind(rows: list[dict]) -> dict:
         "model_ratio_ge5_rate": _rate(model_ok5),
         "model_success_rate": _rate([a and b for a, b in zip(right, model_ok5)]),
         "model_ratio_median": float(np.median([r["model_ratio"] for r in rows])),
+        "model_ratio_ge5_when_found_rate": _rate([r["model_ratio"] >= 5.0
+                                                  for r in rows if r["right"]]),
+        "ratio_bound_median": float(np.median([r["ratio_bound"] for r in rows])),
+        "ratio_bound_below5_rate": _rate([r["ratio_bound"] < 5.0 for r in rows]),
+        "resolved_unmatched_rate": _rate([bool(r["resolved_unmatched"]) for r in rows]),
         "noise_floor_median_pct": float(np.median([r["noise_floor_pct"] for r in rows])),
         "ratio_median": float(np.median(ratio)) if ratio.size else math.nan,
         "ratio_median_when_found": float(np.median(found_ratio)) if found_ratio.size
@@ -641,8 +675,11 @@ def summarize_kind(rows: list[dict]) -> dict:
         "cpu_median_s": float(np.median([r["cpu_s"] for r in rows])),
         "misses": [{"hidden": {k: v for k, v in r["hidden"].items() if k != "k_ref"},
                     "found": r["found"], "ratio": r["ratio"], "model_ratio": r["model_ratio"],
+                    "ratio_bound": r["ratio_bound"], "ratio_each_paired": r["ratio_each_paired"],
+                    "noise_floor_pct": r["noise_floor_pct"],
                     "stop": r["stop_reason"]}
-                   for r in rows if not (r["right"] and r["ratio"] >= 5.0)],
+                   for r in rows
+                   if not (r["right"] and r["ratio"] >= 5.0 and r["model_ratio"] >= 5.0)],
     }
 
 
@@ -709,7 +746,8 @@ def main(trials: int = 20, null_trials: int | None = None,
                     if progress:
                         r = rows[-1]
                         print(f"{s_name} {kind} {k}: right={r['right']} found={r['found']} "
-                              f"ratio={r['ratio']:.1f} model ratio={r['model_ratio']:.1f} "
+                              f"ratio={r['ratio']:.1f} (bound {r['ratio_bound']:.1f}) "
+                              f"model ratio={r['model_ratio']:.1f} "
                               f"{r['elapsed_s']:.1f}s", file=sys.stderr)
                 res["kinds"][kind] = summarize_kind(rows) if rows else {}
                 res["kinds"][kind]["undrawn"] = undrawn

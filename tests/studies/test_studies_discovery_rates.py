@@ -46,6 +46,37 @@ def test_small_run(study):
     assert "grillage" in study.format_table(out)
 
 
+def test_the_shrink_compares_the_same_modes_before_and_after(study, monkeypatch):
+    """A test mode unmatched at step 0 (a lifted rigid-body mode) is left out of both steps.
+
+    Numbers of grillage support-spring trial 16: mode 1 has no partner before
+    and, after, the spring is fitted to its noisy frequency (0.30 % from the
+    truth's).  Over modes 2–3 the model's error falls 1.337 → 0.009 %; the
+    gap over each step's own paired modes would give 1.337 / 0.298 = 4.5.
+    """
+    from types import SimpleNamespace as NS
+
+    nan = math.nan
+    f_true = np.array([22.434, 102.403, 113.988])
+    f_test = np.array([22.496, 102.365, 114.004])
+    test = study.TestModes(frequencies_hz=f_test, shapes=np.eye(3), dofs=np.arange(3),
+                           meta={"frequencies_hz_true": f_true.tolist()})
+    res = NS(gaps=[NS(diff_pct=(nan, 0.141, -1.351), max_freq_err_pct=1.351),
+                   NS(diff_pct=(0.021, 0.037, -0.005), max_freq_err_pct=0.037)],
+             states=[NS(model="m0", estimate=0), NS(model="m1", estimate=1)])
+    on_truth = {"m0": (nan, 0.104, -1.337), "m1": (0.298, 0.0, 0.009)}
+    monkeypatch.setattr(study, "gap_summary",
+                        lambda model, p, truth: NS(diff_pct=on_truth[model]))
+    out = study.gap_shrink(res, test)
+    assert out["modes_compared"] == [2, 3] and out["resolved_unmatched"] == [1]
+    assert out["max_err_before"] == 1.351 and out["max_err_after"] == 0.037
+    assert out["model_ratio"] == pytest.approx(1.337 / 0.009)
+    assert out["ratio_each_paired"] == pytest.approx(1.351 / 0.037)
+    floor = 100 * max(abs(f_test - f_true)[1:] / f_test[1:])  # modes 2-3 only
+    assert out["noise_floor_pct"] == pytest.approx(floor)
+    assert out["ratio_bound"] == pytest.approx(1.351 / floor)
+
+
 def test_decks_and_sizes(study):
     """The truth deck's effect at size 0 is the updating model; sizes are bisected to s."""
     st = study.grillage()
