@@ -284,12 +284,15 @@ def _inline(text: str) -> str:
     return re.sub(r"(?<![*\w])\*([^*\s][^*]*)\*(?!\w)", r"<em>\1</em>", out)
 
 
-def markdown_to_html(text: str) -> str:
+def markdown_to_html(text: str, *, shift: int = 2) -> str:
     """A small Markdown subset as HTML: headings, paragraphs, lists, pipe tables, code.
 
     Parameters
     ----------
     text : str
+    shift : int
+        Levels added to every heading: 2 for a section's text under the
+        report's own headings (``#`` becomes ``<h3>``), 0 for a whole document.
 
     Returns
     -------
@@ -309,7 +312,7 @@ def markdown_to_html(text: str) -> str:
             out.append("<pre>" + html.escape("\n".join(lines[i + 1:j])) + "</pre>")
             i = j + 1
         elif m := re.match(r"(#{1,4})\s+(.*)", line):
-            level = min(len(m.group(1)) + 2, 6)
+            level = min(len(m.group(1)) + shift, 6)
             out.append(f"<h{level}>{_inline(m.group(2))}</h{level}>")
             i += 1
         elif line.lstrip().startswith(("- ", "* ")):
@@ -374,7 +377,7 @@ def _render(blocks: list, out_dir: Path) -> tuple[str, str]:
             body.append(f"<p>{_inline(block[1])}</p>")
         elif kind == "md":
             md.append(block[1])
-            body.append(markdown_to_html(block[1]))
+            body.append(markdown_to_html(block[1], shift=block[2] if len(block) > 2 else 2))
         elif kind == "table":
             md.append(_md_table(block))
             body.append(_html_table(block))
@@ -415,7 +418,7 @@ def markdown_page(markdown: str, figures: Sequence[str | os.PathLike],
     titled = bool(lines) and lines[0].startswith("# ")
     title = lines[0][2:].strip() if titled else "Report"
     body = "\n".join(lines[1:] if titled else lines)
-    blocks = [("h1", title), ("md", body)]
+    blocks = [("h1", title), ("md", body, 0)]  # its "## Found" is the page's <h2>
     blocks += [("figure", Path(f), Path(f).stem.replace("_", " ")) for f in figures]
     return _render(blocks, Path(out_dir))[1]
 

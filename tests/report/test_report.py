@@ -132,6 +132,16 @@ def test_markdown_subset():
     out = markdown_to_html("# Title\n\nA `x` and *y*.\n\n```\na < b\n```\n")
     assert "<h3>Title</h3>" in out and "<code>x</code>" in out and "<em>y</em>" in out
     assert "<pre>a &lt; b</pre>" in out
+    assert "<h1>Title</h1>" in markdown_to_html("# Title", shift=0)
+
+
+def test_a_markdown_page_keeps_its_heading_levels(tmp_path):
+    """A whole document's "## Found" is an <h2> under the page's <h1>, not an <h4>."""
+    from bayesupdate.report.document import markdown_page
+
+    page = markdown_page("# Discovery\n\n## Found\n\n### Step 1\n\ntext", [], tmp_path)
+    assert "<h1>Discovery</h1>" in page and "<h2>Found</h2>" in page
+    assert "<h3>Step 1</h3>" in page and page.count("<h1>") == 1
 
 
 def test_localization_of_a_reduced_last_stage_is_on_the_full_model(report):
