@@ -121,8 +121,10 @@ _RESUME_KEYS = ("likelihood", "q", "logdet_q", "walkers", "seed", "parameter_nam
                 "moves")
 #: Largest estimate change, in Laplace standard deviations, accepted on resume.
 _RESUME_ESTIMATE_TOL = 1e-3
-#: Without --steps: the first run length, then extensions up to this total.
-_AUTO_FIRST_STEPS = 1000
+#: Without --steps: the first run length, then extensions (to 1.1 x the length the
+#: criteria ask for, at least 100 steps more) up to this total.  Short: a posterior
+#: with tau ~ 5 meets 50 tau and ESS 1000 (12 walkers) near 400 steps.
+_AUTO_FIRST_STEPS = 300
 _AUTO_MAX_STEPS = 100000
 
 

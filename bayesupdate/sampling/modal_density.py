@@ -30,8 +30,9 @@ class ModalDensity(Density):
     min_mac : float
         Smallest MAC accepted for a pair; below it, −inf.
     dense_threshold : int
-        Models with at most this many DOFs (and a positive definite M) are
-        eigen-solved by one dense LAPACK call; 0 always uses
+        Models with at most this many DOFs (M positive definite on the DOFs
+        that have mass; those without, condensed out exactly) are eigen-solved
+        by one dense LAPACK call; 0 always uses
         :func:`~bayesupdate.modal.solve_modes`.
     """
 
@@ -52,10 +53,16 @@ class ModalDensity(Density):
             # massless DOFs have no mode (infinite eigenvalues): not flexible modes
             n_flex = model.n_dof - sol.n_rigid - sol.n_massless
             n_model_modes = min(test.n_modes + 4, n_flex)
-        # the dense path (module docstring): M positive definite, no massless DOF
+        # the dense path: M positive definite on the DOFs with mass, the others
+        # (a CBAR's rotations under lumped mass) condensed out exactly
         self.n_rigid = int(sol.n_rigid)
-        self.dense = (model.n_dof <= int(dense_threshold) and sol.n_massless == 0
-                      and _positive_definite(model.mass(dense=True)))
+        self.dense = False
+        if model.n_dof <= int(dense_threshold):
+            M0 = model.mass(dense=True)
+            self._massless = np.flatnonzero(~np.any(M0, axis=1))
+            self._massy = np.setdiff1d(np.arange(model.n_dof), self._massless)
+            self.dense = (sol.n_massless == self._massless.size
+                          and _positive_definite(M0[np.ix_(self._massy, self._massy)]))
         if n_model_modes < test.n_modes:
             raise ValueError(f"n_model_modes = {n_model_modes} is fewer than the "
                              f"{test.n_modes} test modes")
@@ -71,19 +78,48 @@ class ModalDensity(Density):
         """The lowest ``n_model_modes`` flexible eigenvalues (n,) and shapes (n_dof, n) at p."""
         model = self.problem.model
         if self.dense:
-            K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
-            k = self.n_rigid + self.n_model_modes
-            lam, vecs = sla.eigh(K, M, subset_by_index=[0, k - 1], check_finite=False)
-            r = self.n_rigid
-            # strain energy |φᵀKφ| / (|φ|ᵀ|K||φ|) of the rigid modes and of the first flexible
-            phi = vecs[:, :r + 1]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ratio = (np.abs(np.einsum("ik,ik->k", phi, K @ phi))
-                         / np.einsum("ik,ik->k", np.abs(phi), np.abs(K) @ np.abs(phi)))
-            if np.all(ratio[:r] <= RIGID_TOL) and ratio[r] > RIGID_TOL and lam[r] > 0.0:
-                return lam[r:], vecs[:, r:]
+            modes = self._dense_modes(model.stiffness(p, dense=True), model.mass(p, dense=True))
+            if modes is not None:
+                return modes
         sol = solve_modes(model.stiffness(p), model.mass(p), self.n_model_modes)
         return sol.eigenvalues, sol.shapes
+
+    def _dense_modes(self, K: np.ndarray, M: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray] | None:
+        """One LAPACK call on the pencil, its massless DOFs z condensed out exactly.
+
+        With M_zz = 0 the modes satisfy φ_z = −K_zz⁻¹ K_za φ_a and
+        (K_aa − K_az K_zz⁻¹ K_za) φ_a = λ M_aa φ_a (static condensation is exact
+        for DOFs without mass).  None when the general solver must decide: K_zz
+        not positive definite, mass on z at this p, or rigid-body modes not
+        cleanly apart from the flexible ones.
+        """
+        a, z = self._massy, self._massless
+        k = self.n_rigid + self.n_model_modes
+        if z.size == 0:
+            lam, vecs = sla.eigh(K, M, subset_by_index=[0, k - 1], check_finite=False)
+        else:
+            if np.any(M[z]):
+                return None
+            try:
+                factor = sla.cho_factor(K[np.ix_(z, z)], check_finite=False)
+            except np.linalg.LinAlgError:
+                return None
+            X = sla.cho_solve(factor, K[np.ix_(z, a)], check_finite=False)
+            Kc = K[np.ix_(a, a)] - K[np.ix_(a, z)] @ X
+            lam, va = sla.eigh(Kc, M[np.ix_(a, a)], subset_by_index=[0, k - 1],
+                               check_finite=False)
+            vecs = np.empty((K.shape[0], k))
+            vecs[a], vecs[z] = va, -X @ va
+        r = self.n_rigid
+        # strain energy |φᵀKφ| / (|φ|ᵀ|K||φ|) of the rigid modes and of the first flexible
+        phi = vecs[:, :r + 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = (np.abs(np.einsum("ik,ik->k", phi, K @ phi))
+                     / np.einsum("ik,ik->k", np.abs(phi), np.abs(K) @ np.abs(phi)))
+        if np.all(ratio[:r] <= RIGID_TOL) and ratio[r] > RIGID_TOL and lam[r] > 0.0:
+            return lam[r:], vecs[:, r:]
+        return None
 
     def terms(self, p: np.ndarray) -> dict[str, float]:
         """``frequency`` (Σ (λ_E − λ)²/q_λ) and ``shape`` (Σ (N_m−1)(1−MAC)/(1−E[MAC]))."""

@@ -306,3 +306,35 @@ def test_modal_dense_path_equals_solve_modes(name, rng):
         a, b = fast.terms(p), general.terms(p)
         for key in ("frequency", "shape"):
             assert a[key] == pytest.approx(b[key], rel=1e-8, abs=1e-9), key
+
+
+def test_modal_dense_path_condenses_massless_rotations(tmp_path, rng):
+    """A CBAR grillage under lumped mass (every rotation massless, six rigid-body modes).
+
+    The dense path condenses the massless DOFs out (exact without mass) and
+    must give the general eigen-solver's frequencies and MACs.
+    """
+    from bayesupdate.io.casefile import load_case_any
+    from tests.grillage import write_case
+
+    spec = load_case_any(write_case(tmp_path))
+    problem = ResidualProblem(spec.model, spec.test)
+    fast = LogPosterior(problem, "modal")
+    general = LogPosterior(problem, "modal", dense_threshold=0)
+    assert fast.density.dense and not general.density.dense
+    assert fast.density.n_rigid == 6 and fast.density._massless.size > 0
+    for _ in range(4):
+        p = spec.model.initial * np.exp(0.05 * rng.standard_normal(spec.model.n_params))
+        K, M = spec.model.stiffness(p, dense=True), spec.model.mass(p, dense=True)
+        lam_a, phi_a = fast.density._dense_modes(K, M)  # not None: no fallback here
+        lam_b, phi_b = general.density.model_modes(p)
+        np.testing.assert_allclose(lam_a, lam_b, rtol=1e-9)
+        # each shape an eigenvector on every DOF (the condensed ones too), M-orthonormal;
+        # not compared vector by vector: lambda_8 is one of a repeated in-plane pair
+        res = K @ phi_a - M @ phi_a * lam_a
+        assert np.linalg.norm(res, axis=0).max() <= 1e-9 * np.linalg.norm(K, 2) * np.abs(
+            phi_a).max()
+        np.testing.assert_allclose(phi_a.T @ M @ phi_a, np.eye(lam_a.size), atol=1e-10)
+        a, b = fast.terms(p), general.terms(p)
+        for key in ("frequency", "shape"):
+            assert a[key] == pytest.approx(b[key], rel=1e-8, abs=1e-9), key
