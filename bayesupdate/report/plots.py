@@ -157,6 +157,8 @@ def convergence_plot(
             positive = obj[np.isfinite(obj) & (obj > 0)]
             if positive.size and positive.max() > 10.0 * positive.min():
                 top.set_yscale("log")
+            else:  # J itself on the ticks, not an offset "+5.15e5" above the axis
+                top.ticklabel_format(axis="y", useOffset=False, style="plain")
         top.set_title(f"stage {col + 1}: {name}", fontsize=10, wrap=True)
         top.set_ylabel(objective_label, labelpad=6, fontsize=10)
         top.tick_params(labelsize=9)

@@ -184,3 +184,19 @@ def test_table5_physical_values_with_units_for_a_bdf_case(tmp_path):
     stage = md[md.index("Table 5, stage 1"):]
     stage_header = next(ln for ln in stage.splitlines() if ln.startswith("| Parameter"))
     assert "| Initial |" not in stage_header and "Final value" in stage_header
+
+
+def test_a_flat_objective_is_labelled_without_an_offset(tmp_path, monkeypatch):
+    """J = 515020.45 → 515020.40 (a converged stage): the ticks read J, no "+5.15e5" above."""
+    from bayesupdate.report import plots
+
+    figs = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path: figs.append(fig) or str(path))
+    obj = np.array([515020.455, 515020.401, 515020.401])
+    plots.convergence_plot([("all", np.arange(1, 4), obj, {"E": np.array([1, .31, .31, .31])})],
+                           tmp_path / "c.png")
+    fig = figs[0]
+    fig.canvas.draw()
+    top = fig.axes[0]
+    assert top.get_yscale() == "linear" and top.yaxis.get_offset_text().get_text() == ""
+    assert any(t.get_text().startswith("515020.") for t in top.get_yticklabels())
