@@ -41,8 +41,8 @@ from .pencil import ModalError
 from .pencil import check_positive_definite as _check_positive_definite
 from .pencil import dense_lowest as _dense_lowest
 
-__all__ = ["MAX_BLOCK", "MassSplit", "check_mass_diagonal", "dense_condensed", "dof_name",
-           "sparse_condensed", "split_mass"]
+__all__ = ["MAX_BLOCK", "MassSplit", "check_mass_diagonal", "dense_condensed",
+           "dense_mass_coordinates", "dof_name", "sparse_condensed", "split_mass"]
 
 #: Largest connected block of M (DOFs) split by a dense eigen-decomposition on the sparse path.
 MAX_BLOCK = 600
@@ -202,6 +202,41 @@ def split_mass(K, M, zero: np.ndarray, dof_names: Sequence[str] | None, *,
     Mt = sp.csr_matrix(Mt)
     Mt.eliminate_zeros()
     return MassSplit(0.5 * (Kt + Kt.T), 0.5 * (Mt + Mt.T), B, a, z)
+
+
+def dense_mass_coordinates(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinates in which a dense positive semi-definite M is diagonal, massless ones at 0.
+
+    The dense counterpart of :func:`split_mass`: the Jacobi-scaled M (unit
+    diagonal on the DOFs with mass) is eigen-decomposed once, and its null
+    directions (eigenvalue ≤ ``PIVOT_TOL`` × the largest, the rule of
+    :func:`split_mass`) and the DOFs with a zero diagonal are the massless
+    coordinates.
+
+    Parameters
+    ----------
+    M : ndarray, shape (n, n)
+
+    Returns
+    -------
+    B : ndarray, shape (n, n)
+        φ = B φ̃; invertible, and Bᵀ M B = diag(mu) up to rounding.
+    mu : ndarray, shape (n,)
+        The coordinates' masses, exactly 0 for the massless ones.
+    """
+    n = M.shape[0]
+    d = np.diagonal(M).copy()
+    has = np.flatnonzero(d > 0.0)
+    if has.size == 0:
+        return np.eye(n), np.zeros(n)
+    s = 1.0 / np.sqrt(d[has])
+    mu_h, Q = np.linalg.eigh(s[:, None] * M[np.ix_(has, has)] * s[None, :])
+    mu_h[mu_h <= _PIVOT_TOL * float(mu_h[-1])] = 0.0
+    B = np.zeros((n, n))
+    B[np.ix_(has, np.arange(has.size))] = s[:, None] * Q
+    rest = np.setdiff1d(np.arange(n), has)
+    B[rest, has.size + np.arange(rest.size)] = 1.0
+    return B, np.concatenate([mu_h, np.zeros(rest.size)])
 
 
 def _unrestrained(split: MassSplit, Kzz: np.ndarray, dof_names) -> ModalError:

@@ -11,6 +11,7 @@ import scipy.linalg as sla
 from ..kernel.residual import ResidualProblem
 from ..modal.correlation import mac, pair_modes
 from ..modal.eigen import RIGID_TOL, solve_modes
+from ..modal.massless import dense_mass_coordinates
 from ..testdata.covariance import frequency_covariance
 from .densities import Density
 
@@ -30,9 +31,8 @@ class ModalDensity(Density):
     min_mac : float
         Smallest MAC accepted for a pair; below it, −inf.
     dense_threshold : int
-        Models with at most this many DOFs (M positive definite on the DOFs
-        that have mass; those without, condensed out exactly) are eigen-solved
-        by one dense LAPACK call; 0 always uses
+        Models with at most this many DOFs are eigen-solved by one dense LAPACK
+        call (massless coordinates of M condensed out exactly); 0 always uses
         :func:`~bayesupdate.modal.solve_modes`.
     """
 
@@ -53,16 +53,13 @@ class ModalDensity(Density):
             # massless DOFs have no mode (infinite eigenvalues): not flexible modes
             n_flex = model.n_dof - sol.n_rigid - sol.n_massless
             n_model_modes = min(test.n_modes + 4, n_flex)
-        # the dense path: M positive definite on the DOFs with mass, the others
-        # (a CBAR's rotations under lumped mass) condensed out exactly
+        # the dense path: M diagonalized, its massless coordinates condensed out exactly
         self.n_rigid = int(sol.n_rigid)
+        self.n_massless = int(sol.n_massless)
         self.dense = False
         if model.n_dof <= int(dense_threshold):
-            M0 = model.mass(dense=True)
-            self._massless = np.flatnonzero(~np.any(M0, axis=1))
-            self._massy = np.setdiff1d(np.arange(model.n_dof), self._massless)
-            self.dense = (sol.n_massless == self._massless.size
-                          and _positive_definite(M0[np.ix_(self._massy, self._massy)]))
+            _, mu = dense_mass_coordinates(model.mass(dense=True))
+            self.dense = int(np.count_nonzero(mu == 0.0)) == self.n_massless
         if n_model_modes < test.n_modes:
             raise ValueError(f"n_model_modes = {n_model_modes} is fewer than the "
                              f"{test.n_modes} test modes")
@@ -86,31 +83,35 @@ class ModalDensity(Density):
 
     def _dense_modes(self, K: np.ndarray, M: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray] | None:
-        """One LAPACK call on the pencil, its massless DOFs z condensed out exactly.
+        """One LAPACK call on the pencil, its massless coordinates condensed out exactly.
 
-        With M_zz = 0 the modes satisfy φ_z = −K_zz⁻¹ K_za φ_a and
-        (K_aa − K_az K_zz⁻¹ K_za) φ_a = λ M_aa φ_a (static condensation is exact
-        for DOFs without mass).  None when the general solver must decide: K_zz
-        not positive definite, mass on z at this p, or rigid-body modes not
-        cleanly apart from the flexible ones.
+        In coordinates where M is diagonal (φ = B φ̃,
+        :func:`~bayesupdate.modal.massless.dense_mass_coordinates`), the modes of
+        K̃ = BᵀKB satisfy φ̃_z = −K̃_zz⁻¹ K̃_za φ̃_a on the massless set z and
+        (K̃_aa − K̃_az K̃_zz⁻¹ K̃_za) φ̃_a = λ diag(μ_a) φ̃_a (static condensation
+        is exact without mass).  None when the general solver must decide: a
+        massless count other than the model's, K̃_zz not positive definite, or
+        rigid-body modes not cleanly apart from the flexible ones.
         """
-        a, z = self._massy, self._massless
         k = self.n_rigid + self.n_model_modes
-        if z.size == 0:
+        if self.n_massless == 0:
             lam, vecs = sla.eigh(K, M, subset_by_index=[0, k - 1], check_finite=False)
         else:
-            if np.any(M[z]):
+            B, mu = dense_mass_coordinates(M)
+            z = mu == 0.0
+            if int(np.count_nonzero(z)) != self.n_massless:
                 return None
+            Ba, Bz = B[:, ~z], B[:, z]
+            KBz = K @ Bz
             try:
-                factor = sla.cho_factor(K[np.ix_(z, z)], check_finite=False)
+                factor = sla.cho_factor(Bz.T @ KBz, check_finite=False)
             except np.linalg.LinAlgError:
                 return None
-            X = sla.cho_solve(factor, K[np.ix_(z, a)], check_finite=False)
-            Kc = K[np.ix_(a, a)] - K[np.ix_(a, z)] @ X
-            lam, va = sla.eigh(Kc, M[np.ix_(a, a)], subset_by_index=[0, k - 1],
-                               check_finite=False)
-            vecs = np.empty((K.shape[0], k))
-            vecs[a], vecs[z] = va, -X @ va
+            X = sla.cho_solve(factor, KBz.T @ Ba, check_finite=False)
+            Kc = Ba.T @ (K @ Ba) - (KBz.T @ Ba).T @ X
+            lam, va = sla.eigh(0.5 * (Kc + Kc.T), np.diag(mu[~z]),
+                               subset_by_index=[0, k - 1], check_finite=False)
+            vecs = Ba @ va - Bz @ (X @ va)
         r = self.n_rigid
         # strain energy |φᵀKφ| / (|φ|ᵀ|K||φ|) of the rigid modes and of the first flexible
         phi = vecs[:, :r + 1]
@@ -149,12 +150,3 @@ class ModalDensity(Density):
         both = (bool(test.sigma_omega) and test.expected_mac is not None
                 and test.expected_mac < 1)
         return "constrained" if both else None
-
-
-def _positive_definite(M: np.ndarray) -> bool:
-    """True when the dense symmetric M has a Cholesky factor."""
-    try:
-        np.linalg.cholesky(M)
-    except np.linalg.LinAlgError:
-        return False
-    return True

@@ -308,29 +308,51 @@ def test_modal_dense_path_equals_solve_modes(name, rng):
             assert a[key] == pytest.approx(b[key], rel=1e-8, abs=1e-9), key
 
 
-def test_modal_dense_path_condenses_massless_rotations(tmp_path, rng):
-    """A CBAR grillage under lumped mass (every rotation massless, six rigid-body modes).
-
-    The dense path condenses the massless DOFs out (exact without mass) and
-    must give the general eigen-solver's frequencies and MACs.
-    """
+def _grillage_case(tmp_path):
     from bayesupdate.io.casefile import load_case_any
     from tests.grillage import write_case
 
     spec = load_case_any(write_case(tmp_path))
-    problem = ResidualProblem(spec.model, spec.test)
+    return spec.model, spec.test, 6
+
+
+def _stick_case(tmp_path):
+    from bayesupdate.io.nastran import read_bdf_model
+    from bayesupdate.testdata import simulate
+    from tests.io.test_nastran_reference import deck, stick_bulk
+
+    specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]
+    pm = read_bdf_model(deck(tmp_path, stick_bulk(12), "stick.bdf"),
+                        parameters=specs).assemble()
+    meas = pm.dofs.indices([(g, lab) for g in range(2, 14) for lab in ("uy", "uz")])
+    test = simulate(pm, meas, 4, truth={"EI1": 0.8, "EI2": 1.15}, sigma_omega=0.05,
+                    expected_mac=0.999, rng=3)[0]
+    return pm, test, 0
+
+
+@pytest.mark.parametrize("case", [_grillage_case, _stick_case], ids=["lumped", "offsets"])
+def test_modal_dense_path_condenses_massless_coordinates(case, tmp_path, rng):
+    """Massless coordinates of M condensed out: the general eigen-solver's answer.
+
+    ``lumped``: a CBAR grillage under lumped mass (every rotation a zero row of
+    M, six rigid-body modes).  ``offsets``: the massless stick of
+    tests/io/test_nastran_reference.py (CONM2s at offsets without inertia: a
+    positive diagonal, yet M singular on 36 directions).
+    """
+    model, test, n_rigid = case(tmp_path)
+    problem = ResidualProblem(model, test)
     fast = LogPosterior(problem, "modal")
     general = LogPosterior(problem, "modal", dense_threshold=0)
     assert fast.density.dense and not general.density.dense
-    assert fast.density.n_rigid == 6 and fast.density._massless.size > 0
+    assert fast.density.n_rigid == n_rigid and fast.density.n_massless > 0
     for _ in range(4):
-        p = spec.model.initial * np.exp(0.05 * rng.standard_normal(spec.model.n_params))
-        K, M = spec.model.stiffness(p, dense=True), spec.model.mass(p, dense=True)
+        p = model.initial * np.exp(0.05 * rng.standard_normal(model.n_params))
+        K, M = model.stiffness(p, dense=True), model.mass(p, dense=True)
         lam_a, phi_a = fast.density._dense_modes(K, M)  # not None: no fallback here
         lam_b, phi_b = general.density.model_modes(p)
         np.testing.assert_allclose(lam_a, lam_b, rtol=1e-9)
         # each shape an eigenvector on every DOF (the condensed ones too), M-orthonormal;
-        # not compared vector by vector: lambda_8 is one of a repeated in-plane pair
+        # not compared vector by vector: the grillage's lambda_8 is one of a repeated pair
         res = K @ phi_a - M @ phi_a * lam_a
         assert np.linalg.norm(res, axis=0).max() <= 1e-9 * np.linalg.norm(K, 2) * np.abs(
             phi_a).max()
