@@ -119,7 +119,8 @@ def test_one_frequency_off_by_several_sigma_is_missing_something(ladder, rng):
     ("joint_spring:e46:rz:0.12", "joint_spring", ("element", 46), "rz"),
     # a modelled joint among hundreds of member-end releases, in a basin narrower than
     # the multiplier grid's step (0.25 -> 0.5): found 0 of 5 such draws before
-    ("joint_spring:e47:ry:0.27", "joint_spring", ("element", 47), "ry"),
+    pytest.param("joint_spring:e47:ry:0.27", "joint_spring", ("element", 47), "ry",
+                 marks=pytest.mark.slow),  # 45 s; e46 above is the default run's joint
     ("added_mass:3004:4e-4", "added_mass", ("node", 3004), None),
     ("support_spring:1001:uz:150", "support_spring", ("node", 1001), "uz"),
 ])

@@ -51,6 +51,7 @@ def test_small_truss_run(study, tmp_path):
     assert study.combine([doc])["table"] == doc["table"]
 
 
+@pytest.mark.slow  # 40-90 s: two updates run to their iteration limit; the truss run is default
 def test_ladder_a1_alone_is_no_noise_model_of_the_data(study):
     """A1 alone on the LADDER: the residual's variance vanishes where W M φ does.
 

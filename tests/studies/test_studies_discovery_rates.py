@@ -180,6 +180,7 @@ def test_a_support_spring_tied_with_its_neighbours_is_fitted(study, tmp_path):
     assert r["right"] and r["agrees"]
 
 
+@pytest.mark.slow  # 40-60 s; trial 3 above covers lost modes in the default run
 def test_a_spring_that_pins_a_corner_is_screened_at_the_prior_mean(study, tmp_path):
     """Grillage trial 12: a spring of 3.3·10⁵ N/mm at corner grid 30, uz.
 

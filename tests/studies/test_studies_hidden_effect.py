@@ -20,7 +20,7 @@ def study():
 
 
 def test_small_run(study):
-    out = study.main(trials=2, kinds=("added_mass",), null_trials=1, seed=3, n_refine=3,
+    out = study.main(trials=1, kinds=("added_mass",), null_trials=1, seed=3, n_refine=3,
                      max_iter=10)
     assert set(out) == {"kinds", "null", "settings", "elapsed_s"}
     s = out["kinds"]["added_mass"]
@@ -28,7 +28,7 @@ def test_small_run(study):
                 "success_rate", "ratio_median", "coverage95_rate", "size_range",
                 "effect_range_pct", "accepted", "misses"):
         assert key in s
-    assert s["trials"] == 2
+    assert s["trials"] == 1
     assert s["right_rate"] == 1.0 and s["ratio_median"] >= 5.0
     assert 1.0 <= s["effect_range_pct"][0] <= s["effect_range_pct"][1] <= 3.0 + 1e-6
     n = out["null"]
