@@ -5,9 +5,17 @@ consistent with few sensors; the paper's SB-EBE estimators minimize the
 dynamic residual and are biased there (errors in variables, DESIGN §4c).
 Every update report puts both side by side: estimates, standard deviations
 (the Laplace form of the constrained estimator; Eq. 36 for the paper's), and
-their distance in units of the default's σ.  A parameter where they differ by
-more than :data:`FLAG_SIGMA` σ is flagged, and so is every interval (±1.96 σ)
-that misses a known truth.
+their distance in units of the default's σ.
+
+A parameter is flagged where the difference is more than :data:`FLAG_SIGMA`
+of its own standard deviation if both estimators were right.  From the same
+data, an efficient estimator d and a consistent one p differ by
+Var(p − d) = Var(p) − Var(d) (Hausman 1978); the default is efficient when its
+noise model holds, so σ_Δ² = σ_p² − σ_d², and never less than σ_d² (the paper's
+Eq. 36 σ can be too small where it is biased, and a difference is not measured
+more finely than the default's σ).  A paper's estimate within its own wide
+interval is then no disagreement; a biased one with a tight σ still is.  Every
+interval (±1.96 σ) that misses a known truth is flagged too.
 """
 
 from __future__ import annotations
@@ -78,9 +86,17 @@ class EstimatorComparison:
     truth: np.ndarray | None = None
 
     @property
+    def difference_sigma(self) -> np.ndarray:
+        """(p_paper − p_default) / σ_Δ, σ_Δ² = max(σ_paper² − σ_default², σ_default²) (module)."""
+        sd, sp = self.std
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return (self.estimate[1] - self.estimate[0]) / np.sqrt(
+                np.maximum(sp**2 - sd**2, sd**2))
+
+    @property
     def disagree(self) -> list[str]:
-        """Parameters where the two differ by more than :data:`FLAG_SIGMA` default σ."""
-        return [n for n, d in zip(self.names, self.distance_sigma) if abs(d) > FLAG_SIGMA]
+        """Parameters whose difference is more than :data:`FLAG_SIGMA` σ_Δ (module docstring)."""
+        return [n for n, z in zip(self.names, self.difference_sigma) if abs(z) > FLAG_SIGMA]
 
     def misses(self, row: int) -> list[str]:
         """Parameters whose 95 % interval of estimator ``row`` (0 default, 1 paper) misses truth."""
@@ -95,8 +111,8 @@ class EstimatorComparison:
         out = []
         if self.disagree:
             out.append(f"warning: the paper's estimator ({self.labels[1]}) and the default "
-                       f"({self.labels[0]}) disagree by more than {FLAG_SIGMA:g} sigma on "
-                       + ", ".join(self.disagree))
+                       f"({self.labels[0]}) disagree on " + ", ".join(self.disagree)
+                       + f": by more than {FLAG_SIGMA:g} sigma of their difference")
         for row, label in enumerate(self.labels):
             miss = self.misses(row)
             if miss:
@@ -117,7 +133,8 @@ class EstimatorComparison:
                    self.labels[0]: {"estimate": fl(self.estimate[0, j]), "std": fl(self.std[0, j])},
                    self.labels[1]: {"estimate": fl(self.estimate[1, j]), "std": fl(self.std[1, j])},
                    "distance_sigma": fl(self.distance_sigma[j]),
-                   "disagree": bool(abs(self.distance_sigma[j]) > FLAG_SIGMA)}
+                   "difference_sigma": fl(self.difference_sigma[j]),
+                   "disagree": bool(abs(self.difference_sigma[j]) > FLAG_SIGMA)}
             if self.truth is not None:
                 row["truth"] = fl(self.truth[j])
             rows.append(row)
@@ -129,8 +146,8 @@ class EstimatorComparison:
         """A Markdown table: both estimates ± σ, the distance, flags and the truth."""
         has_truth = self.truth is not None
         head = (f"| Parameter | {self.labels[0]} (default) | {self.labels[1]} (paper) "
-                f"| Distance (default σ) |" + (" Truth |" if has_truth else ""))
-        rule = "|---|---:|---:|---:|" + ("---:|" if has_truth else "")
+                f"| Distance (default σ) | Difference (σ_Δ) |" + (" Truth |" if has_truth else ""))
+        rule = "|---|---:|---:|---:|---:|" + ("---:|" if has_truth else "")
         lines = [head, rule]
         miss = [set(self.misses(0)), set(self.misses(1))]
         for j, n in enumerate(self.names):
@@ -138,14 +155,15 @@ class EstimatorComparison:
             for row in (0, 1):
                 mark = " ✗" if n in miss[row] else ""
                 cells.append(f"{self.estimate[row, j]:.4g} ± {self.std[row, j]:.2g}{mark}")
-            d = self.distance_sigma[j]
-            flag = " **⚠**" if abs(d) > FLAG_SIGMA else ""
-            line = f"| {n} | {cells[0]} | {cells[1]} | {d:+.2f}{flag} |"
+            d, z = self.distance_sigma[j], self.difference_sigma[j]
+            flag = " **⚠**" if abs(z) > FLAG_SIGMA else ""
+            line = f"| {n} | {cells[0]} | {cells[1]} | {d:+.2f} | {z:+.2f}{flag} |"
             if has_truth:
                 line += f" {self.truth[j]:.4g} |"
             lines.append(line)
-        notes = [f"Distance: (paper − default) / σ_default; **⚠** marks more than "
-                 f"{FLAG_SIGMA:g} σ."]
+        notes = [f"Distance: (paper − default) / σ_default. Difference: the same over σ_Δ, "
+                 f"its σ if both were right, √(σ_paper² − σ_default²) and at least σ_default "
+                 f"(Hausman 1978); **⚠** marks more than {FLAG_SIGMA:g} σ_Δ."]
         if has_truth:
             notes.append("✗ marks a 95 % interval (±1.96 σ) that misses the truth.")
         return "\n".join(lines) + "\n\n" + " ".join(notes)

@@ -25,6 +25,22 @@ def test_distance_flags_and_truth_misses():
     assert len(c.warnings()) == 3
 
 
+def test_a_wide_paper_interval_is_no_disagreement():
+    """The L-pipe deck (tests by hand, 2026-12-24): both right, the paper's sigma 21x wider.
+
+    E: constrained 0.97010 +- 0.00031, Gauss-Newton 0.97614 +- 0.00657, truth 0.97.
+    19 default sigma apart, but 0.92 sigma of their difference, sqrt(sd_p^2 - sd_d^2):
+    not flagged.  A biased paper's estimate with a tight sigma still is.
+    """
+    c = compare_estimators(["E", "K"], ("constrained", [0.97010, 1.0], [0.00031, 0.01]),
+                           ("gauss-newton", [0.97614, 1.1], [0.00657, 0.012]), {"E": 0.97})
+    np.testing.assert_allclose(c.distance_sigma[0], (0.97614 - 0.97010) / 0.00031)
+    np.testing.assert_allclose(c.difference_sigma,
+                               [0.00604 / np.sqrt(0.00657**2 - 0.00031**2), 0.1 / 0.01])
+    assert c.disagree == ["K"] and c.misses(0) == [] and c.misses(1) == []
+    assert "| +0.92 |" in c.markdown()
+
+
 def test_no_truth_no_misses():
     c = compare_estimators(["a"], ("x", [1.0], [0.1]), ("y", [1.1], [0.1]))
     assert c.truth is None and c.misses(0) == [] and c.disagree == []

@@ -32,7 +32,11 @@ def test_default_update_reports_both_estimators_and_the_fit(tmp_path, capsys):
         d = (r["gauss-newton"]["estimate"] - r["constrained"]["estimate"]) / \
             r["constrained"]["std"]
         np.testing.assert_allclose(r["distance_sigma"], d, rtol=1e-12)
-        assert r["disagree"] == (abs(d) > 2.0)
+        # flagged on the difference's own sigma: sqrt(sd_p^2 - sd_d^2), at least sd_d
+        sd, sp = r["constrained"]["std"], r["gauss-newton"]["std"]
+        z = d * sd / np.sqrt(max(sp**2 - sd**2, sd**2))
+        np.testing.assert_allclose(r["difference_sigma"], z, rtol=1e-12)
+        assert r["disagree"] == (abs(z) > 2.0)
         assert r["truth"] in (0.6, 1.4)
     # every disagreement and every missed truth is one stderr line
     for name in comp["disagree"]:
