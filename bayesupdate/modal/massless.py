@@ -225,7 +225,7 @@ def dense_mass_coordinates(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         The coordinates' masses, exactly 0 for the massless ones.
     """
     n = M.shape[0]
-    d = np.diagonal(M).copy()
+    d = np.diagonal(M)
     has = np.flatnonzero(d > 0.0)
     if has.size == 0:
         return np.eye(n), np.zeros(n)

@@ -94,24 +94,25 @@ class ModalDensity(Density):
         rigid-body modes not cleanly apart from the flexible ones.
         """
         k = self.n_rigid + self.n_model_modes
-        if self.n_massless == 0:
-            lam, vecs = sla.eigh(K, M, subset_by_index=[0, k - 1], check_finite=False)
-        else:
-            B, mu = dense_mass_coordinates(M)
-            z = mu == 0.0
-            if int(np.count_nonzero(z)) != self.n_massless:
-                return None
-            Ba, Bz = B[:, ~z], B[:, z]
-            KBz = K @ Bz
-            try:
-                factor = sla.cho_factor(Bz.T @ KBz, check_finite=False)
-            except np.linalg.LinAlgError:
-                return None
-            X = sla.cho_solve(factor, KBz.T @ Ba, check_finite=False)
-            Kc = Ba.T @ (K @ Ba) - (KBz.T @ Ba).T @ X
-            lam, va = sla.eigh(0.5 * (Kc + Kc.T), np.diag(mu[~z]),
-                               subset_by_index=[0, k - 1], check_finite=False)
-            vecs = Ba @ va - Bz @ (X @ va)
+        try:
+            if self.n_massless == 0:
+                lam, vecs = sla.eigh(K, M, subset_by_index=[0, k - 1], check_finite=False)
+            else:
+                B, mu = dense_mass_coordinates(M)
+                z = mu == 0.0
+                if int(np.count_nonzero(z)) != self.n_massless:
+                    return None
+                Ba, Bz = B[:, ~z], B[:, z]
+                KBz = K @ Bz
+                Kza = KBz.T @ Ba
+                X = sla.cho_solve(sla.cho_factor(Bz.T @ KBz, check_finite=False), Kza,
+                                  check_finite=False)
+                Kc = Ba.T @ (K @ Ba) - Kza.T @ X
+                lam, va = sla.eigh(0.5 * (Kc + Kc.T), np.diag(mu[~z]),
+                                   subset_by_index=[0, k - 1], check_finite=False)
+                vecs = Ba @ va - Bz @ (X @ va)
+        except np.linalg.LinAlgError:  # K_zz or M not positive definite at this p
+            return None
         r = self.n_rigid
         # strain energy |φᵀKφ| / (|φ|ᵀ|K||φ|) of the rigid modes and of the first flexible
         phi = vecs[:, :r + 1]
