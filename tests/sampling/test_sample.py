@@ -328,7 +328,10 @@ def test_run_killed_at_random_times_resumes_without_loss(tmp_path, rng):
     final = sample(lp, backend_path=path, resume=True, **kw)
     assert written is not None and len(written) > 0
     assert final.n_steps == steps
-    np.testing.assert_array_equal(final.chain[:len(written)], written)
+    # the file holds the sampler's coordinates (log p for these positive parameters),
+    # final.chain is in p: the written steps are compared where they are stored
+    resumed = emcee.backends.HDFBackend(str(path), read_only=True).get_chain()
+    np.testing.assert_array_equal(resumed[:len(written)], written)
     np.testing.assert_array_equal(final.chain, sample(lp, **kw).chain)
 
 
