@@ -187,8 +187,15 @@ def replicate(pm, dofs, n_modes: int, seed: int, truth_from: str = "prior"):
 
 
 def run_structure(structure: Structure, replicates: dict[str, int], seed0: int = 0,
-                  max_iter: int = 60, truth_from: str = "prior") -> dict:
-    """Every estimator on the replicates of one structure; z-scores, coverage, times."""
+                  max_iter: int = 200, truth_from: str = "prior") -> dict:
+    """Every estimator on the replicates of one structure; z-scores, coverage, times.
+
+    ``max_iter`` is :func:`~bayesupdate.estimate.update.update`'s own default: the
+    study measures what a user gets.  At 60, 3 of 30 space-truss replicates
+    stopped unconverged, their J still falling by 0.02–0.1 per iteration (the
+    damping held at 1e-4 for 50 iterations); with 200 every one converges (replicate
+    3 at 72 iterations).
+    """
     pm, dofs = structure.build()
     n_max = max(replicates.values())
     cases = [replicate(pm, dofs, structure.n_modes, seed0 + k, truth_from)
