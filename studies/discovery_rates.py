@@ -536,6 +536,13 @@ def _right(hidden: dict, cand) -> tuple[bool, bool]:
     return tuple(sorted(cand.nodes)) == tuple(hidden["grids"]), True
 
 
+def _ratio(a: float, b: float) -> float:
+    """a / b: ∞ for b = 0, NaN when either is NaN."""
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    return a / b if b > 0 else math.inf
+
+
 def gap_shrink(res, test: TestModes) -> dict:
     """How far the effects found close the gap, on the modes paired before and after.
 
@@ -564,24 +571,24 @@ def gap_shrink(res, test: TestModes) -> dict:
     vs_true = [np.asarray(gap_summary(s.model, s.estimate, truth).diff_pct, dtype=float)
                for s in (res.states[0], res.states[-1])]
     both = np.all(np.isfinite(np.vstack(vs_test + vs_true)), axis=0)
-    if not both.any():
-        raise RuntimeError("no test mode is paired at both steps; the shrink is undefined")
-    before, after = (float(np.max(np.abs(d[both]))) for d in vs_test)
-    m_before, m_after = (float(np.max(np.abs(d[both]))) for d in vs_true)
+
+    def largest(x: np.ndarray) -> float:  # NaN when no mode is paired at both steps
+        return float(np.max(np.abs(x[both]))) if both.any() else math.nan
+
+    before, after = (largest(d) for d in vs_test)
+    m_before, m_after = (largest(d) for d in vs_true)
     f_test = test.frequencies_hz
-    floor = float(100 * np.max(np.abs(f_test - f_true)[both] / f_test[both]))
+    floor = 100 * largest((f_test - f_true) / f_test)
     each = [res.gaps[0].max_freq_err_pct, res.gaps[-1].max_freq_err_pct]
     return {"modes_compared": [int(i) + 1 for i in np.flatnonzero(both)],
             "resolved_unmatched": [int(i) + 1 for i in
                                    np.flatnonzero(~np.isfinite(vs_test[0])
                                                   & np.isfinite(vs_test[1]))],
             "max_err_before": before, "max_err_after": after,
-            "ratio": before / after if after > 0 else math.inf,
-            "ratio_each_paired": each[0] / each[1] if each[1] > 0 else math.inf,
-            "noise_floor_pct": floor,
-            "ratio_bound": before / floor if floor > 0 else math.inf,
+            "ratio": _ratio(before, after), "ratio_each_paired": _ratio(*each),
+            "noise_floor_pct": floor, "ratio_bound": _ratio(before, floor),
             "model_err_before": m_before, "model_err_after": m_after,
-            "model_ratio": m_before / m_after if m_after > 0 else math.inf,
+            "model_ratio": _ratio(m_before, m_after),
             "diff_test_pct": [d.tolist() for d in vs_test],
             "diff_true_pct": [d.tolist() for d in vs_true]}
 
