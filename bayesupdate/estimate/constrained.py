@@ -105,8 +105,9 @@ from .results import (
     UpdateResult,
     fix_parameters,
     goodness_of_fit,
+    laplace_precision,
     modal_data_result,
-    prior_precision,
+    prior_in_t,
 )
 
 __all__ = ["ConstrainedError", "LatentFit", "latent_modes",
@@ -458,8 +459,9 @@ def modal_fit_test(model: ParametricModel, test: TestModes, p: np.ndarray
         fit = latent_modes(model, test, p)
     except (ConstrainedError, RuntimeError):
         return None
-    prec, _ = prior_precision(model)
-    return goodness_of_fit(fit.misfit, test.n_modes * test.n_meas, fit.jac, prec)
+    prior = model.prior
+    return goodness_of_fit(fit.misfit, test.n_modes * test.n_meas,
+                           fit.jac * prior.dp_dt(fit.p), prior.precision)
 
 
 def update_constrained(
@@ -507,10 +509,10 @@ def update_constrained(
     if fixed:
         model = fix_parameters(model, fixed, start)
     problem = _LatentProblem(model, test)
-    prec, _ = prior_precision(model)
-    p0 = model.initial
+    prec, t0, log = prior_in_t(model)
+    prior = model.prior
     positive = np.array([q.positive for q in model.parameters])
-    p = p0.copy() if start is None else model.check_p(start).copy()
+    p = model.initial if start is None else model.check_p(start).copy()
     fit = problem.start_fit(p)
     def jacobian(f: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
         try:
@@ -520,25 +522,26 @@ def update_constrained(
                 "a latent mode's eigenvalue became repeated during the update (its bordered "
                 "matrix is singular); drop one of the repeated test modes") from None
 
-    opt = levenberg_marquardt(fit, problem.fit, jacobian, precision=prec, p0=p0,
+    opt = levenberg_marquardt(fit, problem.fit, jacobian, precision=prec, p0=t0,
                               positive=positive, max_iter=max_iter, tol=tol, callback=callback,
-                              sigma_tol=sigma_tol, acceleration=True)
+                              sigma_tol=sigma_tol, acceleration=True, log=log)
     fit = problem.polished(opt.fit)
     fit.jac = None
     jacobian(fit, FINAL_RTOL)  # the covariance from tight derivative solves
-    H = fit.jac.T @ fit.jac + np.diag(prec)
+    H = laplace_precision(prior, fit)
     if opt.converged:
         # The iteration's loose derivative solves (DERIVATIVE_RTOL) leave the gradient, and so
         # the estimate, about 1e-6 sigma off; one Gauss-Newton step from the tight ones
         # polishes it (J itself cannot tell such steps apart: they change it by rounding).
-        dp = -np.linalg.solve(H, fit.jac.T @ fit.residual + prec * (fit.p - p0))
-        if float(dp @ (H @ dp)) < POLISH_SIGMA**2:
-            better = problem.fit(fit.p + dp, fit)
+        jt = fit.jac * prior.dp_dt(fit.p)
+        dt = -np.linalg.solve(H, jt.T @ fit.residual + prec * (prior.to_t(fit.p) - t0))
+        if float(dt @ (H @ dt)) < POLISH_SIGMA**2:
+            better = problem.fit(prior.to_p(prior.to_t(fit.p) + dt), fit)
             if better is not None:
                 better = problem.polished(better)
                 jacobian(better, FINAL_RTOL)
                 fit = better
-                H = fit.jac.T @ fit.jac + np.diag(prec)
+                H = laplace_precision(prior, fit)
     diagnostics = ModalDiagnostics(
         fit=fit if keep_evaluation else None, mac=fit.mac.copy(),
         model_frequencies_hz=fit.frequencies_hz, start=problem.start,
@@ -546,5 +549,7 @@ def update_constrained(
         weights=problem.weights)
     return modal_data_result(
         model, test, opt, fit, method="constrained", covariance=inverse_or_nan(H),
-        note="Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1",
+        note="Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1"
+             + (" in ln p for the lognormal parameters, mapped to p by the delta method"
+                if log is not None else ""),
         diagnostics=diagnostics)

@@ -82,8 +82,9 @@ from .results import (
     ModalDiagnostics,
     UpdateResult,
     fix_parameters,
+    laplace_precision,
     modal_data_result,
-    prior_precision,
+    prior_in_t,
 )
 
 __all__ = [
@@ -524,7 +525,7 @@ def update_eigensensitivity(
     if fixed:
         model = fix_parameters(model, fixed, start)
     problem = _ModalProblem(model, test, n_extra_modes)
-    prec, _ = prior_precision(model)
+    prec, t0, log = prior_in_t(model)
     p0 = model.initial
     positive = np.array([q.positive for q in model.parameters])
 
@@ -549,9 +550,9 @@ def update_eigensensitivity(
                         for i in range(new.pairing.size) if new.pairing[i] != old.pairing[i])
         return _pairing_note(old.pairing, new.pairing, new.mac, labels)
 
-    opt = levenberg_marquardt(fit, trial_fit, problem.jacobian, precision=prec, p0=p0,
+    opt = levenberg_marquardt(fit, trial_fit, problem.jacobian, precision=prec, p0=t0,
                               positive=positive, max_iter=max_iter, tol=tol, callback=callback,
-                              on_accept=on_accept)
+                              on_accept=on_accept, log=log)
     fit = opt.fit
     diagnostics = ModalDiagnostics(
         fit=fit if keep_evaluation else None,
@@ -566,6 +567,6 @@ def update_eigensensitivity(
     )
     return modal_data_result(
         model, test, opt, fit, method="eigensensitivity",
-        covariance=inverse_or_nan(fit.jac.T @ fit.jac + np.diag(prec)),
+        covariance=inverse_or_nan(laplace_precision(model.prior, fit)),
         note="Gauss-Newton (Laplace) covariance (J^T W J + Q_p^-1)^-1 in both fields",
         diagnostics=diagnostics)

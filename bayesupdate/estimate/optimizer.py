@@ -140,6 +140,8 @@ def levenberg_marquardt(
     curvature: Callable[[Any], Curvature] | None = None,
     damped: bool = True,
     after_step: Callable[[float, Any], tuple[Any, str] | None] | None = None,
+    log: np.ndarray | None = None,
+    unit_step: np.ndarray | None = None,
 ) -> OptimizerResult:
     """Minimize J(p) = ‖r(p)‖² + (p − p₀)ᵀ diag(precision) (p − p₀) by damped Gauss–Newton.
 
@@ -190,6 +192,15 @@ def levenberg_marquardt(
         Called after each recorded step with its relative size; a returned fit
         replaces the current one (its J is taken, the note added to the
         record), e.g. the residual estimator freezing its Q_i.
+    log : ndarray of bool, shape (n_p,), optional
+        Parameters with a lognormal prior (:mod:`bayesupdate.fem.prior`): the
+        loop runs in t = ln p for them, with ``precision`` and ``p0`` given in t
+        (Q_t⁻¹ and ln p₀) and the Jacobian ∂r/∂t = p ∂r/∂p; their relative step
+        is |Δ ln p|.  The fits the problem sees, the records and the result stay
+        in p.  Needs the Gauss–Newton curvature (no ``curvature``).
+    unit_step : ndarray of bool, shape (n_p,), optional
+        Parameters whose step counts as absolute, not relative (logarithms; set
+        by ``log``).
 
     Returns
     -------
@@ -209,7 +220,14 @@ def levenberg_marquardt(
     """
     from .results import IterationRecord
 
+    if log is not None and np.any(log):
+        return _in_log_space(fit, trial_fit, jacobian, log=np.asarray(log, dtype=bool),
+                             precision=precision, p0=p0, positive=positive, max_iter=max_iter,
+                             tol=tol, callback=callback, on_accept=on_accept,
+                             sigma_tol=sigma_tol, acceleration=acceleration,
+                             curvature=curvature, damped=damped, after_step=after_step)
     scale = np.maximum(np.abs(p0), 1e-12)
+    unit = unit_step
 
     def objective(f) -> float:
         dp = f.p - p0
@@ -266,7 +284,9 @@ def levenberg_marquardt(
                               "not small (the objective may be non-smooth here)")
                 break
             mu = max(mu_used / 10.0, 1e-12)
-        step = float(np.max(np.abs(dp) / np.maximum(np.abs(p), scale)))
+        denom = np.maximum(np.abs(p), scale) if unit is None else np.where(
+            unit, 1.0, np.maximum(np.abs(p), scale))
+        step = float(np.max(np.abs(dp) / denom))
         if on_accept is not None:
             note = _join(note, on_accept(it, fit, trial))
         p, fit, J = p + dp, trial, J_trial
@@ -298,6 +318,65 @@ def levenberg_marquardt(
                                        f"< {sigma_tol:.0e}")
             break
     return OptimizerResult(fit, p, J, converged, reason, it, history)
+
+
+class _InT:
+    """A fit seen in t (ln p where lognormal): ``p`` and ``jac`` transformed, the rest as is."""
+
+    def __init__(self, raw: Any, log: np.ndarray):
+        self.raw = raw
+        self._log = log
+
+    @property
+    def p(self) -> np.ndarray:
+        p = self.raw.p
+        return np.where(self._log, np.log(np.where(self._log, p, 1.0)), p)
+
+    @property
+    def jac(self) -> np.ndarray:
+        return self.raw.jac * np.where(self._log, self.raw.p, 1.0)
+
+    def __getattr__(self, name: str):
+        if name in ("raw", "_log"):
+            raise AttributeError(name)
+        return getattr(self.raw, name)
+
+
+def _in_log_space(fit, trial_fit, jacobian, *, log, precision, p0, positive, curvature,
+                  callback, on_accept, after_step, **loop) -> OptimizerResult:
+    """:func:`levenberg_marquardt` in t = ln p for the ``log`` parameters (its ``log`` option)."""
+    if curvature is not None:
+        raise ValueError("a lognormal prior needs the Gauss-Newton curvature; this estimator "
+                         "passes its own (use a modal-data estimator: constrained or "
+                         "eigensensitivity)")
+
+    def to_p(t: np.ndarray) -> np.ndarray:
+        return np.where(log, np.exp(np.where(log, t, 0.0)), t)
+
+    def wrap(f):
+        return None if f is None else _InT(f, log)
+
+    def record_in_p(rec):
+        return type(rec)(rec.iteration, to_p(rec.p), rec.objective, rec.step, rec.beta,
+                         rec.damping, rec.note)
+
+    def jacobian_t(view):
+        out = jacobian(view.raw)
+        return None if out is None else wrap(out)
+
+    def after_t(step, view):
+        out = after_step(step, view.raw)
+        return None if out is None else (wrap(out[0]), out[1])
+
+    res = levenberg_marquardt(
+        wrap(fit), lambda t, base: wrap(trial_fit(to_p(t), base.raw)), jacobian_t,
+        precision=precision, p0=p0, positive=np.asarray(positive) & ~log,
+        callback=None if callback is None else (lambda rec: callback(record_in_p(rec))),
+        on_accept=None if on_accept is None else (
+            lambda it, old, new: on_accept(it, old.raw, new.raw)),
+        after_step=None if after_step is None else after_t, unit_step=log, **loop)
+    return OptimizerResult(res.fit.raw, to_p(res.p), res.objective, res.converged, res.reason,
+                           res.iterations, [record_in_p(r) for r in res.history])
 
 
 def _join(note: str, extra: str) -> str:

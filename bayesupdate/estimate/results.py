@@ -15,6 +15,7 @@ import numpy as np
 from scipy import stats
 
 from ..fem.parametric import ParametricModel
+from ..fem.prior import Prior
 from ..kernel.residual import KernelEvaluation
 from ..testdata.modes import TestModes
 
@@ -22,7 +23,8 @@ if TYPE_CHECKING:
     from .optimizer import OptimizerResult
 
 __all__ = ["GoodnessOfFit", "IterationRecord", "ModalDiagnostics", "UpdateResult",
-           "fix_parameters", "goodness_of_fit", "modal_data_result", "prior_precision"]
+           "check_conflict", "fix_parameters", "goodness_of_fit", "laplace_precision",
+           "modal_data_result", "prior_in_t", "prior_precision"]
 
 
 @dataclass(frozen=True)
@@ -167,6 +169,18 @@ class UpdateResult:
     diagnostics : ModalDiagnostics or None
         Pairing, fit and counts of a modal-data estimate (None for the residual
         estimators).
+    prior : Prior or None
+        The prior the estimate was made under (its kinds and spaces).
+    covariance_t : ndarray, shape (n_p, n_p), or None
+        The Laplace covariance in t (ln p where the prior is lognormal; equal to
+        ``covariance`` where it is normal); ``covariance`` is its delta-method map.
+    data_information : ndarray, shape (n_p, n_p), or None
+        H_d = J_tᵀJ_t, the data part of the Laplace precision in t (the prior-data
+        conflict check, :mod:`bayesupdate.estimate.conflict`).
+    prior_conflict : PriorConflict or None
+        The prior-data conflict check at the estimate.
+    basins : list of dict or None
+        Every distinct optimum the global search found (:mod:`bayesupdate.estimate.search`).
     """
 
     names: list[str]
@@ -191,6 +205,11 @@ class UpdateResult:
     correlation: list | None = None
     goodness_of_fit: GoodnessOfFit | None = None
     diagnostics: ModalDiagnostics | None = None
+    prior: Prior | None = None
+    covariance_t: np.ndarray | None = None
+    data_information: np.ndarray | None = None
+    prior_conflict: object | None = None
+    basins: list | None = None
 
     @property
     def std(self) -> np.ndarray:
@@ -212,6 +231,20 @@ class UpdateResult:
         """Posterior coefficient of variation 100 σ/p, % (Table 5, 'Updated')."""
         return 100.0 * self.std / np.abs(self.estimate)
 
+    def interval(self, z: float = 1.959963984540054) -> tuple[np.ndarray, np.ndarray]:
+        """The central Laplace interval of each parameter (95 % by default), in p.
+
+        Gaussian in t (ln p where the prior is lognormal) and mapped back exactly, so
+        asymmetric in p there; p̂ ± z σ elsewhere.
+
+        Returns
+        -------
+        low, high : ndarray, shape (n_p,)
+        """
+        if self.prior is None or self.covariance_t is None or not self.prior.any_log:
+            return self.estimate - z * self.std, self.estimate + z * self.std
+        return self.prior.interval(self.estimate, np.sqrt(np.diag(self.covariance_t)), z)
+
     def as_dict(self) -> dict:
         """JSON-ready summary (the ``result.json`` fields)."""
 
@@ -219,6 +252,7 @@ class UpdateResult:
             x = float(x)
             return x if np.isfinite(x) else None
 
+        low, high = self.interval()
         return {
             "converged": bool(self.converged),
             "reason": self.reason,
@@ -236,6 +270,9 @@ class UpdateResult:
                     "std_gauss_newton": fl(self.std_gn[j]),
                     "cov_pct_initial": fl(self.cov_pct_initial[j]),
                     "cov_pct_updated": fl(self.cov_pct_updated[j]),
+                    "prior": self.prior.kinds[j] if self.prior is not None else "normal",
+                    "gaussian_in": self.prior.space(j) if self.prior is not None else "p",
+                    "interval_95": [fl(v) for v in (low[j], high[j])],
                 }
                 for j, n in enumerate(self.names)
             ],
@@ -245,6 +282,10 @@ class UpdateResult:
             "covariance_note": self.covariance_note,
             **({"goodness_of_fit": self.goodness_of_fit.as_dict()}
                if self.goodness_of_fit is not None else {}),
+            **({"prior_conflict": self.prior_conflict.rows(),
+                "prior_check": self.prior_conflict.as_dict()}
+               if self.prior_conflict is not None else {}),
+            **({"basins": self.basins} if self.basins is not None else {}),
             "residual_norms": [fl(v) for v in self.residual_norms],
             **({"correlation_initial": _rows(self.correlation_initial)}
                if self.correlation_initial is not None else {}),
@@ -324,27 +365,53 @@ def modal_data_result(model: ParametricModel, test: TestModes, opt: OptimizerRes
     -------
     UpdateResult
     """
-    prec, prior_std = prior_precision(model)
+    prior = model.prior
+    _, prior_std = prior_precision(model)
     if test.perfect:
         note += "; perfect data: the weights are relative, not variances, so it is not calibrated"
     if not np.all(np.isfinite(covariance)):
         note += "; the curvature is not positive definite at the estimate"
     p0 = model.initial
-    dp = fit.p - p0
+    jac_t = fit.jac * prior.dp_dt(fit.p)
     return UpdateResult(
         names=model.names, initial=p0, estimate=fit.p.copy(), prior_std=prior_std,
-        covariance=covariance, covariance_gn=covariance.copy(), converged=opt.converged,
+        covariance=prior.covariance_in_p(fit.p, covariance),
+        covariance_gn=prior.covariance_in_p(fit.p, covariance), converged=opt.converged,
         reason=opt.reason, iterations=opt.iterations, method=method, weighting="n/a",
-        beta=None, history=opt.history, objective=fit.misfit + float(dp @ (prec * dp)),
+        beta=None, history=opt.history, objective=fit.misfit + prior.penalty(fit.p),
         misfit=fit.misfit, residual_norms=fit.residual_norms, evaluation=None,
         covariance_note=note, diagnostics=diagnostics,
         goodness_of_fit=None if test.perfect else goodness_of_fit(
-            fit.misfit, test.n_modes * test.n_meas, fit.jac, prec),
+            fit.misfit, test.n_modes * test.n_meas, jac_t, prior.precision),
+        prior=prior, covariance_t=covariance.copy(),
+        data_information=jac_t.T @ jac_t,
+        prior_conflict=None if test.perfect else check_conflict(prior, fit.p, jac_t.T @ jac_t),
     )
 
 
+def check_conflict(prior: Prior, p: np.ndarray, data_information: np.ndarray):
+    """The prior-data conflict check at ``p`` (:func:`.conflict.prior_conflict`) in t."""
+    from .conflict import prior_conflict
+
+    return prior_conflict(prior.names, [prior.space(j) for j in range(len(prior.names))],
+                          prior.to_t(p), prior.center, prior.precision, data_information)
+
+
+def laplace_precision(prior, fit) -> np.ndarray:
+    """The Gauss–Newton (Laplace) posterior precision in t, J_tᵀJ_t + Q_t⁻¹, shape (n_p, n_p).
+
+    J_t = ∂r/∂t = ``fit.jac`` · ∂p/∂t (p where lognormal: :mod:`bayesupdate.fem.prior`).
+    """
+    jt = fit.jac * prior.dp_dt(fit.p)
+    return jt.T @ jt + np.diag(prior.precision)
+
+
 def prior_precision(model: ParametricModel) -> tuple[np.ndarray, np.ndarray]:
-    """Diagonal prior precision Q_p⁻¹ and prior std from the parameters' prior COVs.
+    """Diagonal prior precision Q_p⁻¹ and prior std in p, from the model's :class:`Prior`.
+
+    A lognormal parameter gets its delta-method normal at the median (σ = COV·p₀);
+    the estimators that work in ln p read ``model.prior`` itself
+    (:func:`prior_in_t`).
 
     Returns
     -------
@@ -352,15 +419,33 @@ def prior_precision(model: ParametricModel) -> tuple[np.ndarray, np.ndarray]:
         1/σ_j² (0 where a parameter has no prior).
     std : ndarray, shape (n_p,)
         σ_j = COV_j |p₀_j| (``inf`` where there is no prior).
+
+    Raises
+    ------
+    ModelError
+        For a prior that cannot be set up (one line, naming the parameter).
     """
-    std = np.array([q.prior_std if q.prior_std is not None else np.inf
-                    for q in model.parameters], dtype=float)
-    if np.any(std <= 0):
-        bad = [q.name for q, s in zip(model.parameters, std) if s <= 0]
-        raise ValueError(f"prior COV must be positive (parameters {bad}); omit it for no prior")
+    std = model.prior.std_p
     with np.errstate(divide="ignore"):
         precision = np.where(np.isfinite(std), 1.0 / std**2, 0.0)
     return precision, std
+
+
+def prior_in_t(model: ParametricModel) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The prior in the space each parameter's Gaussian is in (ln p where lognormal).
+
+    Returns
+    -------
+    precision : ndarray, shape (n_p,)
+        Q_t⁻¹.
+    center : ndarray, shape (n_p,)
+        t₀.
+    log : ndarray of bool, shape (n_p,), or None
+        The lognormal parameters (``None`` when there are none: the optimizer then
+        works in p exactly as before).
+    """
+    prior = model.prior
+    return prior.precision, prior.center, (prior.log if prior.any_log else None)
 
 
 def fix_parameters(model: ParametricModel, fixed, start=None) -> ParametricModel:

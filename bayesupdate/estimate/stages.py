@@ -17,9 +17,10 @@ TOP_KEYS = ("model", "example", "matrices", "test", "modes", "sigma_omega", "exp
 SOLVER_KEYS = ("method", "beta", "weighting", "max_iter", "tol")
 STAGE_KEYS = ("name", "parameters", "modes", "reduction", "n_modes", "extra_dofs") + SOLVER_KEYS
 EXAMPLE_PARAMETER_KEYS = ("name", "parameter", "property", "group", "elements", "initial",
-                          "prior_cov", "description")
-MATRIX_PARAMETER_KEYS = ("name", "parameter", "initial", "prior_cov", "description")
-BDF_PARAMETER_KEYS = ("name", "card", "id", "field", "initial", "prior_cov", "description")
+                          "prior_cov", "prior", "description")
+MATRIX_PARAMETER_KEYS = ("name", "parameter", "initial", "prior_cov", "prior", "description")
+BDF_PARAMETER_KEYS = ("name", "card", "id", "field", "initial", "prior_cov", "prior",
+                      "description")
 UFF_KEYS = ("sign_map", "direction_map")
 REDUCTIONS = ("none", "guyan", "craig-bampton")
 #: Per-mode entries of ``TestModes.meta`` (UFF reader, synthetic data) subset with the modes.

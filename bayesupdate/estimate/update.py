@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation, ResidualProblem
 from ..testdata.modes import TestModes
@@ -50,6 +51,7 @@ from .results import (
     GoodnessOfFit,
     IterationRecord,
     UpdateResult,
+    check_conflict,
     fix_parameters,
     goodness_of_fit,
     prior_precision,
@@ -178,6 +180,11 @@ def update(
                              "removes some: pass a problem built on fix_parameters(model, "
                              "fixed), or no problem")
         model = fix_parameters(model, fixed, start)
+    if model.prior.any_log:
+        bad = [n for n, k in zip(model.names, model.prior.kinds) if k == "lognormal"]
+        raise ModelError(f"method {method!r} works in p with a normal prior; the lognormal "
+                         f"prior on {', '.join(bad)} needs a modal-data estimator "
+                         "(constrained, the default, or eigensensitivity)")
     if problem is None:
         problem = ResidualProblem(model, test, weighting=opts.weighting, backend=opts.backend)
     prec, prior_std = prior_precision(model)
@@ -263,6 +270,10 @@ def update(
         objective=J, misfit=ev.misfit,
         residual_norms=np.array([np.linalg.norm(m.r) for m in ev.modes]),
         evaluation=ev if keep_evaluation else None, covariance_note=note,
+        prior=model.prior, covariance_t=cov,
+        data_information=ev.hessian("gauss-newton"),
+        prior_conflict=None if test.perfect else check_conflict(
+            model.prior, p, ev.hessian("gauss-newton")),
     )
 
 

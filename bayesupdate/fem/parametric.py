@@ -24,6 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .dofs import DofMap, ModelError
+from .prior import PRIOR_KINDS, Prior
 
 __all__ = ["Parameter", "ParametricModel"]
 
@@ -45,6 +46,9 @@ class Parameter:
         Words for reports (what the parameter scales, where).
     positive : bool
         Whether the parameter must stay positive (physical multipliers).
+    prior : {"normal", "lognormal"}
+        The prior's kind (:mod:`bayesupdate.fem.prior`): ``normal`` (the paper's,
+        mean ``initial``) or ``lognormal`` (median ``initial``, Gaussian in ln p).
     """
 
     name: str
@@ -52,6 +56,12 @@ class Parameter:
     prior_cov: float | None = None
     description: str = ""
     positive: bool = True
+    prior: str = "normal"
+
+    def __post_init__(self) -> None:
+        if self.prior not in PRIOR_KINDS:
+            raise ModelError(f"parameter {self.name!r}: unknown prior {self.prior!r}; use one "
+                             f"of {', '.join(PRIOR_KINDS)}")
 
     @property
     def prior_std(self) -> float | None:
@@ -133,6 +143,21 @@ class ParametricModel:
     def initial(self) -> np.ndarray:
         """Initial parameter values, shape ``(n_p,)``."""
         return np.array([q.initial for q in self.parameters], dtype=float)
+
+    @property
+    def prior(self) -> Prior:
+        """The prior on the parameters (kind, space, precision): :class:`~.prior.Prior`.
+
+        Raises
+        ------
+        ModelError
+            For a prior that cannot be set up (a lognormal one on a non-positive
+            initial value, a COV that is not positive).
+        """
+        try:
+            return Prior.from_parameters(self.parameters)
+        except ValueError as exc:
+            raise ModelError(str(exc)) from None
 
     @property
     def is_affine(self) -> bool:

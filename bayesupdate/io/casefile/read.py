@@ -33,6 +33,7 @@ from ...estimate.stages import (
 )
 from ...fem.dofs import DOF_LABELS, ModelError, label_index
 from ...fem.parametric import Parameter, ParametricModel
+from ...fem.prior import PRIOR_KINDS, check_prior
 from ...testdata.modes import TestModes
 
 __all__ = ["load_case_any", "read_case_file"]
@@ -133,6 +134,8 @@ def _entries(doc: dict, allowed: Sequence[str]) -> list[tuple[str, dict, str]] |
             raise BadCase(f"{where} initial = 0; a multiplier must be non-zero")
         if "description" in e and not isinstance(e["description"], str):
             raise BadCase(f"{where} description must be a string")
+        if "prior" in e and e["prior"] not in PRIOR_KINDS:
+            raise BadCase(f"{where} prior = {e['prior']!r}: use one of {', '.join(PRIOR_KINDS)}")
         out.append((name, e, where))
     return out
 
@@ -422,6 +425,20 @@ def _stages(doc: dict, model: ParametricModel, mode_numbers: tuple[int, ...],
 
 
 # --------------------------------------------------------------------- read
+def _prior_kinds(model: ParametricModel, doc: dict) -> ParametricModel:
+    """The model with each ``[[parameter]]``'s ``prior`` kind (default ``normal``), checked."""
+    kinds = {e["name"]: e["prior"] for e in doc.get("parameter", []) if "prior" in e}
+    if not kinds:
+        return model
+    params = [replace(q, prior=kinds.get(q.name, q.prior)) for q in model.parameters]
+    for q in params:
+        try:
+            check_prior(q.name, q.prior, float(q.initial), q.prior_cov)
+        except ValueError as err:
+            raise BadCase(f"[[parameter]] {err}") from None
+    return model.with_parameters(params)
+
+
 def _build(path: Path, doc: dict) -> CaseSpec:
     _check_keys(doc, TOP_KEYS, "top-level")
     base = path.parent
@@ -459,6 +476,7 @@ def _build(path: Path, doc: dict) -> CaseSpec:
             raise BadCase(f"model = {doc['model']!r}: file not found ({file})")
         model, model_source = _bdf_model(file, doc), str(file)
 
+    model = _prior_kinds(model, doc)
     if "test" in doc:
         test_path = _resolve(base, doc["test"], "test")
         test, test_source = _read_test(test_path, model, doc), str(test_path)
