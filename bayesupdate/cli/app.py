@@ -144,12 +144,16 @@ def cmd_update(args) -> int:
         doc["paper_comparison"] = comparison.as_dict()
         sections.append(("The paper's estimator beside the default", comparison.markdown(), []))
         notices += comparison.warnings()
-    from ..estimate.judge import fit_test_lines
+    from ..estimate.judge import fit_test_lines, prior_conflict_lines
 
     fit_lines = fit_test_lines(results)
     if fit_lines:
         sections.append(("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), []))
     notices += [t for t in fit_lines if t.startswith("warning")]
+    conflict_warnings, conflict_table = prior_conflict_lines(results)
+    if conflict_table:
+        sections.append(("Prior-data conflict", conflict_table, []))
+    notices += conflict_warnings
     for line in notices:
         print(line, file=sys.stderr)
     with staged_output(args.out, force=args.force) as tmp:

@@ -25,7 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .conflict import CONFLICT_Z
+
 __all__ = ["FLAG_SIGMA", "Z95", "EstimatorComparison", "compare_estimators", "fit_test_lines",
+           "prior_conflict_lines",
            "judge_case", "staged_values"]
 
 #: Distance, in the default estimator's σ, above which the two estimates disagree.
@@ -268,3 +271,47 @@ def fit_test_lines(results) -> list[str]:
                     "model; its intervals describe the wrong model")
         out.append(text)
     return out
+
+
+def prior_conflict_lines(results) -> tuple[list[str], str]:
+    """The final stage's prior-data conflict check: warning lines and a Markdown table.
+
+    Earlier stages hold parameters at values the data contradict by design, so
+    only the final stage is checked (:mod:`bayesupdate.estimate.conflict`).
+
+    Parameters
+    ----------
+    results : sequence of (Stage, UpdateResult)
+
+    Returns
+    -------
+    warnings : list of str
+        ``warning: prior-data conflict: ...`` (one line), or none.
+    markdown : str
+        z of every parameter, its space and what the data alone say ('' without a check).
+    """
+    if not results:
+        return [], ""
+    check = results[-1][1].prior_conflict
+    if check is None:
+        return [], ""
+    warn = check.warning()
+    rows = ["| parameter | Gaussian in | z | data alone | prior center | verdict |",
+            "|---|---|---|---|---|---|"]
+    bad = set(check.conflicts)
+    for j, name in enumerate(check.names):
+        z = check.z[j]
+        if name in check.uninformed:
+            verdict, ztxt = "not informed by the data", "–"
+        elif not np.isfinite(z):
+            verdict, ztxt = "no prior", "–"
+        else:
+            verdict, ztxt = ("**conflict**" if j in bad else "agrees"), f"{z:+.2f}"
+        back = np.exp if check.spaces[j] == "ln p" else float
+        rows.append(f"| {name} | {check.spaces[j]} | {ztxt} | "
+                    f"{float(back(check.data_estimate[j])):.4g} | "
+                    f"{float(back(check.prior_center[j])):.4g} | {verdict} |")
+    rows.append("")
+    rows.append(f"Overall D² = {check.d2:.1f} on {check.dof} parameters, p = {check.p_value:.3g}; "
+                f"a conflict is |z| > {CONFLICT_Z:g} (Box 1980; Evans & Moshonov 2006).")
+    return ([f"warning: {warn}"] if warn else []), "\n".join(rows)

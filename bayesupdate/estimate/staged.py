@@ -61,6 +61,8 @@ def run_stages(
                                          extra_dofs=stage.extra_dofs, n_modes=stage.n_modes,
                                          at=start)
             extra = {} if callback is None else {"callback": callback}
+            if number < len(spec.stages):  # earlier stages hold parameters the data reject
+                extra["search"] = "off"
             result = update(m, t, start=start, **stage.solver.as_kwargs(), **extra)
         except InputError as err:
             raise CaseFileError(f"{spec.path}: stage {number} ({stage.name}): "

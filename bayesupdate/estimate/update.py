@@ -64,6 +64,8 @@ __all__ = ["METHODS", "RESIDUAL_METHODS", "GoodnessOfFit", "IterationRecord", "U
 RESIDUAL_METHODS = ("basic", "consistent", "gauss-newton")
 #: Every estimator :func:`update` runs; ``constrained`` (DESIGN §4c) is the default.
 METHODS = ("constrained", *RESIDUAL_METHODS, "eigensensitivity")
+#: When the modal-data methods search globally (:mod:`bayesupdate.estimate.search`).
+SEARCH_MODES = ("auto", "always", "off")
 
 
 @dataclass(frozen=True)
@@ -106,6 +108,10 @@ class UpdateOptions(Options):
         Also test the goodness of fit of the modal data at the estimate
         (:func:`bayesupdate.estimate.constrained.modal_fit_test`; residual methods:
         the latent modes are solved once there).  Skipped for perfect data.
+    search : {"auto", "always", "off"}
+        Global search from a Sobol design of starts over the prior
+        (:mod:`bayesupdate.estimate.search`; modal-data methods): ``auto`` when the
+        estimate's χ² test is rejected (p < 0.001), ``always``, or never.
     """
 
     method: str = "constrained"
@@ -119,12 +125,16 @@ class UpdateOptions(Options):
     keep_evaluation: bool = True
     correlate: bool = False
     fit_test: bool = True
+    search: str = "auto"
 
     owner = "update()"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}; use one of {', '.join(METHODS)}")
+        if self.search not in SEARCH_MODES:
+            raise ValueError(f"unknown search {self.search!r}; use one of "
+                             f"{', '.join(SEARCH_MODES)}")
 
 
 def update(
@@ -173,7 +183,7 @@ def update(
     if method in ("constrained", "eigensensitivity"):
         return _modal_update(model, test, method, max_iter=max_iter, tol=tol, fixed=fixed,
                              start=start, keep_evaluation=keep_evaluation,
-                             correlate=correlate, callback=callback)
+                             correlate=correlate, callback=callback, search=opts.search)
     if fixed:
         if problem is not None:
             raise ValueError("problem= is built on all the model's parameters and fixed= "
@@ -294,14 +304,30 @@ def _consistent_curvature(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray,
 
 
 def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_evaluation,
-                  correlate, callback) -> UpdateResult:
+                  correlate, callback, search="auto") -> UpdateResult:
     """The modal-data estimators behind :func:`update` (imported lazily: they are heavier)."""
     if method == "constrained":
+        from .constrained import ConstrainedError as failure
         from .constrained import update_constrained as run
     else:
+        from .eigensens import EigensensitivityError as failure
         from .eigensens import update_eigensensitivity as run
     result = run(model, test, max_iter=max_iter, tol=tol, fixed=fixed, start=start,
                  keep_evaluation=keep_evaluation, callback=callback)
+    from .search import global_search, needs_search
+
+    if search == "always" or (search == "auto" and needs_search(result)):
+        from ..modal.eigen import ModalError
+
+        fitted = fix_parameters(model, fixed, start) if fixed else model
+
+        def again(s, n_iter):
+            return run(fitted, test, max_iter=n_iter or max_iter, tol=tol, start=s,
+                       keep_evaluation=keep_evaluation)
+
+        result = global_search(fitted, result, again,
+                               catch=(failure, ModalError, ModelError, RuntimeError,
+                                      np.linalg.LinAlgError))
     if correlate:
         from ..modal.tables import correlate as correlate_modes
 
