@@ -447,6 +447,17 @@ def _discard_empty_run(out: Path, chain_path: Path, created: bool) -> None:
         out.rmdir()
 
 
+def _densities(kind: str, res) -> dict:
+    """What each side of the comparison is a posterior of (DESIGN §4e, like with like).
+
+    The modal-data estimators (constrained, eigensensitivity) maximize the modal
+    density; the paper's residual estimators the residual density with W and Q_i.
+    """
+    laplace = "modal" if res.method in ("constrained", "eigensensitivity") else "residual"
+    return {"mcmc": kind, "laplace": laplace, "laplace_estimator": res.method,
+            "like_with_like": kind.split("-")[0] == laplace}
+
+
 def _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings,
                     held) -> int:
     from ..io.outputs import staged_output
@@ -480,6 +491,7 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
                    "iterations": int(res.iterations), "method": res.method,
                    "estimate": dict(zip(res.names, [float(v) for v in res.estimate]))},
         "logpost": logpost.describe(),
+        "densities": _densities(args.likelihood, res),
     })
     misses = []
     if spec.truth:
