@@ -105,6 +105,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..sampling.laplace import laplace_approximation
+from ..sampling.moves import laplace_at_mode
 from .options import add_output_options
 
 __all__ = ["add_subcommands", "cmd_sample", "laplace_approximation", "CHAIN", "MANIFEST",
@@ -377,6 +378,19 @@ def cmd_sample(args) -> int:
     except ValueError as err:
         raise InputError(f"{args.case}: {err}") from None
 
+    estimator_laplace = None
+    if not logpost.density.laplace_exact:
+        # like with like (DESIGN §4e): the Laplace reported is of the density sampled, its
+        # mode and Hessian found from the estimator's; the estimator's stands beside it
+        estimator_laplace = {"estimator": res.method, "form": form,
+                             "mean": [float(v) for v in mean],
+                             "std": [float(v) for v in np.sqrt(np.diag(cov))]}
+        mean, cov, info = laplace_at_mode(logpost, mean, cov)
+        form = "sampled-density"
+        _note(args, f"the Laplace approximation compared is the {kind} density's own mode and "
+                    f"Hessian ({info['hessian']}; the mode is {info['shift']:.2f} of the "
+                    f"{res.method} estimate's sd from it), not the {res.method} estimate's")
+    settings["estimator_laplace"] = estimator_laplace
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     if manifest is None:
@@ -406,8 +420,8 @@ def _run_sampler(args, logpost, mean, cov, chain_path, created, out, new_run):
         steps, max_steps = args.steps, args.max_steps
     steps = min(steps, max_steps) if max_steps is not None else steps
     # the update's Laplace approximation is of the residual density with Q_i held at the
-    # estimate; any other density gets the mode and Hessian of its own (refine_start)
-    refine = not logpost.density.laplace_exact
+    # estimate; any other density's own mode and Hessian were found before (cmd_sample)
+    refine = False
     try:
         return sample(logpost, start_mean=mean, start_cov=cov, walkers=args.walkers,
                       steps=steps, max_steps=max_steps, seed=args.seed,
@@ -447,15 +461,19 @@ def _discard_empty_run(out: Path, chain_path: Path, created: bool) -> None:
         out.rmdir()
 
 
-def _densities(kind: str, res) -> dict:
+def _densities(kind: str, res, estimator_laplace: dict | None) -> dict:
     """What each side of the comparison is a posterior of (DESIGN §4e, like with like).
 
-    The modal-data estimators (constrained, eigensensitivity) maximize the modal
-    density; the paper's residual estimators the residual density with W and Q_i.
+    The Laplace approximation compared is the estimator's where it is exactly that
+    of the density sampled (the residual density with Q_i held at the estimate),
+    and otherwise the sampled density's own mode and Hessian, with the estimator's
+    beside it (``estimator_laplace``).
     """
-    laplace = "modal" if res.method in ("constrained", "eigensensitivity") else "residual"
-    return {"mcmc": kind, "laplace": laplace, "laplace_estimator": res.method,
-            "like_with_like": kind.split("-")[0] == laplace}
+    own = estimator_laplace is not None
+    return {"mcmc": kind, "laplace": kind if own else "residual (Q_i held at the estimate)",
+            "laplace_from": "mode and Hessian of the sampled density" if own else
+            f"the {res.method} estimate (Eq. 36)", "like_with_like": True,
+            "estimator_laplace": estimator_laplace}
 
 
 def _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings,
@@ -491,7 +509,7 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
                    "iterations": int(res.iterations), "method": res.method,
                    "estimate": dict(zip(res.names, [float(v) for v in res.estimate]))},
         "logpost": logpost.describe(),
-        "densities": _densities(args.likelihood, res),
+        "densities": _densities(args.likelihood, res, settings.get("estimator_laplace")),
     })
     misses = []
     if spec.truth:
@@ -504,7 +522,8 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
     title = (f"{args.likelihood} likelihood"
              + (f", q = {settings['q']}" if settings["q"] else "")
              + (", log det Q" if settings["logdet_q"] else ""))
-    laplace = "Eq. 36" if form == "eq36" else "Gauss-Newton"
+    laplace = {"eq36": "Eq. 36", "sampled-density": f"{args.likelihood} density's mode"}.get(
+        form, "Gauss-Newton")
     with staged_output(args.out, force=True if args.force else None) as tmp:
         idata.to_netcdf(str(tmp / "posterior.nc"))
         (tmp / "comparison.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
