@@ -18,6 +18,7 @@ results file of a study or benchmark.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -29,7 +30,8 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["staged_output", "check_output_dir", "write_json"]
+__all__ = ["check_output_dir", "disk_error", "ordinary_modes", "staged_output", "umask",
+           "write_json"]
 
 
 def check_output_dir(out: str | os.PathLike, force: bool | None) -> None:
@@ -49,33 +51,94 @@ def check_output_dir(out: str | os.PathLike, force: bool | None) -> None:
                          "replace its files, or choose another --out)")
 
 
+def umask() -> int:
+    """The process's file-creation mask (read without changing it for long)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def ordinary_modes(path: Path) -> None:
+    """Give ``path`` and everything under it ordinary modes: files 0666, folders 0777, less umask.
+
+    Temporary files and folders (``tempfile``) are created 0600 and 0700; results moved
+    out of them must read like any other file the user writes.
+    """
+    mask = umask()
+    if path.is_dir() and not path.is_symlink():
+        os.chmod(path, 0o777 & ~mask)
+        for root, dirs, files in os.walk(path):
+            for d in dirs:
+                os.chmod(os.path.join(root, d), 0o777 & ~mask)
+            for f in files:
+                os.chmod(os.path.join(root, f), 0o666 & ~mask)
+    elif path.exists():
+        os.chmod(path, 0o666 & ~mask)
+
+
+def disk_error(out: Path, exc: OSError) -> InputError:
+    """One line for an output that cannot be written (read-only or full disk, no permission)."""
+    what = exc.strerror or type(exc).__name__
+    where = f" ({exc.filename})" if exc.filename else ""
+    return InputError(f"{out}: cannot write the results: {what}{where}; nothing was changed "
+                      "there")
+
+
+def _move(item: Path, target: Path) -> None:
+    """Move ``item`` to ``target`` (replacing it): a rename, or a copy where none can cross."""
+    if target.is_dir() and not target.is_symlink():
+        shutil.rmtree(target)
+    elif target.exists() or target.is_symlink():
+        target.unlink()
+    try:
+        os.replace(item, target)
+    except OSError as exc:
+        if exc.errno != errno.EXDEV:
+            raise
+        if item.is_dir():
+            shutil.copytree(item, target)
+            shutil.rmtree(item)
+        else:
+            shutil.copy2(item, target)
+            item.unlink()
+
+
 @contextmanager
 def staged_output(out: str | os.PathLike, force: bool | None = None) -> Iterator[Path]:
-    """Stage files for ``out``; move them in on success only (the module docstring's rule)."""
+    """Stage files for ``out``; move them in on success only (the module docstring's rule).
+
+    The staging folder is made on the file system of ``out`` itself: inside it where
+    it is an existing folder (a mount point, a mounted volume), beside it otherwise,
+    so that every move is a rename; a move that still cannot be a rename is a copy.
+    Moved files get ordinary modes (:func:`ordinary_modes`).  A disk that is
+    read-only or full, or a folder without permission, is one line
+    (:class:`~bayesupdate.errors.InputError`), with the staging folder removed.
+    """
     out = Path(out)
     check_output_dir(out, force)
     parent = out.parent if str(out.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+    try:
+        if out.is_dir():
+            base = out
+        else:
+            parent.mkdir(parents=True, exist_ok=True)
+            base = parent
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=base))
+    except OSError as exc:
+        raise disk_error(out, exc) from None
     try:
         yield tmp
-    except BaseException:
+        out.mkdir(parents=True, exist_ok=True)
+        items = sorted(tmp.iterdir())
+        replaced = [item.name for item in items if (out / item.name).exists()]
+        for item in items:
+            ordinary_modes(item)
+        for item in items:
+            _move(item, out / item.name)
+    except OSError as exc:
+        raise disk_error(out, exc) from None
+    finally:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    out.mkdir(parents=True, exist_ok=True)
-    replaced = []
-    for item in tmp.iterdir():
-        target = out / item.name
-        if target.exists():
-            replaced.append(item.name)
-        if target.is_dir() and not item.is_dir():
-            shutil.rmtree(target)
-        if item.is_dir() and target.exists():
-            shutil.rmtree(target)
-        os.replace(item, target)
-        if not item.is_dir():
-            os.chmod(target, 0o644)     # the permissions of every other output file
-    shutil.rmtree(tmp, ignore_errors=True)
     if replaced and force:
         print(f"bayesupdate: replaced {len(replaced)} existing file(s) in {out} "
               f"({', '.join(sorted(replaced)[:5])}{', ...' if len(replaced) > 5 else ''})",
