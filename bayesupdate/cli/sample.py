@@ -391,6 +391,7 @@ def cmd_sample(args) -> int:
                     f"Hessian ({info['hessian']}; the mode is {info['shift']:.2f} of the "
                     f"{res.method} estimate's sd from it), not the {res.method} estimate's")
     settings["estimator_laplace"] = estimator_laplace
+    basins = _basins(res, model.names)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     if manifest is None:
@@ -405,12 +406,45 @@ def cmd_sample(args) -> int:
     else:
         _say(args, f"{chain_path} already holds {done} steps (>= --steps {args.steps}): "
                    "analysing it without sampling")
-    result = _run_sampler(args, logpost, mean, cov, chain_path, created, out, manifest is None)
+    result = _run_sampler(args, logpost, mean, cov, chain_path, created, out, manifest is None,
+                          basins)
     return _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings,
-                           held)
+                           held, basins)
 
 
-def _run_sampler(args, logpost, mean, cov, chain_path, created, out, new_run):
+def _basins(res, names) -> list | None:
+    """The update's basins as ``(mean, cov, weight)`` in p, when it found two or more."""
+    rows = getattr(res, "basins", None) or []
+    if len(rows) < 2:
+        return None
+    return [(np.array([b["parameters"][n] for n in names]), np.array(b["covariance"]),
+             float(b["weight"])) for b in rows]
+
+
+def basin_masses(samples: np.ndarray, basins: list) -> dict:
+    """The MCMC mass of each basin (samples by nearest basin) beside its Laplace weight.
+
+    Returns
+    -------
+    dict
+        ``rows`` (``parameters``, ``laplace_weight``, ``mcmc_mass`` per basin) and
+        ``note``: says when the chain saw fewer basins than the search found.
+    """
+    from ..sampling.moves import basin_of
+
+    means, covs, weights = zip(*basins)
+    which = basin_of(samples, means, covs)
+    mass = np.bincount(which, minlength=len(basins)) / max(len(which), 1)
+    seen = int(np.sum(mass >= 0.01))
+    note = "" if seen == len(basins) else (
+        f"the chain spent 99 % of its samples in {seen} of the {len(basins)} basins the "
+        "search found; the others hold less than 1 % of its mass")
+    return {"rows": [{"mean": [float(v) for v in m], "laplace_weight": float(w),
+                      "mcmc_mass": float(q)} for m, w, q in zip(means, weights, mass)],
+            "note": note}
+
+
+def _run_sampler(args, logpost, mean, cov, chain_path, created, out, new_run, basins=None):
     from ..sampling.sample import sample
 
     workers = args.workers if args.workers and args.workers > 1 else None
@@ -427,7 +461,7 @@ def _run_sampler(args, logpost, mean, cov, chain_path, created, out, new_run):
                       steps=steps, max_steps=max_steps, seed=args.seed,
                       backend_path=chain_path, resume=not new_run, pool=workers,
                       progress=not args.quiet, moves=args.moves, refine_start=refine,
-                      max_rhat=args.max_rhat, min_ess=args.min_ess or None)
+                      max_rhat=args.max_rhat, min_ess=args.min_ess or None, basins=basins)
     except KeyboardInterrupt:
         n = _chain_steps(chain_path) if chain_path.exists() else 0
         if n == 0 and new_run:
@@ -477,7 +511,7 @@ def _densities(kind: str, res, estimator_laplace: dict | None) -> dict:
 
 
 def _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings,
-                    held) -> int:
+                    held, basins=None) -> int:
     from ..io.outputs import staged_output
     from ..report.plots_mcmc import pair_plot
     from ..sampling.compare import compare, format_comparison_table
@@ -511,6 +545,10 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
         "logpost": logpost.describe(),
         "densities": _densities(args.likelihood, res, settings.get("estimator_laplace")),
     })
+    if basins is not None:
+        doc["basins"] = basin_masses(result.samples(), basins)
+        if doc["basins"]["note"]:
+            print(f"warning: {doc['basins']['note']}", file=sys.stderr)
     misses = []
     if spec.truth:
         doc["truth"] = {k: float(v) for k, v in spec.truth.items()}

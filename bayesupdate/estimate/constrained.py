@@ -460,7 +460,7 @@ def modal_fit_test(model: ParametricModel, test: TestModes, p: np.ndarray
     except (ConstrainedError, RuntimeError):
         return None
     prior = model.prior
-    return goodness_of_fit(fit.misfit, test.n_modes * test.n_meas,
+    return goodness_of_fit(fit.misfit, test.n_data,
                            fit.jac * prior.dp_dt(fit.p), prior.precision)
 
 

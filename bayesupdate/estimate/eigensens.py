@@ -207,8 +207,10 @@ def modal_weights(test: TestModes) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
     With a noise model (``sigma_omega`` and ``expected_mac`` both given) s_λ,i²
     is the variance of ω² of Eq. A1 and s_φ,i² the shape variance of Eq. A2 on
-    the unit test shape; with perfect data (neither given) the weights are
-    relative: s_λ,i = λ_E,i and s_φ,i = 1.
+    the unit test shape; with ``sigma_omega`` alone (frequency-only data,
+    :attr:`~bayesupdate.testdata.modes.TestModes.frequency_only`) s_φ,i = ∞,
+    so that the shapes carry no weight; with perfect data (neither given) the
+    weights are relative: s_λ,i = λ_E,i and s_φ,i = 1.
 
     Parameters
     ----------
@@ -233,9 +235,15 @@ def modal_weights(test: TestModes) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     if test.perfect:
         return (t, test.eigenvalues.copy(), np.ones(test.n_modes),
                 "relative (perfect data): lambda error / lambda_test, unit shapes")
+    if test.frequency_only:
+        # the frequencies alone (DESIGN §4e): an infinite shape sd whitens every shape
+        # residual, and its Jacobian, to zero; the shapes still pair the modes
+        return (t, np.sqrt(frequency_covariance(test.omega, test.sigma_omega)),
+                np.full(test.n_modes, np.inf),
+                "data covariances: Eq. A1 (lambda); frequency-only (no Eq. A2: shapes unweighted)")
     if not (test.sigma_omega and test.expected_mac is not None and test.expected_mac < 1.0):
         raise EigensensitivityError(
-            "modal-data weights need both sigma_omega > 0 (Eq. A1) and "
+            "modal-data weights need sigma_omega > 0 (Eq. A1), with or without "
             "expected_mac < 1 (Eq. A2), or neither (perfect data, relative weights); "
             f"got sigma_omega={test.sigma_omega!r}, expected_mac={test.expected_mac!r}")
     if test.n_meas < 2:

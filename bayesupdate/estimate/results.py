@@ -382,7 +382,7 @@ def modal_data_result(model: ParametricModel, test: TestModes, opt: OptimizerRes
         misfit=fit.misfit, residual_norms=fit.residual_norms, evaluation=None,
         covariance_note=note, diagnostics=diagnostics,
         goodness_of_fit=None if test.perfect else goodness_of_fit(
-            fit.misfit, test.n_modes * test.n_meas, jac_t, prior.precision),
+            fit.misfit, test.n_data, jac_t, prior.precision),
         prior=prior, covariance_t=covariance.copy(),
         data_information=jac_t.T @ jac_t,
         prior_conflict=None if test.perfect else check_conflict(prior, fit.p, jac_t.T @ jac_t),

@@ -5,7 +5,8 @@ local optimum or a wrong model, and only starting again tells them apart.  The
 search draws a scrambled Sobol design of starts over the prior's central 95 % (in
 ln p where the prior is lognormal: :meth:`bayesupdate.fem.prior.Prior.starts`),
 runs each for a few iterations (the screen), runs the best few to convergence, and
-ranks every optimum by posterior (J, Eq. 34).  Distinct optima (more than
+ranks every optimum by posterior (J, Eq. 34); the runs finished are the best screened
+ones that lie apart from each other (:func:`_distinct`).  Distinct optima (more than
 :data:`SAME_BASIN_SIGMA` posterior σ apart in t) are kept as *basins*, with their
 J, χ², p-value, Laplace evidence weight and parameters, so that a posterior with
 several modes is reported as such.  If the best basin still fails χ², no start fits
@@ -38,10 +39,19 @@ SCREEN_ITER = 4
 N_FINISH = 3
 
 
-def needs_search(result: UpdateResult) -> bool:
-    """Whether ``result`` is a converged or stopped estimate whose χ² test is rejected."""
+def needs_search(result: UpdateResult, test=None) -> bool:
+    """Whether to search again from other starts (``search="auto"``).
+
+    When the estimate's χ² test is rejected, and when the data are frequencies only
+    (:attr:`~bayesupdate.testdata.modes.TestModes.frequency_only`) and more than one
+    parameter is estimated: n frequencies fix n parameters up to several exact
+    solutions as a rule (a 2-storey shear building has two), so that one optimum says
+    nothing of the others.
+    """
     gof = result.goodness_of_fit
-    return gof is not None and gof.p_value < REJECT_P
+    if gof is not None and gof.p_value < REJECT_P:
+        return True
+    return bool(test is not None and test.frequency_only and len(result.names) > 1)
 
 
 def _t_sigma(res: UpdateResult) -> np.ndarray:
@@ -72,7 +82,8 @@ def basin_rows(results: list[tuple[str, UpdateResult]], prior) -> list[dict]:
     -------
     list of dict
         ``objective``, ``chi2``, ``dof``, ``p_value``, ``log_evidence``, ``weight``,
-        ``converged``, ``reason``, ``found_from`` (origins), ``parameters``.
+        ``converged``, ``reason``, ``found_from`` (origins), ``parameters``,
+        ``covariance`` (the Laplace covariance in p, delta method where lognormal).
     """
     ordered = sorted(results, key=lambda item: item[1].objective)
     basins: list[tuple[list[str], UpdateResult]] = []
@@ -103,8 +114,35 @@ def basin_rows(results: list[tuple[str, UpdateResult]], prior) -> list[dict]:
             "converged": bool(res.converged), "reason": res.reason,
             "found_from": origins,
             "parameters": {n: float(v) for n, v in zip(res.names, res.estimate)},
+            "covariance": [[float(v) for v in row] for row in res.covariance],
         })
     return rows
+
+
+def _distinct(screened: list[tuple[int, UpdateResult]], prior, n: int
+              ) -> list[tuple[int, UpdateResult]]:
+    """Up to ``n`` screened runs, best J first, each apart from those already picked.
+
+    Apart: more than :data:`SAME_BASIN_SIGMA` posterior σ (in t) from every pick, so that
+    the runs finished to convergence explore different basins rather than the best one
+    three times; the best remaining fill the places that are left.
+    """
+    picked: list[tuple[int, UpdateResult]] = []
+    for k, res in screened:
+        if len(picked) == n:
+            break
+        t = prior.to_t(res.estimate)
+        far = True
+        for _, other in picked:
+            sd = np.maximum(_t_sigma(other), _t_sigma(res))
+            gap = np.abs(prior.to_t(other.estimate) - t) / sd
+            if float(np.max(np.where(np.isfinite(gap), gap, 0.0))) < SAME_BASIN_SIGMA:
+                far = False
+                break
+        if far:
+            picked.append((k, res))
+    rest = [item for item in screened if all(item[0] != k for k, _ in picked)]
+    return picked + rest[:n - len(picked)]
 
 
 def global_search(model: ParametricModel, first: UpdateResult,
@@ -147,7 +185,7 @@ def global_search(model: ParametricModel, first: UpdateResult,
             continue
     screened.sort(key=lambda item: item[1].objective)
     finished: list[tuple[str, UpdateResult]] = [("the initial values", first)]
-    for k, res in screened[:n_finish]:
+    for k, res in _distinct(screened, prior, n_finish):
         try:
             finished.append((f"Sobol start {k + 1}", run(res.estimate, 0)))
         except catch:

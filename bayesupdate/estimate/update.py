@@ -316,7 +316,7 @@ def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_eval
                  keep_evaluation=keep_evaluation, callback=callback)
     from .search import global_search, needs_search
 
-    if search == "always" or (search == "auto" and needs_search(result)):
+    if search == "always" or (search == "auto" and needs_search(result, test)):
         from ..modal.eigen import ModalError
 
         fitted = fix_parameters(model, fixed, start) if fixed else model

@@ -147,7 +147,11 @@ class ModalDensity(Density):
 
     @classmethod
     def start_method(cls, test) -> str | None:
-        """The constrained estimate when both noise models are given (DESIGN §4c)."""
+        """The constrained estimate (DESIGN §4c) when σ_ω is given, with or without Eq. A2.
+
+        With σ_ω alone the data are frequency-only, and the constrained estimator
+        fits that density too (:func:`~bayesupdate.estimate.eigensens.modal_weights`).
+        """
         both = (bool(test.sigma_omega) and test.expected_mac is not None
                 and test.expected_mac < 1)
-        return "constrained" if both else None
+        return "constrained" if both or test.frequency_only else None

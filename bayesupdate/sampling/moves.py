@@ -13,7 +13,11 @@ import warnings
 import emcee
 import numpy as np
 
-__all__ = ["LAPLACE_WEIGHTS", "GaussianMove", "SnookerMove", "laplace_at_mode", "laplace_moves"]
+__all__ = ["LAPLACE_WEIGHTS", "MIXTURE_WEIGHT", "GaussianMove", "MixtureMove", "SnookerMove",
+           "basin_of", "laplace_at_mode", "laplace_moves"]
+
+#: Weight of the independence move between basins (:class:`MixtureMove`) beside the others.
+MIXTURE_WEIGHT = 0.2
 
 #: Weights of the ``"laplace"`` scheme: GaussianMove, DEMove, snooker (module docstring).
 LAPLACE_WEIGHTS = (0.5, 0.4, 0.1)
@@ -83,6 +87,73 @@ class SnookerMove(emcee.moves.DESnookerMove):
             q[i] = s[i] + e * self.gammas * (e @ z1 - e @ z2)
             log_factor[i] = (ndim - 1.0) * (np.log(np.linalg.norm(q[i] - z)) - np.log(norm))
         return q, log_factor
+
+
+class _MixtureProposal:
+    """x* ~ Σ_b w_b N(μ_b, Σ_b), independent of x; log factor log q(x) − log q(x*)."""
+
+    def __init__(self, means, covs, weights):
+        self.means = [np.asarray(m, dtype=float) for m in means]
+        self.chols = [cholesky_factor(np.asarray(c, dtype=float), "a basin covariance")
+                      for c in covs]
+        w = np.asarray(weights, dtype=float)
+        self.weights = w / w.sum()
+
+    def log_q(self, x: np.ndarray) -> np.ndarray:
+        d = x.shape[1]
+        out = []
+        for m, L, w in zip(self.means, self.chols, self.weights):
+            u = np.linalg.solve(L, (x - m).T)
+            out.append(np.log(w) - 0.5 * np.sum(u * u, axis=0) - np.sum(np.log(np.diag(L)))
+                       - 0.5 * d * np.log(2 * np.pi))
+        return np.logaddexp.reduce(np.array(out), axis=0)
+
+    def __call__(self, x0, random):
+        n, d = x0.shape
+        pick = random.choice(len(self.means), size=n, p=self.weights)
+        new = np.empty_like(x0)
+        for i, b in enumerate(pick):
+            new[i] = self.means[b] + self.chols[b] @ random.randn(d)
+        return new, self.log_q(x0) - self.log_q(new)
+
+
+class MixtureMove(emcee.moves.MHMove):
+    """An independence Metropolis–Hastings move from a mixture of the basins' Laplace Gaussians.
+
+    q(x*) = Σ_b w_b N(x*; μ_b, Σ_b) with the basins found by the global search
+    (:mod:`bayesupdate.estimate.search`) and their Laplace evidence weights; accepted
+    with min(1, π(x*) q(x) / (π(x) q(x*))), so it leaves π invariant whatever the
+    weights, and lets a walker cross between basins that the local moves cannot.
+
+    Parameters
+    ----------
+    means : sequence of ndarray, shape (d,)
+    covs : sequence of ndarray, shape (d, d)
+    weights : sequence of float
+    """
+
+    def __init__(self, means, covs, weights):
+        super().__init__(_MixtureProposal(means, covs, weights), ndim=len(means[0]))
+
+
+def basin_of(x: np.ndarray, means, covs) -> np.ndarray:
+    """The nearest basin (Mahalanobis distance in its own covariance) of every row of ``x``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, d)
+    means, covs : sequences of the basins' means (d,) and covariances (d, d)
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+    """
+    dist = []
+    for m, c in zip(means, covs):
+        L = cholesky_factor(np.asarray(c, dtype=float), "a basin covariance")
+        u = np.linalg.solve(L, (np.asarray(x, dtype=float) - m).T)
+        dist.append(np.sum(u * u, axis=0) + 2.0 * np.sum(np.log(np.diag(L))))
+    return np.argmin(np.array(dist), axis=0)
 
 
 def laplace_moves(cov_z: np.ndarray, weights=LAPLACE_WEIGHTS) -> list:

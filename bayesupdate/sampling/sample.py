@@ -108,7 +108,9 @@ from .inference_data import to_inference_data
 from .likelihood import LogTransform, Unconstrained
 from .moves import (
     LAPLACE_WEIGHTS,
+    MIXTURE_WEIGHT,
     GaussianMove,
+    MixtureMove,
     SnookerMove,
     cholesky_factor,
     laplace_at_mode,
@@ -309,10 +311,34 @@ def _write_scheme(backend, scheme: dict) -> None:
 
 def _moves_of(scheme: dict, custom):
     if scheme["moves"] == "laplace":
-        return laplace_moves(np.array(scheme["proposal_cov"]), scheme["weights"])
-    if scheme["moves"] == "stretch":
-        return emcee.moves.StretchMove()
-    return custom
+        moves = laplace_moves(np.array(scheme["proposal_cov"]), scheme["weights"])
+    elif scheme["moves"] == "stretch":
+        moves = [(emcee.moves.StretchMove(), 1.0)]
+    else:
+        return custom
+    if scheme.get("basins"):
+        means, covs, weights = zip(*scheme["basins"])
+        rest = 1.0 - MIXTURE_WEIGHT
+        total = sum(w for _, w in moves)
+        moves = [(m, rest * w / total) for m, w in moves]
+        moves.append((MixtureMove([np.array(m) for m in means], [np.array(c) for c in covs],
+                                  weights), MIXTURE_WEIGHT))
+    return moves if len(moves) > 1 or scheme["moves"] == "laplace" else moves[0][0]
+
+
+def _mixture_walkers(logpost, basins, walkers, rng, evaluate):
+    """Starting walkers from the basins' mixture: each basin's share by weight, at least one."""
+    w = np.array([b[2] for b in basins], dtype=float)
+    counts = np.maximum(1, np.floor(w / w.sum() * walkers)).astype(int)
+    while counts.sum() > walkers:
+        counts[np.argmax(counts)] -= 1
+    counts[np.argmax(w)] += walkers - counts.sum()
+    parts = [_initial_walkers(logpost, np.array(m), np.array(c), walkers, rng, evaluate)
+             for (m, c, _), k in zip(basins, counts) if k > 0]
+    kept = [k for k in counts if k > 0]
+    coords = np.vstack([c[:k] for (c, _), k in zip(parts, kept)])
+    lp = np.concatenate([v[:k] for (_, v), k in zip(parts, kept)])
+    return coords, lp
 
 
 def _status_line(status, n: int, names: list[str], c_start: float) -> str:
@@ -347,6 +373,7 @@ def sample(
     refine_start: bool = False,
     max_rhat: float | None = None,
     min_ess: float | None = None,
+    basins: list | None = None,
 ) -> SampleResult:
     """Sample ``logpost`` with emcee (module docstring for the scheme and the rules).
 
@@ -397,6 +424,13 @@ def sample(
     max_rhat, min_ess : float, optional
         Further convergence criteria: every split R̂ at most ``max_rhat``,
         every bulk ESS at least ``min_ess``.
+    basins : list of (mean, cov, weight), optional
+        Two or more optima of the density (in p: the global search's basins with
+        their Laplace covariances and evidence weights).  The walkers start from
+        their mixture, and an independence move from it
+        (:class:`~bayesupdate.sampling.moves.MixtureMove`, weight
+        :data:`~bayesupdate.sampling.moves.MIXTURE_WEIGHT`) carries walkers between
+        them; ``start_mean``, ``start_cov`` still set the local moves' scale.
 
     Returns
     -------
@@ -484,7 +518,16 @@ def sample(
                               f"evaluations, mode {info['shift']:.2f} start sd away; "
                               f"{info['hessian']})")
             cholesky_factor(cov_z, "start_cov")
+            mixture = None
+            if basins is not None and len(basins) > 1:
+                mixture = []
+                for b_mean, b_cov, b_w in basins:
+                    m_z, c_z = tf.gaussian_to_z(np.asarray(b_mean, dtype=float),
+                                                np.asarray(b_cov, dtype=float))
+                    mixture.append([m_z.tolist(), c_z.tolist(), float(b_w)])
+                start_note += f"; {len(mixture)} basins: walkers from their mixture"
             scheme = {"moves": moves_name, "positive": tf.positive.tolist(),
+                      "basins": mixture,
                       "weights": list(LAPLACE_WEIGHTS) if moves_name == "laplace" else
                       [1.0] if moves_name == "stretch" else None,
                       "proposal_mean": mean_z.tolist(), "proposal_cov": cov_z.tolist(),
@@ -500,7 +543,10 @@ def sample(
                                         vectorize=vectorize, moves=emcee_moves)
         if done == 0:
             rng = np.random.default_rng(seed)
-            coords, lp = _initial_walkers(density, mean_z, cov_z, walkers, rng, evaluate)
+            if scheme.get("basins"):
+                coords, lp = _mixture_walkers(density, scheme["basins"], walkers, rng, evaluate)
+            else:
+                coords, lp = _initial_walkers(density, mean_z, cov_z, walkers, rng, evaluate)
             emcee_seed = int(rng.integers(0, 2**32 - 1))
             rstate = np.random.RandomState(emcee_seed).get_state()  # noqa: NPY002 (emcee's API)
             state = emcee.State(coords, log_prob=lp, random_state=rstate)

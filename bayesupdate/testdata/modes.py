@@ -126,6 +126,24 @@ class TestModes:
         """True when no noise model is given (Q_i = I)."""
         return self.sigma_omega is None and self.expected_mac is None
 
+    @property
+    def frequency_only(self) -> bool:
+        """True when only the frequencies carry information: σ_ω given, no Eq. A2 shape model.
+
+        Ambient tests and textbook frames often give frequencies alone (shapes at
+        one DOF, or none worth weighting); the modal-data density then has its
+        frequency term only (Q_φ = 0 of the shapes' information: DESIGN §4e).
+        """
+        return bool(self.sigma_omega) and self.expected_mac is None
+
+    @property
+    def n_data(self) -> int:
+        """Independent data: one eigenvalue and n_meas − 1 shape components per mode.
+
+        (The modal scale factor is profiled.)  Frequency-only data: one per mode.
+        """
+        return self.n_modes if self.frequency_only else self.n_modes * self.n_meas
+
     def check_against(self, n_dof: int) -> None:
         """Raise if a measured DOF index is outside a model of ``n_dof`` DOFs."""
         bad = self.dofs[(self.dofs < 0) | (self.dofs >= n_dof)]
