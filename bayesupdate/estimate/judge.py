@@ -269,6 +269,13 @@ def fit_test_lines(results) -> list[str]:
         if gof.p_value < 0.01 and stage is results[-1][0]:  # earlier stages hold parameters
             text = (f"warning: {text}: the model cannot fit the test data to their noise "
                     "model; its intervals describe the wrong model")
+            worst = [m for m in (res.mode_fit or []) if m["worst"]]
+            if worst:
+                worst.sort(key=lambda m: m["p_value"])
+                text += "; worst modes: " + ", ".join(
+                    f"{m['mode']} (chi2 {m['chi2']:.1f} on {m['dof']}, "
+                    f"{'frequency' if m['chi2_frequency'] >= m['chi2_shape'] else 'shape'})"
+                    for m in worst[:4])
         out.append(text)
     return out
 

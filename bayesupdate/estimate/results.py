@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 
 __all__ = ["GoodnessOfFit", "IterationRecord", "ModalDiagnostics", "UpdateResult",
            "check_conflict", "fix_parameters", "goodness_of_fit", "laplace_precision",
-           "modal_data_result", "prior_in_t", "prior_precision"]
+           "modal_data_result", "mode_fit", "prior_in_t", "prior_precision"]
 
 
 @dataclass(frozen=True)
@@ -181,6 +181,8 @@ class UpdateResult:
         The prior-data conflict check at the estimate.
     basins : list of dict or None
         Every distinct optimum the global search found (:mod:`bayesupdate.estimate.search`).
+    mode_fit : list of dict or None
+        The posterior predictive check per test mode (:func:`mode_fit`).
     """
 
     names: list[str]
@@ -210,6 +212,7 @@ class UpdateResult:
     data_information: np.ndarray | None = None
     prior_conflict: object | None = None
     basins: list | None = None
+    mode_fit: list | None = None
 
     @property
     def std(self) -> np.ndarray:
@@ -286,6 +289,7 @@ class UpdateResult:
                 "prior_check": self.prior_conflict.as_dict()}
                if self.prior_conflict is not None else {}),
             **({"basins": self.basins} if self.basins is not None else {}),
+            **({"fit_by_mode": self.mode_fit} if self.mode_fit is not None else {}),
             "residual_norms": [fl(v) for v in self.residual_norms],
             **({"correlation_initial": _rows(self.correlation_initial)}
                if self.correlation_initial is not None else {}),
@@ -386,7 +390,48 @@ def modal_data_result(model: ParametricModel, test: TestModes, opt: OptimizerRes
         prior=prior, covariance_t=covariance.copy(),
         data_information=jac_t.T @ jac_t,
         prior_conflict=None if test.perfect else check_conflict(prior, fit.p, jac_t.T @ jac_t),
+        mode_fit=None if test.perfect else mode_fit(test, fit.r_lambda, fit.r_phi),
     )
+
+
+#: A mode whose own χ² has a Bonferroni-corrected p-value below this is named as misfit.
+MODE_REJECT_P = 0.01
+
+
+def mode_fit(test: TestModes, r_lambda: np.ndarray, r_phi: np.ndarray) -> list[dict]:
+    """The posterior predictive check of each test mode: its χ², degrees of freedom, p-value.
+
+    Under the data model (Eqs. A1, A2) mode i's whitened misfit
+    χ²_i = r_λ,i² + ‖r_φ,i‖² is χ² on 1 + (n_meas − 1) degrees of freedom (the modal
+    scale factor profiled; 1 for frequency-only data), less its share of the
+    parameters, which is ignored here (so the test is slightly conservative for a
+    mode that pins a parameter alone).  ``worst`` marks the modes whose p-value,
+    times the number of modes (Bonferroni), is below :data:`MODE_REJECT_P`.
+
+    Parameters
+    ----------
+    test : TestModes
+    r_lambda : ndarray, shape (n_test,)
+    r_phi : ndarray, shape (n_meas, n_test)
+
+    Returns
+    -------
+    list of dict
+        ``mode`` (label), ``chi2``, ``dof``, ``p_value``, ``chi2_frequency``, ``chi2_shape``,
+        ``worst`` (bool), in test order.
+    """
+    n = test.n_modes
+    dof = 1 if test.frequency_only else test.n_meas
+    c_f = np.asarray(r_lambda, dtype=float) ** 2
+    c_s = np.zeros(n) if test.frequency_only else np.sum(np.asarray(r_phi) ** 2, axis=0)
+    out = []
+    for i in range(n):
+        chi2 = float(c_f[i] + c_s[i])
+        p = float(stats.chi2.sf(chi2, dof))
+        out.append({"mode": test.labels[i], "chi2": chi2, "dof": dof, "p_value": p,
+                    "chi2_frequency": float(c_f[i]), "chi2_shape": float(c_s[i]),
+                    "worst": bool(min(1.0, n * p) < MODE_REJECT_P)})
+    return out
 
 
 def check_conflict(prior: Prior, p: np.ndarray, data_information: np.ndarray):
