@@ -348,7 +348,9 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     """Run the LADDER demo and write its outputs; print and return the report's path.
 
     Writes ``result.json`` (as ``bayesupdate update`` does, plus the sensor
-    units and the run time), ``report.md``, ``report.html`` (self-contained)
+    units, the run time and ``one_stage``: the default estimator in one stage on all
+    seven parameters with lognormal springs, :mod:`bayesupdate.cli.demo_one_stage`),
+    ``report.md``, ``report.html`` (self-contained)
     with ``figures/``, and ``ladder_updated.bdf`` (the BDF with the updated
     fields), through a staged directory (complete or untouched).
 
@@ -411,6 +413,14 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     sections = [("The paper's estimator beside the default", comparison.markdown() + "\n\n"
                  + LADDER_PRIOR_NOTE, []),
                 ("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), [])]
+    from .demo_one_stage import one_stage_document, one_stage_section, run_one_stage
+
+    say("the default estimator in one stage, all seven parameters, lognormal springs")
+    _, one = run_one_stage(spec)
+    say(f"one stage: {one.reason} after {one.iterations} iterations")
+    doc["one_stage"] = one_stage_document(one, spec.truth)
+    staged_values = dict(zip(spec.model.names, run.estimate.tolist()))
+    sections.insert(0, one_stage_section(one, staged_values, spec.truth))
     lm = None
     if mcmc:
         from .demo_mcmc import run_ladder_mcmc
