@@ -179,6 +179,7 @@ def update(
     """
     opts = (options or UpdateOptions()).with_changes(changes)
     method, beta, max_iter, tol = opts.method, opts.beta, opts.max_iter, opts.tol
+    _check_identifiable(fix_parameters(model, fixed, start) if fixed else model, test)
     keep_evaluation, correlate = opts.keep_evaluation, opts.correlate
     if method in ("constrained", "eigensensitivity"):
         return _modal_update(model, test, method, max_iter=max_iter, tol=tol, fixed=fixed,
@@ -301,6 +302,21 @@ def _consistent_curvature(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray,
         return Curvature(g, ev.hessian("basic") + np.diag(prec),
                          "curvature not positive definite: fell back to beta = 0", 0.0)
     return Curvature(g, H, note, beta_used)
+
+
+def _check_identifiable(model: ParametricModel, test: TestModes) -> None:
+    """Refuse, in one line, more parameters without a prior than the test has data.
+
+    Their posterior is improper (flat in a direction the data cannot see), and the
+    Laplace covariance does not exist.
+    """
+    flat = [n for n, s in zip(model.names, model.prior.std) if not np.isfinite(s)]
+    if len(flat) > test.n_data:
+        raise ModelError(
+            f"{len(flat)} parameters without a prior ({', '.join(flat)}) but only "
+            f"{test.n_data} data ({test.n_modes} modes x {test.n_meas} measured DOFs"
+            f"{', frequencies only' if test.frequency_only else ''}): the posterior is "
+            f"improper; give prior_cov to at least {len(flat) - test.n_data} of them")
 
 
 def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_evaluation,

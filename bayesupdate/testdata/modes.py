@@ -89,8 +89,11 @@ class TestModes:
         if np.any(d < 0):
             raise TestDataError("test data: negative DOF index")
         if self.sigma_omega is not None and not (np.isfinite(self.sigma_omega)
-                                                 and self.sigma_omega >= 0):
-            raise TestDataError("test data: sigma_omega must be finite and non-negative")
+                                                 and self.sigma_omega > 0):
+            raise TestDataError(
+                f"test data: sigma_omega = {self.sigma_omega!r} must be finite and positive "
+                "(rad/s, Eq. A1): 0 would weight the frequencies without limit; leave out "
+                "both sigma_omega and expected_mac for perfect data")
         if self.expected_mac is not None and not (0 < self.expected_mac <= 1):
             raise TestDataError("test data: expected_mac must lie in (0, 1]")
         labels = tuple(self.labels) or tuple(str(i + 1) for i in range(f.size))
