@@ -375,7 +375,7 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     Path
         ``out_dir/report.html``.
     """
-    from ..estimate.judge import fit_test_lines, judge_case
+    from ..estimate.judge import fit_test_lines, judge_case, prior_conflict_lines
     from ..io.nastran import ladder_bdf_path, write_updated_bdf
     from ..io.outputs import check_output_dir, staged_output
     from ..report.document import write_update_report
@@ -407,12 +407,16 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     comparison = judge_case(spec, run.results)
     doc["paper_comparison"] = comparison.as_dict()
     fit_lines = fit_test_lines(run.results)
-    notices = comparison.warnings() + [t for t in fit_lines if t.startswith("warning")]
+    conflict_warnings, conflict_table = prior_conflict_lines(run.results)
+    notices = (comparison.warnings() + [t for t in fit_lines if t.startswith("warning")]
+               + conflict_warnings)
     for line in notices:
         say(line)
     sections = [("The paper's estimator beside the default", comparison.markdown() + "\n\n"
                  + LADDER_PRIOR_NOTE, []),
                 ("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), [])]
+    if conflict_table:
+        sections.append(("Prior-data conflict (the staged run's last stage)", conflict_table, []))
     from .demo_one_stage import one_stage_document, one_stage_section, run_one_stage
 
     say("the default estimator in one stage, all seven parameters, lognormal springs")

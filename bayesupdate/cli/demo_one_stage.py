@@ -112,7 +112,7 @@ def one_stage_section(result, staged: dict, truth: dict | None) -> tuple[str, st
     conflict = result.prior_conflict
     if conflict is not None and conflict.conflicts:
         lines.append("")
-        lines.append(f"Prior-data conflict, named: {conflict.warning()}.")
+        lines.append(f"Named by the check: {conflict.warning()}.")
     lines += ["", "The intervals are Gaussian in ln p for the lognormal springs and mapped "
               "back (asymmetric in p); z is taken in that space.  K_uy is free here (the staged "
               "run holds it at 1), and the prior of K_θy is a median of 1 at COV 100 %, so the "
