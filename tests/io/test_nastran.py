@@ -1,4 +1,4 @@
-"""NASTRAN bulk data: reading through pyNastran, closed forms, round trip, refusals."""
+"""NASTRAN bulk data: reading, closed forms, round trip, refusals."""
 
 from __future__ import annotations
 
@@ -368,12 +368,12 @@ def test_updated_bdf_writes_added_effects(tmp_path):
     ("CORD2R,5,,0.,0.,0.,0.,0.,1.\n,1.,0.,0.\nGRID,1,,0.,0.,0.,5\n", ["GRID 1", "CD = 5"]),
     (cantilever_bulk().replace("CBEAM,3,10,3,4,0.,0.,1.", "CBEAM,3,10,3,4,0.,0.,1.\n"
                                ",,,0.,0.,5."), ["CBEAM 3", "offsets WA/WB"]),
-    ("GRID,1,,abc,0.,0.\n", ["cannot read the bulk data", "x1"]),
+    ("GRID,1,,abc,0.,0.\n", ["line 1: GRID 1: field 4 (X1) = 'abc' is not a real number"]),
     # pyNastran drops fields past the ninth of a free-field line: grids 8-10 unconstrained
     (cantilever_bulk() + "SPC1,2,246,2,3,4,5,6,7,8,9,10\n",
      ["SPC1 has 12 free-field fields on one line", "continuation line"]),
     ("GRID,1,,0.,0.,0.\nCROD,1,5,1,2\nPROD,5,1,1.\nMAT1,1,1.,,.3\n",
-     ["cross-reference error", "nid=2"]),
+     ["line 2: CROD 1 refers to GRID 2, which is not in the bulk data"]),
     ("GRID,1,,0.,0.,0.\nGRID,2,,1.,0.,0.\nCBEAM,1,10,1,2,0.,0.,1.\n"
      f"PBEAM,10,1,{A},{I1},{I2},,{J}\n,,,,,,,,\n,YES,1.,{2 * A},{I1},{I2},,{J}\n,0.,0.\n"
      f"MAT1,1,{E},,{NU},{RHO}\n", ["PBEAM 10", "tapered"]),

@@ -50,13 +50,22 @@ def _components(value: Any) -> list[str]:
     return [c for c in str(value or "") if c.strip()]
 
 
+def _set_id(value: Any) -> int:
+    """The set id of a case control ``SPC = n``."""
+    try:
+        return int(value)
+    except (TypeError, ValueError):
+        raise InputError(f"SPC = {value}: give the id of an SPC set (an integer)") from None
+
+
 class CardReader:
     """State of one BDF → Model translation; refusals are collected, then raised once.
 
     Parameters
     ----------
-    bdf : pyNastran BDF
-        Parsed and cross-referenced.
+    bdf : BulkData
+        Read and cross-referenced (:func:`~.deck.read_bulk`; a pyNastran ``BDF``,
+        which has the same attributes, reads the same).
     path : Path
         The deck (for messages).
     counts : Counter
@@ -181,8 +190,8 @@ class CardReader:
             return
         grdset = self.bdf.grdset
         if grdset is not None:
-            # pyNastran reads a blank field as 0 ('' for PS); QRG GRDSET: blank GRID
-            # fields take the GRDSET values (an explicit 0 cannot be told from blank).
+            # a blank field reads as 0 ('' for PS); QRG GRDSET: blank GRID fields
+            # take the GRDSET values (an explicit 0 cannot be told from blank).
             if not node.cp and grdset.cp:
                 node.cp = int(grdset.cp)
                 node.cp_ref = self.bdf.Coord(node.cp)
@@ -207,7 +216,7 @@ class CardReader:
         return self.model.nodes[int(nid)]
 
     def material(self, mat) -> dict[str, float]:
-        """E, G (E/(2(1+ν)) when blank, by pyNastran) and ρ·WTMASS of a MAT1."""
+        """E, G (E/(2(1+ν)) when blank, QRG MAT1) and ρ·WTMASS of a MAT1."""
         if mat.type != "MAT1":
             raise InputError(f"material {mat.type} {mat.mid} is not supported (MAT1 only)")
         e, g = float(mat.e or 0.0), float(mat.g or 0.0)
@@ -465,7 +474,7 @@ class CardReader:
                 self.notes.append(f"no case control: every SPC set applied ({present})")
         else:
             ids = [k for k in cc.subcases if k > 0] or [0]
-            picked = {int(cc.subcases[k].params["SPC"][0]) if "SPC" in cc.subcases[k].params
+            picked = {_set_id(cc.subcases[k].params["SPC"][0]) if "SPC" in cc.subcases[k].params
                       else None for k in ids}
             if len(picked) > 1:
                 shown = ", ".join("none" if s is None else str(s) for s in sorted(

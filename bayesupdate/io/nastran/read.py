@@ -1,17 +1,14 @@
-"""Reading NASTRAN bulk data through pyNastran (cards and semantics: :mod:`bayesupdate.io.nastran`).
+"""Reading NASTRAN bulk data (cards and semantics: :mod:`bayesupdate.io.nastran`).
 
-The pyNastran edge (loading, quiet logging, one-line errors), the card tables
-and the BDF → :class:`~bayesupdate.fem.model.Model` translation.
+Loading through the own reader (:mod:`.deck`), the parameter card tables and
+the BDF → :class:`~bayesupdate.fem.model.Model` translation.
 """
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
-import re
 from collections import Counter
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,14 +19,15 @@ from ...errors import InputError
 from ...fem.elements.spring import SPRING_RATES
 from ...fem.model import Model
 from .cards import IGNORED, SUPPORTED, CardReader
+from .deck import BulkData, cross_reference, read_bulk
 
 __all__ = ["BulkParameter", "NastranDeck", "NastranSemanticsWarning", "check_has_mass",
-           "read_bdf_deck", "read_bdf_model"]
+           "load_bdf", "read_bdf_deck", "read_bdf_model"]
 
 _BEAM_FIELDS = {"A": ("A", "A"), "I1": ("I1", "i1"), "I2": ("I2", "i2"), "J": ("J", "j"),
                 "NSM": ("nsm", "nsm")}
 _ROD_FIELDS = {"A": ("A", "A"), "NSM": ("nsm", "nsm")}
-# card -> field -> (Model property, pyNastran attribute(s) scaled on write; (attr, index))
+# card -> field -> (Model property, entry attribute(s) scaled on write; (attr, index))
 FIELDS: dict[str, dict[str, tuple[str, tuple]]] = {
     "PBAR": {f: (p, ((a, None),)) for f, (p, a) in _BEAM_FIELDS.items()},
     "PBEAM": {f: (p, ((a, None),)) for f, (p, a) in _BEAM_FIELDS.items()},
@@ -150,142 +148,47 @@ class NastranDeck:
     spc_sets: tuple[int, ...]
 
 
-# ------------------------------------------------------------------ pyNastran edge
-def _bdf_class():
-    try:
-        from pyNastran.bdf.bdf import BDF
-    except ImportError as exc:  # a dependency, but say so plainly if it is missing
-        raise InputError(f"reading NASTRAN bulk data needs pyNastran ({exc}); "
-                         "install it with: pip install 'pyNastran>=1.4'") from None
-    return BDF
+# ------------------------------------------------------------------ loading
+def load_bdf(path: str | os.PathLike, *, keep_lines: bool = False,
+             record: Callable[[str, str], bool] | None = None
+             ) -> tuple[BulkData, Path, Counter]:
+    """Read a deck with the own reader, refuse unsupported cards, resolve references.
 
+    Parameters
+    ----------
+    path : path-like
+    keep_lines, record
+        As in :func:`~.deck.read_bulk` (for a copy of the deck with changed fields).
 
-def quiet_bdf():
-    """A pyNastran BDF with its log silenced (its errors arrive as exceptions)."""
-    from cpylog import SimpleLogger
+    Returns
+    -------
+    bulk : BulkData
+    path : Path
+    counts : Counter
+        Card counts of the bulk data.
 
-    log = SimpleLogger(level="critical", log_func=lambda typ, fname, line, msg: None)
-    return _bdf_class()(log=log)
-
-
-def _one_line(exc: BaseException) -> str:
-    """The first informative line of a pyNastran exception."""
-    lines = [ln.strip() for ln in str(exc).replace("\\n", "\n").splitlines() if ln.strip()]
-    lines = [ln for ln in lines if not ln.startswith("There are cross-reference errors")]
-    text = lines[0] if lines else type(exc).__name__
-    card = next((ln for ln in lines[1:3] if ln.startswith("card=")), "")
-    text = re.sub(r"^(\w+Error): '", r"\1: ", f"{text} {card}".strip()).strip("'\"")
-    return text if len(text) <= 240 else text[:237] + "..."
-
-
-@contextlib.contextmanager
-def pynastran_call(path: Path, what: str):
-    """Capture pyNastran's prints; turn its exceptions into one-line InputErrors."""
-    sink = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-            yield
-    except InputError:
-        raise
-    except Exception as exc:  # pyNastran raises many types, from SyntaxError to KeyError
-        raise InputError(f"{path}: {what}: {_one_line(exc)}") from None
-
-
-def _defused_header(text: str) -> str | None:
-    """The deck with its leading free-text pyNastran comments doubled (``$$``), or None.
-
-    pyNastran reads the leading ``$`` lines as ``$ pyNastran: key=value`` options
-    and stops at the first line that is not one; a leading comment that mentions
-    pyNastran without that form makes it raise.  Such a line becomes ``$$ ...``,
-    which pyNastran takes as the end of the header.
+    Raises
+    ------
+    InputError
+        One line naming the file (and the line and card where there is one).
     """
-    lines = text.splitlines(keepends=True)
-    changed = False
-    for i, line in enumerate(lines):
-        stripped = line.strip()
-        if not stripped.startswith("$"):
-            break
-        body = stripped[1:].strip().lower()
-        valid = re.fullmatch(r"pynastran\s*:\s*[\w ]+=\s*\S.*", body) is not None
-        if "pynastran" in body and not valid:
-            lines[i] = "$$" + line.lstrip()[1:]
-            changed = True
-            break
-        if not valid:
-            break
-    return "".join(lines) if changed else None
-
-
-def _long_free_field_line(text: str, begin: re.Match | None) -> str | None:
-    """The first bulk data line in free field with data past its ninth field, or None.
-
-    A NASTRAN line holds ten fields: the card name, eight data fields and a
-    continuation field; the data of a longer free-field line go on
-    continuation lines.  pyNastran drops the fields past the ninth without a
-    word (``SPC1,1,246,2,3,4,5,6,7,8,9,10`` constrains grids 2–7 only), so such
-    a line is refused.  ``begin`` is the deck's BEGIN BULK line (None: all
-    bulk data).  Returns ``"line N: CARD has K fields ..."``.
-    """
-    first = text[:begin.end()].count("\n") + 1 if begin else 0  # lines before the bulk data
-    for n, line in enumerate(text.splitlines()[first:], start=first + 1):
-        body = line.split("$", 1)[0]
-        if "," not in body[:10] or body.lstrip()[:1] in ("$", ""):
-            continue
-        fields = [f.strip() for f in body.split(",")]
-        extra = fields[9:]
-        if len(extra) > 1 or (extra and extra[0] and extra[0][:1] not in "+*"):
-            return (f"line {n}: {fields[0] or 'a continuation'} has {len(fields)} free-field "
-                    f"fields on one line, and NASTRAN reads ten (name, 8 data, continuation): "
-                    f"put the fields past the ninth on a continuation line")
-    return None
-
-
-def load_bdf(path: str | os.PathLike):
-    """Parse, check the card types and cross-reference a BDF."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file" if not path.exists() else f"{path}: not a file")
-    try:
-        text = path.read_text(errors="replace")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
-    has_cend = re.search(r"^\s*CEND\b", text, re.I | re.M) is not None
-    source: str | io.StringIO = str(path)
-    header = _defused_header(text)
-    if header is not None:
-        # pyNastran parses every leading comment that mentions pyNastran as a
-        # "$ pyNastran: key=value" header and fails on free text such as
-        # "$ converted with pyNastran"; comments mean nothing to NASTRAN.
-        if re.search(r"^\s*INCLUDE", text, re.I | re.M):
-            raise InputError(f"{path}: its first comment mentions pyNastran but is not a "
-                             "'$ pyNastran: key=value' header, and the deck has INCLUDE "
-                             "files: reword that comment (pyNastran cannot read it)")
-        text = header
-        source = io.StringIO(text)
-    begin = re.search(r"^[ \t]*BEGIN[ \t]+BULK.*$", text, re.I | re.M)
-    if not has_cend and begin:
-        # A bulk data fragment headed by BEGIN BULK: pyNastran reads it without that line.
-        before = [ln for ln in text[:begin.start()].splitlines() if ln.strip()
-                  and not ln.lstrip().startswith("$")]
-        if before or re.search(r"^\s*INCLUDE", text, re.I | re.M):
-            raise InputError(f"{path}: BEGIN BULK without CEND: give a complete deck "
-                             "(executive control, CEND, case control, BEGIN BULK) or bulk "
-                             "data only")
-        source = io.StringIO(text[begin.end():].lstrip("\r\n"))
-    long_line = _long_free_field_line(text, begin)
-    if long_line:
-        raise InputError(f"{path}: {long_line}")
-    bdf = quiet_bdf()
-    with pynastran_call(path, "cannot read the bulk data"):
-        bdf.read_bdf(source, xref=False, punch=not has_cend, validate=True)
-    counts = Counter({k.upper(): v for k, v in bdf.card_count.items()})
+    bulk = read_bulk(path, keep_lines=keep_lines, record=record)
+    counts = Counter(bulk.card_count)
     unsupported = {k: v for k, v in counts.items() if k not in SUPPORTED | IGNORED}
     if unsupported:
         listed = ", ".join(f"{k} ({v})" for k, v in sorted(unsupported.items()))
-        raise InputError(f"{path}: unsupported bulk data cards: {listed}")
-    with pynastran_call(path, "cross-reference error"):
-        bdf.cross_reference()
-    return bdf, path, counts
+        first = min(unsupported, key=lambda k: _line_number(bulk.first_seen[k]))
+        raise InputError(f"{path}: unsupported bulk data cards: {listed} (the first at "
+                         f"{bulk.first_seen[first]})")
+    cross_reference(bulk)
+    return bulk, path, counts
+
+
+def _line_number(where: str) -> int:
+    return int(where.rpartition(" line ")[2] or 0)
 
 
 # ------------------------------------------------------------------------ reading
@@ -390,7 +293,7 @@ def _add_parameter(reader: CardReader, spec: BulkParameter) -> None:
 
 
 def card_object(bdf, spec: BulkParameter, path: Path):
-    """The pyNastran card a parameter names (with a non-zero field), or an InputError."""
+    """The entry a parameter names (with a non-zero field), or an InputError."""
     store = {"MAT1": bdf.materials, "CONM2": bdf.masses}.get(
         spec.card, bdf.elements if spec.card in _ELEMENT_CARDS else bdf.properties)
     card = store.get(spec.id)

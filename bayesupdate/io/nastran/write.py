@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -13,7 +12,9 @@ import numpy as np
 from ...errors import InputError
 from ...fem.dofs import DOF_LABELS
 from ...fem.model import Model
-from .read import FIELDS, card_object, coerce_all, load_bdf, pynastran_call, quiet_bdf
+from .cardwriter import BulkWriter, card_lines, write_text_atomic
+from .patch import parameter_fields, patch_card
+from .read import FIELDS, card_object, coerce_all, load_bdf
 from .writers import BdfDeck, element_writer
 
 __all__ = ["LADDER_BDF_PARAMETERS", "ladder_bdf_path", "write_ladder_bdf", "write_model_bdf",
@@ -35,9 +36,12 @@ def write_updated_bdf(src_path: str | os.PathLike, out_path: str | os.PathLike,
     """Write a copy of a BDF with updated property values and added effects.
 
     Each parameter's card field becomes ``p × nominal`` (a MAT1 E parameter
-    scales G too, as the model does).  The result is written by pyNastran in
-    large-field format, INCLUDE files merged, atomically (temporary file and
-    :func:`os.replace`).
+    scales a given G too, as the model does; a G that follows from E and NU
+    follows).  The copy is the engineer's own deck (:mod:`.patch`): INCLUDE
+    files inlined, every line and comment kept, a changed field in its card's
+    format when the new value fits it exactly, else that card rewritten in
+    large field; added effects go before ENDDATA.  Written atomically
+    (temporary file and :func:`os.replace`), with the ordinary file mode.
 
     Parameters
     ----------
@@ -58,7 +62,7 @@ def write_updated_bdf(src_path: str | os.PathLike, out_path: str | os.PathLike,
     Path
         ``out_path``.
     """
-    bdf, src, _ = load_bdf(src_path)
+    src = Path(src_path)
     specs = coerce_all(parameter_specs, src)
     names = {s.name for s in specs}
     unknown = sorted(set(model_parameters) - names)
@@ -66,32 +70,49 @@ def write_updated_bdf(src_path: str | os.PathLike, out_path: str | os.PathLike,
     if unknown or missing:
         raise InputError(f"{src}: parameter values {unknown} have no spec" if unknown else
                          f"{src}: no value for parameters {missing}")
+    wanted = {s.card for s in specs}
+    bulk, src, _ = load_bdf(src, keep_lines=True, record=lambda name, _: name in wanted)
+    raws = {}
+    for raw in bulk.recorded:
+        for offset in ((0, 4) if raw.name == "PELAS" else (0,)):
+            if len(raw.fields) > 1 + offset and raw.fields[1 + offset]:
+                raws[(raw.name, int(raw.fields[1 + offset]))] = (raw, offset)
     done: dict[tuple, str] = {}
+    changes: dict[int, tuple[Any, dict[int, float]]] = {}
     for spec in specs:
         value = float(model_parameters[spec.name])
         if not np.isfinite(value) or value <= 0:
             raise InputError(f"parameter {spec.name!r} = {value!r} must be a positive multiplier")
-        card = card_object(bdf, spec, src)
+        entry = card_object(bulk, spec, src)
         for attr, index in FIELDS[spec.card][spec.field][1]:
             key = (spec.card, spec.id, attr, index)
             if key in done:
                 raise InputError(f"parameters {done[key]!r} and {spec.name!r} both scale "
                                  f"{attr} of {spec.card} {spec.id}")
             done[key] = spec.name
-            current = getattr(card, attr)
-            if index is None:
-                setattr(card, attr, current * value)
-            else:
-                current[index] = current[index] * value
-    _add_effects(bdf, src, list(added_effects))
-    return _write_atomic(bdf, Path(out_path))
+        raw, offset = raws[(spec.card, spec.id)]
+        fields = changes.setdefault(id(raw), (raw, {}))[1]
+        for i, nominal in parameter_fields(spec.card, spec.field, entry, raw, offset):
+            fields[i] = float(nominal) * value
+    lines: list[str | None] = list(bulk.raw.lines or [])
+    for raw, fields in changes.values():
+        patch_card(lines, raw, fields)
+    added = _effect_cards(bulk, src, list(added_effects))
+    at = bulk.raw.enddata_line if bulk.raw.enddata_line is not None else len(lines)
+    lines[at:at] = added
+    shown = ", ".join(f"{k}={float(v):.6g}" for k, v in sorted(model_parameters.items()))
+    header = [f"$ bayesupdate: updated copy of {src.name}" + (f" ({shown})" if shown else "")]
+    text = "\n".join(header + [line for line in lines if line is not None]) + "\n"
+    return write_text_atomic(Path(out_path), text)
 
 
-def _add_effects(bdf, src: Path, effects: list[Mapping[str, Any]]) -> None:
-    ids = [*bdf.elements, *bdf.masses, *bdf.rigid_elements, *bdf.plotels, 0]
-    eid, pid = max(ids), max([*bdf.properties, 0])
+def _effect_cards(bulk, src: Path, effects: list[Mapping[str, Any]]) -> list[str]:
+    """The cards of the added effects (large field), each after a comment."""
+    ids = [*bulk.elements, *bulk.masses, *bulk.rigid_elements, *bulk.plotels, 0]
+    eid, pid = max(ids), max([*bulk.properties, *bulk.properties_mass, 0])
     keys = {"CONM2": {"node", "mass", "inertia"}, "CELAS2": {"node", "component", "k"},
             "CBUSH": {"nodes", "k"}}
+    out: list[str] = []
     for effect in effects:
         card = str(effect.get("card", "")).upper()
         if card not in keys or set(effect) - keys[card] - {"card"}:
@@ -99,31 +120,35 @@ def _add_effects(bdf, src: Path, effects: list[Mapping[str, Any]]) -> None:
                              "inertia), CELAS2 (node, component, k) or CBUSH (nodes, k)")
         nodes = [int(n) for n in (effect["nodes"] if card == "CBUSH" else [effect["node"]])]
         for n in nodes:
-            if n not in bdf.nodes:
+            if n not in bulk.nodes:
                 raise InputError(f"{src}: added {card} refers to unknown GRID {n}")
         eid += 1
-        comment = "added by bayesupdate"
+        out.append("$ added by bayesupdate")
         if card == "CONM2":
             mass = _positive(effect["mass"], "CONM2 mass")
             i11, i22, i33 = (_positive(x, "CONM2 inertia", zero=True)
                              for x in effect.get("inertia", (0.0, 0.0, 0.0)))
-            bdf.add_conm2(eid, nodes[0], mass, I=[i11, 0.0, i22, 0.0, 0.0, i33], comment=comment)
+            out += card_lines(["CONM2", eid, nodes[0], None, mass, None, None, None, None,
+                               i11 or None, None, i22 or None, None, None, i33 or None],
+                              large=True)
         elif card == "CELAS2":
             comp = int(effect["component"])
             if not 1 <= comp <= 6:
                 raise InputError(f"added CELAS2: component {comp} must be 1..6")
-            bdf.add_celas2(eid, _positive(effect["k"], "CELAS2 k"), [nodes[0], None], c1=comp,
-                           comment=comment)
+            out += card_lines(["CELAS2", eid, _positive(effect["k"], "CELAS2 k"), nodes[0],
+                               comp], large=True)
         else:
             k = [_positive(x, "CBUSH rate", zero=True) for x in effect["k"]]
             if len(k) != 6 or not any(x > 0 for x in k) or len(nodes) not in (1, 2):
                 raise InputError("added CBUSH needs 1 or 2 nodes and six rates, one positive")
-            if len(nodes) == 2 and not np.allclose(bdf.nodes[nodes[0]].get_position(),
-                                                   bdf.nodes[nodes[1]].get_position()):
+            if len(nodes) == 2 and not np.allclose(bulk.nodes[nodes[0]].get_position(),
+                                                   bulk.nodes[nodes[1]].get_position()):
                 raise InputError(f"added CBUSH: grids {nodes} are not coincident")
             pid += 1
-            bdf.add_pbush(pid, k, [], [], comment=comment)
-            bdf.add_cbush(eid, pid, nodes + [None] * (2 - len(nodes)), None, None, cid=0)
+            out += card_lines(["PBUSH", pid, "K", *k], large=True)
+            out += card_lines(["CBUSH", eid, pid, *nodes, *[None] * (2 - len(nodes)), None,
+                               None, None, 0], large=True)
+    return out
 
 
 def _positive(value: Any, what: str, zero: bool = False) -> float:
@@ -131,20 +156,6 @@ def _positive(value: Any, what: str, zero: bool = False) -> float:
     if not np.isfinite(x) or x < 0 or (x == 0 and not zero):
         raise InputError(f"{what} = {value!r} must be {'non-negative' if zero else 'positive'}")
     return x
-
-
-def _write_atomic(bdf, out: Path) -> Path:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
-    try:
-        with pynastran_call(out, "cannot write the bulk data"):
-            bdf.write_bdf(tmp, size=16, enddata=True)
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return out
 
 
 def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
@@ -175,9 +186,7 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
     -------
     Path
     """
-    from pyNastran.bdf.case_control_deck import CaseControlDeck
-
-    bdf = quiet_bdf()
+    bdf = BulkWriter()
     path = Path(path)
     deck = BdfDeck(bdf)
     for nid, xyz in sorted(model.nodes.items()):
@@ -202,13 +211,10 @@ def write_model_bdf(model: Model, path: str | os.PathLike, *, title: str = "",
     if lumped == {False}:
         bdf.add_param("COUPMASS", [1])
     bdf.add_eigrl(1, nd=int(modes))
-    bdf.sol = 103
-    bdf.executive_control_lines = ["SOL 103", "CEND"]
     lines = [f"TITLE = {title or model.name}", "ECHO = NONE", "METHOD = 1"]
     if model.spcs:
         lines.append("SPC = 1")
-    bdf.case_control_deck = CaseControlDeck(lines, log=bdf.log)
-    return _write_atomic(bdf, path)
+    return bdf.write(path, ["SOL 103"], lines)
 
 
 def write_ladder_bdf(path: str | os.PathLike) -> Path:

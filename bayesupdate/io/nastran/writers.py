@@ -3,7 +3,8 @@
 :func:`~.write.write_model_bdf` writes each element with the writer of its
 class (or of the nearest base class registered).  A writer is a function
 ``writer(deck, eid, element)`` that adds the element's cards to
-``deck.bdf`` (a pyNastran ``BDF``), numbering shared materials, properties
+``deck.bdf`` (a :class:`~.cardwriter.BulkWriter`, whose ``add_*`` methods take
+pyNastran's arguments), numbering shared materials, properties
 and coordinate frames through :class:`BdfDeck`.  A new element class is
 written by one function and one line::
 
@@ -32,7 +33,7 @@ class BdfDeck:
 
     Attributes
     ----------
-    bdf : pyNastran BDF
+    bdf : BulkWriter
     mats, props, coords : dict
         Material, property and CORD2R ids by their defining values (1, 2, ...).
     lumped : set of bool
@@ -117,7 +118,7 @@ def write_beam3d(deck: BdfDeck, eid: int, el: Beam3D) -> None:
         key = ("PBAR", el.group, mid, p["A"], p["I1"], p["I2"], p["J"], p.get("nsm", 0), k1, k2)
         pid = deck.property(key, lambda pid: bdf.add_pbar(
             pid, mid, A=p["A"], i1=p["I1"], i2=p["I2"], j=p["J"], nsm=p.get("nsm", 0.0),
-            k1=k1 or 1e8, k2=k2 or 1e8, comment=f"group {el.group}"))
+            k1=k1 or None, k2=k2 or None, comment=f"group {el.group}"))
         bdf.add_cbar(eid, pid, list(el.nodes), list(el.v), None)
 
 
