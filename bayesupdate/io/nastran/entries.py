@@ -443,7 +443,7 @@ class Scalar(Entry):
         spring = kind.startswith("CELAS")
         g1 = f.int(3, "G1") if kind == "CELAS1" or kind == "CMASS1" else f.int(
             3, "G1", 0 if spring else None)
-        self.nodes = [g1, f.int(5, "G2", 0 if spring else None)]
+        self.nodes = [g or None for g in (g1, f.int(5, "G2", None))]  # 0: grounded
         self.c1 = f.int(4, "C1", 0 if spring else None)
         self.c2 = f.int(6, "C2", 0 if spring else None)
         if kind == "CELAS2":
