@@ -5,7 +5,7 @@ Minimization of Dynamic Residuals", AIAA Journal 35(5), 1997.
 
 The names below are the public API, one import away (``import bayesupdate as
 bu; bu.update(...)``).  They are loaded when first used, so that importing the
-package stays cheap and the heavy readers (pyNastran, pyuff) load only when
+package stays cheap and the readers (NASTRAN bulk data, pyuff) load only when
 called.  The folders follow the pipeline: ``fem`` → ``modal`` → ``testdata`` →
 ``kernel`` → ``estimate`` → ``sampling`` / ``discovery`` / ``experiments`` (the
 core), and ``io``, ``report``, ``cli`` at the edge.

@@ -248,7 +248,7 @@ def _bdf_model(path: Path, doc: dict) -> ParametricModel:
                 isinstance(e["field"], int) and not isinstance(e["field"], bool)):
             raise BadCase(f"{where} field = {e['field']!r} must be a field name or number")
         specs.append(dict(e))
-    from ..nastran import read_bdf_model  # lazily: pyNastran is heavy
+    from ..nastran import read_bdf_model  # lazily, as every reader
     from ..nastran.read import check_has_mass
 
     out = read_bdf_model(path, parameters=specs)

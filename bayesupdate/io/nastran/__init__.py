@@ -1,16 +1,18 @@
 """NASTRAN bulk data in and out: a BDF as a :class:`~bayesupdate.fem.model.Model`.
 
-pyNastran (1.4) parses the file; :mod:`.cards` maps the cards it supports onto
-the element layer and refuses, in one line naming the file, whatever it cannot
-represent exactly.  All coordinates are basic (``GRID`` CP may be any
-coordinate system pyNastran resolves; CD must be 0).  A leading comment that
-mentions pyNastran without being a ``$ pyNastran: key=value`` header is read
-as a comment.
+bayesupdate's own reader parses the file (:mod:`.bulk`: free, small and large
+field, continuations, ``INCLUDE``, executive and case control; :mod:`.entries`:
+the cards below with the QRG defaults; :mod:`.deck`: cross-references), streaming
+it line by line; :mod:`.cards` maps the cards onto the element layer and
+refuses, in one line naming the file (and the line and card), whatever it cannot
+represent exactly.  All coordinates are basic (``GRID`` CP may be any CORD1R/C/S
+or CORD2R/C/S system; CD must be 0).  Written decks (:mod:`.write`) are the
+engineer's own deck with the updated fields changed, or a new deck from a model.
 
 Cards and their semantics (MSC/NX Quick Reference Guide):
 
-* ``GRID`` with ``GRDSET`` defaults for blank CP, CD, PS, SEID (pyNastran reads
-  a blank field as 0, so an explicit 0 also takes the GRDSET value).
+* ``GRID`` with ``GRDSET`` defaults for blank CP, CD, PS, SEID (a blank field
+  reads as 0, so an explicit 0 also takes the GRDSET value).
 * ``CROD``/``PROD``, ``CONROD`` → :class:`~bayesupdate.fem.elements.Bar`; PROD
   J gives the torsion GJ/L; the mass is translational (no torsional inertia).
 * ``CBAR``/``PBAR``, ``CBEAM``/``PBEAM`` (constant section) →
@@ -25,7 +27,7 @@ Cards and their semantics (MSC/NX Quick Reference Guide):
   PBEAM K1/K2 blank is 1.0 (QRG Remark 12), 0.0 none.  ``shear="neglect"``
   reads Euler–Bernoulli beams instead (noted).  A parameter may not scale I,
   A or G alone of a shear-flexible beam (Φ = 12EI/(kGAL²) is not linear in them).
-* ``MAT1``: G blank → ``E / (2 (1 + NU))`` (pyNastran applies the QRG rule);
+* ``MAT1``: G blank → ``E / (2 (1 + NU))`` (the QRG rule; E and NU blank: G = 0);
   RHO.  A parameter on E scales G too (constant ν).
 * ``CELAS1``/``PELAS``, ``CELAS2`` → :class:`~bayesupdate.fem.elements.ScalarSpring`
   between any component of one grid and any of another, or to ground;

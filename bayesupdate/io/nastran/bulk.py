@@ -27,6 +27,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from ...errors import InputError
 
@@ -53,6 +54,15 @@ def parse_real(text: str) -> float | None:
 
     A field without a decimal point or an exponent is an integer, not a real.
     """
+    try:
+        value = float(text)
+    except ValueError:
+        pass
+    else:  # Python's own forms; not "1" (an integer), "inf", "nan" or "1_0"
+        if ("." in text or "e" in text or "E" in text) and "_" not in text and any(
+                c.isdigit() for c in text):
+            return value
+        return None
     m = _REAL.match(text.upper())
     if m is None:
         return None
@@ -65,8 +75,7 @@ def parse_real(text: str) -> float | None:
     return float(mantissa + ("e" + exponent if exponent is not None else ""))
 
 
-@dataclass(frozen=True, slots=True)
-class Line:
+class Line(NamedTuple):
     """A physical input line: its file, line number (1-based) and text (without newline)."""
 
     file: str

@@ -18,7 +18,7 @@ No shear factors are derived (K1 = K2 = 0: Euler–Bernoulli).  MSC Nastran
 unless ``MDLPRM,TWBRBML,1``; every deck with PBARL/PBEAML says so in its notes.
 
 Shear factors (MSC QRG): PBAR K1/K2 blank means no transverse shear
-flexibility (pyNastran stores blank as 1e8); PBEAM K1/K2 blank means 1.0
+flexibility (the reader stores blank as 1e8, as pyNastran does); PBEAM K1/K2 blank means 1.0
 (Remark 12: "their default values of 1.0 approximate the effects of shear
 deformation"); 0.0 means no shear flexibility on both cards.
 """
@@ -33,7 +33,7 @@ from ...errors import InputError
 
 __all__ = ["SECTION_TYPES", "beam_section", "section_properties"]
 
-#: pyNastran's value for a blank PBAR K1/K2 (infinite shear stiffness).
+#: The reader's value for a blank PBAR K1/K2 (infinite shear stiffness).
 _PBAR_BLANK_K = 1e8
 #: PBARL/PBEAML section types and their number of DIMi.
 SECTION_TYPES = {"ROD": 1, "TUBE": 2, "BAR": 2, "BOX": 4, "I": 6, "CHAN": 4, "T": 4, "L": 4}
@@ -138,7 +138,8 @@ def beam_section(prop, reader) -> dict[str, Any]:
 
     Parameters
     ----------
-    prop : pyNastran property card
+    prop : Entry
+        A PBAR, PBEAM, PBARL or PBEAML entry (:mod:`.entries`).
     reader : CardReader
         For notes.
 
