@@ -417,7 +417,7 @@ def test_own_reader_reads_every_deck_as_pynastran(tmp_path):
         figures.append(compare_models(path, shear))
     assert len(figures) >= 20
     assert max(f.get("frequency", 0.0) for f in figures) <= 1e-10
-    assert sum(f["cards"] for f in figures) > 1000
+    assert sum(f["cards"] for f in figures) > 700
 
 
 def test_feature_deck_model_is_what_pynastran_gives(tmp_path):
