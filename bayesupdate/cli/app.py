@@ -105,7 +105,13 @@ def cmd_export_case(args) -> int:
 
 def cmd_update(args) -> int:
     """``bayesupdate update CASE --out OUT [options]``: the estimator (staged if the case says)."""
-    from ..io.casefile import load_case_any, run_stages, staged_estimate
+    from ..io.casefile import (
+        bulk_parameter_specs,
+        load_case_any,
+        require_test_data,
+        run_stages,
+        staged_estimate,
+    )
     from ..io.outputs import check_output_dir, staged_output
     from ..modal.tables import correlate, format_correlation_table, parameter_table
 
@@ -119,6 +125,7 @@ def cmd_update(args) -> int:
     spec = load_case_any(args.case).with_solver(
         method=args.method, beta=args.beta, weighting=args.weighting, max_iter=args.max_iter,
         tol=args.tol)
+    require_test_data(spec, "update")
     before = correlate(spec.model, None, spec.test)
     from ..io.loaders import check_model_test
 
@@ -156,8 +163,15 @@ def cmd_update(args) -> int:
     notices += conflict_warnings
     for line in notices:
         print(line, file=sys.stderr)
+    deck = bulk_parameter_specs(spec)
     with staged_output(args.out, force=args.force) as tmp:
         (tmp / "result.json").write_text(json.dumps(doc, indent=2))
+        if deck is not None:  # the engineer's own deck back, with the updated fields
+            from ..io.nastran import write_updated_bdf
+
+            src, specs = deck
+            write_updated_bdf(src, tmp / f"{src.stem}_updated{src.suffix}",
+                              dict(zip(spec.model.names, estimate.tolist())), specs)
         if not args.no_report:
             from ..report.document import write_update_report
 
@@ -176,8 +190,10 @@ def cmd_update(args) -> int:
     _print(args, "")
     converged = all(r.converged for _, r in results)
     reasons = "; ".join(_strip_status(r.reason) for _, r in results)
+    wrote = "result.json" + ("" if deck is None else
+                             f", {deck[0].stem}_updated{deck[0].suffix} (the updated deck)")
     _print(args, f"{'converged' if converged else 'NOT converged'}: {reasons}; "
-                 f"wrote {args.out}/result.json")
+                 f"wrote {args.out}/{wrote}")
     return 0 if converged else 1
 
 

@@ -72,7 +72,6 @@ import os
 import shutil
 import sys
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -337,11 +336,6 @@ def run_ladder(case: str | os.PathLike | None = None, *,
     return LadderRun(spec, results, estimate, before, after, seconds)
 
 
-def _bdf_specs(case: Path) -> list[dict]:
-    doc = tomllib.loads(case.read_text(encoding="utf-8"))
-    return [{k: e[k] for k in ("name", "card", "id", "field")} for e in doc["parameter"]]
-
-
 def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
              force: bool | None = None, mcmc: bool = False,
              mcmc_min_ess: float = 1000.0) -> Path:
@@ -376,6 +370,7 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
         ``out_dir/report.html``.
     """
     from ..estimate.judge import fit_test_lines, judge_case, prior_conflict_lines
+    from ..io.casefile import bulk_parameter_specs
     from ..io.nastran import ladder_bdf_path, write_updated_bdf
     from ..io.outputs import check_output_dir, staged_output
     from ..report.document import write_update_report
@@ -444,7 +439,7 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
                             before=run.before, after=run.after, extra_sections=sections,
                             notices=[n.removeprefix("warning: ") for n in notices])
         write_updated_bdf(ladder_bdf_path(), tmp / "ladder_updated.bdf", values,
-                          _bdf_specs(ladder_case_path()))
+                          bulk_parameter_specs(spec)[1])
         doc["seconds"] = {"stages": run.seconds, "total": time.perf_counter() - t0}
         (tmp / "result.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
     path = out / "report.html"

@@ -112,7 +112,9 @@ def cmd_simulate(args) -> int:
                                extra_stiffness=extra_k, extra_mass=extra_m)[0]
             except ValueError as exc:
                 raise InputError(f"replicate {r}: {exc}") from None
-            write_test_json(tmp / f"test_{r:0{width}d}.json", rep)
+            # sensors by grid where the model has grids (a renumbered deck keeps them)
+            write_test_json(tmp / f"test_{r:0{width}d}.json", rep,
+                            model.dofs if model.geometry is not None else None)
     if not args.quiet:
         print(f"wrote {args.replicates} test files to {args.out} ({test.n_modes} modes, "
               f"{test.n_meas} measured DOFs, truth {dict(zip(model.names, truth.tolist()))})")

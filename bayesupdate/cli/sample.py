@@ -287,12 +287,13 @@ def _start_method(spec, kind: str) -> str:
 # --------------------------------------------------------------- command
 def cmd_sample(args) -> int:
     """``sample CASE --out OUT --walkers W --steps S --seed N ...`` (module docstring)."""
-    from ..io.casefile import load_case_any
+    from ..io.casefile import load_case_any, require_test_data
     from ..kernel.residual import ResidualProblem
     from ..sampling.likelihood import LogPosterior
 
     kind, options = _check_options(args)
     spec = load_case_any(args.case)
+    require_test_data(spec, "sample")
     if args.weighting is not None:
         spec = spec.with_solver(weighting=args.weighting)
     if not (spec.test.sigma_omega or 0.0) > 0.0 and not (

@@ -13,7 +13,7 @@ __all__ = ["CaseFileError", "CaseSpec", "SolverOptions", "Stage"]
 
 TOP_KEYS = ("model", "example", "matrices", "test", "modes", "sigma_omega", "expected_mac",
             "rotation_length", "description", "example_options", "solver", "uff", "truth",
-            "parameter", "stage")
+            "parameter", "stage", "sensors", "n_modes")
 SOLVER_KEYS = ("method", "beta", "weighting", "max_iter", "tol")
 STAGE_KEYS = ("name", "parameters", "modes", "reduction", "n_modes", "extra_dofs") + SOLVER_KEYS
 EXAMPLE_PARAMETER_KEYS = ("name", "parameter", "property", "group", "elements", "initial",

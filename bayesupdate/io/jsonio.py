@@ -2,12 +2,16 @@
 
 A JSON object with the keys
 
-``dofs`` (required)
-    0-based global model DOF index of every measured DOF, distinct integers.
+``sensors`` or ``dofs`` (one of them, required)
+    The measured DOFs: ``sensors`` as ``[grid, direction]`` pairs (``[12, "uy"]``;
+    directions ux, uy, uz, rx, ry, rz), mapped to the model by its grid ids, so the
+    file survives a renumbering of the model; or ``dofs``, the 0-based global model
+    DOF index of every measured DOF in the model's own order (free DOFs by grid id,
+    then ux, uy, uz, rx, ry, rz), distinct integers.
 ``frequencies_hz`` (required)
     One positive, finite frequency per mode, Hz.
 ``shapes`` (required)
-    One list of ``len(dofs)`` numbers per mode (a list of modes; note that
+    One list of one number per measured DOF for every mode (a list of modes; note that
     :attr:`TestModes.shapes` is the transpose, ``(n_meas, n_modes)``).
 ``sigma_omega`` (optional)
     Frequency standard deviation, rad/s (Eq. A1).
@@ -40,9 +44,11 @@ import numpy as np
 
 from ..testdata.modes import TestDataError, TestModes
 
-__all__ = ["read_test_json", "write_test_json"]
+__all__ = ["read_test_json", "sensor_dofs", "write_test_json"]
 
-REQUIRED_KEYS = ("dofs", "frequencies_hz", "shapes")
+REQUIRED_KEYS = ("frequencies_hz", "shapes")
+#: One of these names the measured DOFs: 0-based model indices, or (grid, direction) pairs.
+DOF_KEYS = ("dofs", "sensors")
 OPTIONAL_KEYS = ("sigma_omega", "expected_mac", "truth", "labels", "frequencies_hz_estimator2")
 #: Permissions of a newly created file (an existing file keeps its own).
 _NEW_FILE_MODE = 0o644
@@ -89,19 +95,63 @@ def _scalar(data: dict, key: str) -> float:
     return _check_number(data[key], repr(key))
 
 
-def _parse(data: object) -> TestModes:
+def sensor_dofs(sensors: object, dofmap, key: str = "sensors") -> list[int]:
+    """Model DOF indices of ``[[grid, direction], ...]`` (``dofmap``: the model's DofMap).
+
+    Raises
+    ------
+    TestDataError
+        One line naming the entry that is not a pair or not a free DOF of the model.
+    """
+    try:
+        return _sensor_dofs(sensors, dofmap, key)
+    except _Problem as err:
+        raise TestDataError(str(err)) from None
+
+
+def _sensor_dofs(sensors: object, dofmap, key: str = "sensors") -> list[int]:
+    from ..fem.dofs import DOF_LABELS
+
+    if not isinstance(sensors, list) or not sensors:
+        raise _Problem(f"'{key}' must be a non-empty list of [grid, direction] pairs")
+    pairs = []
+    for i, item in enumerate(sensors):
+        if (not isinstance(item, list) or len(item) != 2 or not isinstance(item[0], int)
+                or isinstance(item[0], bool) or item[1] not in DOF_LABELS):
+            raise _Problem(f"{key}[{i}] = {item!r} is not a [grid, direction] pair "
+                           f"(direction one of {', '.join(DOF_LABELS)})")
+        pairs.append((item[0], item[1]))
+    if dofmap is None:
+        raise _Problem("names its sensors by grid and direction: read it with its model "
+                       "(a case file), which maps them to model DOFs")
+    index = {dof: k for k, dof in enumerate(dofmap.free)}
+    out = []
+    for i, pair in enumerate(pairs):
+        if pair not in index:
+            raise _Problem(f"{key}[{i}] = [{pair[0]}, {pair[1]!r}] is not a free DOF of the "
+                           "model (no such grid, or constrained there)")
+        if index[pair] in out:
+            raise _Problem(f"{key}[{i}] = [{pair[0]}, {pair[1]!r}] is listed twice")
+        out.append(index[pair])
+    return out
+
+
+def _parse(data: object, dofmap=None) -> TestModes:
     if not isinstance(data, dict):
         raise _Problem(f"the top level must be a JSON object, got {type(data).__name__}")
     for key in REQUIRED_KEYS:
         if key not in data:
             raise _Problem(f"missing required key {key!r}")
-    unknown = sorted(set(data) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
+    given = [k for k in DOF_KEYS if k in data]
+    if len(given) != 1:
+        raise _Problem("give the measured DOFs as 'sensors' ([grid, direction] pairs) or "
+                       "'dofs' (0-based model indices), exactly one of them")
+    allowed = REQUIRED_KEYS + DOF_KEYS + OPTIONAL_KEYS
+    unknown = sorted(set(data) - set(allowed))
     if unknown:
-        raise _Problem(
-            f"unknown key {unknown[0]!r} (allowed: {', '.join(REQUIRED_KEYS + OPTIONAL_KEYS)})"
-        )
+        raise _Problem(f"unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})")
 
-    dofs = data["dofs"]
+    dofs = data["dofs"] if "dofs" in data else _sensor_dofs(data["sensors"], dofmap)
     if not isinstance(dofs, list) or not dofs:
         raise _Problem("'dofs' must be a non-empty list of integers")
     seen: dict[int, int] = {}
@@ -188,13 +238,16 @@ def _parse(data: object) -> TestModes:
     )
 
 
-def read_test_json(path: str | os.PathLike) -> TestModes:
+def read_test_json(path: str | os.PathLike, dofmap=None) -> TestModes:
     """Read a matrix-case ``test.json`` file (format in the module docstring).
 
     Parameters
     ----------
     path : str or path-like
         The file.
+    dofmap : DofMap, optional
+        The model's DOFs: needed for a file that names its sensors by grid and
+        direction (``"sensors": [[12, "uy"], ...]``), which it maps to model indices.
 
     Returns
     -------
@@ -218,7 +271,7 @@ def read_test_json(path: str | os.PathLike) -> TestModes:
         raise TestDataError(f"{path}: cannot read the file ({err})") from None
     try:
         data = json.loads(text, object_pairs_hook=_pairs)
-        return _parse(data)
+        return _parse(data, dofmap)
     except json.JSONDecodeError as err:
         raise TestDataError(
             f"{path}: invalid JSON at line {err.lineno}, column {err.colno}: {err.msg}"
@@ -230,9 +283,11 @@ def read_test_json(path: str | os.PathLike) -> TestModes:
         raise TestDataError(f"{path}: {msg}") from None
 
 
-def _to_json_dict(test: TestModes) -> dict:
+def _to_json_dict(test: TestModes, dofmap=None) -> dict:
+    where = ({"sensors": [[int(dofmap.free[d][0]), dofmap.free[d][1]] for d in test.dofs]}
+             if dofmap is not None else {"dofs": [int(d) for d in test.dofs]})
     data: dict = {
-        "dofs": [int(d) for d in test.dofs],
+        **where,
         "frequencies_hz": [float(f) for f in test.frequencies_hz],
         "shapes": [[float(x) for x in col] for col in test.shapes.T],
     }
@@ -260,7 +315,7 @@ def _to_json_dict(test: TestModes) -> dict:
     return data
 
 
-def write_test_json(path: str | os.PathLike, test: TestModes) -> None:
+def write_test_json(path: str | os.PathLike, test: TestModes, dofmap=None) -> None:
     """Write :class:`TestModes` as a matrix-case ``test.json`` file, atomically.
 
     Floats are written with ``repr`` precision, so reading the file back gives
@@ -286,7 +341,7 @@ def write_test_json(path: str | os.PathLike, test: TestModes) -> None:
     """
     path = Path(path)
     try:
-        text = json.dumps(_to_json_dict(test), indent=1, allow_nan=False) + "\n"
+        text = json.dumps(_to_json_dict(test, dofmap), indent=1, allow_nan=False) + "\n"
     except TestDataError as err:
         raise TestDataError(f"{path}: {err}") from None
     directory = path.parent

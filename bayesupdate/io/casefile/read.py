@@ -309,7 +309,7 @@ def _read_test(path: Path, model: ParametricModel, doc: dict) -> TestModes:
     if suffix == ".json":
         from ..jsonio import read_test_json
 
-        test = read_test_json(path)
+        test = read_test_json(path, model.dofs)
     elif suffix in UFF_SUFFIXES:
         from ..uff import read_uff_modes
 
@@ -425,6 +425,38 @@ def _stages(doc: dict, model: ParametricModel, mode_numbers: tuple[int, ...],
 
 
 # --------------------------------------------------------------------- read
+#: The test source of a case that gives sensors and no test data.
+BARE_TEST = "none: the model's own modes at the sensors (bayesupdate simulate makes test data)"
+
+
+def _bare_test(model: ParametricModel, doc: dict) -> TestModes:
+    """The model's modes at its initial values, at the case's ``sensors``: no test data yet.
+
+    ``sensors = [[grid, "uy"], ...]`` and ``n_modes``; the result, marked
+    ``meta["bare"]``, gives ``simulate`` the sensors and mode count, and is refused
+    by the commands that need measured data.
+    """
+    from ...modal.eigen import ModalError, solve_modes
+    from ..jsonio import sensor_dofs
+
+    if "n_modes" not in doc:
+        raise BadCase("'sensors' needs 'n_modes', the number of modes to simulate")
+    n_modes = _int(doc["n_modes"], "n_modes")
+    try:
+        dofs = sensor_dofs(doc["sensors"], model.dofs, "sensors")
+    except InputError as err:
+        raise BadCase(str(err)) from None
+    try:
+        sol = solve_modes(model.stiffness(), model.mass(), n_modes)
+    except ModalError as err:
+        raise BadCase(f"sensors: the model's modes cannot be solved ({err})") from None
+    if sol.eigenvalues.size < n_modes:
+        raise BadCase(f"n_modes = {n_modes}: the model has {sol.eigenvalues.size} flexible "
+                      "modes")
+    return TestModes(sol.frequencies_hz[:n_modes], sol.shapes[dofs, :n_modes], np.array(dofs),
+                     meta={"bare": True})
+
+
 def _prior_kinds(model: ParametricModel, doc: dict) -> ParametricModel:
     """The model with each ``[[parameter]]``'s ``prior`` kind (default ``normal``), checked."""
     kinds = {e["name"]: e["prior"] for e in doc.get("parameter", []) if "prior" in e}
@@ -484,8 +516,14 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         if "uff" in doc:
             raise BadCase("[uff] applies to UFF test files only")
         test, test_source = default_test, f"{model_source}/test.json"
+    elif "sensors" in doc:
+        test, test_source = _bare_test(model, doc), BARE_TEST
     else:
-        raise BadCase("missing key 'test' (a test.json or UFF file)")
+        raise BadCase("missing key 'test' (a test.json or UFF file), or 'sensors' and "
+                      "'n_modes' for a case without test data (bayesupdate simulate makes some)")
+    if "sensors" in doc and test_source != BARE_TEST:
+        raise BadCase("'sensors' describes a case without test data; the test file names "
+                      "its own measured DOFs")
     test, mode_numbers = _select_modes(doc, test)
     sigma = test.sigma_omega
     mac = test.expected_mac
@@ -600,3 +638,34 @@ def load_case_any(spec: str | os.PathLike) -> CaseSpec:
         raise InputError(f"{path}: case not found")
     raise InputError(f"{path}: not a case this version reads (a .toml case file or a matrix "
                      "case directory)")
+
+
+def bulk_parameter_specs(spec) -> tuple[Path, list[dict]] | None:
+    """The NASTRAN deck of a case and its ``[[parameter]]`` card fields, to write it updated.
+
+    Parameters
+    ----------
+    spec : CaseSpec
+
+    Returns
+    -------
+    (Path, list of dict) or None
+        The deck and one ``{"name", "card", "id", "field"}`` per parameter; ``None`` for a
+        case whose model is not a bulk data file.
+    """
+    if spec.kind != "toml" or Path(spec.model_source).suffix.lower() not in BDF_SUFFIXES:
+        return None
+    doc = tomllib.loads(Path(spec.path).read_text(encoding="utf-8"))
+    entries = doc.get("parameter") or []
+    if not entries:
+        return None
+    return Path(spec.model_source), [{k: e[k] for k in ("name", "card", "id", "field")}
+                                     for e in entries]
+
+
+def require_test_data(spec, command: str) -> None:
+    """Refuse, in one line, a case that gives sensors but no test data (:data:`BARE_TEST`)."""
+    if spec.test.meta.get("bare"):
+        raise InputError(f"{spec.path}: the case gives sensors but no test data; "
+                         f"`bayesupdate simulate {spec.path} --out DIR` makes synthetic test "
+                         f"data at them, then set test = \"DIR/test_000.json\" for {command}")

@@ -1,0 +1,100 @@
+"""An engineer's own deck, end to end on the command line (issue 31, items 1 and 2).
+
+A hand-written NASTRAN cantilever (5 CBAR, a tip CONM2) and a case that names its
+sensors by grid: ``simulate`` makes the test data from the bare case, ``update`` fits
+it and gives the deck back with the updated fields.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from bayesupdate.cli import main
+from bayesupdate.io.nastran import read_bdf_model
+from bayesupdate.modal import solve_modes
+
+DECK = """$ A hand-written cantilever: 5 CBARs along x, steel, a tip mass (N, mm, t, s)
+SOL 103
+CEND
+SPC = 1
+BEGIN BULK
+GRID,1,,0.,0.,0.
+GRID,2,,200.,0.,0.
+GRID,3,,400.,0.,0.
+GRID,4,,600.,0.,0.
+GRID,5,,800.,0.,0.
+GRID,6,,1000.,0.,0.
+CBAR,11,10,1,2,0.,0.,1.
+CBAR,12,10,2,3,0.,0.,1.
+CBAR,13,10,3,4,0.,0.,1.
+CBAR,14,10,4,5,0.,0.,1.
+CBAR,15,10,5,6,0.,0.,1.
+PBAR,10,20,400.,2.0+4,1.2+4,3.0+4
+MAT1,20,2.1+5,,0.3,7.85-9
+CONM2,30,6,,0.002
+SPC1,1,123456,1
+ENDDATA
+"""
+PARAMS = "".join(f'[[parameter]]\nname = "{n}"\ncard = "PBAR"\nid = 10\nfield = "{f}"\n'
+                 "prior_cov = 0.3\n\n" for n, f in (("EI1", "I1"), ("EI2", "I2")))
+SENSORS = [[g, d] for d in ("uy", "uz") for g in range(2, 7)]
+TRUTH = {"EI1": 0.8, "EI2": 1.15}
+
+
+@pytest.fixture(scope="module")
+def own(tmp_path_factory):
+    root = tmp_path_factory.mktemp("own")
+    (root / "beam.bdf").write_text(DECK)
+    (root / "bare.toml").write_text(
+        f'model = "beam.bdf"\nsensors = {json.dumps(SENSORS)}\nn_modes = 4\n'
+        f"sigma_omega = 0.5\nexpected_mac = 0.999\n\n{PARAMS}")
+    assert main(["simulate", str(root / "bare.toml"), "--replicates", "1", "--truth",
+                 "EI1=0.8", "EI2=1.15", "--seed", "1", "--out", str(root / "sim"),
+                 "--quiet"]) == 0
+    (root / "case.toml").write_text(
+        f'model = "beam.bdf"\ntest = "sim/test_000.json"\n\n{PARAMS}')
+    return root
+
+
+def test_simulate_writes_the_sensors_by_grid(own):
+    doc = json.loads((own / "sim" / "test_000.json").read_text())
+    assert doc["sensors"] == SENSORS and "dofs" not in doc
+    assert doc["truth"] == TRUTH and len(doc["frequencies_hz"]) == 4
+
+
+def test_update_refuses_a_case_without_test_data_in_one_line(own, capsys):
+    assert main(["update", str(own / "bare.toml"), "--out", str(own / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "gives sensors but no test data" in err and "bayesupdate simulate" in err
+    assert "\n" not in err and not (own / "x").exists()
+
+
+def test_update_fits_and_gives_the_deck_back_updated(own):
+    out = own / "u"
+    assert main(["update", str(own / "case.toml"), "--out", str(out), "--no-report",
+                 "--no-compare", "--quiet"]) == 0
+    doc = json.loads((out / "result.json").read_text())
+    est = {r["name"]: r["estimate"] for r in doc["parameters"]}
+    for r in doc["parameters"]:
+        assert abs(r["estimate"] - TRUTH[r["name"]]) < 3 * r["std"], r
+    deck = out / "beam_updated.bdf"
+    assert stat.S_IMODE(os.stat(deck).st_mode) == 0o666 & ~_umask()
+    specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]
+    # the updated deck at its own values (multipliers 1) is the model at the estimate
+    updated = read_bdf_model(deck, parameters=specs).assemble()
+    original = read_bdf_model(own / "beam.bdf", parameters=specs).assemble()
+    p_hat = np.array([est["EI1"], est["EI2"]])
+    f_new = solve_modes(updated.stiffness(), updated.mass(), 4).frequencies_hz
+    f_est = solve_modes(original.stiffness(p_hat), original.mass(p_hat), 4).frequencies_hz
+    np.testing.assert_allclose(f_new, f_est, rtol=1e-10)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
