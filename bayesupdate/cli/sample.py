@@ -451,6 +451,7 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
                     held) -> int:
     from ..io.outputs import staged_output
     from ..report.plots_mcmc import pair_plot
+    from ..sampling.arviz_compat import write_netcdf
     from ..sampling.compare import compare, format_comparison_table
     from ..sampling.sample import to_inference_data
 
@@ -494,7 +495,7 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
              + (", log det Q" if settings["logdet_q"] else ""))
     laplace = "Eq. 36" if form == "eq36" else "Gauss-Newton"
     with staged_output(args.out, force=True if args.force else None) as tmp:
-        idata.to_netcdf(str(tmp / "posterior.nc"))
+        write_netcdf(idata, tmp / "posterior.nc")
         (tmp / "comparison.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
         pair_plot(result.samples(), result.names, mean, cov, tmp / "pairs.png",
                   seed=args.seed, title=f"MCMC ({title}) and Laplace ({laplace})")

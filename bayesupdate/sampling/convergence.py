@@ -6,28 +6,20 @@ The rule of :func:`~bayesupdate.sampling.sample.sample` (its docstring,
 when the chain is at least ``tau_factor · max_j τ_j`` steps long and, when asked,
 every rank-normalized split R̂ ≤ ``max_rhat`` and bulk ESS ≥ ``min_ess``; the
 first ``ceil(2 max τ)`` steps (at most half) are burn-in.  R̂ and ESS are
-arviz's, each walker taken as a chain.
+arviz's (0.2x or 1.x, through :mod:`.arviz_compat`), each walker taken as a chain.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import emcee
 import numpy as np
 
+from . import arviz_compat
+
 __all__ = ["chain_diagnostics"]
-
-
-@contextmanager
-def walkers_as_chains():
-    """Silence arviz's shape guess "More chains than draws": our layout is explicit."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="More chains", category=UserWarning)
-        yield
 
 
 def chain_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -42,14 +34,9 @@ def chain_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     -------
     rhat, ess_bulk, ess_tail : ndarray, shape (n_p,)
     """
-    import arviz as az
-
-    with walkers_as_chains(), np.errstate(invalid="ignore", divide="ignore"):
-        ds = az.convert_to_dataset({"p": np.transpose(chain, (1, 0, 2))})
-        rhat = np.asarray(az.rhat(ds)["p"].values, dtype=float)
-        ess = np.asarray(az.ess(ds, method="bulk")["p"].values, dtype=float)
-        ess_tail = np.asarray(az.ess(ds, method="tail")["p"].values, dtype=float)
-    return rhat, ess, ess_tail
+    draws = np.transpose(chain, (1, 0, 2))  # (walker = chain, draw, n_p)
+    return (arviz_compat.split_rhat(draws), arviz_compat.ess(draws, "bulk"),
+            arviz_compat.ess(draws, "tail"))
 
 
 def _integrated_time(chain: np.ndarray) -> np.ndarray:

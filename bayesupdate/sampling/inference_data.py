@@ -1,8 +1,11 @@
-"""A :class:`~bayesupdate.sampling.sample.SampleResult` as an ``arviz.InferenceData``.
+"""A :class:`~bayesupdate.sampling.sample.SampleResult` as arviz's posterior container.
 
 The posterior draws after the burn-in, their log density, the test data and the
-Laplace approximation N(p̂, Q̂_p) (Eq. 36) beside them, in one object that
-``to_netcdf`` / ``from_netcdf`` keep.  arviz and xarray are imported when used.
+Laplace approximation N(p̂, Q̂_p) (Eq. 36) beside them, in one object (an
+``arviz.InferenceData`` under arviz 0.2x, an ``xarray.DataTree`` under 1.x) that
+:func:`~bayesupdate.sampling.arviz_compat.write_netcdf` /
+:func:`~bayesupdate.sampling.arviz_compat.read_netcdf` keep.  arviz and xarray are
+imported when used.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .convergence import walkers_as_chains
+from . import arviz_compat
 from .moves import LAPLACE_WEIGHTS
 
 if TYPE_CHECKING:
@@ -21,7 +24,7 @@ __all__ = ["to_inference_data"]
 
 
 def to_inference_data(result: SampleResult, logpost, laplace_mean, laplace_cov, test):
-    """The samples as an ``arviz.InferenceData``, with the Laplace approximation beside them.
+    """The samples as arviz's container, with the Laplace approximation beside them.
 
     Groups
     ------
@@ -37,7 +40,7 @@ def to_inference_data(result: SampleResult, logpost, laplace_mean, laplace_cov, 
     laplace
         ``mean`` (parameter), ``cov`` (parameter, parameter_b) and ``std``
         (parameter): the Laplace approximation N(p̂, Q̂_p) (Eq. 36).  A group of
-        its own, which ``to_netcdf`` / ``from_netcdf`` keep.
+        its own, which the netCDF file keeps.
 
     Parameters
     ----------
@@ -50,9 +53,10 @@ def to_inference_data(result: SampleResult, logpost, laplace_mean, laplace_cov, 
 
     Returns
     -------
-    arviz.InferenceData
+    arviz.InferenceData or xarray.DataTree
+        Whichever the installed arviz builds (0.2x or 1.x); read its groups with
+        :func:`~bayesupdate.sampling.arviz_compat.group`.
     """
-    import arviz as az
     import xarray as xr
 
     names = list(result.names)
@@ -77,10 +81,6 @@ def to_inference_data(result: SampleResult, logpost, laplace_mean, laplace_cov, 
     }
     if logpost is not None and hasattr(logpost, "describe"):
         attrs.update({f"logpost_{k}": v for k, v in logpost.describe().items()})
-    with walkers_as_chains():
-        idata = az.from_dict(posterior=posterior, sample_stats={"lp": lp},
-                             observed_data=observed, dims=dims)
-    idata.posterior.attrs.update(attrs)
     mean = np.asarray(laplace_mean, dtype=float)
     cov = np.asarray(laplace_cov, dtype=float)
     if mean.shape != (len(names),) or cov.shape != (len(names),) * 2:
@@ -91,15 +91,17 @@ def to_inference_data(result: SampleResult, logpost, laplace_mean, laplace_cov, 
         coords={"parameter": names, "parameter_b": names},
         attrs={"description": "Laplace approximation N(p_hat, Q_p_hat), Eq. 36"},
     )
-    idata.add_groups({"laplace": laplace})
+    group_attrs = {"posterior": attrs}
     if test is not None:
         noise = {}
         if test.sigma_omega is not None:
             noise["sigma_omega"] = float(test.sigma_omega)
         if test.expected_mac is not None:
             noise["expected_mac"] = float(test.expected_mac)
-        idata.observed_data.attrs.update(noise)
-    return idata
+        group_attrs["observed_data"] = noise
+    return arviz_compat.build_posterior(
+        {"posterior": posterior, "sample_stats": {"lp": lp}, "observed_data": observed},
+        dims=dims, attrs=group_attrs, extra={"laplace": laplace})
 
 
 def _sampler_text(scheme: dict) -> str:

@@ -53,7 +53,7 @@ def case(tmp_path_factory):
 
 
 def test_writes_the_three_products_with_the_laplace_approximation(case, tmp_path, capsys):
-    import arviz as az
+    from bayesupdate.sampling.arviz_compat import group, read_netcdf
 
     out = tmp_path / "out"
     rc = run(sample_args(case, out, 300)[:-1])  # not quiet: the table is printed
@@ -93,10 +93,11 @@ def test_writes_the_three_products_with_the_laplace_approximation(case, tmp_path
     for p in doc["parameters"]:
         assert abs(p["mcmc_mean"] - p["laplace_mean"]) < 0.5 * p["laplace_std"], p
 
-    idata = az.from_netcdf(str(out / "posterior.nc"))
-    np.testing.assert_allclose(idata.laplace["mean"].values, lap_mean)
-    assert idata.posterior["E1"].shape == (8, doc["n_steps"] - doc["burn_in"])
-    assert idata.posterior.attrs["logpost_q"] == "map"
+    idata = read_netcdf(out / "posterior.nc")
+    np.testing.assert_allclose(group(idata, "laplace")["mean"].values, lap_mean)
+    posterior = group(idata, "posterior")
+    assert posterior["E1"].shape == (8, doc["n_steps"] - doc["burn_in"])
+    assert posterior.attrs["logpost_q"] == "map"
 
 
 def test_resume_reaches_the_total_and_keeps_the_first_steps(case, tmp_path):

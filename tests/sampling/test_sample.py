@@ -337,7 +337,13 @@ def test_run_killed_at_random_times_resumes_without_loss(tmp_path, rng):
 
 # ----------------------------------------------------------------- arviz
 def test_inference_data_netcdf_round_trip_keeps_laplace(tmp_path, rng):
-    import arviz as az
+    from bayesupdate.sampling.arviz_compat import (
+        group,
+        group_names,
+        read_netcdf,
+        split_rhat,
+        write_netcdf,
+    )
 
     pm, test = chain_model(), chain_test(rng)
     est = update(pm, test, method="gauss-newton", weighting="identity")
@@ -346,27 +352,29 @@ def test_inference_data_netcdf_round_trip_keeps_laplace(tmp_path, rng):
                  seed=int(rng.integers(2**31)), progress=False)
     idata = to_inference_data(res, lp, est.estimate, est.covariance, test)
     path = tmp_path / "posterior.nc"
-    idata.to_netcdf(str(path))
-    back = az.from_netcdf(str(path))
-    assert "laplace" in back.groups()
-    np.testing.assert_array_equal(back.laplace["mean"].values, est.estimate)
-    np.testing.assert_array_equal(back.laplace["cov"].values, est.covariance)
-    np.testing.assert_array_equal(back.laplace["std"].values, np.sqrt(np.diag(est.covariance)))
-    assert list(back.laplace["parameter"].values) == ["k_a", "k_b"]
+    write_netcdf(idata, path)
+    back = read_netcdf(path)
+    assert {"posterior", "sample_stats", "observed_data", "laplace"} <= set(group_names(back))
+    laplace, posterior = group(back, "laplace"), group(back, "posterior")
+    observed = group(back, "observed_data")
+    np.testing.assert_array_equal(laplace["mean"].values, est.estimate)
+    np.testing.assert_array_equal(laplace["cov"].values, est.covariance)
+    np.testing.assert_array_equal(laplace["std"].values, np.sqrt(np.diag(est.covariance)))
+    assert list(laplace["parameter"].values) == ["k_a", "k_b"]
     post = res.samples(flat=False)
     for j, name in enumerate(["k_a", "k_b"]):
-        np.testing.assert_array_equal(back.posterior[name].values, post[:, :, j].T)
-    np.testing.assert_array_equal(back.sample_stats["lp"].values,
+        np.testing.assert_array_equal(posterior[name].values, post[:, :, j].T)
+    assert posterior["k_a"].dims == ("chain", "draw")
+    np.testing.assert_array_equal(group(back, "sample_stats")["lp"].values,
                                   res.log_prob[res.burn_in:].T)
-    np.testing.assert_array_equal(back.observed_data["frequencies_hz"].values,
-                                  test.frequencies_hz)
-    np.testing.assert_array_equal(back.observed_data["shapes"].values, test.shapes)
-    assert back.observed_data.attrs["sigma_omega"] == test.sigma_omega
-    assert back.posterior.attrs["logpost_kind"] == "residual"
-    assert back.posterior.attrs["burn_in"] == res.burn_in
-    np.testing.assert_array_equal(back.posterior.attrs["tau"], res.tau)
-    assert az.rhat(back.posterior)["k_a"].values == pytest.approx(res.rhat[0], rel=1e-12)
-    back.close()
+    np.testing.assert_array_equal(observed["frequencies_hz"].values, test.frequencies_hz)
+    np.testing.assert_array_equal(observed["shapes"].values, test.shapes)
+    assert observed["shapes"].dims == ("measured_dof", "test_mode")
+    assert observed.attrs["sigma_omega"] == test.sigma_omega
+    assert posterior.attrs["logpost_kind"] == "residual"
+    assert posterior.attrs["burn_in"] == res.burn_in
+    np.testing.assert_array_equal(posterior.attrs["tau"], res.tau)
+    assert split_rhat(posterior["k_a"].values) == pytest.approx(res.rhat[0], rel=1e-12)
 
 
 def test_progress_bar_is_quiet_when_redirected():
