@@ -21,6 +21,7 @@ K(p) = K + Σ_j (p_j − initial_j) dK_j, and likewise M.  A case written by
 from __future__ import annotations
 
 import csv
+import inspect
 import math
 import os
 from dataclasses import dataclass
@@ -90,11 +91,22 @@ def check_matrix(a, name: str, *, n: int | None = None, definite: str | None = N
         raise InputError(f"{name}: matrix has a non-positive diagonal entry")
 
 
+def _mmread(path: Path):
+    """``scipy.io.mmread`` as a COO array (or an ndarray for a dense file), without warning.
+
+    scipy 1.18 warns that its default return type changes from a sparse matrix to a
+    sparse array in 1.20 unless ``spmatrix`` is given; older scipy has no such keyword.
+    """
+    if "spmatrix" in inspect.signature(scipy.io.mmread).parameters:
+        return scipy.io.mmread(str(path), spmatrix=False)
+    return scipy.io.mmread(str(path))
+
+
 def _read_mtx(path: Path):
     if not path.is_file():
         raise InputError(f"{path}: file not found")
     try:
-        a = scipy.io.mmread(str(path))
+        a = _mmread(path)
     except Exception as exc:  # scipy raises several types for malformed files
         raise InputError(f"{path}: not a readable Matrix Market file ({exc})") from None
     return sp.csr_matrix(a, dtype=float)

@@ -465,8 +465,9 @@ def offset_bodies(k_x, k_y, k_t, m, r):
         blocks_k.append(np.diag([kx, ky, kt]))
         blocks_m.append(mi * np.array([[1.0, 0.0, -ri], [0.0, 1.0, 0.0], [-ri, 0.0, ri * ri]]))
         lam += [1.0 / (1.0 / kx + ri * ri / kt) / mi, ky / mi]
-    return sp.block_diag(blocks_k, format="csr"), sp.block_diag(blocks_m, format="csr"), \
-        np.sort(lam)
+    # sparse blocks: scipy 1.18 warns that block_diag of dense blocks returns an array from 1.20
+    return (sp.block_diag([sp.coo_matrix(b) for b in blocks_k], format="csr"),
+            sp.block_diag([sp.coo_matrix(b) for b in blocks_m], format="csr"), np.sort(lam))
 
 
 @pytest.mark.parametrize(("n_bodies", "dense_threshold"), [(5, 600), (400, 600)])
