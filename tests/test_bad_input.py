@@ -121,8 +121,11 @@ def _(tmp_path, truss, building):
 def _(tmp_path, truss, building):
     import pyuff
 
+    from bayesupdate.io.uff_sets import uff_method_name
+
     path = tmp_path / "nodes.uff"
-    pyuff.UFF(str(path)).write_sets([pyuff.prepare_2411(
+    write = getattr(pyuff.UFF(str(path)), uff_method_name(pyuff, "write_datasets"))
+    write([pyuff.prepare_2411(
         node_nums=np.array([1, 2]), def_cs=np.zeros(2, int), disp_cs=np.zeros(2, int),
         color=np.zeros(2, int), x=np.array([0.0, 1.0]), y=np.zeros(2), z=np.zeros(2))],
         mode="overwrite")

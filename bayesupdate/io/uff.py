@@ -88,6 +88,7 @@ from .uff_sets import R_KEYS, as_dataset55, cartesian_systems, displacement_syst
 from .uff_sets import PyuffRecorder as _Recorder
 from .uff_sets import UffProblem as _Problem
 from .uff_sets import load_pyuff as _pyuff
+from .uff_sets import uff_method_name as _method
 from .uff_write import UFF_SIGNIFICANT_DIGITS, write_uff_modes
 
 __all__ = ["read_uff_modes", "write_uff_modes", "UFF_SIGNIFICANT_DIGITS"]
@@ -220,7 +221,7 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
     pyuff = _pyuff()
     try:
         uff = rec(pyuff.UFF, str(path))
-        types = [int(t) for t in rec(uff.get_set_types)]
+        types = [int(t) for t in rec(getattr(uff, _method(pyuff, "get_dataset_types")))]
     except Exception as err:  # pyuff raises bare Exception on unreadable files
         raise _Problem(f"pyuff cannot scan the file ({err})") from None
     starts = _delimiters(data)[::2]
@@ -231,6 +232,7 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
     systems: dict[int, int] = {}
     defined: dict[int, np.ndarray | str] = {}
     n55 = 0
+    read = getattr(uff, _method(pyuff, "read_datasets"))
     for i, kind in enumerate(types):
         line = _line(data, starts[i]) if i < len(starts) else "?"
         where = f"data set {i + 1} (type {kind}, line {line})"
@@ -239,7 +241,7 @@ def _parse(path: Path, rec: _Recorder, read_frf: bool) -> dict:
             skipped.append(f"{i + 1}:{kind}")
             continue
         try:
-            d = rec(uff.read_sets, i)
+            d = rec(read, i)
         except Exception:  # pyuff: "Error when reading data-set(s)."
             raise _Problem(f"{where} is malformed (pyuff cannot parse it)") from None
         if not isinstance(d, dict):

@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 
 __all__ = ["R_KEYS", "PyuffRecorder", "UffProblem", "as_dataset55", "cartesian_systems",
-           "displacement_systems", "load_pyuff", "to_global"]
+           "displacement_systems", "load_pyuff", "to_global", "uff_method_name"]
 
 #: Response keys of pyuff's data set 55 (translations, then rotations).
 R_KEYS = ("r1", "r2", "r3", "r4", "r5", "r6")
@@ -32,6 +32,24 @@ def load_pyuff():
     except ImportError as err:  # pragma: no cover - pyuff is a dependency
         raise ImportError("UFF files need pyuff: pip install pyuff") from err
     return pyuff
+
+
+#: pyuff's current names of the ``UFF`` methods used here and their old names (pyuff
+#: 2.5), which newer pyuff (2.8) keeps as aliases warning that pyuff 3.0 removes them
+_OLD_UFF_NAMES = {"read_datasets": "read_sets", "write_datasets": "write_sets",
+                  "get_dataset_types": "get_set_types"}
+
+
+def uff_method_name(pyuff, name: str) -> str:
+    """The name of the ``pyuff.UFF`` method ``name`` in the installed pyuff.
+
+    Parameters
+    ----------
+    pyuff : module
+    name : {"read_datasets", "write_datasets", "get_dataset_types"}
+        The current name; on a pyuff that predates it, its old name is returned.
+    """
+    return name if hasattr(pyuff.UFF, name) else _OLD_UFF_NAMES[name]
 
 
 class PyuffRecorder:

@@ -21,6 +21,7 @@ from .uff_sets import R_KEYS as _R_KEYS
 from .uff_sets import PyuffRecorder as _Recorder
 from .uff_sets import UffProblem as _Problem
 from .uff_sets import load_pyuff as _pyuff
+from .uff_sets import uff_method_name as _method
 
 __all__ = ["write_uff_modes", "UFF_SIGNIFICANT_DIGITS"]
 
@@ -146,7 +147,7 @@ def write_uff_modes(
     -------
     list of str
         Warnings pyuff issued while preparing and writing the data sets
-        (none with pyuff 2.5.8).
+        (none with pyuff 2.5.8 or 2.8).
 
     Raises
     ------
@@ -173,7 +174,7 @@ def write_uff_modes(
         os.close(fd)
         try:
             writer = rec(pyuff.UFF, tmp)
-            rec(writer.write_sets, sets, mode="overwrite")
+            rec(getattr(writer, _method(pyuff, "write_datasets")), sets, mode="overwrite")
         except Exception as err:  # pyuff raises bare Exception
             raise _Problem(f"pyuff cannot write the data sets ({err})") from None
         os.chmod(tmp, mode)

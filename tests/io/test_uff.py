@@ -19,6 +19,7 @@ from bayesupdate.fem.elements import LumpedMass, ScalarSpring
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.fem.model import Model
 from bayesupdate.io.uff import read_uff_modes, write_uff_modes
+from bayesupdate.io.uff_sets import uff_method_name
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.testdata import TestDataError, TestModes
 from bayesupdate.testdata.synthetic import simulate
@@ -68,8 +69,13 @@ def _dataset55(nodes, r, freq, mode_n, *, ndv=None):
         modal_damp_vis=0.0, modal_damp_his=0.0, node_nums=np.array(nodes, dtype=int), **keys)
 
 
+def write_sets(uff, sets, mode):
+    """``uff.write_datasets`` (pyuff 2.8; ``write_sets`` in 2.5, a deprecated alias in 2.8)."""
+    return getattr(uff, uff_method_name(pyuff, "write_datasets"))(sets, mode=mode)
+
+
 def _write(path, sets):
-    pyuff.UFF(str(path)).write_sets(sets, mode="overwrite")
+    write_sets(pyuff.UFF(str(path)), sets, mode="overwrite")
     return path
 
 
@@ -327,13 +333,14 @@ def test_pyuff_warnings_are_recorded_not_raised(tmp_path, truss, monkeypatch):
     pm, test = truss
     path = tmp_path / "t.uff"
     write_uff_modes(path, test, pm.dofs)
-    original = pyuff.UFF.read_sets
+    read = uff_method_name(pyuff, "read_datasets")
+    original = getattr(pyuff.UFF, read)
 
     def noisy(self, *args, **kwargs):
         warnings.warn("pyuff internals", FutureWarning, stacklevel=1)
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(pyuff.UFF, "read_sets", noisy)
+    monkeypatch.setattr(pyuff.UFF, read, noisy)
     back = read_uff_modes(path, pm.dofs)  # pytest turns escaping warnings into errors
     assert back.meta["uff_warnings"][0] == "FutureWarning: pyuff internals"
 
@@ -422,7 +429,7 @@ def test_local_displacement_systems_are_refused_in_one_line(tmp_path, truss):
                                disp_cs=cs, color=np.zeros_like(cs),
                                x=np.zeros(len(nodes)), y=np.zeros(len(nodes)),
                                z=np.zeros(len(nodes)))
-    pyuff.UFF(str(path)).write_sets([local], mode="add")
+    write_sets(pyuff.UFF(str(path)), [local], mode="add")
     with pytest.raises(TestDataError) as info:
         read_uff_modes(path, pm.dofs)
     text = str(info.value)
