@@ -200,8 +200,10 @@ def _(tmp_path, truss, building):
     return path, lambda p: read_uff_modes(p, _truss_dofs(truss))
 
 
-@case("uff-shape-wrong-length", r"data set 1 .* is malformed: 7 nodes but 6 complete value "
-                                r"records \(truncated\?\)")
+# pyuff 2.5 parses the truncated set and the reader counts its records; pyuff 2.8
+# refuses it itself
+@case("uff-shape-wrong-length", r"data set 1 .* is malformed(: 7 nodes but 6 complete value "
+                                r"records \(truncated\?\)| \(pyuff cannot parse it\))")
 def _(tmp_path, truss, building):
     path = _uff(tmp_path, truss, lambda ls: ls[:_block_ends(ls)[0] - 1] + ls[_block_ends(ls)[0]:])
     return path, lambda p: read_uff_modes(p, _truss_dofs(truss))

@@ -126,7 +126,10 @@ def test_condensed_equals_dense(name, weighting, noisy):
         tol = 1e-10 * np.abs(phr).max()
         np.testing.assert_allclose(mb.phi, phr, rtol=0, atol=tol)
         assert np.all(np.abs(mb.phi - ma.phi) <= tol + np.abs(ma.phi - phr))
-        assert np.linalg.norm(mb.r - ma.r) <= 1e-10 * sc
+        # rounding: the worst case (ladder-frame, mass-flexibility, exact data) measured
+        # 0.95e-10, 0.99e-10 and 1.15e-10 x sc with numpy 2.4, 1.26 and 2.5; 1e-9 leaves
+        # room for other BLAS builds
+        assert np.linalg.norm(mb.r - ma.r) <= 1e-9 * sc
         assert mb.logdet_N == pytest.approx(ma.logdet_N, rel=1e-10, abs=1e-9)
 
 
