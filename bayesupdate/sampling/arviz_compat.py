@@ -74,7 +74,8 @@ def build_posterior(
     """
     import arviz as az
 
-    data = {name: dict(vars_) for name, vars_ in groups.items() if vars_ is not None}
+    data = {name: {k: np.asarray(v) for k, v in vars_.items()}
+            for name, vars_ in groups.items() if vars_ is not None}
     dims = dict(dims) if dims else None
     with _explicit_layout():
         if arviz_major() >= 1:
@@ -130,7 +131,11 @@ def read_netcdf(path: str | Path):
     if arviz_major() >= 1:
         import xarray as xr
 
-        return xr.load_datatree(str(path), engine=ENGINE)
+        tree = xr.open_datatree(str(path), engine=ENGINE)  # load_datatree is newer
+        try:
+            return tree.load()
+        finally:
+            tree.close()
     with az.rc_context({"data.load": "eager"}):
         return az.from_netcdf(str(path), engine=ENGINE)
 
