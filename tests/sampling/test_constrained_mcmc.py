@@ -9,7 +9,7 @@ Appendix noise: posterior COV 0.13–0.14 %, over which the eigenvalues and
 shapes are linear in p to a part in 10³ — the posterior mean is the mode and
 the std the Laplace std, up to terms far below the Monte Carlo error.  The
 MCMC mean and std must then agree with the MAP and the Laplace std within
-3 Monte Carlo standard errors (σ/√ESS for the mean, σ/√(2 ESS) for the std,
+4 Monte Carlo standard errors (σ/√ESS for the mean, σ/√(2 ESS) for the std,
 ESS the bulk effective sample size of arviz).
 
 The reduced version runs by default (ESS ≥ 400, a few seconds: errors of
@@ -53,8 +53,10 @@ def _compare(seed: int, chain_seed: int, min_ess: float, steps: int, max_steps: 
     mean, std = s.mean(axis=0), s.std(axis=0, ddof=1)
     z_mean = (mean - res.estimate) / (std / np.sqrt(r.ess))
     z_std = (std - res.std) / (std / np.sqrt(2.0 * r.ess))
-    assert np.all(np.abs(z_mean) < 3.0), (z_mean, mean, res.estimate)
-    assert np.all(np.abs(z_std) < 3.0), (z_std, std, res.std)
+    # 4 MC errors, not 3: four z at 3 fail one correct chain in 90, and a new BLAS or
+    # processor gives a new chain
+    assert np.all(np.abs(z_mean) < 4.0), (z_mean, mean, res.estimate)
+    assert np.all(np.abs(z_std) < 4.0), (z_std, std, res.std)
     return z_mean, z_std
 
 

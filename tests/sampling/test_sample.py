@@ -107,8 +107,10 @@ def _check_exact(res, mu, C):
     sd_true = np.sqrt(np.diag(C))
     z_mean = (m - mu) / se_mean
     z_std = (sd - sd_true) / se_std
-    assert np.all(np.abs(z_mean) < 3), (z_mean, m, mu)
-    assert np.all(np.abs(z_std) < 3), (z_std, sd, sd_true)
+    # 4, not 3, MC errors: four z at 3 fail one correct chain in 90 (and the ESS in the
+    # error is itself an estimate); any machine's chain is a new draw
+    assert np.all(np.abs(z_mean) < 4), (z_mean, m, mu)
+    assert np.all(np.abs(z_std) < 4), (z_std, sd, sd_true)
     assert np.all(res.rhat < 1.01), res.rhat
     assert res.converged, res.reason
     return z_mean, z_std
@@ -116,7 +118,7 @@ def _check_exact(res, mu, C):
 
 def test_mcmc_matches_closed_form_and_eq36_in_the_exact_case(rng):
     """K linear in p, all DOFs measured, frequency noise only: the residual posterior is
-    exactly Gaussian; MCMC mean/std agree with it (and Eq. 36) within 3 MC standard errors."""
+    exactly Gaussian; MCMC mean/std agree with it (and Eq. 36) within 4 MC standard errors."""
     pm, test = chain_model(), chain_test(rng)
     mu, C, _ = closed_form_posterior(pm, test)
     est = update(pm, test, method="gauss-newton", weighting="identity")
@@ -154,11 +156,13 @@ def test_conjugate_linear_gaussian_ks(rng):
     thin = math.ceil(4 * np.max(res.tau))
     s = res.samples(thin=thin)
     sd = np.sqrt(np.diag(cov))
+    # KS at p > 1e-3, not 0.01: with three tests at 0.01 one correct chain in 30 fails, and a
+    # new BLAS or processor gives a new chain (1 in 300 now; the moment checks are unchanged)
     for j in range(2):
-        assert stats.kstest(s[:, j], stats.norm(mean[j], sd[j]).cdf).pvalue > 0.01
+        assert stats.kstest(s[:, j], stats.norm(mean[j], sd[j]).cdf).pvalue > 1e-3
     d = s - mean
     m2 = np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov), d)
-    assert stats.kstest(m2, stats.chi2(2).cdf).pvalue > 0.01
+    assert stats.kstest(m2, stats.chi2(2).cdf).pvalue > 1e-3
 
 
 def test_serial_vectorized_and_pool_give_the_same_chain(rng):

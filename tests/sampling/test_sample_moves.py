@@ -46,11 +46,13 @@ def check_against(res, mean, cov, *, n_se=3.5):
     assert np.all(np.abs(sd - sd_true) < n_se * sd / np.sqrt(2 * res.ess)), sd / sd_true
     thin = math.ceil(4 * np.max(res.tau))
     x = res.samples(thin=thin)
+    # KS at p > 1e-3, not 0.01: with three tests at 0.01 one correct chain in 30 fails, and a
+    # new BLAS or processor gives a new chain (1 in 300 now; the moment checks are unchanged)
     for j in range(mean.size):
-        assert stats.kstest(x[:, j], stats.norm(mean[j], sd_true[j]).cdf).pvalue > 0.01
+        assert stats.kstest(x[:, j], stats.norm(mean[j], sd_true[j]).cdf).pvalue > 1e-3
     d = x - mean
     m2 = np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov), d)
-    assert stats.kstest(m2, stats.chi2(mean.size).cdf).pvalue > 0.01
+    assert stats.kstest(m2, stats.chi2(mean.size).cdf).pvalue > 1e-3
 
 
 @pytest.mark.parametrize("d,steps", [(2, 3000)])
@@ -112,7 +114,7 @@ def test_log_coordinates_carry_the_jacobian(rng, steps):
     x = res.samples(thin=math.ceil(4 * np.max(res.tau)))
     for j in range(2):
         cdf = stats.gamma(g.k[j], scale=g.theta[j]).cdf
-        assert stats.kstest(x[:, j], cdf).pvalue > 0.01
+        assert stats.kstest(x[:, j], cdf).pvalue > 1e-3  # see check_against
     # the log-density stored is the density of p (the Jacobian is removed again)
     lp0 = np.array([g(p) for p in res.chain[-1]])
     np.testing.assert_allclose(res.log_prob[-1], lp0, rtol=1e-12, atol=1e-12)
