@@ -121,8 +121,11 @@ def _(tmp_path, truss, building):
 def _(tmp_path, truss, building):
     import pyuff
 
+    from bayesupdate.io.uff_sets import uff_method_name
+
     path = tmp_path / "nodes.uff"
-    pyuff.UFF(str(path)).write_sets([pyuff.prepare_2411(
+    write = getattr(pyuff.UFF(str(path)), uff_method_name(pyuff, "write_datasets"))
+    write([pyuff.prepare_2411(
         node_nums=np.array([1, 2]), def_cs=np.zeros(2, int), disp_cs=np.zeros(2, int),
         color=np.zeros(2, int), x=np.array([0.0, 1.0]), y=np.zeros(2), z=np.zeros(2))],
         mode="overwrite")
@@ -197,8 +200,10 @@ def _(tmp_path, truss, building):
     return path, lambda p: read_uff_modes(p, _truss_dofs(truss))
 
 
-@case("uff-shape-wrong-length", r"data set 1 .* is malformed: 7 nodes but 6 complete value "
-                                r"records \(truncated\?\)")
+# pyuff 2.5 parses the truncated set and the reader counts its records; pyuff 2.8
+# refuses it itself
+@case("uff-shape-wrong-length", r"data set 1 .* is malformed(: 7 nodes but 6 complete value "
+                                r"records \(truncated\?\)| \(pyuff cannot parse it\))")
 def _(tmp_path, truss, building):
     path = _uff(tmp_path, truss, lambda ls: ls[:_block_ends(ls)[0] - 1] + ls[_block_ends(ls)[0]:])
     return path, lambda p: read_uff_modes(p, _truss_dofs(truss))

@@ -107,8 +107,10 @@ def _check_exact(res, mu, C):
     sd_true = np.sqrt(np.diag(C))
     z_mean = (m - mu) / se_mean
     z_std = (sd - sd_true) / se_std
-    assert np.all(np.abs(z_mean) < 3), (z_mean, m, mu)
-    assert np.all(np.abs(z_std) < 3), (z_std, sd, sd_true)
+    # 4, not 3, MC errors: four z at 3 fail one correct chain in 90 (and the ESS in the
+    # error is itself an estimate); any machine's chain is a new draw
+    assert np.all(np.abs(z_mean) < 4), (z_mean, m, mu)
+    assert np.all(np.abs(z_std) < 4), (z_std, sd, sd_true)
     assert np.all(res.rhat < 1.01), res.rhat
     assert res.converged, res.reason
     return z_mean, z_std
@@ -116,7 +118,7 @@ def _check_exact(res, mu, C):
 
 def test_mcmc_matches_closed_form_and_eq36_in_the_exact_case(rng):
     """K linear in p, all DOFs measured, frequency noise only: the residual posterior is
-    exactly Gaussian; MCMC mean/std agree with it (and Eq. 36) within 3 MC standard errors."""
+    exactly Gaussian; MCMC mean/std agree with it (and Eq. 36) within 4 MC standard errors."""
     pm, test = chain_model(), chain_test(rng)
     mu, C, _ = closed_form_posterior(pm, test)
     est = update(pm, test, method="gauss-newton", weighting="identity")
@@ -154,11 +156,13 @@ def test_conjugate_linear_gaussian_ks(rng):
     thin = math.ceil(4 * np.max(res.tau))
     s = res.samples(thin=thin)
     sd = np.sqrt(np.diag(cov))
+    # KS at p > 1e-3, not 0.01: with three tests at 0.01 one correct chain in 30 fails, and a
+    # new BLAS or processor gives a new chain (1 in 300 now; the moment checks are unchanged)
     for j in range(2):
-        assert stats.kstest(s[:, j], stats.norm(mean[j], sd[j]).cdf).pvalue > 0.01
+        assert stats.kstest(s[:, j], stats.norm(mean[j], sd[j]).cdf).pvalue > 1e-3
     d = s - mean
     m2 = np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov), d)
-    assert stats.kstest(m2, stats.chi2(2).cdf).pvalue > 0.01
+    assert stats.kstest(m2, stats.chi2(2).cdf).pvalue > 1e-3
 
 
 def test_serial_vectorized_and_pool_give_the_same_chain(rng):
@@ -337,7 +341,13 @@ def test_run_killed_at_random_times_resumes_without_loss(tmp_path, rng):
 
 # ----------------------------------------------------------------- arviz
 def test_inference_data_netcdf_round_trip_keeps_laplace(tmp_path, rng):
-    import arviz as az
+    from bayesupdate.sampling.arviz_compat import (
+        group,
+        group_names,
+        read_netcdf,
+        split_rhat,
+        write_netcdf,
+    )
 
     pm, test = chain_model(), chain_test(rng)
     est = update(pm, test, method="gauss-newton", weighting="identity")
@@ -346,27 +356,29 @@ def test_inference_data_netcdf_round_trip_keeps_laplace(tmp_path, rng):
                  seed=int(rng.integers(2**31)), progress=False)
     idata = to_inference_data(res, lp, est.estimate, est.covariance, test)
     path = tmp_path / "posterior.nc"
-    idata.to_netcdf(str(path))
-    back = az.from_netcdf(str(path))
-    assert "laplace" in back.groups()
-    np.testing.assert_array_equal(back.laplace["mean"].values, est.estimate)
-    np.testing.assert_array_equal(back.laplace["cov"].values, est.covariance)
-    np.testing.assert_array_equal(back.laplace["std"].values, np.sqrt(np.diag(est.covariance)))
-    assert list(back.laplace["parameter"].values) == ["k_a", "k_b"]
+    write_netcdf(idata, path)
+    back = read_netcdf(path)
+    assert {"posterior", "sample_stats", "observed_data", "laplace"} <= set(group_names(back))
+    laplace, posterior = group(back, "laplace"), group(back, "posterior")
+    observed = group(back, "observed_data")
+    np.testing.assert_array_equal(laplace["mean"].values, est.estimate)
+    np.testing.assert_array_equal(laplace["cov"].values, est.covariance)
+    np.testing.assert_array_equal(laplace["std"].values, np.sqrt(np.diag(est.covariance)))
+    assert list(laplace["parameter"].values) == ["k_a", "k_b"]
     post = res.samples(flat=False)
     for j, name in enumerate(["k_a", "k_b"]):
-        np.testing.assert_array_equal(back.posterior[name].values, post[:, :, j].T)
-    np.testing.assert_array_equal(back.sample_stats["lp"].values,
+        np.testing.assert_array_equal(posterior[name].values, post[:, :, j].T)
+    assert posterior["k_a"].dims == ("chain", "draw")
+    np.testing.assert_array_equal(group(back, "sample_stats")["lp"].values,
                                   res.log_prob[res.burn_in:].T)
-    np.testing.assert_array_equal(back.observed_data["frequencies_hz"].values,
-                                  test.frequencies_hz)
-    np.testing.assert_array_equal(back.observed_data["shapes"].values, test.shapes)
-    assert back.observed_data.attrs["sigma_omega"] == test.sigma_omega
-    assert back.posterior.attrs["logpost_kind"] == "residual"
-    assert back.posterior.attrs["burn_in"] == res.burn_in
-    np.testing.assert_array_equal(back.posterior.attrs["tau"], res.tau)
-    assert az.rhat(back.posterior)["k_a"].values == pytest.approx(res.rhat[0], rel=1e-12)
-    back.close()
+    np.testing.assert_array_equal(observed["frequencies_hz"].values, test.frequencies_hz)
+    np.testing.assert_array_equal(observed["shapes"].values, test.shapes)
+    assert observed["shapes"].dims == ("measured_dof", "test_mode")
+    assert observed.attrs["sigma_omega"] == test.sigma_omega
+    assert posterior.attrs["logpost_kind"] == "residual"
+    assert posterior.attrs["burn_in"] == res.burn_in
+    np.testing.assert_array_equal(posterior.attrs["tau"], res.tau)
+    assert split_rhat(posterior["k_a"].values) == pytest.approx(res.rhat[0], rel=1e-12)
 
 
 def test_progress_bar_is_quiet_when_redirected():
