@@ -213,7 +213,34 @@ def _read_manifest(out: Path) -> dict:
         raise InputError(f"{path}: unreadable ({err})") from None
 
 
+def density_digest(model, test) -> str:
+    """SHA-256 of what defines the posterior sampled: K, M, the prior and the test data.
+
+    Recorded in the manifest, so that ``--resume`` refuses a case whose model or test
+    data have changed (it would append another posterior's steps to the chain).
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    for mat in (model.stiffness(), model.mass()):
+        mat = mat.tocsr()
+        for arr in (mat.indptr, mat.indices, mat.data):
+            h.update(np.ascontiguousarray(arr).tobytes())
+    prior = model.prior
+    h.update(repr((prior.names, prior.kinds, prior.initial.tolist(),
+                   np.nan_to_num(prior.prior_cov, nan=-1.0).tolist())).encode())
+    for arr in (test.frequencies_hz, test.shapes, test.dofs):
+        h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+    h.update(repr((test.sigma_omega, test.expected_mac)).encode())
+    return h.hexdigest()
+
+
 def _check_resume(manifest: dict, settings: dict, out: Path) -> None:
+    recorded = manifest.get("density_digest")
+    if recorded is not None and recorded != settings["density_digest"]:
+        raise InputError(f"--resume: the case's model, prior or test data differ from those "
+                         f"of the interrupted run ({out / MANIFEST}): the chain would join "
+                         "two posteriors; use --force to start again, or another --out")
     for key in _RESUME_KEYS:
         if manifest.get(key, "stretch" if key == "moves" else None) != settings[key]:
             option = {"likelihood": "--likelihood", "q": "--q", "logdet_q": "--logdet-q",
@@ -360,6 +387,7 @@ def cmd_sample(args) -> int:
         "likelihood": kind, "q": q, "logdet_q": logdet_q, "walkers": int(args.walkers),
         "seed": int(args.seed), "parameter_names": list(model.names),
         "weighting": solver.weighting, "moves": args.moves,
+        "density_digest": density_digest(model, test),
     }
     q_at = mean
     if manifest is not None:

@@ -133,6 +133,21 @@ def test_an_existing_chain_is_neither_overwritten_nor_resumed_with_other_setting
         run(sample_args(case, tmp_path / "fresh", 20, "--resume"))
 
 
+def test_resume_refuses_a_chain_of_another_case(case, tmp_path):
+    # issue 30: resuming with another case (same seed and walkers) appended 71 steps of
+    # the other posterior to the old chain; the manifest's digest of K, M, prior and test
+    # data now refuses it, and the chain is left as it was
+    out = tmp_path / "out"
+    run(sample_args(case, out, 20))
+    before = chain_of(out)
+    other = export_truss_case(tmp_path / "other", ("E1=0.7", "E2=1.3"), sigma_omega="0.3376",
+                              expected_mac="0.999")
+    with pytest.raises(InputError, match="model, prior or test data differ") as info:
+        run(sample_args(other, out, 40, "--resume"))
+    assert "\n" not in str(info.value)
+    np.testing.assert_array_equal(chain_of(out), before)
+
+
 def test_bad_input_raises_input_error_and_writes_nothing(case, tmp_path):
     out = tmp_path / "out"
     with pytest.raises(InputError, match="not found"):
