@@ -289,7 +289,9 @@ def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_step
         state = modal_state(model, data, model.initial, alpha=alpha)
         if initial == "update":
             try:
-                first = update(model, test, weighting=weighting, tol=1e-5)
+                # discovery expects the model to be wrong: a rejected fit is its cue, not a
+                # reason to search other starts
+                first = update(model, test, weighting=weighting, tol=1e-5, search="off")
             except (InputError, ValueError, np.linalg.LinAlgError, ModalError):
                 first = None
             if first is not None and np.all(np.isfinite(first.estimate)) and not np.allclose(

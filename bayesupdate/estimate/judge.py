@@ -235,10 +235,13 @@ def judge_case(spec, results: Sequence[tuple], progress=None) -> EstimatorCompar
     names = spec.model.names
     mine = staged_values(names, results)
     if method in RESIDUAL_METHODS:
-        other = run_stages(spec.with_solver(method="constrained"), progress=progress)
+        # the other estimator from the same starts, no global search: a comparison of the
+        # two estimators, not of two basins
+        other = run_stages(spec.with_solver(method="constrained"), progress=progress,
+                           search="off")
         return compare_estimators(names, ("constrained", *staged_values(names, other)),
                                   (method, *mine), spec.truth)
-    other = run_stages(spec.with_solver(method="gauss-newton"), progress=progress)
+    other = run_stages(spec.with_solver(method="gauss-newton"), progress=progress, search="off")
     return compare_estimators(names, (method, *mine),
                               ("gauss-newton", *staged_values(names, other)), spec.truth)
 

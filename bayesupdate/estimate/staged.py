@@ -18,6 +18,7 @@ def run_stages(
     spec: CaseSpec,
     progress: Callable[[int, Stage, object], None] | None = None,
     callback: Callable[[object], None] | None = None,
+    search: str = "auto",
 ) -> list[tuple[Stage, object]]:
     """Run the stages of a case in order (Sec. V.B; rules in :mod:`bayesupdate.io.casefile`).
 
@@ -30,6 +31,9 @@ def run_stages(
     callback : callable, optional
         Passed to :func:`bayesupdate.estimate.update.update` (called with every
         iteration's record).
+    search : {"auto", "always", "off"}
+        The global search of the final stage (:mod:`bayesupdate.estimate.search`);
+        the earlier ones never search (they hold parameters the data reject).
 
     Returns
     -------
@@ -61,8 +65,8 @@ def run_stages(
                                          extra_dofs=stage.extra_dofs, n_modes=stage.n_modes,
                                          at=start)
             extra = {} if callback is None else {"callback": callback}
-            if number < len(spec.stages):  # earlier stages hold parameters the data reject
-                extra["search"] = "off"
+            # earlier stages hold parameters the data reject: no search there
+            extra["search"] = search if number == len(spec.stages) else "off"
             result = update(m, t, start=start, **stage.solver.as_kwargs(), **extra)
         except InputError as err:
             raise CaseFileError(f"{spec.path}: stage {number} ({stage.name}): "

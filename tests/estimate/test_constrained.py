@@ -99,9 +99,10 @@ def test_linear_gaussian_case_matches_the_closed_form():
 
 
 def test_incomplete_noise_model_is_refused_in_one_line():
+    # E[MAC] without sigma_omega (sigma_omega alone is frequency-only data, accepted)
     model, test = _truss()
     with pytest.raises(ConstrainedError, match="expected_mac") as info:
-        update(model, test.with_noise(0.3376, None))
+        update(model, test.with_noise(None, 0.999))
     assert "gauss-newton" in str(info.value) and "\n" not in str(info.value)
 
 

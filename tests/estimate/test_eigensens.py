@@ -232,8 +232,10 @@ def test_repeated_frequency_is_refused_clearly():
 
 
 def test_incomplete_noise_model_is_refused():
+    # E[MAC] without sigma_omega: no frequency weight (sigma_omega alone is frequency-only
+    # data, accepted: tests/sampling/test_two_basins.py)
     pm = chain()
-    test = modes_at(pm, pm.initial, 3, np.array([1, 3, 5, 7])).with_noise(0.1, None)
+    test = modes_at(pm, pm.initial, 3, np.array([1, 3, 5, 7])).with_noise(None, 0.999)
     with pytest.raises(EigensensitivityError, match="sigma_omega"):
         update_eigensensitivity(pm, test)
 

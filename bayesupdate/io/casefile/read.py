@@ -531,6 +531,9 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         sigma = _number(doc["sigma_omega"], "sigma_omega")
         if sigma < 0:
             raise BadCase(f"sigma_omega = {doc['sigma_omega']!r} must be non-negative (rad/s)")
+        # 0 in a case file removes the test file's frequency noise model (one rule for
+        # every command: no sigma_omega); a test file itself cannot say 0
+        sigma = sigma or None
     if "expected_mac" in doc:
         mac = _number(doc["expected_mac"], "expected_mac")
         if not 0 < mac <= 1:
