@@ -188,6 +188,13 @@ def cmd_update(args) -> int:
         _print(args, "")
     _print(args, format_correlation_table(after, "Final model-test comparison (Table 6 form)"))
     _print(args, "")
+    final = results[-1][1]
+    low, high = final.interval()
+    _print(args, "95 % intervals (final stage): " + ", ".join(
+        f"{n} [{lo:.4g}, {hi:.4g}]" for n, lo, hi in zip(final.names, low, high)))
+    for line in fit_lines:
+        if not line.startswith("warning"):
+            _print(args, line)
     converged = all(r.converged for _, r in results)
     reasons = "; ".join(_strip_status(r.reason) for _, r in results)
     wrote = "result.json" + ("" if deck is None else

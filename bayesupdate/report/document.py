@@ -207,8 +207,8 @@ def _final_table(spec, results, estimate) -> tuple:
     note = (f"COV updated: 100 σ/p from {source} at the last stage that freed the parameter, "
             "given the parameters it held (conditional).")
     if phys:
-        note += (" Values: the bulk data field times the estimate, in the model's units of "
-                 "force F, length L and mass M (for the LADDER: N, mm, t).")
+        note += (" Values: the bulk data field times the estimate, in the deck's own units of "
+                 "force F, length L and mass M.")
     return ("table", "Table 5 Parameter update results (final)", header, body, note, None)
 
 
