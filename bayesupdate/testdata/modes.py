@@ -91,7 +91,7 @@ class TestModes:
         if self.sigma_omega is not None and not (np.isfinite(self.sigma_omega)
                                                  and self.sigma_omega > 0):
             raise TestDataError(
-                f"test data: sigma_omega = {self.sigma_omega!r} must be finite and positive "
+                f"test data: sigma_omega = {float(self.sigma_omega)!r} must be finite and positive "
                 "(rad/s, Eq. A1): 0 would weight the frequencies without limit; leave out "
                 "both sigma_omega and expected_mac for perfect data")
         if self.expected_mac is not None and not (0 < self.expected_mac <= 1):

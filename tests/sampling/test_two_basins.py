@@ -79,7 +79,7 @@ def _sampled_and_grid_masses(tmp_path, min_ess):
     pm, test = _case()
     write_matrix_case(tmp_path / "mx", pm, test)
     (tmp_path / "case.toml").write_text(
-        f'matrices = "mx"\nsigma_omega = {test.sigma_omega!r}\n'
+        f'matrices = "mx"\nsigma_omega = {float(test.sigma_omega)!r}\n'
         + "".join(f'[[parameter]]\nname = "{n}"\ninitial = 1.3\nprior_cov = 1.0\n'
                   f'prior = "lognormal"\n' for n in pm.names))
     out = tmp_path / "s"
