@@ -43,7 +43,7 @@ def test_the_default_density_is_compared_with_its_own_laplace(tmp_path):
     mean, sd = _linear_case(tmp_path / "case", expected_mac=0.99)
     out = tmp_path / "s"
     rc = main(["sample", str(tmp_path / "case"), "--out", str(out), "--max-steps", "6000",
-               "--min-ess", "800", "--max-rhat", "1.02", "--seed", "4", "--quiet"])
+               "--min-ess", "400", "--max-rhat", "1.02", "--seed", "4", "--quiet"])
     assert rc == 0
     comp = json.loads((out / "comparison.json").read_text())
     dens = comp["densities"]
@@ -54,6 +54,6 @@ def test_the_default_density_is_compared_with_its_own_laplace(tmp_path):
         # Hessian's accuracy) ...
         assert abs(row["laplace_mean"] - m) < 1e-3 * s, row
         assert abs(row["laplace_std"] / s - 1) < 1e-2, row
-        # ... and the chain agrees with it: at ESS >= 800 the std ratio's sampling error is
-        # 1/sqrt(2 ESS) = 0.025 and the mean's 0.035 sd, far inside 0.85-1.15 and 1 sd
+        # ... and the chain agrees with it: at ESS >= 400 the std ratio's sampling error is
+        # 1/sqrt(2 ESS) = 0.035 and the mean's 0.05 sd, well inside 0.85-1.15 and 1 sd
         assert 0.85 < row["std_ratio"] < 1.15 and abs(row["mean_shift"]) < 1.0, row

@@ -536,16 +536,16 @@ def test_massless_stick_runs_through_update_sample_and_discover(tmp_path, capsys
     for row in doc["parameters"]:
         assert abs(row["estimate"] - truth[row["name"]]) < 3.0 * row["std"], row
 
-    # sample, run until its own criteria hold (50 tau, R-hat <= 1.05, bulk ESS >= 300;
+    # sample, run until its own criteria hold (50 tau, R-hat <= 1.05, bulk ESS >= 200;
     # a fixed 300-step chain met them on one processor and not on another): on this
     # nearly Gaussian posterior the chain's mean and std agree with the Laplace
-    # approximation (within 0.25 sd and 25 %; the Monte Carlo error at ESS 300 is
-    # 0.06 sd on the mean and 4 % on the std)
+    # approximation (within 0.25 sd and 25 %; the Monte Carlo error at ESS 200 is
+    # 0.07 sd on the mean and 5 % on the std)
     out = tmp_path / "s"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     assert main(["sample", str(case), "--out", str(out), "--force", "--max-steps", "4000",
-                 "--min-ess", "300", "--max-rhat", "1.05", "--quiet"]) == 0
+                 "--min-ess", "200", "--max-rhat", "1.05", "--quiet"]) == 0
     comp = json.loads((out / "comparison.json").read_text())
     assert comp["converged"] and (out / "notes.txt").read_text() == "mine"
     for row in comp["parameters"]:

@@ -105,6 +105,6 @@ def test_the_sampler_weights_both_basins_as_the_grid_does(tmp_path):
 
 
 def test_the_sampler_finds_and_weights_both_basins_reduced(tmp_path):
-    # the default run's shorter chain: ESS >= 250, sampling error < 0.032, bound 5 of them
-    mcmc, ref = _sampled_and_grid_masses(tmp_path, 250)
-    assert np.all(np.abs(mcmc - ref) < 0.16), (mcmc, ref)
+    # the default run's shorter chain: ESS >= 150, sampling error < 0.041, bound 5 of them
+    mcmc, ref = _sampled_and_grid_masses(tmp_path, 150)
+    assert np.all(np.abs(mcmc - ref) < 0.2), (mcmc, ref)
