@@ -53,7 +53,7 @@ def _read_test(path: str, model: ParametricModel) -> TestModes:
         return read_uff_modes(path, model.dofs)
     from ..io.jsonio import read_test_json
 
-    return read_test_json(path)
+    return read_test_json(path, model.dofs)  # sensors named by grid map through the model
 
 
 def cmd_discover(args) -> int:

@@ -98,3 +98,13 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def test_discover_reads_the_sensors_by_grid(own):
+    # the same test.json straight to discover (no case file): its sensors map through the
+    # deck (it was refused before: "read it with its model"), and the gap is reported
+    out = own / "d"
+    assert main(["discover", str(own / "beam.bdf"), "--test", str(own / "sim" / "test_000.json"),
+                 "--out", str(out), "--kinds", "added_mass", "--quiet"]) == 0
+    doc = json.loads((out / "discovery.json").read_text())
+    assert doc["nominal_gap"]["diff_pct"]
