@@ -32,11 +32,24 @@ ENGINE = "h5netcdf"
 
 
 @cache
+def _arviz():
+    """The arviz module, imported without 0.2x's once-a-day notice of its 1.x refactor.
+
+    The notice (a FutureWarning on import) reached users' stderr as "warning: ArviZ is
+    undergoing a major refactor ..." on every ``sample``; it says nothing about their run.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"\s*ArviZ is undergoing a major refactor",
+                                category=FutureWarning)
+        import arviz
+
+    return arviz
+
+
+@cache
 def arviz_major() -> int:
     """The major version of the installed arviz: 0 (InferenceData) or 1 (DataTree)."""
-    import arviz as az
-
-    return int(str(az.__version__).split(".")[0])
+    return int(str(_arviz().__version__).split(".")[0])
 
 
 @contextmanager
@@ -72,7 +85,7 @@ def build_posterior(
     -------
     arviz.InferenceData or xarray.DataTree
     """
-    import arviz as az
+    az = _arviz()
 
     data = {name: {k: np.asarray(v) for k, v in vars_.items()}
             for name, vars_ in groups.items() if vars_ is not None}
@@ -126,7 +139,7 @@ def read_netcdf(path: str | Path):
     arviz.InferenceData or xarray.DataTree
         The type of the installed arviz, whichever version wrote the file.
     """
-    import arviz as az
+    az = _arviz()
 
     if arviz_major() >= 1:
         import xarray as xr
@@ -174,7 +187,7 @@ def ess(draws: np.ndarray, method: str = "bulk") -> np.ndarray:
 
 def _diagnostic(draws: np.ndarray, which: str) -> np.ndarray:
     """R̂ ("rhat") or ESS ("bulk", "tail") per trailing index, in the installed arviz."""
-    import arviz as az
+    az = _arviz()
 
     draws = np.asarray(draws, dtype=float)
     if draws.ndim < 2:
