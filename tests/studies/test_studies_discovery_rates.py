@@ -151,6 +151,7 @@ def _seeded_trial(study, structure: str, kind: str, k: int, tmp: Path) -> dict:
     return study.run_trial(st, kind, np.random.default_rng(ss[k]), tmp, {})
 
 
+@pytest.mark.slow  # 92 s in the default run's CI log; the other seeded trials stay default
 def test_a_stiff_spring_pinning_a_free_grid_is_found(study, tmp_path):
     """Grillage trial 3: a spring of 6.8·10⁵ N/mm pins interior grid 11.
 
