@@ -60,6 +60,13 @@ def _t_sigma(res: UpdateResult) -> np.ndarray:
     return np.where(np.isfinite(sd) & (sd > 0), sd, np.inf)
 
 
+def _same_basin(a: UpdateResult, b: UpdateResult, prior) -> bool:
+    """Whether two optima lie within :data:`SAME_BASIN_SIGMA` posterior σ of each other in t."""
+    sd = np.maximum(_t_sigma(a), _t_sigma(b))
+    gap = np.abs(prior.to_t(a.estimate) - prior.to_t(b.estimate)) / sd
+    return float(np.max(np.where(np.isfinite(gap), gap, 0.0))) < SAME_BASIN_SIGMA
+
+
 def _log_evidence(res: UpdateResult) -> float:
     cov = res.covariance_t if res.covariance_t is not None else res.covariance
     sign, logdet = np.linalg.slogdet(cov) if np.all(np.isfinite(cov)) else (0.0, 0.0)
@@ -90,11 +97,8 @@ def basin_rows(results: list[tuple[str, UpdateResult]], prior) -> list[dict]:
     for origin, res in ordered:
         if not np.isfinite(res.objective):
             continue
-        t = prior.to_t(res.estimate)
         for origins, best in basins:
-            sd = np.maximum(_t_sigma(best), _t_sigma(res))
-            gap = np.abs(prior.to_t(best.estimate) - t) / sd
-            if float(np.max(np.where(np.isfinite(gap), gap, 0.0))) < SAME_BASIN_SIGMA:
+            if _same_basin(best, res, prior):
                 origins.append(origin)
                 break
         else:
@@ -131,15 +135,7 @@ def _distinct(screened: list[tuple[int, UpdateResult]], prior, n: int
     for k, res in screened:
         if len(picked) == n:
             break
-        t = prior.to_t(res.estimate)
-        far = True
-        for _, other in picked:
-            sd = np.maximum(_t_sigma(other), _t_sigma(res))
-            gap = np.abs(prior.to_t(other.estimate) - t) / sd
-            if float(np.max(np.where(np.isfinite(gap), gap, 0.0))) < SAME_BASIN_SIGMA:
-                far = False
-                break
-        if far:
+        if not any(_same_basin(other, res, prior) for _, other in picked):
             picked.append((k, res))
     rest = [item for item in screened if all(item[0] != k for k, _ in picked)]
     return picked + rest[:n - len(picked)]
