@@ -43,9 +43,13 @@ MAX_FLOOR = 1e-8
 
 
 def bordered(K, M, lam: float, Mchi: np.ndarray) -> sp.csc_matrix:
-    """A = [[K − λM, −Mχ], [−χᵀM, 0]], shape (n_dof + 1, n_dof + 1)."""
+    """A = [[K − λM, −Mχ], [−χᵀM, 0]], shape (n_dof + k, n_dof + k).
+
+    ``Mchi`` of shape (n_dof,) (one mode, k = 1) or (n_dof, k) (a cluster's basis:
+    :mod:`bayesupdate.estimate.clusters`).
+    """
     n = K.shape[0]
-    col = sp.csc_matrix(-Mchi.reshape(n, 1))
+    col = sp.csc_matrix(-Mchi.reshape(n, -1))
     return sp.bmat([[sp.csc_matrix(K - lam * M), col], [col.T, None]], format="csc")
 
 

@@ -90,11 +90,22 @@ from .bordered import (
     bordered,
     newton_on_constraint,
 )
+from .clusters import (
+    Cluster,
+    chosen_ritz,
+    cluster_derivatives,
+    cluster_jacobian,
+    find_clusters,
+    find_twin,
+    newton_on_cluster,
+    profiled_dof,
+    subspace_cosine,
+)
 from .eigensens import (
     EigensensitivityError,
     ModalResiduals,
+    clustered_residuals,
     modal_jacobian,
-    modal_residuals,
     modal_weights,
 )
 from .optimizer import inverse_or_nan, levenberg_marquardt
@@ -158,6 +169,8 @@ class LatentFit(ModalResiduals):
     dlam: np.ndarray | None = field(repr=False, default=None)
     dshapes: np.ndarray | None = field(repr=False, default=None)
     jac: np.ndarray | None = field(repr=False, default=None)
+    #: Data degrees of freedom taken by the clusters' shape fits (``clusters.profiled_dof``).
+    n_profiled: int = 0
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -174,8 +187,9 @@ def _mass_mac(M, x: np.ndarray, y: np.ndarray) -> float:
 class _LatentProblem:
     """A model, test modes and their weights: latent modes, residuals and their Jacobian."""
 
-    def __init__(self, model: ParametricModel, test: TestModes):
+    def __init__(self, model: ParametricModel, test: TestModes, close_modes: bool = True):
         test.check_against(model.n_dof)
+        self.close_modes = close_modes
         self.model, self.test = model, test
         self.m = np.asarray(test.dofs, dtype=int)
         self.lam_t = test.eigenvalues
@@ -188,8 +202,62 @@ class _LatentProblem:
         ordering: list = [None]  # one sparsity pattern for every mode's bordered matrix
         self.solvers = [ModeSolver(self._factorizations, ordering)
                         for _ in range(test.n_modes)]
+        #: Clusters of close test modes fitted as subspaces (set at the start, then fixed).
+        self.clusters: list[np.ndarray] = []
+        self._in_cluster = np.zeros(test.n_modes, dtype=bool)
         self.n_newton = 0
         self.start = ""
+
+    def set_clusters(self, lam_partner: np.ndarray, lam_free: np.ndarray) -> np.ndarray:
+        """Find the clusters of close test modes (and of close start partners); fix them.
+
+        A cluster's latent modes get solvers of their own bordered pattern
+        (n_dof + k, one ordering per k).  Clusters of as many latent modes as
+        measured DOFs are not formed (their subspace would fit any shape).
+
+        Parameters
+        ----------
+        lam_partner : ndarray, shape (n_test,)
+            Start eigenvalue of each test mode's partner.
+        lam_free : ndarray
+            Start eigenvalues of the candidate modes partnering no test mode.
+
+        Returns
+        -------
+        ndarray of int
+            Indices into ``lam_free`` of the extra latent modes (unmeasured twins).
+        """
+        n_t = self.test.n_modes
+        if not self.close_modes:
+            return np.array([], dtype=int)
+        noise = None if self.test.perfect else self.s_lambda
+        clusters, extra = find_clusters(self.lam_t, noise, lam_partner, lam_free)
+        keep = [c for c in clusters if c.slots.size < self.m.size]
+        kept_extra = sorted(int(s) - n_t for c in keep for s in c.slots if s >= n_t)
+        renumber = {n_t + q: n_t + r for r, q in enumerate(kept_extra)}
+        self.clusters = [Cluster(c.tests, np.array([renumber.get(int(s), int(s))
+                                                    for s in c.slots]))
+                         for c in keep]
+        n_slots = n_t + len(kept_extra)
+        self._in_cluster = np.zeros(n_slots, dtype=bool)
+        self.solvers = self.solvers[:n_t] + [None] * len(kept_extra)
+        orderings: dict[int, list] = {}
+        for c in self.clusters:
+            ordering = orderings.setdefault(c.slots.size, [None])
+            for i in c.slots:
+                self.solvers[i] = ModeSolver(self._factorizations, ordering)
+                self._in_cluster[i] = True
+        return extra[kept_extra] if len(kept_extra) else np.array([], dtype=int)
+
+    @property
+    def n_slots(self) -> int:
+        """Latent modes: one per test mode, and the clusters' extra ones."""
+        return len(self.solvers)
+
+    @property
+    def n_profiled(self) -> int:
+        """Data degrees of freedom the clusters' shape fits take (``clusters.profiled_dof``)."""
+        return profiled_dof(self.clusters, bool(np.all(np.isfinite(self.s_phi))))
 
     @property
     def n_factorizations(self) -> int:
@@ -228,6 +296,7 @@ class _LatentProblem:
         if reason:
             fit = self._eigen_start(p, K, M)
             self.start = f"eigen-solution paired by MAC ({reason} from the test shapes)"
+        fit = self._with_twins(fit, K, M)
         try:
             self.jacobian(fit)
         except RuntimeError:
@@ -235,6 +304,46 @@ class _LatentProblem:
                 "the latent modes cannot be started: a model eigenvalue is repeated (its "
                 "bordered matrix is singular); drop one of the repeated test modes") from None
         return fit
+
+    def _with_twins(self, fit: LatentFit, K, M) -> LatentFit:
+        """``fit`` with each lone test mode whose model eigenvalue is repeated made a cluster.
+
+        A test of one mode of a repeated (or near-repeated, :data:`clusters.CLOSE_REL`)
+        pair: the model's twin (:func:`~bayesupdate.estimate.clusters.find_twin`,
+        from the mode's own factor) joins it as an extra latent mode, so that the
+        test shape is fitted to the pair's plane.  Unchanged where no lone mode has
+        a twin, or where the enlarged fit fails.
+        """
+        n_t = self.test.n_modes
+        if not self.close_modes:
+            return fit
+        twins = []
+        for i in np.flatnonzero(~self._in_cluster[:n_t]):
+            lu = self.solvers[i].lu
+            found = None if lu is None else find_twin(K, M, float(fit.eigenvalues[i]),
+                                                      fit.shapes[:, i], lu)
+            if found is not None:
+                twins.append((int(i), *found))
+        if not twins or len(self.solvers) + len(twins) > self.m.size + n_t:
+            return fit
+        saved = (list(self.clusters), list(self.solvers), self._in_cluster.copy())
+        ordering: list = [None]
+        lam0, chi0 = [fit.eigenvalues], [fit.shapes]
+        for i, mu, x in twins:
+            slot = len(self.solvers)
+            self.clusters.append(Cluster(np.array([i]), np.array([i, slot])))
+            self.solvers[i] = ModeSolver(self._factorizations, ordering)
+            self.solvers.append(ModeSolver(self._factorizations, ordering))
+            lam0.append(np.array([mu]))
+            chi0.append(x[:, None])
+        self._in_cluster = np.zeros(len(self.solvers), dtype=bool)
+        for c in self.clusters:
+            self._in_cluster[c.slots] = True
+        out = self._fit(fit.p, K, M, np.concatenate(lam0), np.hstack(chi0), MAX_NEWTON_START)
+        if out is None:
+            self.clusters, self.solvers, self._in_cluster = saved
+            return fit
+        return out
 
     def _ritz_start(self, p, K, M, basis: np.ndarray) -> LatentFit | None:
         Q, _ = np.linalg.qr(basis)
@@ -248,7 +357,9 @@ class _LatentProblem:
         shapes = Q @ V  # M-normalized: Vᵀ Mr V = I
         pairing = _pair(self.t, shapes[self.m], self.test.frequencies_hz,
                         np.sqrt(theta) / (2 * np.pi))
-        return self._fit(p, K, M, theta[pairing], shapes[:, pairing], MAX_NEWTON_START)
+        free = np.setdiff1d(np.arange(theta.size), pairing)
+        slots = np.concatenate([pairing, free[self.set_clusters(theta[pairing], theta[free])]])
+        return self._fit(p, K, M, theta[slots], shapes[:, slots], MAX_NEWTON_START)
 
     def _start_problem(self, fit: LatentFit | None, M) -> str:
         if fit is None:
@@ -272,8 +383,10 @@ class _LatentProblem:
                 f"the model has {nc} flexible modes, fewer than the {n_t} test modes")
         pairing = _pair(self.t, sol.shapes[self.m, :nc], self.test.frequencies_hz,
                         sol.frequencies_hz[:nc])
-        fit = self._fit(p, K, M, sol.eigenvalues[pairing], sol.shapes[:, pairing],
-                        MAX_NEWTON_START)
+        free = np.setdiff1d(np.arange(sol.eigenvalues.size), pairing)
+        lam = sol.eigenvalues
+        slots = np.concatenate([pairing, free[self.set_clusters(lam[pairing], lam[free])]])
+        fit = self._fit(p, K, M, lam[slots], sol.shapes[:, slots], MAX_NEWTON_START)
         if fit is None:
             raise ConstrainedError(
                 "the latent modes cannot be started: a paired model eigenvalue is repeated "
@@ -290,20 +403,38 @@ class _LatentProblem:
         fit = self._fit(p, K, M, lam, chi, MAX_NEWTON)
         if fit is None:
             return None
-        for i in range(fit.eigenvalues.size):
+        for i in np.flatnonzero(~self._in_cluster):
             if _mass_mac(M, fit.shapes[:, i], chi[:, i]) < 0.9:
                 return None  # the Newton correction landed on another mode
+        for c in self.clusters:  # a cluster may rotate inside; its subspace must stay
+            if subspace_cosine(M, fit.shapes[:, c.slots], chi[:, c.slots]) ** 2 < 0.9:
+                return None
         if _duplicates(fit, M):
             return None
         return fit
 
     def _fit(self, p, K, M, lam0, chi0, max_steps: int,
              tol: float = CONSTRAINT_TOL, refactor: bool = True) -> LatentFit | None:
-        n_t = self.test.n_modes
-        lam = np.empty(n_t)
-        chi = np.empty((self.model.n_dof, n_t))
-        rel = np.empty(n_t)
-        for i in range(n_t):
+        n_s = self.n_slots
+        lam = np.empty(n_s)
+        chi = np.empty((self.model.n_dof, n_s))
+        rel = np.empty(n_s)
+        for c in self.clusters:
+            s = c.slots
+            try:
+                mu, X, rel[s], steps = newton_on_cluster(
+                    K, M, lam0[s], chi0[:, s].copy(), max_steps, [self.solvers[i] for i in s],
+                    tol, refactor)
+            except (RuntimeError, np.linalg.LinAlgError):
+                for i in s:
+                    self.solvers[i].lu = None
+                return None
+            self.n_newton += steps
+            if (not (np.all(np.isfinite(mu)) and np.all(np.isfinite(X)))
+                    or rel[s].max() > ACCEPT_TOL):
+                return None
+            lam[s], chi[:, s] = mu, X
+        for i in np.flatnonzero(~self._in_cluster):
             try:
                 li, ci, _, rel[i], steps = newton_on_constraint(
                     K, M, float(lam0[i]), chi0[:, i].copy(), max_steps, self.solvers[i], tol,
@@ -315,10 +446,11 @@ class _LatentProblem:
             if not (np.isfinite(li) and np.all(np.isfinite(ci))) or rel[i] > ACCEPT_TOL:
                 return None
             lam[i], chi[:, i] = li, ci
-        r_lambda, r_phi, msf, mac = modal_residuals(lam, chi[self.m], self.lam_t, self.t,
-                                                    self.s_lambda, self.s_phi)
+        r_lambda, r_phi, msf, mac = clustered_residuals(
+            lam, chi[self.m], self.lam_t, self.t, self.s_lambda, self.s_phi, self.clusters)
         return LatentFit(p=np.array(p, dtype=float), eigenvalues=lam, shapes=chi, mac=mac,
-                         msf=msf, r_lambda=r_lambda, r_phi=r_phi, constraint=rel)
+                         msf=msf, r_lambda=r_lambda, r_phi=r_phi, constraint=rel,
+                         n_profiled=self.n_profiled)
 
     def polished(self, fit: LatentFit) -> LatentFit:
         """``fit`` with its latent modes Newton-polished to the floor of the arithmetic.
@@ -356,13 +488,23 @@ class _LatentProblem:
             return
         p = fit.p
         n, n_t, n_m, n_p = self.model.n_dof, self.test.n_modes, self.m.size, self.model.n_params
+        n_s = self.n_slots
         K, M = self.model.stiffness(p), self.model.mass(p)
         dK = self.model.stiffness_derivatives(p)
         dM = self.model.mass_derivatives(p)
-        fit.dlam = np.zeros((n_t, n_p))
-        fit.dshapes = np.zeros((n_t, n, n_p))
+        fit.dlam = np.zeros((n_s, n_p))
+        fit.dshapes = np.zeros((n_s, n, n_p))
         jac = np.zeros((n_t, 1 + n_m, n_p))
-        for i in range(n_t):
+        for c in self.clusters:
+            s, tt = c.slots, c.tests
+            X = fit.shapes[:, s]
+            fit.dlam[s], fit.dshapes[s] = cluster_derivatives(
+                K, M, dK, dM, fit.eigenvalues[s], X, [self.solvers[i] for i in s], rtol)
+            chosen = chosen_ritz(fit.eigenvalues[s], self.lam_t[tt], self.s_lambda[tt])
+            jac[tt] = cluster_jacobian(X[self.m], fit.dshapes[s][:, self.m],
+                                       fit.dlam[s][chosen], self.t[:, tt], self.s_lambda[tt],
+                                       self.s_phi[tt])
+        for i in np.flatnonzero(~self._in_cluster):
             li, ci = float(fit.eigenvalues[i]), fit.shapes[:, i]
             if n_p:
                 dMc = [np.asarray(dM[j] @ ci).ravel() for j in range(n_p)]
@@ -460,7 +602,7 @@ def modal_fit_test(model: ParametricModel, test: TestModes, p: np.ndarray
     except (ConstrainedError, RuntimeError):
         return None
     prior = model.prior
-    return goodness_of_fit(fit.misfit, test.n_data,
+    return goodness_of_fit(fit.misfit, test.n_data - fit.n_profiled,
                            fit.jac * prior.dp_dt(fit.p), prior.precision)
 
 
@@ -475,6 +617,7 @@ def update_constrained(
     keep_evaluation: bool = False,
     callback: Callable[[IterationRecord], None] | None = None,
     sigma_tol: float = SIGMA_TOL,
+    close_modes: bool = True,
 ) -> UpdateResult:
     """Update ``model`` to ``test`` with the residual held as a constraint (module docstring).
 
@@ -489,6 +632,9 @@ def update_constrained(
     sigma_tol : float
         Also converged when a step is shorter than this many posterior
         standard deviations (:func:`~bayesupdate.estimate.optimizer.levenberg_marquardt`).
+    close_modes : bool
+        Fit clusters of close or repeated modes as subspaces
+        (:mod:`bayesupdate.estimate.clusters`; ``diagnostics.clusters`` names them).
 
     Returns
     -------
@@ -508,7 +654,7 @@ def update_constrained(
     """
     if fixed:
         model = fix_parameters(model, fixed, start)
-    problem = _LatentProblem(model, test)
+    problem = _LatentProblem(model, test, close_modes)
     prec, t0, log = prior_in_t(model)
     prior = model.prior
     positive = np.array([q.positive for q in model.parameters])
@@ -544,9 +690,10 @@ def update_constrained(
                 H = laplace_precision(prior, fit)
     diagnostics = ModalDiagnostics(
         fit=fit if keep_evaluation else None, mac=fit.mac.copy(),
-        model_frequencies_hz=fit.frequencies_hz, start=problem.start,
+        model_frequencies_hz=fit.frequencies_hz[:test.n_modes], start=problem.start,
         factorizations=problem.n_factorizations, newton_steps=problem.n_newton,
-        weights=problem.weights)
+        weights=problem.weights,
+        clusters=[[test.labels[i] for i in c.tests] for c in problem.clusters] or None)
     return modal_data_result(
         model, test, opt, fit, method="constrained", covariance=inverse_or_nan(H),
         note="Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1"

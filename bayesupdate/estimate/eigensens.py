@@ -76,6 +76,17 @@ from ..modal.correlation import pair_modes
 from ..modal.eigen import ModalError, solve_modes
 from ..testdata.covariance import frequency_covariance, shape_variance
 from ..testdata.modes import TestModes
+from .bordered import ModeSolver
+from .clusters import (
+    CLUSTER_FREQUENCY_WEIGHT,
+    chosen_ritz,
+    cluster_derivatives,
+    cluster_jacobian,
+    cluster_residuals,
+    model_clusters,
+    model_slots,
+    profiled_dof,
+)
 from .optimizer import inverse_or_nan, levenberg_marquardt
 from .results import (
     IterationRecord,
@@ -289,6 +300,45 @@ def modal_residuals(
     return (lam - lam_t) / s_lambda, (a * msf - t) / s_phi, msf, mac
 
 
+def clustered_residuals(
+    lam: np.ndarray, a: np.ndarray, lam_t: np.ndarray, t: np.ndarray,
+    s_lambda: np.ndarray, s_phi: np.ndarray, clusters: Sequence = (),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`modal_residuals`, with each cluster of close modes fitted as one subspace.
+
+    The members of a cluster (:class:`~bayesupdate.estimate.clusters.Cluster`)
+    get :func:`~bayesupdate.estimate.clusters.cluster_residuals`: the sorted
+    eigenvalues of its latent modes against its sorted test eigenvalues, and
+    each test shape against its projection on their span.
+
+    Parameters
+    ----------
+    lam : ndarray, shape (n_slots,)
+        Model eigenvalues: the partner of each test mode first (n_test), then
+        the clusters' extra modes.
+    a : ndarray, shape (n_meas, n_slots)
+        The same modes at the measured DOFs.
+    lam_t, t, s_lambda, s_phi
+        As in :func:`modal_residuals`.
+    clusters : sequence of Cluster
+        ``slots`` index ``lam`` and ``a``.
+
+    Returns
+    -------
+    r_lambda, r_phi, msf, mac
+        As in :func:`modal_residuals`; ``mac`` of a cluster member is its subspace MAC.
+    """
+    n_t = lam_t.size
+    r_lambda, r_phi, msf, mac = modal_residuals(lam[:n_t], a[:, :n_t], lam_t, t, s_lambda,
+                                                s_phi)
+    for c in clusters:
+        order = c.slots[np.argsort(lam[c.slots], kind="stable")]
+        tt = c.tests
+        r_lambda[tt], r_phi[:, tt], msf[tt], mac[tt], _ = cluster_residuals(
+            lam[order], a[:, order], lam_t[tt], t[:, tt], s_lambda[tt], s_phi[tt])
+    return r_lambda, r_phi, msf, mac
+
+
 def modal_jacobian(
     a: np.ndarray, da: np.ndarray, dlam: np.ndarray, alpha: float, t: np.ndarray,
     s_lambda: float, s_phi: float,
@@ -385,13 +435,21 @@ class ModalFit(ModalResiduals):
 
     pairing: np.ndarray
     jac: np.ndarray | None = None
+    #: Model mode of each latent slot (the partners, then the clusters' twins).
+    slots: np.ndarray | None = None
+    #: Data degrees of freedom taken by the clusters' shape fits (``clusters.profiled_dof``).
+    n_profiled: int = 0
 
 
 class _ModalProblem:
     """A model, test modes and their weights: model modes, pairing, residuals, Jacobian."""
 
-    def __init__(self, model: ParametricModel, test: TestModes, n_extra_modes: int):
+    def __init__(self, model: ParametricModel, test: TestModes, n_extra_modes: int,
+                 close_modes: bool = True):
         test.check_against(model.n_dof)
+        self.close_modes = close_modes
+        #: Clusters of close test modes (fixed at the first fit) and each one's extra modes.
+        self.clusters: list | None = None
         if n_extra_modes < 0:
             raise ValueError(f"n_extra_modes must be >= 0, got {n_extra_modes}")
         self.model, self.test = model, test
@@ -425,13 +483,29 @@ class _ModalProblem:
         nc = self.n_candidates
         phi_m = shapes[self.m]
         f_t = self.test.frequencies_hz
-        pairing = pair_modes(self.t, phi_m[:, :nc], f_t, sol.frequencies_hz[:nc])
+        pairing = pair_modes(self.t, phi_m[:, :nc], f_t, sol.frequencies_hz[:nc],
+                             frequency_weight=CLUSTER_FREQUENCY_WEIGHT if self.clusters else None)
         if np.any(pairing < 0):
             raise EigensensitivityError("a test mode found no model partner")
-        r_lambda, r_phi, msf, mac = modal_residuals(
-            lam[pairing], phi_m[:, pairing], self.lam_t, self.t, self.s_lambda, self.s_phi)
+        slots = self._slots(pairing, lam[:nc])
+        r_lambda, r_phi, msf, mac = clustered_residuals(
+            lam[slots], phi_m[:, slots], self.lam_t, self.t, self.s_lambda, self.s_phi,
+            self.clusters)
         return ModalFit(p=np.array(p, dtype=float), eigenvalues=lam, shapes=shapes, mac=mac,
-                        msf=msf, r_lambda=r_lambda, r_phi=r_phi, pairing=pairing)
+                        msf=msf, r_lambda=r_lambda, r_phi=r_phi, pairing=slots[:pairing.size],
+                        slots=slots, n_profiled=profiled_dof(
+                            self.clusters, bool(np.all(np.isfinite(self.s_phi)))))
+
+    def _slots(self, pairing: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """Model mode of each latent slot (:func:`~bayesupdate.estimate.clusters.model_slots`).
+
+        The clusters are found at the first fit and kept.
+        """
+        if self.clusters is None:
+            noise = None if self.test.perfect else self.s_lambda
+            self.clusters = (model_clusters(self.lam_t, noise, pairing, lam, self.m.size)
+                             if self.close_modes else [])
+        return model_slots(self.clusters, pairing, lam)
 
     def jacobian(self, fit: ModalFit) -> None:
         """Fill ``fit.jac`` (Fox–Kapoor, Nelson and the MSF derivative)."""
@@ -442,7 +516,23 @@ class _ModalProblem:
         lam = fit.eigenvalues
         n_t, n_m, n_p = self.test.n_modes, self.m.size, self.model.n_params
         jac = np.zeros((n_t, 1 + n_m, n_p))
+        in_cluster = np.zeros(n_t, dtype=bool)
+        for c in self.clusters or ():
+            modes = fit.slots[c.slots]
+            modes = modes[np.argsort(lam[modes], kind="stable")]
+            X = fit.shapes[:, modes]
+            counter = [0]
+            solvers = [ModeSolver(counter) for _ in modes]
+            dmu, dX = cluster_derivatives(K, M, dK, dM, lam[modes], X, solvers, 1e-10)
+            self.n_factorizations += counter[0]
+            tt = c.tests
+            chosen = chosen_ritz(lam[modes], self.lam_t[tt], self.s_lambda[tt])
+            jac[tt] = cluster_jacobian(X[self.m], dX[:, self.m], dmu[chosen], self.t[:, tt],
+                                       self.s_lambda[tt], self.s_phi[tt])
+            in_cluster[tt] = True
         for i, j in enumerate(fit.pairing):
+            if in_cluster[i]:
+                continue
             self._check_distinct(i, int(j), lam)
             dlam, dphi = nelson_derivatives(K, M, float(lam[j]), fit.shapes[:, j], dK, dM)
             self.n_factorizations += 1
@@ -494,6 +584,7 @@ def update_eigensensitivity(
     n_extra_modes: int = 4,
     keep_evaluation: bool = False,
     callback: Callable[[IterationRecord], None] | None = None,
+    close_modes: bool = True,
 ) -> UpdateResult:
     """Update the parameters of ``model`` to ``test`` by inverse eigensensitivity.
 
@@ -511,6 +602,9 @@ def update_eigensensitivity(
     n_extra_modes : int
         Model modes computed beyond the number of test modes, as candidates
         for the MAC pairing.
+    close_modes : bool
+        Fit clusters of close or repeated modes as subspaces
+        (:mod:`bayesupdate.estimate.clusters`; ``diagnostics.clusters`` names them).
     keep_evaluation : bool
         Keep the final :class:`ModalFit` in ``diagnostics.fit``
         (``evaluation`` is always ``None``: there is no residual kernel).
@@ -532,7 +626,7 @@ def update_eigensensitivity(
     """
     if fixed:
         model = fix_parameters(model, fixed, start)
-    problem = _ModalProblem(model, test, n_extra_modes)
+    problem = _ModalProblem(model, test, n_extra_modes, close_modes)
     prec, t0, log = prior_in_t(model)
     p0 = model.initial
     positive = np.array([q.positive for q in model.parameters])
@@ -572,6 +666,7 @@ def update_eigensensitivity(
         weights=problem.weights,
         eigensolutions=problem.n_eigensolutions,
         factorizations=problem.n_factorizations,
+        clusters=[[test.labels[i] for i in c.tests] for c in problem.clusters or ()] or None,
     )
     return modal_data_result(
         model, test, opt, fit, method="eigensensitivity",

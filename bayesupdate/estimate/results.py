@@ -116,6 +116,9 @@ class ModalDiagnostics:
         over the modes with a partner, c_u,i for the others) plus the prior term.
     eigensolutions, factorizations, newton_steps : int or None
         Work counts of the estimator.
+    clusters : list of list of str or None
+        Labels of the test modes fitted together as one subspace (close or
+        repeated modes: :mod:`bayesupdate.estimate.clusters`).
     """
 
     fit: object | None = None
@@ -131,6 +134,7 @@ class ModalDiagnostics:
     eigensolutions: int | None = None
     factorizations: int | None = None
     newton_steps: int | None = None
+    clusters: list | None = None
 
 
 @dataclass
@@ -386,7 +390,7 @@ def modal_data_result(model: ParametricModel, test: TestModes, opt: OptimizerRes
         misfit=fit.misfit, residual_norms=fit.residual_norms, evaluation=None,
         covariance_note=note, diagnostics=diagnostics,
         goodness_of_fit=None if test.perfect else goodness_of_fit(
-            fit.misfit, test.n_data, jac_t, prior.precision),
+            fit.misfit, test.n_data - fit.n_profiled, jac_t, prior.precision),
         prior=prior, covariance_t=covariance.copy(),
         data_information=jac_t.T @ jac_t,
         prior_conflict=None if test.perfect else check_conflict(prior, fit.p, jac_t.T @ jac_t),

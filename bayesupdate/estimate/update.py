@@ -112,6 +112,11 @@ class UpdateOptions(Options):
         Global search from a Sobol design of starts over the prior
         (:mod:`bayesupdate.estimate.search`; modal-data methods): ``auto`` when the
         estimate's χ² test is rejected (p < 0.001), ``always``, or never.
+    close_modes : bool
+        Modal-data methods: fit each cluster of close or repeated test modes
+        (and a measured mode's unmeasured twin) to one subspace of the model,
+        invariant to rotations inside it (:mod:`bayesupdate.estimate.clusters`);
+        ``False`` fits every test mode to a mode of its own.
     """
 
     method: str = "constrained"
@@ -126,6 +131,7 @@ class UpdateOptions(Options):
     correlate: bool = False
     fit_test: bool = True
     search: str = "auto"
+    close_modes: bool = True
 
     owner = "update()"
 
@@ -184,7 +190,8 @@ def update(
     if method in ("constrained", "eigensensitivity"):
         return _modal_update(model, test, method, max_iter=max_iter, tol=tol, fixed=fixed,
                              start=start, keep_evaluation=keep_evaluation,
-                             correlate=correlate, callback=callback, search=opts.search)
+                             correlate=correlate, callback=callback, search=opts.search,
+                             close_modes=opts.close_modes)
     if fixed:
         if problem is not None:
             raise ValueError("problem= is built on all the model's parameters and fixed= "
@@ -320,7 +327,7 @@ def _check_identifiable(model: ParametricModel, test: TestModes) -> None:
 
 
 def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_evaluation,
-                  correlate, callback, search="auto") -> UpdateResult:
+                  correlate, callback, search="auto", close_modes=True) -> UpdateResult:
     """The modal-data estimators behind :func:`update` (imported lazily: they are heavier)."""
     if method == "constrained":
         from .constrained import ConstrainedError as failure
@@ -329,7 +336,7 @@ def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_eval
         from .eigensens import EigensensitivityError as failure
         from .eigensens import update_eigensensitivity as run
     result = run(model, test, max_iter=max_iter, tol=tol, fixed=fixed, start=start,
-                 keep_evaluation=keep_evaluation, callback=callback)
+                 keep_evaluation=keep_evaluation, callback=callback, close_modes=close_modes)
     from .search import global_search, needs_search
 
     if search == "always" or (search == "auto" and needs_search(result, test)):
@@ -339,7 +346,7 @@ def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_eval
 
         def again(s, n_iter):
             return run(fitted, test, max_iter=n_iter or max_iter, tol=tol, start=s,
-                       keep_evaluation=keep_evaluation)
+                       keep_evaluation=keep_evaluation, close_modes=close_modes)
 
         result = global_search(fitted, result, again,
                                catch=(failure, ModalError, ModelError, RuntimeError,

@@ -190,6 +190,7 @@ def pair_modes(
     model_freq: np.ndarray | None = None,
     *,
     min_mac: float = 0.0,
+    frequency_weight: float | None = None,
 ) -> np.ndarray:
     """Pair each test mode with a model mode by maximizing the total MAC.
 
@@ -211,6 +212,12 @@ def pair_modes(
         Model frequencies, same unit; needed with ``test_freq``.
     min_mac : float, optional
         Smallest MAC accepted for a pair, in [0, 1].
+    frequency_weight : float, optional
+        Weight of the relative frequency difference (capped at 1) against a
+        MAC deficit; default 1e-6, a tie-break.  Where a model's modes are
+        repeated their individual MACs are those of an arbitrary basis, and a
+        weight of 1 keeps the partners near in frequency (as
+        :mod:`bayesupdate.estimate.clusters` needs).
 
     Returns
     -------
@@ -229,7 +236,8 @@ def pair_modes(
         ft = _as_freq(test_freq, mm.shape[0], "test_freq")
         fm = _as_freq(model_freq, mm.shape[1], "model_freq")
         rel = np.minimum(np.abs(fm[None, :] - ft[:, None]) / ft[:, None], 1.0)
-        cost = cost + _FREQ_TIE_WEIGHT * rel
+        weight = _FREQ_TIE_WEIGHT if frequency_weight is None else float(frequency_weight)
+        cost = cost + weight * rel
     rows, cols = linear_sum_assignment(cost)
     out = np.full(mm.shape[0], -1, dtype=int)
     for r, c in zip(rows, cols):

@@ -8,6 +8,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
+from ..estimate.clusters import CLUSTER_FREQUENCY_WEIGHT, model_clusters, model_slots
+from ..estimate.eigensens import clustered_residuals
 from ..kernel.residual import ResidualProblem
 from ..modal.correlation import mac, pair_modes
 from ..modal.eigen import RIGID_TOL, solve_modes
@@ -70,6 +72,13 @@ class ModalDensity(Density):
             self.shape_weight = None
         else:
             self.shape_weight = (test.n_meas - 1) / (1.0 - float(test.expected_mac))
+        # close and repeated modes as subspaces, as the estimators fit them (found at p0)
+        lam0, shapes0 = self.model_modes(model.initial)
+        pairs0 = pair_modes(test.shapes, shapes0[test.dofs], test.frequencies_hz,
+                            np.sqrt(np.maximum(lam0, 0.0)) / (2.0 * np.pi),
+                            frequency_weight=CLUSTER_FREQUENCY_WEIGHT)
+        self.clusters = [] if np.any(pairs0 < 0) else model_clusters(
+            test.eigenvalues, np.sqrt(self.q_lambda), pairs0, lam0, test.n_meas)
 
     def model_modes(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The lowest ``n_model_modes`` flexible eigenvalues (n,) and shapes (n_dof, n) at p."""
@@ -130,14 +139,23 @@ class ModalDensity(Density):
         psi = shapes[test.dofs]
         macs = mac(test.shapes, psi)
         pairs = pair_modes(test.shapes, psi, test.frequencies_hz,
-                           np.sqrt(np.maximum(lam, 0.0)) / (2.0 * np.pi), min_mac=self.min_mac)
+                           np.sqrt(np.maximum(lam, 0.0)) / (2.0 * np.pi), min_mac=self.min_mac,
+                           frequency_weight=CLUSTER_FREQUENCY_WEIGHT if self.clusters else None)
         if np.any(pairs < 0):
             return {"frequency": np.inf, "shape": np.inf}
-        freq = float(np.sum((test.eigenvalues - lam[pairs]) ** 2 / self.q_lambda))
+        if not self.clusters:
+            freq = float(np.sum((test.eigenvalues - lam[pairs]) ** 2 / self.q_lambda))
+            mac_i = macs[np.arange(test.n_modes), pairs]
+        else:
+            slots = model_slots(self.clusters, pairs, lam)
+            t = test.shapes / np.linalg.norm(test.shapes, axis=0)
+            s_l = np.sqrt(self.q_lambda)
+            r_l, _, _, mac_i = clustered_residuals(lam[slots], psi[:, slots], test.eigenvalues,
+                                                   t, s_l, np.ones(test.n_modes), self.clusters)
+            freq = float(np.sum(r_l**2))
         shape = 0.0
         if self.shape_weight is not None:
-            shape = float(self.shape_weight
-                          * np.sum(1.0 - macs[np.arange(test.n_modes), pairs]))
+            shape = float(self.shape_weight * np.sum(1.0 - mac_i))
         return {"frequency": freq, "shape": shape}
 
     def describe(self) -> dict[str, str]:

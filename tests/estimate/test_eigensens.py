@@ -223,12 +223,34 @@ def test_mode_crossing_is_tracked_by_mac_pairing():
     np.testing.assert_allclose(res.diagnostics.mac, 1.0, atol=1e-10)
 
 
-def test_repeated_frequency_is_refused_clearly():
+def test_repeated_frequency_is_refused_clearly_when_modes_are_fitted_one_by_one():
     pm = cantilever(I2=1.0)  # square section: y- and z-bending have the same frequencies
     dofs = np.array([pm.dofs.index(n, lab) for n in (3, 5, 7) for lab in ("uy", "uz")])
     test = modes_at(cantilever(I2=1.1), np.array([1.0, 1.0]), 2, dofs)
     with pytest.raises(EigensensitivityError, match="repeated"):
-        update_eigensensitivity(pm, test)
+        update_eigensensitivity(pm, test, close_modes=False)
+
+
+@pytest.mark.parametrize("method", ["eigensensitivity", "constrained"])
+def test_repeated_pair_is_fitted_as_one_subspace(method):
+    """At p₀ = (1, 1) the cantilever's section is square and its bending pairs are exactly
+    repeated (the partners' closeness forms the clusters: estimate/clusters.py).  Perfect
+    data of four modes (two pairs) at p = (1.15, 0.9), the first pair's shapes given in a
+    basis of its plane rotated by 0.7 rad: the subspace fit, invariant to that rotation,
+    gives back p from the start p₀, every subspace MAC 1."""
+    pm = cantilever(I2=1.0)
+    dofs = np.array([pm.dofs.index(n, lab) for n in (3, 5, 7) for lab in ("uy", "uz")])
+    truth = np.array([1.15, 0.9])
+    test = modes_at(pm, truth, 4, dofs)
+    rot = np.array([[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])
+    shapes = test.shapes.copy()
+    shapes[:, :2] = shapes[:, :2] @ rot  # another basis of the first pair's plane
+    test = TestModes(test.frequencies_hz, shapes, test.dofs)
+    res = update(pm, test, method=method, search="off")
+    assert res.converged
+    assert res.diagnostics.clusters == [["1", "2"], ["3", "4"]]
+    np.testing.assert_allclose(res.estimate, truth, rtol=1e-6)
+    np.testing.assert_allclose(res.diagnostics.mac, 1.0, atol=1e-9)
 
 
 def test_incomplete_noise_model_is_refused():
