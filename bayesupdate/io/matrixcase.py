@@ -188,38 +188,61 @@ def read_matrix_case(path: str | os.PathLike) -> MatrixCase:
 def write_matrix_case(path: str | os.PathLike, model: ParametricModel, test: TestModes) -> Path:
     """Write ``model`` (affine) and ``test`` as a matrix case directory.
 
-    The directory is written under a temporary name and renamed at the end, so
-    no half-written case is ever left behind.
+    The files are written through :func:`~bayesupdate.io.outputs.staged_output`:
+    into a staging folder on the file system of ``path`` (inside it when it is an
+    existing empty folder, such as a mount point), then moved in, so that no
+    half-written case is ever left behind and no staging folder stays.
+
+    Parameters
+    ----------
+    path : path-like
+        The case directory: absent, or an empty directory.
+    model : ParametricModel
+        An affine model (its K, M at the initial values and dK/dp, dM/dp are written).
+    test : TestModes
+        The test data, written as ``test.json``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    InputError
+        A model that is not affine, a ``path`` that is a file or a non-empty folder,
+        or a disk that is read-only or full (one line naming ``path``; nothing left).
     """
+    from .outputs import staged_output
+
     if not model.is_affine:
         raise InputError("only a model affine in its parameters can be written as a matrix case")
     root = Path(path)
-    if root.exists() and any(root.iterdir()):
+    if root.exists() and not root.is_dir():
+        raise InputError(f"{root}: exists and is a file, not a case directory")
+    if root.is_dir() and any(root.iterdir()):
         raise InputError(f"{root}: output directory exists and is not empty")
-    tmp = root.with_name(root.name + ".partial")
-    if tmp.exists():
-        import shutil
+    with staged_output(root) as tmp:
+        _write_case_files(tmp, model, test)
+    return root
 
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
+
+def _write_case_files(folder: Path, model: ParametricModel, test: TestModes) -> None:
+    """The files of a matrix case (the module docstring's list) in ``folder``."""
     p0 = model.initial
     K, M = model.stiffness(p0), model.mass(p0)
-    scipy.io.mmwrite(str(tmp / "K.mtx"), sp.coo_matrix(K), symmetry="symmetric")
-    scipy.io.mmwrite(str(tmp / "M.mtx"), sp.coo_matrix(M), symmetry="symmetric")
+    scipy.io.mmwrite(str(folder / "K.mtx"), sp.coo_matrix(K), symmetry="symmetric")
+    scipy.io.mmwrite(str(folder / "M.mtx"), sp.coo_matrix(M), symmetry="symmetric")
     for j, (dk, dm) in enumerate(zip(model.stiffness_derivatives(p0), model.mass_derivatives(p0))):
         name = model.names[j]
-        if dk.nnz:
-            scipy.io.mmwrite(str(tmp / f"dK_{name}.mtx"), sp.coo_matrix(dk), symmetry="symmetric")
-        if dm.nnz:
-            scipy.io.mmwrite(str(tmp / f"dM_{name}.mtx"), sp.coo_matrix(dm), symmetry="symmetric")
-    with open(tmp / "parameters.csv", "w", newline="") as fh:
+        for prefix, mat in (("dK", dk), ("dM", dm)):
+            if mat.nnz:
+                scipy.io.mmwrite(str(folder / f"{prefix}_{name}.mtx"), sp.coo_matrix(mat),
+                                 symmetry="symmetric")
+    with open(folder / "parameters.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["name", "initial", "prior_cov"])
         for q in model.parameters:
             w.writerow([q.name, repr(float(q.initial)),
                         "" if q.prior_cov is None else repr(float(q.prior_cov))])
-    write_test_json(tmp / "test.json", test)
-    if root.exists():
-        root.rmdir()
-    os.replace(tmp, root)
-    return root
+    write_test_json(folder / "test.json", test)

@@ -28,10 +28,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, one_line
 
-__all__ = ["check_output_dir", "disk_error", "ordinary_modes", "staged_output", "umask",
-           "write_json"]
+__all__ = ["check_output_dir", "disk_error", "ordinary_modes", "os_reason", "staged_output",
+           "umask", "write_json"]
 
 
 def check_output_dir(out: str | os.PathLike, force: bool | None) -> None:
@@ -76,12 +76,32 @@ def ordinary_modes(path: Path) -> None:
         os.chmod(path, 0o666 & ~mask)
 
 
-def disk_error(out: Path, exc: OSError) -> InputError:
-    """One line for an output that cannot be written (read-only or full disk, no permission)."""
-    what = exc.strerror or type(exc).__name__
+def os_reason(exc: OSError) -> str:
+    """The system's words for ``exc`` on one line: "No space left on device", ...
+
+    HDF5 (h5py) puts a long, multi-line report in ``strerror``; its ``errno`` is the
+    system's, so ``os.strerror`` of it is preferred where it is set.
+    """
+    if exc.errno:
+        return os.strerror(exc.errno)
+    return one_line(exc.strerror or exc) or type(exc).__name__
+
+
+def disk_error(out: Path, exc: OSError, *, outcome: str = "nothing was changed there"
+               ) -> InputError:
+    """One line for an output that cannot be written (read-only or full disk, no permission).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder named first.
+    exc : OSError
+        The failure; its reason (:func:`os_reason`) and file are given.
+    outcome : str
+        What the user finds in ``out`` afterwards.
+    """
     where = f" ({exc.filename})" if exc.filename else ""
-    return InputError(f"{out}: cannot write the results: {what}{where}; nothing was changed "
-                      "there")
+    return InputError(f"{out}: cannot write the results: {os_reason(exc)}{where}; {outcome}")
 
 
 def _move(item: Path, target: Path) -> None:
