@@ -58,8 +58,14 @@ The output directory
     ``posterior.nc``, ``comparison.json`` and ``pairs.png`` are written together
     at the end through :func:`bayesupdate.io.outputs.staged_output`, so they are
     either all from the same finished run or untouched.  A new run refuses an
-    OUT whose ``chain.h5`` already holds steps.  A run that fails before its
-    first step leaves OUT as it was.
+    OUT whose ``chain.h5`` already holds steps (or is no readable chain file).
+    A run that fails (bad input, a disk that fills up or turns read-only)
+    leaves OUT as it was: the chain and ``run.json`` are guarded by
+    :func:`bayesupdate.io.checkpoint.guarded_checkpoint` (a ``--resume``
+    continues the chain beside a copy of it, a ``--force`` sets the old one
+    aside), and the one line says what OUT holds (for a resume: the chain back
+    at its steps from before the run).  An interrupted run (Ctrl-C, SIGTERM)
+    keeps the steps written so far.
 ``comparison.json``
     :meth:`bayesupdate.sampling.compare.Comparison.as_dict` (``parameters``: per
     parameter ``name``, ``laplace_mean``, ``laplace_std``, ``mcmc_mean``,
@@ -104,6 +110,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io.checkpoint import guarded_checkpoint, recover_checkpoint
 from ..sampling.laplace import laplace_approximation
 from ..sampling.moves import laplace_at_mode
 from .options import add_output_options
@@ -115,6 +122,8 @@ __all__ = ["add_subcommands", "cmd_sample", "laplace_approximation", "CHAIN", "M
 CHAIN = "chain.h5"
 #: The run's settings inside OUT (written before the first step).
 MANIFEST = "run.json"
+#: The group of the chain in the emcee HDF5 backend (emcee's default name).
+_CHAIN_GROUP = "mcmc"
 #: The products written together at the end.
 PRODUCTS = ("posterior.nc", "comparison.json", "pairs.png")
 #: Settings that a resumed run must repeat.
@@ -192,14 +201,39 @@ def _default_density(args, test) -> tuple[str, str | None]:
 
 
 def _chain_steps(path: Path) -> int:
-    """Steps stored in an emcee HDF5 backend (0 for an empty or uninitialized one)."""
+    """Steps stored in an emcee HDF5 backend (0 for one initialized without a step).
+
+    Raises
+    ------
+    InputError
+        ``path`` is no readable chain: not HDF5 (garbage bytes, an empty file), cut
+        short, another HDF5 file, or a chain whose last step cannot be read back.
+    """
     import emcee
+    import h5py
+
+    from ..errors import one_line
 
     try:
+        with h5py.File(path, "r") as f:
+            if _CHAIN_GROUP not in f:
+                raise KeyError(f"no emcee chain {_CHAIN_GROUP!r} in it")
         backend = emcee.backends.HDFBackend(os.fspath(path), read_only=True)
-        return int(backend.iteration) if backend.initialized else 0
-    except (OSError, KeyError) as err:
-        raise InputError(f"{path}: not a readable emcee chain ({err})") from None
+        n = int(backend.iteration)
+        if n:
+            backend.get_last_sample()  # the rows and random state a resume starts from
+        return n
+    except (OSError, KeyError, ValueError, TypeError, IndexError) as err:
+        raise InputError(f"{path} is not a readable chain file ({one_line(err)}); start again "
+                         "with --force, or choose another --out") from None
+
+
+def _holds_steps(path: Path) -> bool:
+    """Whether ``path`` is a readable chain with at least one step (worth resuming)."""
+    try:
+        return path.exists() and _chain_steps(path) > 0
+    except InputError:
+        return False
 
 
 def _read_manifest(out: Path) -> dict:
@@ -350,24 +384,25 @@ def cmd_sample(args) -> int:
         raise InputError("--resume continues the chain in --out, --force replaces it: "
                          "give one of them")
     chain_path = out / CHAIN
-    done = _chain_steps(chain_path) if chain_path.exists() else 0
+    # a run killed outright (SIGKILL) may have left the chain's state from before it
+    recover_checkpoint(out, (CHAIN, MANIFEST), lambda: _holds_steps(chain_path))
     if args.resume:
+        done = _chain_steps(chain_path) if chain_path.exists() else 0
         if done == 0:
             raise InputError(f"--resume: {chain_path} holds no steps to continue")
         manifest = _read_manifest(out)
-    elif done > 0 and not args.force:
-        raise InputError(f"{chain_path} already holds {done} steps; pass --resume to continue "
-                         "it (--steps is the total), --force to replace it, or choose another "
-                         "--out")
     else:
+        done = 0 if args.force or not chain_path.exists() else _chain_steps(chain_path)
+        if done > 0:
+            raise InputError(f"{chain_path} already holds {done} steps; pass --resume to "
+                             "continue it (--steps is the total), --force to replace it, or "
+                             "choose another --out")
         from ..io.outputs import check_output_dir
 
-        # the rule of every command: a non-empty --out is refused unless --force
+        # the rule of every command: a non-empty --out is refused unless --force (which
+        # sets the old chain and its manifest aside until the new run has finished)
         check_output_dir(out, args.force)
         manifest = None
-        if args.force:  # a fresh chain: the old one and its manifest go now
-            for name in (CHAIN, MANIFEST):
-                (out / name).unlink(missing_ok=True)
 
     solver = spec.stages[-1].solver
     if stage_note:
@@ -421,24 +456,31 @@ def cmd_sample(args) -> int:
                     f"{res.method} estimate's sd from it), not the {res.method} estimate's")
     settings["estimator_laplace"] = estimator_laplace
     basins = _basins(res, model.names)
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    if manifest is None:
-        _write_json_atomic(out / MANIFEST, {
-            **settings, "case": str(Path(args.case).resolve()),
-            "q_at": None if q != "map" else [float(v) for v in q_at],
-            "laplace_mean": [float(v) for v in mean], "laplace_covariance": form,
-            "note": "settings of the run whose chain is chain.h5 (bayesupdate sample)",
-        })
-    elif args.steps is None or args.steps > done:
-        _say(args, f"resuming {chain_path} at step {done} of {args.steps or 'until converged'}")
-    else:
-        _say(args, f"{chain_path} already holds {done} steps (>= --steps {args.steps}): "
-                   "analysing it without sampling")
-    result = _run_sampler(args, logpost, mean, cov, chain_path, created, out, manifest is None,
-                          basins)
-    return _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings,
-                           held, basins)
+    # the chain is written in OUT step by step; a run that fails (a disk that fills up or
+    # turns read-only) puts the chain and manifest back as they were before it
+    outcome = ("nothing was changed there" if manifest is None else
+               f"{CHAIN} is back at its {done} steps from before this run: continue with "
+               "--resume when there is room")
+    with guarded_checkpoint(out, (CHAIN, MANIFEST), in_place=manifest is not None,
+                            kept=lambda: _holds_steps(chain_path), outcome=outcome):
+        out.mkdir(parents=True, exist_ok=True)
+        if manifest is None:
+            _write_json_atomic(out / MANIFEST, {
+                **settings, "case": str(Path(args.case).resolve()),
+                "q_at": None if q != "map" else [float(v) for v in q_at],
+                "laplace_mean": [float(v) for v in mean], "laplace_covariance": form,
+                "note": "settings of the run whose chain is chain.h5 (bayesupdate sample)",
+            })
+        elif args.steps is None or args.steps > done:
+            _say(args, f"resuming {chain_path} at step {done} of "
+                       f"{args.steps or 'until converged'}")
+        else:
+            _say(args, f"{chain_path} already holds {done} steps (>= --steps {args.steps}): "
+                       "analysing it without sampling")
+        result = _run_sampler(args, logpost, mean, cov, chain_path, manifest is not None,
+                              basins)
+        return _write_products(args, spec, res, result, logpost, mean, cov, form, why,
+                               settings, held, basins)
 
 
 def _basins(res, names) -> list | None:
@@ -473,7 +515,12 @@ def basin_masses(samples: np.ndarray, basins: list) -> dict:
             "note": note}
 
 
-def _run_sampler(args, logpost, mean, cov, chain_path, created, out, new_run, basins=None):
+def _run_sampler(args, logpost, mean, cov, chain_path, resume, basins=None):
+    """Sample into ``chain_path`` (new, or continued with --resume); Ctrl-C says what is left.
+
+    A failure passes on: :func:`guarded_checkpoint` (in :func:`cmd_sample`) puts the
+    chain and its manifest back as they were before the run.
+    """
     from ..sampling.sample import sample
 
     workers = args.workers if args.workers and args.workers > 1 else None
@@ -488,40 +535,20 @@ def _run_sampler(args, logpost, mean, cov, chain_path, created, out, new_run, ba
     try:
         return sample(logpost, start_mean=mean, start_cov=cov, walkers=args.walkers,
                       steps=steps, max_steps=max_steps, seed=args.seed,
-                      backend_path=chain_path, resume=not new_run, pool=workers,
+                      backend_path=chain_path, resume=resume, pool=workers,
                       progress=not args.quiet, moves=args.moves, refine_start=refine,
                       max_rhat=args.max_rhat, min_ess=args.min_ess or None, basins=basins)
     except KeyboardInterrupt:
-        n = _chain_steps(chain_path) if chain_path.exists() else 0
-        if n == 0 and new_run:
-            _discard_empty_run(out, chain_path, created)
-            print("bayesupdate sample: interrupted before the first step; nothing written",
-                  file=sys.stderr)
-        else:
+        if _holds_steps(chain_path):
+            n = _chain_steps(chain_path)
             print(f"bayesupdate sample: interrupted; {chain_path} holds {n} steps: continue "
                   "with the same command and --resume", file=sys.stderr)
+        else:
+            print("bayesupdate sample: interrupted before the first step; nothing written",
+                  file=sys.stderr)
         raise SystemExit(130) from None
     except ValueError as err:
-        if new_run:
-            _discard_empty_run(out, chain_path, created)
         raise InputError(f"sampling cannot start: {err}") from None
-    except BaseException:
-        if new_run:
-            _discard_empty_run(out, chain_path, created)
-        raise
-
-
-def _discard_empty_run(out: Path, chain_path: Path, created: bool) -> None:
-    """Remove what a new run that wrote no step left in OUT (OUT stays as it was)."""
-    try:
-        if chain_path.exists() and _chain_steps(chain_path) > 0:
-            return
-    except InputError:
-        return
-    for name in (CHAIN, MANIFEST):
-        (out / name).unlink(missing_ok=True)
-    if created and out.is_dir() and not any(out.iterdir()):
-        out.rmdir()
 
 
 def _densities(kind: str, res, estimator_laplace: dict | None) -> dict:
@@ -541,7 +568,7 @@ def _densities(kind: str, res, estimator_laplace: dict | None) -> dict:
 
 def _write_products(args, spec, res, result, logpost, mean, cov, form, why, settings,
                     held, basins=None) -> int:
-    from ..io.outputs import staged_output
+    from ..io.outputs import staged_output, write_by_copy
     from ..report.plots_mcmc import pair_plot
     from ..sampling.arviz_compat import write_netcdf
     from ..sampling.compare import compare, format_comparison_table
@@ -593,7 +620,8 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
     laplace = {"eq36": "Eq. 36", "sampled-density": f"{args.likelihood} density's mode"}.get(
         form, "Gauss-Newton")
     with staged_output(args.out, force=True if args.force else None) as tmp:
-        write_netcdf(idata, tmp / "posterior.nc")
+        # HDF5 can crash on a full disk: the netCDF is written elsewhere and copied
+        write_by_copy(tmp / "posterior.nc", lambda path: write_netcdf(idata, path))
         (tmp / "comparison.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
         pair_plot(result.samples(), result.names, mean, cov, tmp / "pairs.png",
                   seed=args.seed, title=f"MCMC ({title}) and Laplace ({laplace})")

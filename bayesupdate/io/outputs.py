@@ -24,14 +24,14 @@ import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from ..errors import InputError, one_line
 
 __all__ = ["check_output_dir", "disk_error", "ordinary_modes", "os_reason", "staged_output",
-           "umask", "write_json"]
+           "umask", "write_by_copy", "write_json"]
 
 
 def check_output_dir(out: str | os.PathLike, force: bool | None) -> None:
@@ -163,6 +163,37 @@ def staged_output(out: str | os.PathLike, force: bool | None = None) -> Iterator
         print(f"bayesupdate: replaced {len(replaced)} existing file(s) in {out} "
               f"({', '.join(sorted(replaced)[:5])}{', ...' if len(replaced) > 5 else ''})",
               file=sys.stderr)
+
+
+def write_by_copy(path: str | os.PathLike, write: Callable[[Path], object]) -> Path:
+    """Write ``path`` by ``write(scratch_file)`` in the system's temporary folder, then a copy.
+
+    For writers that do not fail cleanly on a full disk: HDF5 (h5py, under
+    h5netcdf's netCDF-4 files) can end the process with a segmentation fault when a
+    write fails while a file is closed.  The copy is a plain write, which fails with
+    an :class:`OSError` that :func:`staged_output` turns into one line.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write (typically inside a :func:`staged_output` folder).
+    write : callable
+        Writes the file at the path it is given.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    with tempfile.TemporaryDirectory(prefix="bayesupdate-") as scratch:
+        tmp = Path(scratch) / path.name
+        write(tmp)
+        try:
+            shutil.copyfile(tmp, path)
+        except OSError as exc:  # named by the file being written, not the scratch copy
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
+    return path
 
 
 def write_json(path: str | os.PathLike, doc: object, *, indent: int = 1) -> Path:
