@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..testdata.modes import TestDataError, TestModes
+from ..testdata.modes import TestDataError, TestModes, warn_frequency_order
 
 __all__ = ["read_test_json", "sensor_dofs", "write_test_json"]
 
@@ -271,7 +271,7 @@ def read_test_json(path: str | os.PathLike, dofmap=None) -> TestModes:
         raise TestDataError(f"{path}: cannot read the file ({err})") from None
     try:
         data = json.loads(text, object_pairs_hook=_pairs)
-        return _parse(data, dofmap)
+        test = _parse(data, dofmap)
     except json.JSONDecodeError as err:
         raise TestDataError(
             f"{path}: invalid JSON at line {err.lineno}, column {err.colno}: {err.msg}"
@@ -281,6 +281,8 @@ def read_test_json(path: str | os.PathLike, dofmap=None) -> TestModes:
     except TestDataError as err:
         msg = str(err).removeprefix("test data: ")
         raise TestDataError(f"{path}: {msg}") from None
+    warn_frequency_order(test, str(path))
+    return test
 
 
 def _to_json_dict(test: TestModes, dofmap=None) -> dict:

@@ -36,7 +36,8 @@ from ..fem.parametric import Parameter, ParametricModel
 from ..testdata.modes import TestModes
 from .jsonio import read_test_json, write_test_json
 
-__all__ = ["MatrixCase", "read_matrix_case", "write_matrix_case", "check_matrix"]
+__all__ = ["MatrixCase", "read_matrix_case", "write_matrix_case", "check_matrix",
+           "check_truth_names"]
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,30 @@ def check_matrix(a, name: str, *, n: int | None = None, definite: str | None = N
             raise InputError(f"{name}: matrix is not {kind} (smallest eigenvalue {ev.min():.3g})")
     elif np.any(diag < 0) or (definite == "positive" and np.any(diag <= 0)):
         raise InputError(f"{name}: matrix has a non-positive diagonal entry")
+
+
+def check_truth_names(test: TestModes, names, where: str | os.PathLike) -> None:
+    """Refuse test data whose recorded ``truth`` names a parameter the case does not have.
+
+    Parameters
+    ----------
+    test : TestModes
+        Test data; its ``meta["truth"]`` (from test.json) is checked, when present.
+    names : iterable of str
+        The parameters the truth may name.
+    where : str or path-like
+        The file named in the message.
+
+    Raises
+    ------
+    InputError
+        One line naming the unknown parameters and the known ones.
+    """
+    known = list(dict.fromkeys(names))
+    unknown = [n for n in (test.meta.get("truth") or {}) if n not in known]
+    if unknown:
+        raise InputError(f"{where}: truth names unknown parameter(s) {unknown}; the model "
+                         f"has {known}")
 
 
 def _mmread(path: Path):
@@ -182,6 +207,7 @@ def read_matrix_case(path: str | os.PathLike) -> MatrixCase:
         test.check_against(model.n_dof)
     except InputError as exc:
         raise InputError(f"{root / 'test.json'}: {exc}") from None
+    check_truth_names(test, model.names, root / "test.json")
     return MatrixCase(model, test, root)
 
 

@@ -83,7 +83,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fem.dofs import DOF_LABELS, DofMap, ModelError, label_index
-from ..testdata.modes import TestDataError, TestModes
+from ..testdata.modes import TestDataError, TestModes, warn_frequency_order
 from .uff_sets import R_KEYS, as_dataset55, cartesian_systems, displacement_systems, to_global
 from .uff_sets import PyuffRecorder as _Recorder
 from .uff_sets import UffProblem as _Problem
@@ -383,6 +383,7 @@ def read_uff_modes(
         msg = str(err).removeprefix("test data: ")
         raise TestDataError(f"{path}: {msg}") from None
     test.meta["source"] = str(path)
+    warn_frequency_order(test, str(path))
     if rec.messages:
         test.meta["uff_warnings"] = rec.messages
     return test
@@ -507,10 +508,11 @@ def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> 
         meta["rotated_to_global"] = content["rotated"]
     if content["frf"]:
         meta["frf"] = content["frf"]
-    return TestModes(
+    test = TestModes(
         frequencies_hz=np.array(freqs),
         shapes=np.column_stack(shapes),
         dofs=np.array(rows, dtype=int),
         labels=tuple(str(i + 1) for i in picked),
         meta=meta,
     )
+    return test

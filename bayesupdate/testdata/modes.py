@@ -9,6 +9,7 @@ residual weights are the identity (the paper's truss example).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["TestModes", "TestDataError"]
+__all__ = ["TestModes", "TestDataError", "warn_frequency_order"]
 
 
 class TestDataError(InputError):
@@ -168,3 +169,33 @@ class TestModes:
     def with_noise(self, sigma_omega: float | None, expected_mac: float | None) -> TestModes:
         """A copy with another noise description."""
         return replace(self, sigma_omega=sigma_omega, expected_mac=expected_mac)
+
+
+def warn_frequency_order(test: TestModes, source: str) -> None:
+    """Warn, in one line naming the modes, when the test's frequencies are not ascending.
+
+    A test may list its modes in another order than by frequency, so this is a
+    warning, not a refusal; nothing downstream relies on the order (each estimator
+    and the correlation tables pair every test mode with the model mode its shape and
+    frequency match, and a case's ``modes`` and stages count the test's own
+    numbers).  Two adjacent modes out of order are, however, the usual sign that the
+    frequencies (or the shapes) of two modes were swapped in the test file.
+
+    Parameters
+    ----------
+    test : TestModes
+        The test data as read.
+    source : str
+        The file named in the message.
+    """
+    f = test.frequencies_hz
+    pairs = [k for k in range(f.size - 1) if f[k] > f[k + 1]]
+    if not pairs:
+        return
+    said = "; ".join(f"{test.labels[k]} and {test.labels[k + 1]} ({f[k]:.6g} Hz before "
+                     f"{f[k + 1]:.6g} Hz)" for k in pairs[:3])
+    more = f"; and {len(pairs) - 3} more" if len(pairs) > 3 else ""
+    warnings.warn(f"{source}: test modes {said}{more} are out of frequency order; each test "
+                  "mode is still paired with the model mode its shape and frequency match, "
+                  "but check that the two modes' frequencies or shapes are not swapped",
+                  UserWarning, stacklevel=3)

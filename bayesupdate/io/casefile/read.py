@@ -140,7 +140,8 @@ def _entries(doc: dict, allowed: Sequence[str]) -> list[tuple[str, dict, str]] |
     return out
 
 
-def _example_model(doc: dict) -> tuple[ParametricModel, str]:
+def _example_model(doc: dict) -> tuple[ParametricModel, str, list[str]]:
+    """The example's model with the case's parameters, its source, the example's own names."""
     from ...fem.examples import EXAMPLES, example
 
     name = _str(doc["example"], "example")
@@ -153,9 +154,9 @@ def _example_model(doc: dict) -> tuple[ParametricModel, str]:
     except TypeError as err:
         raise BadCase(f"[example_options] do not fit example {name!r} ({err})") from None
     entries = _entries(doc, EXAMPLE_PARAMETER_KEYS)
-    if entries is None:
-        return model.assemble(), f"example {name}"
     original = {q.name: q for q in model.parameters}
+    if entries is None:
+        return model.assemble(), f"example {name}", list(original)
     model.parameters = []
     used: set[str] = set()
     for pname, e, where in entries:
@@ -210,7 +211,7 @@ def _example_model(doc: dict) -> tuple[ParametricModel, str]:
         raise BadCase(f"[[parameter]]: {err}") from None
     if held:
         pm = pm.fixed({q.name: q.initial for q in held})
-    return pm, f"example {name}"
+    return pm, f"example {name}", list(original)
 
 
 def _select_parameters(pm: ParametricModel, entries) -> ParametricModel:
@@ -488,8 +489,9 @@ def _build(path: Path, doc: dict) -> CaseSpec:
 
     default_test = None
     kind = sources[0]
+    source_names: list[str] = []  # the source's own parameters, held ones included
     if kind == "example":
-        model, model_source = _example_model(doc)
+        model, model_source, source_names = _example_model(doc)
     elif kind == "matrices":
         from ..matrixcase import read_matrix_case
 
@@ -499,6 +501,7 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         case = read_matrix_case(root)
         model = _select_parameters(case.model, _entries(doc, MATRIX_PARAMETER_KEYS))
         default_test, model_source = case.test, str(root)
+        source_names = list(case.model.names)
     else:
         file = _resolve(base, doc["model"], "model")
         if file.suffix.lower() not in BDF_SUFFIXES:
@@ -512,6 +515,10 @@ def _build(path: Path, doc: dict) -> CaseSpec:
     if "test" in doc:
         test_path = _resolve(base, doc["test"], "test")
         test, test_source = _read_test(test_path, model, doc), str(test_path)
+        from ..matrixcase import check_truth_names
+
+        # a truth the test file records may name the case's parameters or the source's
+        check_truth_names(test, [*model.names, *source_names], f"test = {doc['test']!r}")
     elif default_test is not None:
         if "uff" in doc:
             raise BadCase("[uff] applies to UFF test files only")
