@@ -46,7 +46,7 @@ def test_read_layout(tmp_path):
 
 def test_round_trip_full(tmp_path, rng):
     test = TestModes(
-        frequencies_hz=rng.uniform(1, 100, 4),
+        frequencies_hz=np.sort(rng.uniform(1, 100, 4)),  # ascending: no order warning
         shapes=rng.standard_normal((5, 4)),
         dofs=np.array([9, 2, 4, 11, 0]),
         sigma_omega=0.3376,
