@@ -1,7 +1,7 @@
 """Reading a large NASTRAN deck: wall time and peak memory of the own BDF reader.
 
-A deck of ``GRID`` cards in small-field format (49 bytes a card, on a line of
-grids along x) and a few elements (grids 1 mm apart up to 9999 m; four CBARs on the first grids, their PBAR
+A deck of ``GRID`` cards in small-field format (49 bytes a card; grids 1 mm
+apart along x) and a few elements (four CBARs on the first grids, their PBAR
 and MAT1, a CONM2) is written into a temporary folder at each of two or three
 sizes (``--mb`` and its halves), and read by
 :func:`bayesupdate.io.nastran.read_bdf_model` in a fresh process per size, so
