@@ -383,7 +383,9 @@ def read_uff_modes(
         msg = str(err).removeprefix("test data: ")
         raise TestDataError(f"{path}: {msg}") from None
     test.meta["source"] = str(path)
-    warn_frequency_order(test, str(path))
+    # the file's own order (a selection ``modes`` in another order is the caller's choice)
+    in_file = sorted(range(test.n_modes), key=lambda k: int(test.labels[k]))
+    warn_frequency_order(test.select(in_file), str(path))
     if rec.messages:
         test.meta["uff_warnings"] = rec.messages
     return test

@@ -71,6 +71,10 @@ def test_uff_modes_out_of_order_are_a_warning_too(tmp_path, truss):
     with pytest.warns(UserWarning, match=r"test modes 1 and 2 \(.* Hz before .* Hz\) are out "
                                          r"of frequency order"):
         read_uff_modes(path, pm.dofs)
+    write_uff_modes(path, test, pm.dofs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")   # a selection in another order is the caller's choice
+        assert read_uff_modes(path, pm.dofs, modes=[4, 2]).labels == ("4", "2")
 
 
 def test_update_warns_in_one_line_on_stderr(tmp_path, truss, capsys):
