@@ -10,6 +10,17 @@ growth is linear when the time and memory per MB stay the same from size to
 size.  Issue 30 found a 200 MB GRID-only deck at 7.1 GB and still parsing
 after 120 s.
 
+Measured (``--mb 50``, 2 shared CPUs under load from other jobs, so the times
+are upper bounds; the memory is not affected)::
+
+    12.5 MB    255102 GRIDs   67.3 s   peak RSS 225 MB
+    25.0 MB    510204 GRIDs   53.4 s   peak RSS 400 MB
+    50.0 MB   1020408 GRIDs   81.2 s   peak RSS 749 MB   (13.9 MB per deck MB)
+
+The memory grows linearly at about 14 MB per MB of deck (about 680 bytes per
+GRID: the card, its entry and the model's node), which puts a 200 MB deck near
+2.8 GB (not measured: about 6 minutes at the 50 MB rate of 1.6 s/MB).
+
 Usage::
 
     python benchmarks/bench_bdf.py                 # 50, 100 and 200 MB
