@@ -216,8 +216,13 @@ def test_a_test_of_another_model_is_refused_at_once(truss_case, tmp_path, capsys
     """A truss test on the ladder frame: DOF indices in range, but nothing correlates."""
     import time
 
+    # without its truth: a truth naming the truss's E1, E2 is refused before (issue 30;
+    # tests/io/test_case_messages.py), and this test is about the correlation check
+    doc = json.loads((truss_case / "test.json").read_text())
+    doc.pop("truth", None)
+    (tmp_path / "truss_test.json").write_text(json.dumps(doc))
     case = tmp_path / "wrong.toml"
-    case.write_text(f'example = "ladder-frame"\ntest = "{truss_case / "test.json"}"\n')
+    case.write_text(f'example = "ladder-frame"\ntest = "{tmp_path / "truss_test.json"}"\n')
     t0 = time.perf_counter()
     assert main(["update", str(case), "--out", str(tmp_path / "o"), "--method",
                  "gauss-newton"]) == 2
