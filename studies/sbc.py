@@ -12,8 +12,12 @@ count by a χ² test (each bin's count is binomial, n/bins expected).
 The case: the ``planar-truss`` example (44 DOFs, 7 sensors, 5 modes, moduli E1 and E2),
 prior COV 20 %, σ_ω = 0.2 % of the first circular frequency, E[MAC] = 0.999.
 
+``--posterior mcmc`` calibrates ``bayesupdate sample`` instead: its emcee chain of the
+default (modal) density from the default estimate, 99 draws thinned over a chain of
+effective size ≥ 396, the truth's rank among them (:func:`mcmc_ranks`).
+
 Run ``python studies/sbc.py --replicates 400 --prior lognormal`` to print the histogram and
-write ``studies/results/sbc_<prior>.json``.
+write ``studies/results/sbc_<posterior>_<prior>.json``.
 """
 
 from __future__ import annotations
@@ -65,6 +69,50 @@ def ranks(n: int, prior: str = "normal", seed: int = 0) -> np.ndarray:
     return np.array(out)
 
 
+def mcmc_ranks(n: int, prior: str = "normal", seed: int = 0, draws: int = 99,
+               walkers: int = 12) -> np.ndarray:
+    """SBC of ``bayesupdate sample``'s default density (modal), by its own emcee chain.
+
+    Per replicate the default estimate starts the chain (as ``sample`` does); the
+    chain runs until its integrated autocorrelation time τ is known and ``draws``
+    draws thinned by τ are in hand; the truth's rank among them, r ∈ {0, …, draws},
+    gives u = (r + ½) / (draws + 1).  With ``draws + 1`` a multiple of the bins the
+    histogram of u is uniform under calibration (Talts et al. 2018, Alg. 1).
+
+    Returns
+    -------
+    ndarray, shape (n, n_p)
+    """
+    from bayesupdate.kernel.residual import ResidualProblem
+    from bayesupdate.sampling.likelihood import LogPosterior
+    from bayesupdate.sampling.sample import sample
+
+    pm, dofs = truss(prior)
+    p0 = pm.prior
+    f1 = solve_modes(pm.stiffness(), pm.mass(), 1).frequencies_hz[0]
+    sigma = 0.002 * 2 * np.pi * f1
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        t_true = p0.center + p0.std * rng.standard_normal(pm.n_params)
+        truth = p0.to_p(t_true)
+        if np.any(truth < 0.2):
+            continue
+        test = simulate(pm, dofs, 5, truth=truth, sigma_omega=sigma, expected_mac=0.999,
+                        rng=rng)[0]
+        res = update(pm, test)
+        lp = LogPosterior(ResidualProblem(pm, test), "modal")
+        chain = sample(lp, start_mean=res.estimate, start_cov=res.covariance, walkers=walkers,
+                       steps=10 * draws + 60, max_steps=20000, seed=int(rng.integers(2**31)),
+                       progress=False, min_ess=4.0 * draws)
+        s = chain.samples()  # burn-in dropped, (n_draws, n_p)
+        thin = max(1, s.shape[0] // draws)
+        kept = s[::thin][-draws:]
+        rank = np.sum(p0.to_t(kept) < t_true[None, :], axis=0)
+        out.append((rank + 0.5) / (draws + 1))
+    return np.array(out)
+
+
 def uniformity(u: np.ndarray, bins: int = 10) -> tuple[np.ndarray, np.ndarray]:
     """Histogram counts (bins, n_p) of u and the χ² p-value of uniformity per parameter."""
     counts = np.array([np.histogram(u[:, j], bins=bins, range=(0.0, 1.0))[0]
@@ -81,17 +129,25 @@ def main() -> None:
     ap.add_argument("--prior", choices=("normal", "lognormal"), default="lognormal")
     ap.add_argument("--bins", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--posterior", choices=("laplace", "mcmc"), default="laplace",
+                    help="the default estimator's Laplace, or sample's emcee chain of the "
+                         "default (modal) density, 99 thinned draws a replicate")
     args = ap.parse_args()
-    u = ranks(args.replicates, args.prior, args.seed)
+    if args.posterior == "mcmc":
+        u = mcmc_ranks(args.replicates, args.prior, args.seed)
+    else:
+        u = ranks(args.replicates, args.prior, args.seed)
     counts, p = uniformity(u, args.bins)
-    print(f"SBC, planar truss, {args.prior} prior COV {COV:.0%}, {len(u)} replicates")
+    print(f"SBC ({args.posterior}), planar truss, {args.prior} prior COV {COV:.0%}, "
+          f"{len(u)} replicates")
     print("bin    " + "  ".join(f"{j:>5s}" for j in ("E1", "E2")))
     for b, row in enumerate(counts):
         cells = "  ".join(f"{c:5d}" for c in row)
         print(f"{b / args.bins:.1f}-{(b + 1) / args.bins:.1f} {cells}")
     print("chi-square p of uniformity: " + ", ".join(f"{v:.3f}" for v in p))
-    write_json(RESULTS / f"sbc_{args.prior}.json",
-               {"prior": args.prior, "cov": COV, "replicates": len(u), "bins": args.bins,
+    write_json(RESULTS / f"sbc_{args.posterior}_{args.prior}.json",
+               {"posterior": args.posterior, "prior": args.prior, "cov": COV,
+                "replicates": len(u), "bins": args.bins,
                 "counts": counts.tolist(), "p_uniform": p.tolist(),
                 "mean_u": u.mean(axis=0).tolist()})
 

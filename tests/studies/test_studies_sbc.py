@@ -46,3 +46,21 @@ def test_laplace_is_calibrated(prior):
     assert np.all(p > 1e-3), p
     # and the mean rank is 1/2 within 4 of its errors, 4 sqrt(1/12/400) = 0.058
     assert np.all(np.abs(u.mean(axis=0) - 0.5) < 0.058), u.mean(axis=0)
+
+
+def _mcmc_uniform(n: int, draws: int, bins: int, seed: int) -> None:
+    u = sbc.mcmc_ranks(n, "lognormal", seed=seed, draws=draws)
+    assert np.all((u > 0.0) & (u < 1.0))
+    _, p = sbc.uniformity(u, bins)
+    assert np.all(p > 1e-3), (p, u)
+
+
+def test_sample_is_calibrated_reduced():
+    # 6 replicates, ranks among 9 draws in 5 bins: gross miscalibration only (a chain of
+    # another density, or stuck at its start, puts the truth in the end bins)
+    _mcmc_uniform(6, draws=9, bins=5, seed=2)
+
+
+@pytest.mark.slow
+def test_sample_is_calibrated():
+    _mcmc_uniform(100, draws=99, bins=10, seed=3)
