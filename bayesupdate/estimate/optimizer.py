@@ -197,7 +197,7 @@ def levenberg_marquardt(
         loop runs in t = ln p for them, with ``precision`` and ``p0`` given in t
         (Q_t⁻¹ and ln p₀) and the Jacobian ∂r/∂t = p ∂r/∂p; their relative step
         is |Δ ln p|.  The fits the problem sees, the records and the result stay
-        in p.  Needs the Gauss–Newton curvature (no ``curvature``).
+        in p.  A ``curvature`` callback then returns the gradient and curvature in t.
     unit_step : ndarray of bool, shape (n_p,), optional
         Parameters whose step counts as absolute, not relative (logarithms; set
         by ``log``).
@@ -344,11 +344,11 @@ class _InT:
 
 def _in_log_space(fit, trial_fit, jacobian, *, log, precision, p0, positive, curvature,
                   callback, on_accept, after_step, **loop) -> OptimizerResult:
-    """:func:`levenberg_marquardt` in t = ln p for the ``log`` parameters (its ``log`` option)."""
-    if curvature is not None:
-        raise ValueError("a lognormal prior needs the Gauss-Newton curvature; this estimator "
-                         "passes its own (use a modal-data estimator: constrained or "
-                         "eigensensitivity)")
+    """:func:`levenberg_marquardt` in t = ln p for the ``log`` parameters (its ``log`` option).
+
+    A ``curvature`` callback gets the raw fit (in p) and returns the gradient and
+    curvature in t.
+    """
 
     def to_p(t: np.ndarray) -> np.ndarray:
         return np.where(log, np.exp(np.where(log, t, 0.0)), t)
@@ -374,7 +374,8 @@ def _in_log_space(fit, trial_fit, jacobian, *, log, precision, p0, positive, cur
         callback=None if callback is None else (lambda rec: callback(record_in_p(rec))),
         on_accept=None if on_accept is None else (
             lambda it, old, new: on_accept(it, old.raw, new.raw)),
-        after_step=None if after_step is None else after_t, unit_step=log, **loop)
+        after_step=None if after_step is None else after_t, unit_step=log,
+        curvature=None if curvature is None else (lambda view: curvature(view.raw)), **loop)
     return OptimizerResult(res.fit.raw, to_p(res.p), res.objective, res.converged, res.reason,
                            res.iterations, [record_in_p(r) for r in res.history])
 

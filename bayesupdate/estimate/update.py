@@ -54,6 +54,7 @@ from .results import (
     check_conflict,
     fix_parameters,
     goodness_of_fit,
+    prior_in_t,
     prior_precision,
 )
 
@@ -198,14 +199,13 @@ def update(
                              "removes some: pass a problem built on fix_parameters(model, "
                              "fixed), or no problem")
         model = fix_parameters(model, fixed, start)
-    if model.prior.any_log:
-        bad = [n for n, k in zip(model.names, model.prior.kinds) if k == "lognormal"]
-        raise ModelError(f"method {method!r} works in p with a normal prior; the lognormal "
-                         f"prior on {', '.join(bad)} needs a modal-data estimator "
-                         "(constrained, the default, or eigensensitivity)")
     if problem is None:
         problem = ResidualProblem(model, test, weighting=opts.weighting, backend=opts.backend)
-    prec, prior_std = prior_precision(model)
+    _, prior_std = prior_precision(model)
+    # the prior where it is Gaussian: t = ln p for the lognormal parameters (p otherwise);
+    # the kernel's gradient and curvature in p are carried to t by D = dp/dt
+    prior = model.prior
+    prec_t, t0, log = prior_in_t(model)
     p0 = model.initial
     positive = np.array([q.positive for q in model.parameters])
     p = p0.copy() if start is None else model.check_p(start).copy()
@@ -218,7 +218,14 @@ def update(
         return problem.evaluate(pp, jacobian=jacobian, q_fixed=q if q is not None else q_frozen)
 
     def curvature(ev: KernelEvaluation) -> Curvature:
-        g = ev.gradient + prec * (ev.p - p0)
+        # in p with the prior's terms seen in p (prec_t / D² and its gradient), then to t:
+        # g_t = D g, H_t = D H D (the Gauss-Newton form; D = 1 for a normal prior)
+        D = prior.dp_dt(ev.p)
+        prec = prec_t / D**2
+        g = ev.gradient + prec_t * (prior.to_t(ev.p) - t0) / D
+        return _to_t(_curvature_in_p(ev, g, prec), D)
+
+    def _curvature_in_p(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray) -> Curvature:
         if method == "basic":
             return Curvature(g, ev.hessian("basic") + np.diag(prec))
         if method == "consistent":
@@ -255,16 +262,22 @@ def update(
         q_frozen = [m.q for m in ev.modes]
         return evaluate(ev.p), "Q_i frozen from here on"
 
-    opt = levenberg_marquardt(evaluate(p), trial_fit, complete, precision=prec, p0=p0,
+    opt = levenberg_marquardt(evaluate(p), trial_fit, complete, precision=prec_t, p0=t0,
                               positive=positive, max_iter=max_iter, tol=tol,
                               callback=callback, curvature=curvature, damped=damped,
-                              after_step=freeze)
+                              after_step=freeze, log=log)
     ev, p, J, it = opt.fit, opt.p, opt.objective, opt.iterations
     converged, reason, history = opt.converged, opt.reason, opt.history
 
-    H_newton = ev.hessian("consistent", 1.0) + np.diag(prec)
-    H_gn = ev.hessian("gauss-newton") + np.diag(prec)
-    cov = _inverse_or_nan(H_newton)
+    # the Laplace curvature in t: D H D + Q_t⁻¹, and for the Newton form the term of
+    # d²p/dt² = p (lognormal): diag(g_misfit p)
+    D = prior.dp_dt(p)
+    info = D[:, None] * ev.hessian("gauss-newton") * D[None, :]
+    H_newton = (D[:, None] * ev.hessian("consistent", 1.0) * D[None, :] + np.diag(prec_t)
+                + np.diag(np.where(prior.log, ev.gradient * p, 0.0)))
+    H_gn = info + np.diag(prec_t)
+    cov_t = _inverse_or_nan(H_newton)
+    cov = prior.covariance_in_p(p, cov_t) if np.all(np.isfinite(cov_t)) else cov_t
     note = "" if np.all(np.isfinite(cov)) else (
         "the Newton curvature (beta = 1) is not positive definite at the estimate; "
         "use the Gauss-Newton covariance")
@@ -282,17 +295,23 @@ def update(
     return UpdateResult(goodness_of_fit=gof,
         correlation_initial=before, correlation=after,
         names=model.names, initial=p0, estimate=p, prior_std=prior_std, covariance=cov,
-        covariance_gn=_inverse_or_nan(H_gn), converged=converged, reason=reason,
+        covariance_gn=prior.covariance_in_p(p, _inverse_or_nan(H_gn)), converged=converged,
+        reason=reason,
         iterations=it, method=method, weighting=problem.weighting,
         beta=float(beta) if method == "consistent" else None, history=history,
         objective=J, misfit=ev.misfit,
         residual_norms=np.array([np.linalg.norm(m.r) for m in ev.modes]),
         evaluation=ev if keep_evaluation else None, covariance_note=note,
-        prior=model.prior, covariance_t=cov,
-        data_information=ev.hessian("gauss-newton"),
-        prior_conflict=None if test.perfect else check_conflict(
-            model.prior, p, ev.hessian("gauss-newton")),
+        prior=model.prior, covariance_t=cov_t, data_information=info,
+        prior_conflict=None if test.perfect else check_conflict(model.prior, p, info),
     )
+
+
+def _to_t(c: Curvature, D: np.ndarray) -> Curvature:
+    """A curvature in p carried to t by D = dp/dt: (D g, D H D)."""
+    if np.all(D == 1.0):
+        return c
+    return Curvature(D * c.gradient, D[:, None] * c.hessian * D[None, :], c.note, c.beta)
 
 
 def _consistent_curvature(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray,

@@ -1,4 +1,4 @@
-"""Lognormal priors: the modal-data estimators work in ln p (DESIGN §4e)."""
+"""Lognormal priors: every estimator works in ln p (DESIGN §4e)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ from scipy.optimize import minimize_scalar
 from bayesupdate.estimate.constrained import update_constrained
 from bayesupdate.estimate.eigensens import update_eigensensitivity
 from bayesupdate.estimate.update import update
-from bayesupdate.fem.dofs import ModelError
 
 from .test_prior_conflict import K, _linear
 
@@ -49,8 +48,46 @@ def test_a_normal_prior_gives_the_same_answer_as_before():
     assert res.as_dict()["parameters"][0]["gaussian_in"] == "p"
 
 
-def test_the_residual_estimators_refuse_a_lognormal_prior_in_one_line():
-    model, test, _, _ = _linear([1.1, 0.9], kinds=("lognormal", "normal"))
-    with pytest.raises(ModelError, match="lognormal prior on a needs a modal-data") as info:
-        update(model, test, method="gauss-newton")
-    assert "\n" not in str(info.value)
+def test_the_residual_estimator_finds_the_minimum_of_j_in_ln_p():
+    """The paper's Gauss–Newton estimator with lognormal priors: J(t) = ‖r(p(t))‖² + ‖t − t₀‖²_Q_t,
+    t = ln p, minimized by a general-purpose optimizer (Nelder–Mead then BFGS, scipy) on
+    the same kernel with Q_i held at the estimate's; the Laplace covariance in t is the
+    inverse of ½ ∂²J/∂t², by central differences of J."""
+    from scipy.optimize import minimize
+
+    from bayesupdate.fem.examples import example, measured_dofs
+    from bayesupdate.fem.parametric import Parameter
+    from bayesupdate.kernel.residual import ResidualProblem
+    from bayesupdate.testdata import simulate
+
+    base = example("planar-truss").assemble()
+    model = base.with_parameters([Parameter(q.name, q.initial, 0.3, prior="lognormal")
+                                  for q in base.parameters])
+    dofs = model.dofs.indices(measured_dofs("planar-truss"))
+    test = simulate(model, dofs, 5, truth={"E1": 0.8, "E2": 1.3}, sigma_omega=0.3376,
+                    expected_mac=0.999, rng=np.random.default_rng(4))[0]
+    res = update(model, test, method="gauss-newton")
+    assert res.converged, res.reason
+    problem = ResidualProblem(model, test, weighting=res.weighting)
+    q = [m.q for m in problem.evaluate(res.estimate).modes]
+    prior = model.prior
+
+    def J(t):
+        p = prior.to_p(t)
+        return (problem.evaluate(p, jacobian=False, q_fixed=q).misfit
+                + float(np.sum(prior.precision * (t - prior.center) ** 2)))
+
+    t_hat = prior.to_t(res.estimate)
+    ref = minimize(J, t_hat + 0.05, method="Nelder-Mead",
+                   options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 4000})
+    ref = minimize(J, ref.x, method="BFGS", options={"gtol": 1e-9})
+    np.testing.assert_allclose(t_hat, ref.x, atol=2e-5)
+    h = 1e-4
+    H = np.empty((2, 2))
+    for i in range(2):
+        for j in range(2):
+            ei, ej = np.eye(2)[i] * h, np.eye(2)[j] * h
+            H[i, j] = (J(t_hat + ei + ej) - J(t_hat + ei - ej) - J(t_hat - ei + ej)
+                       + J(t_hat - ei - ej)) / (4 * h * h) / 2
+    np.testing.assert_allclose(res.covariance_t, np.linalg.inv(H), rtol=2e-3)
+    assert res.as_dict()["parameters"][0]["gaussian_in"] == "ln p"
