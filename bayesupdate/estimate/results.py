@@ -293,6 +293,8 @@ class UpdateResult:
                 "prior_check": self.prior_conflict.as_dict()}
                if self.prior_conflict is not None else {}),
             **({"basins": self.basins} if self.basins is not None else {}),
+            **({"close_modes": self.diagnostics.clusters}
+               if self.diagnostics is not None and self.diagnostics.clusters else {}),
             **({"fit_by_mode": self.mode_fit} if self.mode_fit is not None else {}),
             "residual_norms": [fl(v) for v in self.residual_norms],
             **({"correlation_initial": _rows(self.correlation_initial)}
