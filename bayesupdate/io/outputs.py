@@ -123,6 +123,12 @@ def _move(item: Path, target: Path) -> None:
             item.unlink()
 
 
+#: OS errors of the disk itself (full, read-only, quota, permission), which a writer may
+#: have wrapped in its own one line naming a file inside the staging folder.
+_DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EROFS, errno.EDQUOT, errno.EACCES, errno.EPERM,
+                          errno.EFBIG})
+
+
 @contextmanager
 def staged_output(out: str | os.PathLike, force: bool | None = None) -> Iterator[Path]:
     """Stage files for ``out``; move them in on success only (the module docstring's rule).
@@ -157,6 +163,11 @@ def staged_output(out: str | os.PathLike, force: bool | None = None) -> Iterator
             _move(item, out / item.name)
     except OSError as exc:
         raise disk_error(out, exc) from None
+    except InputError as exc:  # a writer's own one line on a disk error names the staging
+        cause = exc.__cause__ or exc.__context__
+        if isinstance(cause, OSError) and cause.errno in _DISK_ERRNOS:
+            raise disk_error(out, cause) from None
+        raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     if replaced and force:

@@ -191,3 +191,26 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+# ------------------------------------------------------------------ update, simulate
+@pytest.mark.parametrize("command", ["update", "simulate"])
+def test_update_and_simulate_onto_a_mount_point_and_a_full_one(case, tmp_path, capsys, command):
+    # issue 30: [Errno 18] Invalid cross-device link, results left in a hidden .OUT.*
+    args = {"update": ["update", str(case), "--no-report", "--no-compare", "--quiet"],
+            "simulate": ["simulate", str(case), "--replicates", "2", "--seed", "1",
+                         "--quiet"]}[command]
+    with tmpfs(tmp_path / "mnt", size="16m") as mnt:
+        assert main([*args, "--out", str(mnt)]) in (0, 1)
+        names = sorted(p.name for p in mnt.iterdir())
+        assert names and not any(n.startswith(".") for n in names), names
+        assert all(stat.S_IMODE(p.stat().st_mode) == (0o777 if p.is_dir() else 0o666)
+                   & ~_umask() for p in mnt.rglob("*"))
+    capsys.readouterr()
+    with tmpfs(tmp_path / "full", size="1m") as full:
+        fill(full, 2048)
+        before = digest(full)
+        assert main([*args, "--out", str(full / "out")]) == 2
+        err = one_line_error(capsys)
+        assert f"{full / 'out'}: cannot write the results: No space left on device" in err
+        assert digest(full) == before
