@@ -130,6 +130,9 @@ def cmd_update(args) -> int:
     from ..io.loaders import check_model_test
 
     check_model_test(before, str(args.case))
+    from ..testdata.noise_rule import state_noise
+
+    state_noise(spec.test, spec.test_source)  # the one noise rule, said once
 
     def progress(number, stage, result):
         _print(args, f"stage {number} ({stage.name}): {result.method}, {result.reason} "

@@ -9,18 +9,20 @@ from __future__ import annotations
 import json
 import math
 import re
+import sys
 
-from ..discovery.discover import (
-    APPENDIX_EXPECTED_MAC,
-    APPENDIX_SIGMA_OMEGA,
-    discover,
-    format_report,
-)
+from ..discovery.discover import discover, format_report
 from ..discovery.effects import EFFECTS
 from ..errors import InputError
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..testdata.modes import TestModes
+from ..testdata.noise_rule import (
+    APPENDIX_EXPECTED_MAC,
+    APPENDIX_SIGMA_OMEGA,
+    default_noise,
+    state_noise,
+)
 from .options import add_output_options
 
 __all__ = ["add_subcommands", "cmd_discover"]
@@ -45,15 +47,42 @@ def _mode_list(text: str | None, n: int) -> list[int] | None:
 
 
 def _read_test(path: str, model: ParametricModel) -> TestModes:
+    """A ``--test`` file, under the one noise rule of every command (testdata.noise_rule)."""
     from pathlib import Path
 
     if Path(path).suffix.lower() in (".uff", ".unv"):
         from ..io.uff import read_uff_modes
 
-        return read_uff_modes(path, model.dofs)
-    from ..io.jsonio import read_test_json
+        test = read_uff_modes(path, model.dofs)
+    else:
+        from ..io.jsonio import read_test_json
 
-    return read_test_json(path, model.dofs)  # sensors named by grid map through the model
+        test = read_test_json(path, model.dofs)  # sensors named by grid map through the model
+    return default_noise(test)[0]
+
+
+def _noise(args, test: TestModes) -> tuple[float, float]:
+    """σ_ω and E[MAC] of the search: the options, else the test data's.
+
+    Data without any noise model were given the Appendix's when read (the rule of every
+    command); the search also weights the shapes, so frequency-only data (σ_ω alone)
+    get the Appendix's E[MAC], and E[MAC] alone its σ_ω, each said in one line.
+    """
+    sigma = args.sigma_omega if args.sigma_omega is not None else test.sigma_omega
+    emac = args.expected_mac if args.expected_mac is not None else test.expected_mac
+    if sigma is None:
+        sigma = APPENDIX_SIGMA_OMEGA
+        print(f"note: the test data give no sigma_omega: discover uses the Appendix's "
+              f"{sigma:.4g} rad/s (--sigma-omega to override)", file=sys.stderr)
+    if emac is None or (args.expected_mac is None and emac >= 1):
+        emac = APPENDIX_EXPECTED_MAC
+        print(f"note: the test data give no expected_mac < 1: discover weights the shapes "
+              f"with the Appendix's {emac} (--expected-mac to override)", file=sys.stderr)
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise InputError(f"--sigma-omega {sigma}: must be a positive rad/s value")
+    if not (0 < emac < 1):
+        raise InputError(f"--expected-mac {emac}: must lie in (0, 1)")
+    return sigma, emac
 
 
 def cmd_discover(args) -> int:
@@ -85,15 +114,8 @@ def cmd_discover(args) -> int:
     modes = _mode_list(args.modes, test.n_modes)
     if modes is not None:
         test = test.select(modes)
-    sigma = args.sigma_omega if args.sigma_omega is not None else (
-        test.sigma_omega if test.sigma_omega else APPENDIX_SIGMA_OMEGA)
-    emac = args.expected_mac if args.expected_mac is not None else (
-        test.expected_mac if test.expected_mac is not None and test.expected_mac < 1
-        else APPENDIX_EXPECTED_MAC)
-    if not (math.isfinite(sigma) and sigma > 0):
-        raise InputError(f"--sigma-omega {sigma}: must be a positive rad/s value")
-    if not (0 < emac < 1):
-        raise InputError(f"--expected-mac {emac}: must lie in (0, 1)")
+    state_noise(test, sources[1])
+    sigma, emac = _noise(args, test)
     test = test.with_noise(sigma, emac)
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()] if args.kinds else None
     fixed: dict[str, float | None] = {}

@@ -35,6 +35,10 @@ def update_document(spec, results, estimate, before, after) -> dict:
         doc["stages"] = [{"name": st.name, "parameters": list(st.parameters),
                           "modes": list(st.modes), "reduction": st.reduction, **r.as_dict()}
                          for st, r in results]
+    test = spec.test
+    doc["noise"] = {"sigma_omega": test.sigma_omega, "expected_mac": test.expected_mac,
+                    "source": ("Appendix default (the test data give none)"
+                               if test.meta.get("noise_note") else "the test data or case file")}
     doc["correlation_initial"] = _rows(before)
     doc["correlation"] = _rows(after)
     if spec.truth:

@@ -16,6 +16,7 @@ from ..errors import InputError
 from ..experiments.montecarlo import format_summary, replicate_seeds, run_montecarlo
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
+from ..testdata.noise_rule import state_noise
 from ..testdata.synthetic import simulate
 from .options import add_noise_options, add_output_options
 
@@ -101,6 +102,8 @@ def cmd_simulate(args) -> int:
                         complete=False)
     check_output_dir(args.out, args.force)
     extra_k, extra_m = _hidden_effect(args, model)
+    if args.sigma_omega is None and args.expected_mac is None:
+        state_noise(test, case.test_source)  # the one noise rule, said once
     width = max(3, len(str(args.replicates - 1)))
     seeds = replicate_seeds(args.seed, args.replicates)
     with staged_output(args.out, force=args.force) as tmp:
@@ -137,6 +140,8 @@ def cmd_montecarlo(args) -> int:
     sigma, emac = _noise_args(args, test)
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers must be at least 1")
+    if args.sigma_omega is None and args.expected_mac is None:
+        state_noise(test, case.test_source)
     executor = args.scheduler if args.scheduler else (
         "serial" if args.workers == 1 else "process")
     result = run_montecarlo(

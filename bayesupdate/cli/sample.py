@@ -9,8 +9,10 @@
 
 Without ``--steps`` the run goes on until it is converged (at least 50 τ long,
 every split R̂ ≤ ``--max-rhat``, every bulk ESS ≥ ``--min-ess``), up to
-``--max-steps`` (default 100,000).  A case without a noise model (neither
-σ_ω nor E[MAC] < 1) is refused: with perfect data the density is improper.
+``--max-steps`` (default 100,000).  Test data without a noise model get the
+Appendix's (the rule of every command, :mod:`bayesupdate.testdata.noise_rule`); a
+case that asks for perfect data (``sigma_omega = 0``, no E[MAC] < 1) is refused:
+with perfect data the density is improper.
 
 CASE is a matrix case directory or a ``.toml`` case file
 (:func:`bayesupdate.io.casefile.load_case_any`).  The command
@@ -326,7 +328,8 @@ def cmd_sample(args) -> int:
     if not (spec.test.sigma_omega or 0.0) > 0.0 and not (
             spec.test.expected_mac is not None and spec.test.expected_mac < 1.0):
         raise InputError(f"{args.case}: sampling needs a noise model, and the case gives "
-                         "neither sigma_omega (Eq. A1) nor expected_mac < 1 (Eq. A2): with "
+                         "neither sigma_omega (Eq. A1) nor expected_mac < 1 (Eq. A2) "
+                         "(sigma_omega = 0 in the case file asks for perfect data): with "
                          "perfect data the density is improper")
     if kind is None:
         kind, why = _default_density(args, spec.test)
@@ -370,6 +373,9 @@ def cmd_sample(args) -> int:
                 (out / name).unlink(missing_ok=True)
 
     solver = spec.stages[-1].solver
+    from ..testdata.noise_rule import state_noise
+
+    state_noise(spec.test, spec.test_source)  # the one noise rule, said once
     if stage_note:
         _note(args, stage_note)
     problem = ResidualProblem(model, test, weighting=solver.weighting)

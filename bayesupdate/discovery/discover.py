@@ -89,6 +89,7 @@ from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
 from ..modal.eigen import ModalError
 from ..testdata.modes import TestModes
+from ..testdata.noise_rule import APPENDIX_EXPECTED_MAC, APPENDIX_SIGMA_OMEGA
 from .effects import EFFECTS, Candidate, EffectError, Locations, generate_candidates
 from .evidence import (
     FitTest,
@@ -125,10 +126,6 @@ __all__ = [
     "score_candidates",
 ]
 
-#: The Appendix's frequency noise: σ_ω² = 0.1140 (rad/s)².
-APPENDIX_SIGMA_OMEGA = math.sqrt(0.1140)
-#: The Appendix's shape noise, E[MAC] = 0.999.
-APPENDIX_EXPECTED_MAC = 0.999
 
 
 # --------------------------------------------------------------- workflow

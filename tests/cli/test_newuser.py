@@ -99,7 +99,9 @@ def test_converged_is_said_once(truss_case, tmp_path, capsys):
     assert main(["update", str(truss_case), "--out", str(tmp_path / "q"), "--method",
                  "gauss-newton", "--no-report", "--quiet"]) == 0
     quiet = capsys.readouterr()
-    assert quiet.out == "" and quiet.err == ""
+    # the case's test.json gives no noise model: only the one line of the noise rule stays
+    assert quiet.out == "" and quiet.err.count("\n") == 1
+    assert "test data give no noise model" in quiet.err
 
 
 def test_warnings_reach_the_user_as_one_line(tmp_path, capsys, monkeypatch):

@@ -238,10 +238,15 @@ def test_wired_command_line_exits_2_with_one_line(case, tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_a_case_without_a_noise_model_is_refused_in_one_line(tmp_path):
-    """Perfect data (no sigma_omega, no E[MAC]): Q_i = I, an improper density (issue 13)."""
-    clean = tmp_path / "clean"
-    export_truss_case(clean, ())
+def test_a_case_asking_for_perfect_data_is_refused_in_one_line(tmp_path):
+    """Perfect data (sigma_omega = 0, no E[MAC]): Q_i = I, an improper density (issue 13).
+
+    Test data that merely give no noise model get the Appendix's (issue 31); a case
+    file's ``sigma_omega = 0`` asks for perfect data.
+    """
+    export_truss_case(tmp_path / "clean", ())
+    clean = tmp_path / "perfect.toml"
+    clean.write_text('matrices = "clean"\nsigma_omega = 0\n')
     out = tmp_path / "out"
     with pytest.raises(InputError, match="needs a noise model") as err:
         run(sample_args(clean, out, 20))

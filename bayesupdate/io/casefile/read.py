@@ -539,6 +539,8 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         if not 0 < mac <= 1:
             raise BadCase(f"expected_mac = {doc['expected_mac']!r} must lie in (0, 1]")
     test = test.with_noise(sigma, mac)
+    if "sigma_omega" not in doc and "expected_mac" not in doc:
+        test = _noise_rule(test)  # the case file's own keys are a choice: kept
 
     truth = test.meta.get("truth")
     if "truth" in doc:
@@ -556,6 +558,18 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         model, test = _sensor_units(model, test, length)
     return CaseSpec(path, model, test, mode_numbers, solver, stages, truth, "toml",
                     model_source, test_source, description, length)
+
+
+def _noise_rule(test: TestModes) -> TestModes:
+    """Test data without a noise model get the Appendix's, and the note that says so.
+
+    :func:`bayesupdate.testdata.noise_rule.default_noise`; every command reads its test
+    data through here (or, for ``discover --test``, through the same function) and
+    states the note once (:func:`~bayesupdate.testdata.noise_rule.state_noise`).
+    """
+    from ...testdata.noise_rule import default_noise
+
+    return default_noise(test)[0]
 
 
 def _sensor_units(model: ParametricModel, test: TestModes, length: float):
@@ -630,6 +644,7 @@ def load_case_any(spec: str | os.PathLike) -> CaseSpec:
         from ..matrixcase import read_matrix_case
 
         case = read_matrix_case(path)
+        case = replace(case, test=_noise_rule(case.test))
         numbers = tuple(range(1, case.test.n_modes + 1))
         solver = SolverOptions()
         return CaseSpec(path, case.model, case.test, numbers, solver,
