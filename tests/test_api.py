@@ -30,3 +30,30 @@ def test_an_unknown_name_is_an_attribute_error():
         assert "no_such_name" in str(exc)
     else:
         raise AssertionError("no AttributeError")
+
+
+def test_update_of_an_unassembled_model_says_what_to_pass():
+    import pytest
+
+    from bayesupdate.fem.examples import example
+
+    built = example("planar-truss")  # a Model: elements and parameters, not yet assembled
+    pm = built.assemble()
+    test = bayesupdate.simulate(pm, [1, 2, 3, 4], 2, rng=0)[0]
+    with pytest.raises(TypeError, match=r"pass model\.assemble\(\)") as err:
+        bayesupdate.update(built, test)
+    assert "\n" not in str(err.value) and "Model" in str(err.value)
+    with pytest.raises(TypeError, match="test must be a TestModes"):
+        bayesupdate.update(pm, {"frequencies_hz": [1.0]})
+
+
+def test_a_test_modes_prints_short():
+    import numpy as np
+
+    test = bayesupdate.TestModes(np.arange(1.0, 13.0), np.ones((200, 12)) + np.eye(200, 12),
+                                 np.arange(200), sigma_omega=0.3, expected_mac=0.999)
+    text = str(test)
+    assert repr(test) == text and "\n" not in text and len(text) < 160
+    assert "12 modes at 200 measured DOFs" in text and "sigma_omega=0.3" in text
+    assert "expected_mac=0.999" in text and "..." in text
+    assert "perfect data" in str(test.with_noise(None, None))

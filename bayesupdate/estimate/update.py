@@ -177,6 +177,7 @@ def update(
     -------
     UpdateResult
     """
+    _check_inputs(model, test)
     opts = (options or UpdateOptions()).with_changes(changes)
     method, beta, max_iter, tol = opts.method, opts.beta, opts.max_iter, opts.tol
     _check_identifiable(fix_parameters(model, fixed, start) if fixed else model, test)
@@ -302,6 +303,18 @@ def _consistent_curvature(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray,
         return Curvature(g, ev.hessian("basic") + np.diag(prec),
                          "curvature not positive definite: fell back to beta = 0", 0.0)
     return Curvature(g, H, note, beta_used)
+
+
+def _check_inputs(model, test) -> None:
+    """Refuse, in one line, a model or test of the wrong kind (an un-assembled Model)."""
+    if not isinstance(model, ParametricModel):
+        hint = (" (a bayesupdate.Model: pass model.assemble())"
+                if callable(getattr(model, "assemble", None)) else "")
+        raise TypeError(f"update(model, test): model must be a ParametricModel, got "
+                        f"{type(model).__name__}{hint}")
+    if not isinstance(test, TestModes):
+        raise TypeError(f"update(model, test): test must be a TestModes (read_uff_modes, "
+                        f"read_test_json), got {type(test).__name__}")
 
 
 def _check_identifiable(model: ParametricModel, test: TestModes) -> None:

@@ -104,6 +104,22 @@ class TestModes:
         object.__setattr__(self, "dofs", d.astype(int))
         object.__setattr__(self, "labels", labels)
 
+    def __repr__(self) -> str:
+        """A short summary: counts, frequencies and the noise model, not the arrays."""
+        f = self.frequencies_hz
+        hz = ", ".join(f"{v:.4g}" for v in f[:6]) + (", ..." if f.size > 6 else "")
+        if self.perfect:
+            noise = "perfect data (no noise model)"
+        else:
+            noise = ", ".join(
+                ([f"sigma_omega={self.sigma_omega:.4g} rad/s"] if self.sigma_omega else [])
+                + ([f"expected_mac={self.expected_mac:.4g}"]
+                   if self.expected_mac is not None else []))
+        return (f"TestModes({self.n_modes} modes at {self.n_meas} measured DOFs; "
+                f"frequencies {hz} Hz; {noise})")
+
+    __str__ = __repr__
+
     @property
     def n_modes(self) -> int:
         """Number of test modes."""
