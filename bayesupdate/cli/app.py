@@ -164,6 +164,7 @@ def cmd_update(args) -> int:
     if conflict_table:
         sections.append(("Prior-data conflict", conflict_table, []))
     notices += conflict_warnings
+    notices += [f"warning: {_bound_text(b)}" for b in doc["at_bound"]]
     for line in notices:
         print(line, file=sys.stderr)
     deck = bulk_parameter_specs(spec)
@@ -191,13 +192,7 @@ def cmd_update(args) -> int:
         _print(args, "")
     _print(args, format_correlation_table(after, "Final model-test comparison (Table 6 form)"))
     _print(args, "")
-    final = results[-1][1]
-    low, high = final.interval()
-    _print(args, "95 % intervals (final stage): " + ", ".join(
-        f"{n} [{lo:.4g}, {hi:.4g}]" for n, lo, hi in zip(final.names, low, high)))
-    for line in fit_lines:
-        if not line.startswith("warning"):
-            _print(args, line)
+    _print(args, _summary(args, results, doc, fit_lines))
     converged = all(r.converged for _, r in results)
     reasons = "; ".join(_strip_status(r.reason) for _, r in results)
     wrote = "result.json" + ("" if deck is None else
@@ -205,6 +200,48 @@ def cmd_update(args) -> int:
     _print(args, f"{'converged' if converged else 'NOT converged'}: {reasons}; "
                  f"wrote {args.out}/{wrote}")
     return 0 if converged else 1
+
+
+def _bound_text(b: dict) -> str:
+    """One at-bound parameter, in words."""
+    return (f"{b['name']} is at its {b['kind']} ({b['estimate']:.3g}, initial "
+            f"{b['initial']:.4g}): the data push it past {b['bound']:g}, so its COV and "
+            "interval describe the boundary, not a posterior (hold it, give it a lognormal "
+            "prior, or look for what the model lacks)")
+
+
+def _discover_hint(case: str) -> str:
+    """The command that looks for the physics a rejected model lacks."""
+    from pathlib import Path
+
+    if Path(case).is_dir():  # a matrix case: its model and test.json
+        return f"bayesupdate discover {case} --test {Path(case) / 'test.json'} --out DIR"
+    return f"bayesupdate discover {case} --out DIR"
+
+
+def _summary(args, results, doc: dict, fit_lines: Sequence[str]) -> str:
+    """The end of update's terminal output: intervals, χ² and p, bounds, the next step.
+
+    The final stage's estimates with their 95 % intervals, every parameter at a bound
+    flagged; the χ² goodness-of-fit line; when the final test rejects the fit
+    (:func:`bayesupdate.estimate.judge.fit_test_lines` warns), the command to run next.
+    """
+    final = results[-1][1]
+    low, high = final.interval()
+    bound = {b["name"] for b in doc.get("at_bound", [])}
+    lines = ["95 % intervals (final stage): " + ", ".join(
+        f"{n} {est:.4g} [{lo:.4g}, {hi:.4g}]" + (" AT BOUND" if n in bound else "")
+        for n, est, lo, hi in zip(final.names, final.estimate, low, high))]
+    lines += [f"at a bound: {_bound_text(b)}" for b in doc.get("at_bound", [])]
+    rejected = False
+    for line in fit_lines:
+        rejected = rejected or line.startswith("warning")
+        lines.append(line.removeprefix("warning: ").split(": the model cannot fit")[0]
+                     + (" (rejected)" if line.startswith("warning") else ""))
+    if rejected:
+        lines.append("next step: the model cannot fit its test data; look for the physics it "
+                     f"lacks with `{_discover_hint(str(args.case))}`")
+    return "\n".join(lines)
 
 
 def _strip_status(reason: str) -> str:

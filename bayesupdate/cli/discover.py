@@ -98,6 +98,7 @@ def cmd_discover(args) -> int:
 
         # a case file: its parametric model (parameters, priors) and, without --test, its test
         spec = load_case_any(args.model)
+        units = dict(spec.units or {})
         model = spec.model
         test = spec.test if args.test is None else _read_test(args.test, model)
         sources = (f"{args.model} ({spec.model_source})",
@@ -107,6 +108,7 @@ def cmd_discover(args) -> int:
         raise InputError(f"{args.model}: --test is needed (only a .toml case file brings "
                          "its own test data)")
     else:
+        units = {}
         model = load_model(args.model)
         test = _read_test(args.test, model)
         sources = (str(args.model), str(args.test))
@@ -137,11 +139,12 @@ def cmd_discover(args) -> int:
     with staged_output(args.out, force=args.force) as tmp:
         (tmp / "discovery.json").write_text(json.dumps(doc, indent=2))
         (tmp / "report.md").write_text(report)
-        figures = plot_discovery(result, tmp)
+        (tmp / "figures").mkdir()  # one figures/ folder for every command, as update's
+        figures = plot_discovery(result, tmp / "figures", length_unit=units.get("length"))
         (tmp / "report.html").write_text(markdown_page(report, figures, tmp), encoding="utf-8")
     if not args.quiet:
         print(report)
-        print(f"wrote {args.out}/discovery.json, report.md, report.html and figures")
+        print(f"wrote {args.out}/discovery.json, report.md, report.html and figures/")
     return 0
 
 

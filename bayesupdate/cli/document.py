@@ -35,6 +35,9 @@ def update_document(spec, results, estimate, before, after) -> dict:
         doc["stages"] = [{"name": st.name, "parameters": list(st.parameters),
                           "modes": list(st.modes), "reduction": st.reduction, **r.as_dict()}
                          for st, r in results]
+    from ..estimate.bounds import at_bound
+
+    doc["at_bound"] = at_bound(spec.model.parameters, estimate)
     test = spec.test
     doc["noise"] = {"sigma_omega": test.sigma_omega, "expected_mac": test.expected_mac,
                     "source": ("Appendix default (the test data give none)"

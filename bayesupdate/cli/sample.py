@@ -601,8 +601,10 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
     with staged_output(args.out, force=True if args.force else None) as tmp:
         write_netcdf(idata, tmp / "posterior.nc")
         (tmp / "comparison.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
+        known = spec.truth or {}
         pair_plot(result.samples(), result.names, mean, cov, tmp / "pairs.png",
-                  seed=args.seed, title=f"MCMC ({title}) and Laplace ({laplace})")
+                  seed=args.seed, title=f"MCMC ({title}) and Laplace ({laplace})",
+                  truth=[known.get(n) for n in result.names] if known else None)
     _say(args, format_comparison_table(
         comparison, f"Laplace ({laplace}) vs MCMC ({title}; {result.n_steps} steps x "
                     f"{result.n_walkers} walkers, burn-in {result.burn_in})"))

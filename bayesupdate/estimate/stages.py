@@ -13,7 +13,9 @@ __all__ = ["CaseFileError", "CaseSpec", "SolverOptions", "Stage"]
 
 TOP_KEYS = ("model", "example", "matrices", "test", "modes", "sigma_omega", "expected_mac",
             "rotation_length", "description", "example_options", "solver", "uff", "truth",
-            "parameter", "stage", "sensors", "n_modes")
+            "parameter", "stage", "sensors", "n_modes", "units")
+#: Keys of the case file's ``[units]`` table: the model's units of force, length, mass.
+UNIT_KEYS = ("force", "length", "mass")
 SOLVER_KEYS = ("method", "beta", "weighting", "max_iter", "tol")
 STAGE_KEYS = ("name", "parameters", "modes", "reduction", "n_modes", "extra_dofs") + SOLVER_KEYS
 EXAMPLE_PARAMETER_KEYS = ("name", "parameter", "property", "group", "elements", "initial",
@@ -122,6 +124,10 @@ class CaseSpec:
     rotation_length : float or None
         ℓ of the sensor units (``rotation_length`` in the case file): model and
         test rotations are multiplied by it (:mod:`bayesupdate.testdata.units`).
+    units : dict or None
+        The model's units from the case file's ``[units]`` (``force``, ``length``,
+        ``mass``: labels such as ``"N"``, ``"mm"``, ``"t"``), for reports and axis
+        labels; ``None`` when the case gives none (a deck carries no unit system).
     """
 
     path: Path
@@ -136,6 +142,7 @@ class CaseSpec:
     test_source: str = ""
     description: str = ""
     rotation_length: float | None = None
+    units: dict[str, str] | None = None
 
     def with_solver(self, **overrides) -> CaseSpec:
         """A copy whose solver options (and every stage's) take the given values.

@@ -103,7 +103,7 @@ def _truth_ratio(spec, name: str, initial: float) -> str:
 
 
 #: Dimensions of the bulk data parameter fields, in the model's units of force F,
-#: length L and mass M (a BDF carries no unit system; the LADDER's are N, mm, t).
+#: length L and mass M (a BDF carries no unit system; a case's ``[units]`` names them).
 _FIELD_UNITS = {"A": "L²", "I1": "L⁴", "I2": "L⁴", "J": "L⁴", "NSM": "M/L", "E": "F/L²",
                 "G": "F/L²", "RHO": "M/L³", "K1": "F/L", "K2": "F/L", "K3": "F/L",
                 "K4": "F·L/rad", "K5": "F·L/rad", "K6": "F·L/rad", "K": "F/L", "M": "M",
@@ -149,11 +149,24 @@ def _read_physical(spec, source: str) -> dict[str, tuple[float, str]]:
         return {}
 
 
-def _value(phys: dict, name: str, p: float) -> str:
+def _units(spec) -> dict[str, str]:
+    """The case's ``[units]`` (force, length, mass labels), or {}."""
+    return dict(getattr(spec, "units", None) or {})
+
+
+def _in_units(dimension: str, units: dict[str, str]) -> str:
+    """A dimension such as ``F·L/rad`` in the case's units (``N·mm/rad``) where it gives them."""
+    names = {"F": units.get("force"), "L": units.get("length"), "M": units.get("mass")}
+    if not all(names[c] for c in set(dimension) & set(names)):
+        return dimension
+    return "".join(names.get(c) or c for c in dimension)
+
+
+def _value(phys: dict, name: str, p: float, units: dict[str, str] | None = None) -> str:
     if name not in phys:
         return "–"
     nominal, unit = phys[name]
-    return f"{p * nominal:.4g} {unit}".strip()
+    return f"{p * nominal:.4g} {_in_units(unit, units or {})}".strip()
 
 
 def _stage_table(number: int, stage, res, spec) -> tuple:
@@ -168,7 +181,7 @@ def _stage_table(number: int, stage, res, spec) -> tuple:
         cu, used_gn = _cov_updated(res, j)
         gn = gn or used_gn
         row = ([name] + ([] if ones else [f"{init:.5g}"]) + [f"{est / init:.4f}"]
-               + ([_value(phys, name, est)] if phys else [])
+               + ([_value(phys, name, est, _units(spec))] if phys else [])
                + [_num(float(res.cov_pct_initial[j]), ".3g"), cu])
         body.append(row + ([_truth_ratio(spec, name, init)] if spec.truth else []))
     modes = list(stage.modes)
@@ -189,6 +202,7 @@ def _final_table(spec, results, estimate) -> tuple:
         for j, name in enumerate(res.names):
             last[name] = (res, j)
     phys = _physical(spec)
+    units = _units(spec)
     header = (["Parameter", "Final / initial"]
               + (["Initial value", "Final value"] if phys else [])
               + ["COV % initial", "COV % updated"] + (["Truth / initial"] if spec.truth else []))
@@ -198,7 +212,8 @@ def _final_table(spec, results, estimate) -> tuple:
         ci = "none" if q.prior_cov is None else f"{100.0 * q.prior_cov:.3g}"
         cu = _cov_updated(*last[q.name])[0] if q.name in last else "held (no stage)"
         row = ([q.name, f"{float(estimate[j]) / init:.4f}"]
-               + ([_value(phys, q.name, init), _value(phys, q.name, float(estimate[j]))]
+               + ([_value(phys, q.name, init, units), _value(phys, q.name,
+                                                             float(estimate[j]), units)]
                   if phys else []) + [ci, cu])
         body.append(row + ([_truth_ratio(spec, q.name, init)] if spec.truth else []))
     modal = all(res.method in ("constrained", "eigensensitivity") for _, res in results)
@@ -206,9 +221,12 @@ def _final_table(spec, results, estimate) -> tuple:
               else "Eq. 36")
     note = (f"COV updated: 100 σ/p from {source} at the last stage that freed the parameter, "
             "given the parameters it held (conditional).")
-    if phys:
+    if phys and units:
+        note += (" Values: the bulk data field times the estimate, in the case's units ("
+                 + ", ".join(f"{k} {v}" for k, v in units.items()) + ").")
+    elif phys:
         note += (" Values: the bulk data field times the estimate, in the deck's own units of "
-                 "force F, length L and mass M.")
+                 "force F, length L and mass M (name them in the case file's [units]).")
     return ("table", "Table 5 Parameter update results (final)", header, body, note, None)
 
 
@@ -272,8 +290,35 @@ def _geometry_figure(spec, results, estimate, path: Path) -> tuple[str, list] | 
     stage = results[-1][0]
     geometry_indicator_plot(geo.nodes, segments, values, sensors, path,
                             title=f"Residual indicator at the final estimate\n(stage "
-                                  f"{len(results)}: {stage.name}; squares: sensors)")
+                                  f"{len(results)}: {stage.name}; squares: sensors)",
+                            length_unit=_units(spec).get("length"))
     return str(path), loc.top_nodes(5)
+
+
+def _mode_shape_figure(spec, estimate, after, path: Path, limit: int = 12) -> str | None:
+    """Test against model shape for each paired test mode (the first ``limit``), or None."""
+    from ..modal.eigen import solve_modes
+    from .plots_modes import mode_shape_plot
+
+    rows = [r for r in after if r.model_mode > 0][:limit]
+    if not rows:
+        return None
+    test = spec.test
+    p = spec.model.check_p(estimate)
+    sol = solve_modes(spec.model.stiffness(p), spec.model.mass(p),
+                      max(r.model_mode for r in rows))
+    cols = [r.test_mode - 1 for r in rows]
+    model = sol.shapes[:, [r.model_mode - 1 for r in rows]]
+    titles = [f"test {spec.mode_numbers[r.test_mode - 1]} ({r.test_hz:.4g} Hz) / model "
+              f"{r.model_mode} ({r.model_hz:.4g} Hz)\nMAC {r.mac:.3f}" for r in rows]
+    geo = spec.model.geometry
+    nodes = getattr(geo, "nodes", None) if geo is not None else None
+    segments = ([tuple(el.nodes) for el in geo.elements.values() if len(el.nodes) == 2]
+                if nodes and hasattr(geo, "elements") else [])
+    pairs = [spec.model.dofs.pair(k) for k in range(spec.model.n_dof)] if nodes else None
+    return mode_shape_plot(test.shapes[:, cols], model, test.dofs, titles, path,
+                           dof_pairs=pairs, nodes=nodes, segments=segments,
+                           length_unit=_units(spec).get("length"))
 
 
 # --------------------------------------------------------------- render
@@ -535,6 +580,14 @@ def write_update_report(
                        f"estimate, full-model DOFs; largest at nodes {top}"))
     else:
         blocks.append(("p", "No geometry figure: the model has no node coordinates."))
+    shapes = _mode_shape_figure(spec, estimate, after, figdir / "mode_shapes.png")
+    if shapes is not None:
+        paths["mode_shapes"] = Path(shapes)
+        blocks.append(("figure", paths["mode_shapes"],
+                       "Mode shapes at the updated parameters: each paired test mode (red, "
+                       "at the sensors) against its model mode (blue, scaled to the test by "
+                       "the modal scale factor)" + ("" if spec.model.geometry is not None
+                                                    else ", per sensor DOF")))
 
     for k, (title, text, figures) in enumerate(extra_sections, start=1):
         blocks += [("h2", title), ("md", text)]

@@ -187,11 +187,12 @@ def geometry_indicator_plot(
     path: str | os.PathLike,
     *,
     title: str = "",
-    length_unit: str = "model length unit",
+    length_unit: str | None = None,
 ) -> str:
     """Elements as lines and nodes colored by a residual indicator (Eq. 7, "zooming").
 
-    The view is the plane of the two coordinates with the largest spread.
+    The view is the plane the structure lies in, else an isometric 3-D view
+    (:func:`bayesupdate.report.view.structure_view`).
 
     Parameters
     ----------
@@ -205,23 +206,23 @@ def geometry_indicator_plot(
         Nodes with measured DOFs (drawn as squares).
     path : path-like
     title : str
-    length_unit : str
-        Unit of the coordinates, for the axis labels.
+    length_unit : str or None
+        Unit of the coordinates, for the axis labels (none when ``None``).
 
     Returns
     -------
     str
     """
+    from .view import member_segments, structure_view
+
     ids = sorted(nodes)
     xyz = np.array([nodes[n] for n in ids], dtype=float).reshape(-1, 3)
-    axes_ = np.argsort(np.ptp(xyz, axis=0))[::-1][:2] if len(ids) else np.array([0, 1])
-    a, b = int(min(axes_)), int(max(axes_))
-    where = {n: xyz[i, [a, b]] for i, n in enumerate(ids)}
-    fig = _figure(8.0, 5.0)
-    ax = fig.subplots()
-    for n1, n2 in segments:
-        if n1 in where and n2 in where and not np.allclose(where[n1], where[n2]):
-            ax.plot(*np.array([where[n1], where[n2]]).T, color="0.6", lw=1.5, zorder=1)
+    view = structure_view(xyz, length_unit)
+    fig = _figure(8.0, 6.0 if view.three_d else 5.0)
+    fig.set_layout_engine("constrained")
+    ax = view.add_axes(fig, 1, 1, 1)
+    segs, _ = member_segments(nodes, list(enumerate(segments)))
+    view.lines(ax, segs, colors="0.6", linewidths=1.5, zorder=1)
     have = [n for n in ids if n in values]
     sensor_set = set(int(s) for s in sensors)
     vmax = max((values[n] for n in have), default=1.0) or 1.0
@@ -229,20 +230,16 @@ def geometry_indicator_plot(
     for marker, group in (("o", [n for n in have if n not in sensor_set]),
                           ("s", [n for n in have if n in sensor_set])):
         if group:
-            pts = np.array([where[n] for n in group])
-            sc = ax.scatter(pts[:, 0], pts[:, 1], c=[values[n] for n in group], cmap="inferno_r",
-                            vmin=0.0, vmax=vmax, marker=marker, s=60 if marker == "s" else 35,
-                            edgecolors="black", linewidths=0.5, zorder=2)
+            sc = view.scatter(ax, np.array([nodes[n] for n in group]),
+                              c=[values[n] for n in group], cmap="inferno_r", vmin=0.0,
+                              vmax=vmax, marker=marker, s=60 if marker == "s" else 35,
+                              edgecolors="black", linewidths=0.5, zorder=2)
     missing = [n for n in ids if n not in values]
     if missing:
-        pts = np.array([where[n] for n in missing])
-        ax.scatter(pts[:, 0], pts[:, 1], facecolors="none", edgecolors="0.4", s=20, zorder=2)
+        view.scatter(ax, np.array([nodes[n] for n in missing]), facecolors="none",
+                     edgecolors="0.4", s=20, zorder=2)
+    view.fit(ax, xyz)
     if sc is not None:
-        fig.colorbar(sc, ax=ax, label="share of Σ R̂² (per node)")
-    labels = "xyz"
-    ax.set_xlabel(f"{labels[a]}, {length_unit}")
-    ax.set_ylabel(f"{labels[b]}, {length_unit}")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(title or "Residual indicator per node (squares: sensors)", fontsize=9,
-                 wrap=True)
+        fig.colorbar(sc, ax=ax, label="share of Σ R̂² (per node)", shrink=0.7)
+    ax.set_title(title or "Residual indicator per node (squares: sensors)", fontsize=9)
     return _save(fig, path)

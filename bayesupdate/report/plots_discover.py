@@ -1,12 +1,12 @@
 """Figures of a missing-effect discovery (:mod:`bayesupdate.discovery.discover`).
 
-* ``residual_map.png`` — the model drawn in the plane of its two largest
-  extents, each two-node element a line coloured by its Eq. 7 residual
-  indicator (share of Σ R̂², :func:`bayesupdate.discovery.localize.localize`), before
-  (step 0) and after (the last step); when a search was made, a third panel
-  colours the elements by the score-test map of the first search (the largest
-  log-evidence gain of a candidate on that element or its nodes), with the
-  added effects marked.
+* ``residual_map.png`` — the model drawn in the plane it lies in, else in an
+  isometric 3-D view (:mod:`bayesupdate.report.view`), each two-node element a
+  line coloured by its Eq. 7 residual indicator (share of Σ R̂²,
+  :func:`bayesupdate.discovery.localize.localize`), before (step 0) and after
+  (the last step); when a search was made, a third panel colours the elements
+  by the score-test map of the first search (the largest log-evidence gain of a
+  candidate on that element or its nodes), with the added effects marked.
 * ``frequency_errors.png`` — 100 (f_model − f_test)/f_test per test mode for
   the model at its prior mean, after the step-0 update and after each added
   effect.
@@ -25,54 +25,36 @@ import numpy as np
 __all__ = ["plot_discovery"]
 
 
-def _plane(xyz: np.ndarray) -> tuple[int, int]:
-    """Indices of the two coordinates of largest extent."""
-    span = xyz.max(axis=0) - xyz.min(axis=0) if xyz.size else np.ones(3)
-    a, b = np.argsort(-span)[:2]
-    return int(min(a, b)), int(max(a, b))
-
-
-def _segments(geo, axes: tuple[int, int]):
-    segs, ids, points, point_ids = [], [], [], []
-    for el in geo.elements.values():
-        if len(el.nodes) == 2:
-            p, q = geo.nodes[el.nodes[0]], geo.nodes[el.nodes[1]]
-            if np.linalg.norm(q - p) > 0:
-                segs.append([p[list(axes)], q[list(axes)]])
-                ids.append(el.id)
-                continue
-        points.append(geo.nodes[el.nodes[0]][list(axes)])
-        point_ids.append(el.id)
-    return segs, ids, np.array(points).reshape(-1, 2), point_ids
-
-
-def _draw(ax, geo, axes, values: dict, title: str, cmap, marks=()):
-    from matplotlib.collections import LineCollection
+def _draw(fig, index: int, n: int, view, geo, values: dict, title: str, cmap, marks=()):
+    """One panel: two-node elements coloured by ``values``, one-node ones as dots."""
     from matplotlib.colors import Normalize
 
-    segs, ids, pts, pids = _segments(geo, axes)
+    from .view import member_segments
+
+    elements = [(el.id, tuple(el.nodes)) for el in geo.elements.values()]
+    segs, ids = member_segments(geo.nodes, elements)
+    drawn = set(ids)
+    pids = [eid for eid, ends in elements if eid not in drawn and ends and ends[0] in geo.nodes]
+    pts = np.array([geo.nodes[dict(elements)[e][0]] for e in pids]).reshape(-1, 3)
     vals = np.array([values.get(e, np.nan) for e in ids], dtype=float)
     pvals = np.array([values.get(e, np.nan) for e in pids], dtype=float)
     finite = np.concatenate([vals, pvals])
     finite = finite[np.isfinite(finite)]
     top = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
     norm = Normalize(0.0, top)
-    lc = LineCollection(segs, cmap=cmap, norm=norm, linewidths=3.0)
+    ax = view.add_axes(fig, n, 1, index)
+    lc = view.lines(ax, segs, cmap=cmap, norm=norm, linewidths=3.0)
     lc.set_array(np.nan_to_num(vals, nan=0.0))
-    ax.add_collection(lc)
     if pts.size:
-        ax.scatter(pts[:, 0], pts[:, 1], c=np.nan_to_num(pvals, nan=0.0), cmap=cmap, norm=norm,
-                   s=40, edgecolors="k", linewidths=0.5, zorder=3)
-    for xy, text in marks:
-        ax.annotate(text, xy, xytext=(6, 6), textcoords="offset points", fontsize=7,
-                    color="k", zorder=4)
-        ax.plot(*xy, marker="*", color="k", ms=12, zorder=4)
-    ax.autoscale()
-    ax.set_aspect("equal", adjustable="datalim")
+        view.scatter(ax, pts, c=np.nan_to_num(pvals, nan=0.0), cmap=cmap, norm=norm, s=40,
+                     edgecolors="k", linewidths=0.5, zorder=3)
+    for xyz, text in marks:
+        view.scatter(ax, np.asarray(xyz)[None, :], marker="*", color="k", s=140, zorder=4)
+        ax.text(*view.coords(np.asarray(xyz)), f"  {text}", fontsize=7, color="k", zorder=4)
+    view.fit(ax, np.array(list(geo.nodes.values())))
     ax.set_title(title, fontsize=9)
-    ax.set_xlabel("xyz"[axes[0]])
-    ax.set_ylabel("xyz"[axes[1]])
-    ax.figure.colorbar(lc, ax=ax, shrink=0.8)
+    fig.colorbar(lc, ax=ax, shrink=0.8)
+    return ax
 
 
 def _element_scores(result, geo) -> dict:
@@ -86,14 +68,17 @@ def _element_scores(result, geo) -> dict:
     return out
 
 
-def plot_discovery(result, out_dir: str | os.PathLike) -> list[Path]:
+def plot_discovery(result, out_dir: str | os.PathLike, *,
+                   length_unit: str | None = None) -> list[Path]:
     """Write the figures of a :class:`~bayesupdate.discovery.discover.DiscoveryResult` in a folder.
 
     Parameters
     ----------
     result : DiscoveryResult
     out_dir : path-like
-        Existing directory.
+        Existing directory (``discover`` passes ``OUT/figures``, as ``update`` does).
+    length_unit : str or None
+        The case's length unit, for the map's axis labels (none when ``None``).
 
     Returns
     -------
@@ -105,12 +90,14 @@ def plot_discovery(result, out_dir: str | os.PathLike) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .plots import _figure
+    from .view import structure_view
+
     out_dir = Path(out_dir)
     written: list[Path] = []
     geo = result.states[0].model.geometry
     if geo is not None and hasattr(geo, "nodes") and geo.nodes:
-        xyz = np.array(list(geo.nodes.values()))
-        axes = _plane(xyz)
+        view = structure_view(np.array(list(geo.nodes.values())), length_unit)
         panels = [(result.residual_maps[0].element, "Eq. 7 residual share, step 0", "viridis",
                    ()),
                   (result.residual_maps[-1].element,
@@ -121,16 +108,15 @@ def plot_discovery(result, out_dir: str | os.PathLike) -> list[Path]:
                 c = s.candidate
                 node = c.node if c.node is not None else (c.nodes[0] if c.nodes else None)
                 if node is not None and node in geo.nodes:
-                    marks.append((geo.nodes[node][list(axes)], f"{s.index}: {c.name}"))
+                    marks.append((geo.nodes[node], f"{s.index}: {c.name}"))
             panels.append((_element_scores(result, geo),
                            "score test: best log-evidence gain (step 1)", "magma_r", marks))
-        fig, axs = plt.subplots(len(panels), 1, figsize=(7.5, 3.2 * len(panels)))
-        for ax, (vals, title, cmap, marks) in zip(np.atleast_1d(axs), panels):
-            _draw(ax, geo, axes, vals, title, cmap, marks)
-        fig.tight_layout()
+        fig = _figure(7.5, (4.6 if view.three_d else 3.2) * len(panels))
+        fig.set_layout_engine("constrained")
+        for k, (vals, title, cmap, marks) in enumerate(panels, start=1):
+            _draw(fig, k, len(panels), view, geo, vals, title, cmap, marks)
         path = out_dir / "residual_map.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        fig.savefig(path, dpi=120, metadata={"Software": None})
         written.append(path)
 
     fig, ax = plt.subplots(figsize=(7.5, 4.0))

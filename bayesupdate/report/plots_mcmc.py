@@ -57,6 +57,7 @@ def pair_plot(
     max_points: int = 5000,
     seed: int = 0,
     title: str = "",
+    truth: Sequence[float | None] | None = None,
 ) -> str:
     """MCMC pair plot with the Laplace approximation N(p̂, Q̂_p) (Eq. 36) over it.
 
@@ -64,7 +65,9 @@ def pair_plot(
     N(p̂_j, Q̂_jj) as a curve.  Below it: the samples of each pair (a random
     subset of at most ``max_points``) with the Laplace 1σ and 2σ ellipses of the
     pair's 2-D marginal, the contours at Mahalanobis distance 1 and 2 (holding
-    39 % and 86 % of a 2-D Gaussian).  Above the diagonal: empty.
+    39 % and 86 % of a 2-D Gaussian).  Above the diagonal: empty.  A known truth
+    (synthetic data) is a black vertical line on the diagonal and a black star in
+    the pair panels; the axes widen to show it.
 
     Parameters
     ----------
@@ -84,6 +87,8 @@ def pair_plot(
         Seed of the subset drawn for the scatter panels.
     title : str
         Figure title.
+    truth : sequence of float or None, optional
+        The true value of each parameter (``None`` where unknown).
 
     Returns
     -------
@@ -97,6 +102,9 @@ def pair_plot(
     if X.ndim != 2 or len(names) != n_p or mu.shape != (n_p,) or S.shape != (n_p, n_p):
         raise ValueError("pair_plot needs samples (n, n_p), n_p names, laplace_mean (n_p,) "
                          "and laplace_cov (n_p, n_p)")
+    truth = [None] * n_p if truth is None else [None if t is None else float(t) for t in truth]
+    if len(truth) != n_p:
+        raise ValueError(f"pair_plot: truth has {len(truth)} entries for {n_p} parameters")
     rng = np.random.default_rng(seed)
     pts = X if X.shape[0] <= max_points else X[rng.choice(X.shape[0], max_points, replace=False)]
     size = 2.4 * max(n_p, 1)
@@ -117,6 +125,8 @@ def pair_plot(
                 hi = max(X[:, j].max(), mu[j] + 4 * sd[j])
                 x = np.linspace(lo, hi, 300)
                 ax.plot(x, _normal_pdf(x, mu[j], sd[j]), color="C3", label="Laplace")
+                if truth[j] is not None:
+                    ax.axvline(truth[j], color="k", lw=1.2, label="truth")
                 ax.set_yticks([])
                 if i == 0:
                     ax.legend(fontsize="small", frameon=False)
@@ -128,6 +138,8 @@ def pair_plot(
                     e = mu[[j, i], None] + r * (L @ circle)
                     ax.plot(e[0], e[1], style, color="C3", lw=1.2)
                 ax.plot(mu[j], mu[i], "+", color="C3", ms=8)
+                if truth[j] is not None and truth[i] is not None:
+                    ax.plot(truth[j], truth[i], "*", color="k", ms=10, label="truth")
             if i == n_p - 1:
                 ax.set_xlabel(names[j])
             if j == 0 and i > 0:

@@ -209,8 +209,8 @@ def test_command_line_writes_the_report(tmp_path, rng):
     assert doc["found"][0]["value"] == pytest.approx(0.5, abs=0.03)
     assert doc["gap"][-1]["max_freq_err_pct"] * 5 <= doc["gap"][0]["max_freq_err_pct"]
     assert (out / "report.md").read_text().startswith("# Missing-effect discovery")
-    assert (out / "residual_map.png").stat().st_size > 0
-    assert (out / "frequency_errors.png").stat().st_size > 0
+    assert (out / "figures" / "residual_map.png").stat().st_size > 0  # figures/, as update's
+    assert (out / "figures" / "frequency_errors.png").stat().st_size > 0
     page = (out / "report.html").read_text()  # the same report, self-contained
     assert "<h1>Missing-effect discovery</h1>" in page and "stiffness_loss:e33" in page
     assert page.count('src="data:image/png;base64,') == 2 and "<table>" in page

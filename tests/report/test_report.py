@@ -80,7 +80,8 @@ def test_files_exist_and_markdown_links_them(report):
                 "residual_geometry", "extra1_1"):
         assert paths[key].is_file() and paths[key].stat().st_size > 0, key
     md = paths["markdown"].read_text()
-    for name in ("mac.png", "frequency_errors.png", "convergence.png", "residual_geometry.png"):
+    for name in ("mac.png", "frequency_errors.png", "convergence.png", "residual_geometry.png",
+                 "mode_shapes.png"):
         assert f"](figures/{name})" in md
         assert (out / "figures" / name).is_file()
 
@@ -91,7 +92,7 @@ def test_html_is_self_contained(report):
     assert "http://" not in page and "https://" not in page
     assert 'src="figures/' not in page and "<link" not in page and "<script" not in page
     n_figures = page.count('src="data:image/png;base64,')
-    assert n_figures == 5  # four report figures and the extra one
+    assert n_figures == 6  # five report figures and the extra one
     assert "<style>" in page
 
 

@@ -25,6 +25,7 @@ from ...estimate.stages import (
     TOP_KEYS,
     UFF_KEYS,
     UFF_SUFFIXES,
+    UNIT_KEYS,
     BadCase,
     CaseFileError,
     CaseSpec,
@@ -557,7 +558,19 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         length = _positive(doc["rotation_length"], "rotation_length")
         model, test = _sensor_units(model, test, length)
     return CaseSpec(path, model, test, mode_numbers, solver, stages, truth, "toml",
-                    model_source, test_source, description, length)
+                    model_source, test_source, description, length, _units(doc))
+
+
+def _units(doc: dict) -> dict[str, str] | None:
+    """``[units]``: the model's force, length and mass units (labels), or None."""
+    if "units" not in doc:
+        return None
+    table = _table(doc["units"], "[units]")
+    _check_keys(table, UNIT_KEYS, "[units]")
+    for key, value in table.items():
+        if not isinstance(value, str) or not value.strip():
+            raise BadCase(f"[units] {key} = {value!r}: expected a unit label such as \"mm\"")
+    return {k: str(v).strip() for k, v in table.items()}
 
 
 def _noise_rule(test: TestModes) -> TestModes:
