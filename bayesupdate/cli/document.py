@@ -42,11 +42,22 @@ def update_document(spec, results, estimate, before, after) -> dict:
     doc["noise"] = {"sigma_omega": test.sigma_omega, "expected_mac": test.expected_mac,
                     "source": ("Appendix default (the test data give none)"
                                if test.meta.get("noise_note") else "the test data or case file")}
+    doc["updated_frequencies_hz"] = _updated_frequencies(spec, estimate, after)
     doc["correlation_initial"] = _rows(before)
     doc["correlation"] = _rows(after)
     if spec.truth:
         doc["truth"] = spec.truth
     return doc
+
+
+def _updated_frequencies(spec, estimate, after) -> list[float]:
+    """The updated model's first flexible frequencies, Hz (as many as the paired modes reach)."""
+    from ..modal.eigen import solve_modes
+
+    n = max([spec.test.n_modes] + [int(r.model_mode) for r in after])
+    p = spec.model.check_p(estimate)
+    sol = solve_modes(spec.model.stiffness(p), spec.model.mass(p), n)
+    return [float(f) for f in sol.frequencies_hz[:n]]
 
 
 def _rows(rows):

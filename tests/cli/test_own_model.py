@@ -92,6 +92,9 @@ def test_update_fits_and_gives_the_deck_back_updated(own):
     f_new = solve_modes(updated.stiffness(), updated.mass(), 4).frequencies_hz
     f_est = solve_modes(original.stiffness(p_hat), original.mass(p_hat), 4).frequencies_hz
     np.testing.assert_allclose(f_new, f_est, rtol=1e-10)
+    # result.json lists the updated model's frequencies: the updated deck's own modes
+    np.testing.assert_allclose(f_new, doc["updated_frequencies_hz"][:4], rtol=1e-4)
+    assert len(doc["updated_frequencies_hz"]) >= 4
 
 
 def _umask() -> int:
