@@ -46,6 +46,7 @@ _API = {
     "read_bdf_model": "io.nastran.read", "read_uff_modes": "io.uff",
     "write_uff_modes": "io.uff", "read_test_json": "io.jsonio", "write_test_json": "io.jsonio",
     "load_case_any": "io.casefile.read", "read_case_file": "io.casefile.read",
+    "write_updated_bdf": "io.nastran.write",
 }
 
 __all__ = ["__version__", "data_dir", *sorted(_API)]
