@@ -181,7 +181,8 @@ def cmd_update(args) -> int:
 
             write_update_report(tmp, spec=spec, results=results, estimate=estimate,
                                 before=before, after=after, extra_sections=sections,
-                                notices=[n.removeprefix("warning: ") for n in notices])
+                                notices=[n.removeprefix("warning: ") for n in notices]
+                                + _next_step(args, fit_lines))
     _print(args, format_correlation_table(before, "Initial model-test comparison (Table 4 form)"))
     _print(args, "")
     for st, res in results:
@@ -233,15 +234,19 @@ def _summary(args, results, doc: dict, fit_lines: Sequence[str]) -> str:
         f"{n} {est:.4g} [{lo:.4g}, {hi:.4g}]" + (" AT BOUND" if n in bound else "")
         for n, est, lo, hi in zip(final.names, final.estimate, low, high))]
     lines += [f"at a bound: {_bound_text(b)}" for b in doc.get("at_bound", [])]
-    rejected = False
     for line in fit_lines:
-        rejected = rejected or line.startswith("warning")
         lines.append(line.removeprefix("warning: ").split(": the model cannot fit")[0]
                      + (" (rejected)" if line.startswith("warning") else ""))
-    if rejected:
-        lines.append("next step: the model cannot fit its test data; look for the physics it "
-                     f"lacks with `{_discover_hint(str(args.case))}`")
+    lines += _next_step(args, fit_lines)
     return "\n".join(lines)
+
+
+def _next_step(args, fit_lines: Sequence[str]) -> list[str]:
+    """The command to run next when the final χ² test rejects the fit (else nothing)."""
+    if not any(line.startswith("warning") for line in fit_lines):
+        return []
+    return ["next step: the model cannot fit its test data; look for the physics it lacks "
+            f"with `{_discover_hint(str(args.case))}`"]
 
 
 def _strip_status(reason: str) -> str:

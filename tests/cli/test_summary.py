@@ -57,6 +57,7 @@ def test_a_parameter_driven_to_its_floor_is_flagged_and_the_next_step_named(stif
     assert "warning: Mtip is at its positivity floor" in captured.err
     report = (out / "report.md").read_text()
     assert "Mtip is at its positivity floor" in report  # under the report's Warnings
+    assert "next step: the model cannot fit its test data" in report
 
 
 def test_a_fit_that_passes_names_no_next_step_and_no_bound(stiff, capsys):
