@@ -159,9 +159,10 @@ def add_subcommands(sub) -> None:
     add_output_options(p, "discovery.json, report.md, report.html and the figures")
     p.add_argument("--sigma-omega", type=float, default=None,
                    help="frequency noise, rad/s (A1; default: the test file's, else the "
-                        f"Appendix's {APPENDIX_SIGMA_OMEGA:.4f})")
+                        f"Appendix's {APPENDIX_SIGMA_OMEGA:.4f}, said in one line)")
     p.add_argument("--expected-mac", type=float, default=None,
-                   help="shape noise as E[MAC] (A2; default: the test file's, else 0.999)")
+                   help="shape noise as E[MAC] (A2; default: the test file's, else the "
+                        f"Appendix's {APPENDIX_EXPECTED_MAC}, said in one line)")
     p.add_argument("--modes", default=None, help="test modes to use, 1-based (e.g. 1-8,10)")
     p.add_argument("--kinds", default=None,
                    help=f"comma list of effect kinds (default all: {', '.join(EFFECTS)})")

@@ -160,9 +160,10 @@ def test_bad_input_raises_input_error_and_writes_nothing(case, tmp_path):
         run(sample_args(case, out, 20, "--logdet-q"))
     with pytest.raises(InputError, match="residual likelihoods"):
         run(sample_args(case, out, 20, "--q", "map", likelihood="modal"))
-    # the modal likelihood needs the frequency noise, which a noise-free case lacks
+    # the modal likelihood needs the frequency noise, which a case with E[MAC] alone lacks
+    # (test data without any noise model get the Appendix's, sigma_omega included)
     clean = tmp_path / "clean"
-    export_truss_case(clean, ())
+    export_truss_case(clean, (), expected_mac="0.999")
     with pytest.raises(InputError, match="sigma_omega"):
         run(sample_args(clean, out, 20, likelihood="modal"))
     assert not out.exists()
