@@ -9,8 +9,10 @@
 
 Without ``--steps`` the run goes on until it is converged (at least 50 τ long,
 every split R̂ ≤ ``--max-rhat``, every bulk ESS ≥ ``--min-ess``), up to
-``--max-steps`` (default 100,000).  A case without a noise model (neither
-σ_ω nor E[MAC] < 1) is refused: with perfect data the density is improper.
+``--max-steps`` (default 100,000).  Test data without a noise model get the
+Appendix's (the rule of every command, :mod:`bayesupdate.testdata.noise_rule`); a
+case that asks for perfect data (``sigma_omega = 0``, no E[MAC] < 1) is refused:
+with perfect data the density is improper.
 
 CASE is a matrix case directory or a ``.toml`` case file
 (:func:`bayesupdate.io.casefile.load_case_any`).  The command
@@ -360,7 +362,8 @@ def cmd_sample(args) -> int:
     if not (spec.test.sigma_omega or 0.0) > 0.0 and not (
             spec.test.expected_mac is not None and spec.test.expected_mac < 1.0):
         raise InputError(f"{args.case}: sampling needs a noise model, and the case gives "
-                         "neither sigma_omega (Eq. A1) nor expected_mac < 1 (Eq. A2): with "
+                         "neither sigma_omega (Eq. A1) nor expected_mac < 1 (Eq. A2) "
+                         "(sigma_omega = 0 in the case file asks for perfect data): with "
                          "perfect data the density is improper")
     if kind is None:
         kind, why = _default_density(args, spec.test)
@@ -405,6 +408,9 @@ def cmd_sample(args) -> int:
         manifest = None
 
     solver = spec.stages[-1].solver
+    from ..testdata.noise_rule import state_noise
+
+    state_noise(spec.test, spec.test_source)  # the one noise rule, said once
     if stage_note:
         _note(args, stage_note)
     problem = ResidualProblem(model, test, weighting=solver.weighting)
@@ -623,8 +629,10 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
         # HDF5 can crash on a full disk: the netCDF is written elsewhere and copied
         write_by_copy(tmp / "posterior.nc", lambda path: write_netcdf(idata, path))
         (tmp / "comparison.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
+        known = spec.truth or {}
         pair_plot(result.samples(), result.names, mean, cov, tmp / "pairs.png",
-                  seed=args.seed, title=f"MCMC ({title}) and Laplace ({laplace})")
+                  seed=args.seed, title=f"MCMC ({title}) and Laplace ({laplace})",
+                  truth=[known.get(n) for n in result.names] if known else None)
     _say(args, format_comparison_table(
         comparison, f"Laplace ({laplace}) vs MCMC ({title}; {result.n_steps} steps x "
                     f"{result.n_walkers} walkers, burn-in {result.burn_in})"))
