@@ -79,6 +79,47 @@ def _hidden_effect(args, model: ParametricModel):
     return extra_k, extra_m
 
 
+def parse_sensors(text: str) -> list[list]:
+    """``GRID:COMPONENTS,...`` (NASTRAN component digits 1–6) → ``[[grid, "ux"], ...]``.
+
+    ``"3:123,5:12"`` gives ux, uy, uz at grid 3 and ux, uy at grid 5.
+
+    Raises
+    ------
+    InputError
+        One line naming the item that is not ``GRID:DIGITS``.
+    """
+    from ..fem.dofs import DOF_LABELS
+
+    out = []
+    for item in text.replace(" ", ",").split(","):
+        if not item:
+            continue
+        grid, sep, digits = item.partition(":")
+        if (not sep or not grid.strip().isdigit() or not digits
+                or any(c not in "123456" for c in digits) or len(set(digits)) != len(digits)):
+            raise InputError(f"--sensors {item!r}: expected GRID:COMPONENTS with NASTRAN "
+                             "component digits 1-6, e.g. 3:123,5:12")
+        out += [[int(grid), DOF_LABELS[int(c) - 1]] for c in digits]
+    if not out:
+        raise InputError("--sensors: no sensors given (GRID:COMPONENTS,...)")
+    return out
+
+
+def _bare_case(args):
+    """The case read as one without test data, at ``--sensors`` with ``--modes``."""
+    from pathlib import Path
+
+    from ..io.casefile import read_case_file
+
+    if Path(args.case).suffix.lower() != ".toml":
+        raise InputError(f"{args.case}: --sensors needs a .toml case file whose model has "
+                         "grids (a NASTRAN deck); a matrix case names its DOFs in test.json")
+    if args.modes is not None and args.modes < 1:
+        raise InputError("--modes must be at least 1")
+    return read_case_file(args.case, sensors=parse_sensors(args.sensors), n_modes=args.modes)
+
+
 def cmd_simulate(args) -> int:
     """``simulate CASE --replicates K ... --out DIR``: K synthetic test.json files.
 
@@ -91,7 +132,12 @@ def cmd_simulate(args) -> int:
     from ..io.loaders import load_case
     from ..io.outputs import check_output_dir, staged_output
 
-    case = load_case(args.case)
+    if args.sensors:
+        case = _bare_case(args)
+    else:
+        if args.modes is not None:
+            raise InputError("--modes goes with --sensors (the case's test data fix the modes)")
+        case = load_case(args.case)
     model, test = case.model, case.test
     if args.replicates < 1:
         raise InputError("--replicates must be at least 1")
@@ -175,6 +221,12 @@ def add_subcommands(sub) -> None:
     p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
                    help="true parameter values (default: the case's recorded truth, else "
                         "its initial values)")
+    p.add_argument("--sensors", default=None, metavar="GRID:COMPONENTS,...",
+                   help="simulate at these sensors instead of the case's test data, e.g. "
+                        "3:123,5:12 (NASTRAN component digits 1-6: ux uy uz rx ry rz); a "
+                        ".toml case whose model is a NASTRAN deck, with --modes")
+    p.add_argument("--modes", type=int, default=None, metavar="N",
+                   help="with --sensors: the number of modes (default the case's n_modes)")
     p.add_argument("--second-estimator", action="store_true",
                    help="also draw a second estimator's frequencies (Appendix)")
     p.add_argument("--hide", action="append", default=[], metavar="KIND:LOCATION:VALUE",

@@ -111,3 +111,37 @@ def test_discover_reads_the_sensors_by_grid(own):
                  "--out", str(out), "--kinds", "added_mass", "--quiet"]) == 0
     doc = json.loads((out / "discovery.json").read_text())
     assert doc["nominal_gap"]["diff_pct"]
+
+
+def test_simulate_at_sensors_named_on_the_command_line(own):
+    # issue 31 item 1: from a case with the deck and its parameters only (no test data, no
+    # sensors), simulate --sensors GRID:COMPONENTS --modes N makes the test data
+    (own / "plain.toml").write_text(f'model = "beam.bdf"\n\n{PARAMS}')
+    out = own / "cli_sim"
+    assert main(["simulate", str(own / "plain.toml"), "--sensors", "2:23,4:23,6:23",
+                 "--modes", "4", "--replicates", "1", "--truth", "EI1=0.8", "EI2=1.15",
+                 "--sigma-omega", "0.5", "--expected-mac", "0.999", "--seed", "1",
+                 "--out", str(out), "--quiet"]) == 0
+    doc = json.loads((out / "test_000.json").read_text())
+    assert doc["sensors"] == [[2, "uy"], [2, "uz"], [4, "uy"], [4, "uz"], [6, "uy"],
+                              [6, "uz"]]
+    assert len(doc["frequencies_hz"]) == 4 and doc["truth"] == TRUTH
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--sensors", "2:27"], "GRID:COMPONENTS"),
+    (["--sensors", "x:1"], "GRID:COMPONENTS"),
+    (["--sensors", "2:3"], "--modes"),
+    (["--modes", "3"], "--modes goes with --sensors"),
+    (["--sensors", "99:3", "--modes", "2"], "99"),
+])
+def test_bad_sensors_are_one_line(own, capsys, argv, words):
+    (own / "plain.toml").write_text(f'model = "beam.bdf"\n\n{PARAMS}')
+    args = ["simulate", str(own / "plain.toml"), "--replicates", "1", "--out",
+            str(own / "bad"), "--quiet", *argv]
+    if "--sensors" not in argv:
+        args[1] = str(own / "case.toml")
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and "\n" not in err, err
+    assert not (own / "bad").exists()

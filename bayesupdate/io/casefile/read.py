@@ -613,13 +613,19 @@ def _check_solver(doc: dict) -> dict:
     return table
 
 
-def read_case_file(path: str | os.PathLike) -> CaseSpec:
+def read_case_file(path: str | os.PathLike, sensors: list | None = None,
+                   n_modes: int | None = None) -> CaseSpec:
     """Read and validate a TOML case file (format in :mod:`bayesupdate.io.casefile`).
 
     Parameters
     ----------
     path : str or path-like
         The ``.toml`` file; relative paths in it are relative to its directory.
+    sensors : list of [grid, direction], optional
+        Read the case as a bare one at these sensors (``simulate --sensors``):
+        its own ``test``, ``sensors`` and mode selection are set aside.
+    n_modes : int, optional
+        The modes of that bare case (default the case file's ``n_modes``).
 
     Returns
     -------
@@ -640,6 +646,13 @@ def read_case_file(path: str | os.PathLike) -> CaseSpec:
         raise CaseFileError(f"{path}: invalid TOML: {_one_line(err)}") from None
     except (OSError, UnicodeDecodeError) as err:
         raise CaseFileError(f"{path}: cannot read the file ({_one_line(err)})") from None
+    if sensors is not None:
+        doc = {k: v for k, v in doc.items() if k not in ("test", "modes", "uff")}
+        doc["sensors"] = sensors
+        if n_modes is not None:
+            doc["n_modes"] = int(n_modes)
+        elif "n_modes" not in doc:
+            raise CaseFileError(f"{path}: --sensors needs --modes N (or n_modes in the case)")
     try:
         return _build(path, doc)
     except BadCase as err:
