@@ -33,7 +33,7 @@ CASE is a matrix case directory or a ``.toml`` case file
    residual one with Q_i held, from the mode and Hessian of that density),
    with a tqdm progress bar unless ``--quiet``;
 4. writes ``OUT/posterior.nc`` (arviz NetCDF, the Laplace approximation in its
-   ``laplace`` group), ``OUT/comparison.json`` and ``OUT/pairs.png``, and prints
+   ``laplace`` group), ``OUT/comparison.json`` and ``OUT/figures/pairs.png``, and prints
    the Laplace-versus-MCMC table (:mod:`bayesupdate.sampling.compare`).
 
 Likelihood options
@@ -57,7 +57,7 @@ The output directory
     checkpoint, the one file of OUT written while the command runs.  Beside
     it, ``OUT/run.json`` (written once, atomically, before the first step)
     records the run's settings and the point where Q_i is held.  The products
-    ``posterior.nc``, ``comparison.json`` and ``pairs.png`` are written together
+    ``posterior.nc``, ``comparison.json`` and ``figures/pairs.png`` are written together
     at the end through :func:`bayesupdate.io.outputs.staged_output`, so they are
     either all from the same finished run or untouched.  A new run refuses an
     OUT whose ``chain.h5`` already holds steps (or is no readable chain file).
@@ -127,7 +127,7 @@ MANIFEST = "run.json"
 #: The group of the chain in the emcee HDF5 backend (emcee's default name).
 _CHAIN_GROUP = "mcmc"
 #: The products written together at the end.
-PRODUCTS = ("posterior.nc", "comparison.json", "pairs.png")
+PRODUCTS = ("posterior.nc", "comparison.json", "figures")
 #: Settings that a resumed run must repeat.
 _RESUME_KEYS = ("likelihood", "q", "logdet_q", "walkers", "seed", "parameter_names", "weighting",
                 "moves")
@@ -630,7 +630,8 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
         write_by_copy(tmp / "posterior.nc", lambda path: write_netcdf(idata, path))
         (tmp / "comparison.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
         known = spec.truth or {}
-        pair_plot(result.samples(), result.names, mean, cov, tmp / "pairs.png",
+        (tmp / "figures").mkdir()
+        pair_plot(result.samples(), result.names, mean, cov, tmp / "figures" / "pairs.png",
                   seed=args.seed, title=f"MCMC ({title}) and Laplace ({laplace})",
                   truth=[known.get(n) for n in result.names] if known else None)
     _say(args, format_comparison_table(
@@ -649,7 +650,7 @@ def _write_products(args, spec, res, result, logpost, mean, cov, form, why, sett
     advice = "" if result.converged else (
         f" (continue with the same command, --resume and --steps {result.needed_steps})")
     _say(args, f"{result.reason}{advice}; wrote {args.out}/posterior.nc, comparison.json, "
-               "pairs.png")
+               "figures/pairs.png")
     return 0 if result.converged else 1
 
 
@@ -663,7 +664,7 @@ def add_subcommands(sub) -> None:
     p = sub.add_parser("sample", help="MCMC of a case's posterior against its Laplace "
                                       "approximation (Eq. 36)")
     p.add_argument("case", help="matrix case directory or .toml case file")
-    add_output_options(p, "chain.h5, posterior.nc, comparison.json, pairs.png",
+    add_output_options(p, "chain.h5, posterior.nc, comparison.json, figures/pairs.png",
                        default="bayesupdate-sample", replaces="the files (and the chain)",
                        unless="--force or --resume")
     p.add_argument("--walkers", type=int, default=None,

@@ -63,7 +63,8 @@ def test_writes_the_three_products_with_the_laplace_approximation(case, tmp_path
     assert "Laplace (Eq. 36) vs MCMC (residual likelihood, q = map" in text
     assert "E1" in text and "E2" in text
     for name in (*PRODUCTS, CHAIN, MANIFEST):
-        assert (out / name).is_file(), name
+        assert (out / name).exists(), name
+    assert (out / "figures" / "pairs.png").is_file()  # one figures/ folder for every command
     doc = json.loads((out / "comparison.json").read_text())
     assert [p["name"] for p in doc["parameters"]] == ["E1", "E2"]
     for p in doc["parameters"]:
