@@ -234,6 +234,10 @@ def _summary(args, results, doc: dict, fit_lines: Sequence[str]) -> str:
         f"{n} {est:.4g} [{lo:.4g}, {hi:.4g}]" + (" AT BOUND" if n in bound else "")
         for n, est, lo, hi in zip(final.names, final.estimate, low, high))]
     lines += [f"at a bound: {_bound_text(b)}" for b in doc.get("at_bound", [])]
+    if doc.get("close_modes"):
+        lines.append("close or repeated modes fitted as one subspace each: " + ", ".join(
+            "+".join(c) if len(c) > 1 else f"{c[0]} (with its unmeasured twin)"
+            for c in doc["close_modes"]))
     for line in fit_lines:
         lines.append(line.removeprefix("warning: ").split(": the model cannot fit")[0]
                      + (" (rejected)" if line.startswith("warning") else ""))

@@ -145,3 +145,28 @@ def test_bad_sensors_are_one_line(own, capsys, argv, words):
     err = capsys.readouterr().err.strip()
     assert words in err and "\n" not in err, err
     assert not (own / "bad").exists()
+
+
+def test_a_square_section_is_fitted_pair_by_pair(tmp_path, capsys):
+    # I1 = I2: the y- and z-bending modes come in exactly repeated pairs, whose shapes are
+    # any basis of their plane (estimate/clusters.py); the update says which it fitted so
+    (tmp_path / "sq.bdf").write_text(DECK.replace("PBAR,10,20,400.,2.0+4,1.2+4,3.0+4",
+                                                  "PBAR,10,20,400.,2.0+4,2.0+4,3.0+4"))
+    (tmp_path / "sq.toml").write_text(
+        'model = "sq.bdf"\n\n[[parameter]]\nname = "E"\ncard = "MAT1"\nid = 20\n'
+        'field = "E"\nprior_cov = 0.3\n')
+    assert main(["simulate", str(tmp_path / "sq.toml"), "--sensors",
+                 "2:23,3:23,4:23,5:23,6:23", "--modes", "4", "--replicates", "1", "--truth",
+                 "E=0.9", "--sigma-omega", "0.5", "--expected-mac", "0.999", "--seed", "2",
+                 "--out", str(tmp_path / "sim"), "--quiet"]) == 0
+    (tmp_path / "case.toml").write_text(
+        (tmp_path / "sq.toml").read_text().replace(
+            'model = "sq.bdf"', 'model = "sq.bdf"\ntest = "sim/test_000.json"'))
+    assert main(["update", str(tmp_path / "case.toml"), "--out", str(tmp_path / "u"),
+                 "--no-report", "--no-compare"]) == 0
+    out = capsys.readouterr().out
+    assert "close or repeated modes fitted as one subspace each: 1+2, 3+4" in out
+    doc = json.loads((tmp_path / "u" / "result.json").read_text())
+    assert doc["close_modes"] == [["1", "2"], ["3", "4"]]
+    est = doc["parameters"][0]
+    assert abs(est["estimate"] - 0.9) < 3 * est["std"]
