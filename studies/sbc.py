@@ -46,27 +46,38 @@ def truss(prior: str):
     return pm, pm.dofs.indices(measured_dofs("planar-truss"))
 
 
-def ranks(n: int, prior: str = "normal", seed: int = 0) -> np.ndarray:
-    """u = Φ((t_true − t̂)/σ̂_t) per replicate and parameter, shape (n_converged, n_p)."""
+def replicates(prior: str, seed: int):
+    """Endless SBC draws on the truss: ``(model, t_true, test, fit, rng)``, fit the default's.
+
+    The truth is drawn from the prior (in t), redrawn below 0.2 (a normal prior's far
+    tail is not a structure); the test carries A1/A2 noise; draws whose default
+    estimate does not converge are skipped.
+    """
     pm, dofs = truss(prior)
     p0 = pm.prior
     f1 = solve_modes(pm.stiffness(), pm.mass(), 1).frequencies_hz[0]
     sigma = 0.002 * 2 * np.pi * f1
     rng = np.random.default_rng(seed)
-    out = []
-    while len(out) < n:
+    while True:
         t_true = p0.center + p0.std * rng.standard_normal(pm.n_params)
         truth = p0.to_p(t_true)
-        if np.any(truth < 0.2):       # a normal prior's far tail: not a structure
+        if np.any(truth < 0.2):
             continue
         test = simulate(pm, dofs, 5, truth=truth, sigma_omega=sigma, expected_mac=0.999,
                         rng=rng)[0]
         res = update(pm, test)
-        if not res.converged:
-            continue
+        if res.converged:
+            yield pm, t_true, test, res, rng
+
+
+def ranks(n: int, prior: str = "normal", seed: int = 0) -> np.ndarray:
+    """u = Φ((t_true − t̂)/σ̂_t) per replicate and parameter, shape (n_converged, n_p)."""
+    out = []
+    for pm, t_true, _, res, _ in replicates(prior, seed):
         sd = np.sqrt(np.diag(res.covariance_t))
-        out.append(stats.norm.cdf((t_true - p0.to_t(res.estimate)) / sd))
-    return np.array(out)
+        out.append(stats.norm.cdf((t_true - pm.prior.to_t(res.estimate)) / sd))
+        if len(out) == n:
+            return np.array(out)
 
 
 def mcmc_ranks(n: int, prior: str = "normal", seed: int = 0, draws: int = 99,
@@ -74,10 +85,11 @@ def mcmc_ranks(n: int, prior: str = "normal", seed: int = 0, draws: int = 99,
     """SBC of ``bayesupdate sample``'s default density (modal), by its own emcee chain.
 
     Per replicate the default estimate starts the chain (as ``sample`` does); the
-    chain runs until its integrated autocorrelation time τ is known and ``draws``
-    draws thinned by τ are in hand; the truth's rank among them, r ∈ {0, …, draws},
-    gives u = (r + ½) / (draws + 1).  With ``draws + 1`` a multiple of the bins the
-    histogram of u is uniform under calibration (Talts et al. 2018, Alg. 1).
+    chain runs until its effective sample size is at least 4 ``draws``, and
+    ``draws`` draws evenly spaced over it are kept; the truth's rank among them,
+    r ∈ {0, …, draws}, gives u = (r + ½) / (draws + 1).  With ``draws + 1`` a
+    multiple of the bins the histogram of u is uniform under calibration (Talts et
+    al. 2018, Alg. 1).
 
     Returns
     -------
@@ -87,30 +99,18 @@ def mcmc_ranks(n: int, prior: str = "normal", seed: int = 0, draws: int = 99,
     from bayesupdate.sampling.likelihood import LogPosterior
     from bayesupdate.sampling.sample import sample
 
-    pm, dofs = truss(prior)
-    p0 = pm.prior
-    f1 = solve_modes(pm.stiffness(), pm.mass(), 1).frequencies_hz[0]
-    sigma = 0.002 * 2 * np.pi * f1
-    rng = np.random.default_rng(seed)
     out = []
-    while len(out) < n:
-        t_true = p0.center + p0.std * rng.standard_normal(pm.n_params)
-        truth = p0.to_p(t_true)
-        if np.any(truth < 0.2):
-            continue
-        test = simulate(pm, dofs, 5, truth=truth, sigma_omega=sigma, expected_mac=0.999,
-                        rng=rng)[0]
-        res = update(pm, test)
+    for pm, t_true, test, res, rng in replicates(prior, seed):
         lp = LogPosterior(ResidualProblem(pm, test), "modal")
         chain = sample(lp, start_mean=res.estimate, start_cov=res.covariance, walkers=walkers,
                        steps=10 * draws + 60, max_steps=20000, seed=int(rng.integers(2**31)),
                        progress=False, min_ess=4.0 * draws)
         s = chain.samples()  # burn-in dropped, (n_draws, n_p)
-        thin = max(1, s.shape[0] // draws)
-        kept = s[::thin][-draws:]
-        rank = np.sum(p0.to_t(kept) < t_true[None, :], axis=0)
+        kept = s[::max(1, s.shape[0] // draws)][-draws:]
+        rank = np.sum(pm.prior.to_t(kept) < t_true[None, :], axis=0)
         out.append((rank + 0.5) / (draws + 1))
-    return np.array(out)
+        if len(out) == n:
+            return np.array(out)
 
 
 def uniformity(u: np.ndarray, bins: int = 10) -> tuple[np.ndarray, np.ndarray]:
