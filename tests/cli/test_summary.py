@@ -55,6 +55,8 @@ def test_a_parameter_driven_to_its_floor_is_flagged_and_the_next_step_named(stif
     assert "chi-square of the modal data" in summary and "(rejected)" in summary
     assert f"bayesupdate discover {stiff / 'mass.toml'} --out DIR" in summary
     assert "warning: Mtip is at its positivity floor" in captured.err
+    # the test data were simulated with EI1, EI2 as parameters: that truth is not this case's
+    assert "its truth names EI1, EI2, not parameters of this case" in captured.err
     report = (out / "report.md").read_text()
     assert "Mtip is at its positivity floor" in report  # under the report's Warnings
     assert "next step: the model cannot fit its test data" in report

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import tomllib
 from collections.abc import Sequence
 from dataclasses import replace
@@ -431,6 +432,18 @@ def _stages(doc: dict, model: ParametricModel, mode_numbers: tuple[int, ...],
 BARE_TEST = "none: the model's own modes at the sensors (bayesupdate simulate makes test data)"
 
 
+def _truth_of_this_case(test: TestModes, names, where: str) -> TestModes:
+    """``test`` with its recorded truth cut to ``names``; one stderr note of what was dropped."""
+    truth = test.meta.get("truth") or {}
+    other = [n for n in truth if n not in names]
+    if not other:
+        return test
+    print(f"note: {where}: its truth names {', '.join(other)}, not parameters of this case "
+          "(simulated with another choice of parameters): not used", file=sys.stderr)
+    kept = {n: v for n, v in truth.items() if n in names}
+    return replace(test, meta={**test.meta, "truth": kept or None})
+
+
 def _bare_test(model: ParametricModel, doc: dict) -> TestModes:
     """The model's modes at its initial values, at the case's ``sensors``: no test data yet.
 
@@ -518,8 +531,13 @@ def _build(path: Path, doc: dict) -> CaseSpec:
         test, test_source = _read_test(test_path, model, doc), str(test_path)
         from ..matrixcase import check_truth_names
 
-        # a truth the test file records may name the case's parameters or the source's
-        check_truth_names(test, [*model.names, *source_names], f"test = {doc['test']!r}")
+        if "model" in doc:
+            # a deck's parameters are the case file's own choice: test data simulated with
+            # another choice keep the truth of the parameters this case has, and say so
+            test = _truth_of_this_case(test, model.names, f"test = {doc['test']!r}")
+        else:
+            # a truth the test file records may name the case's parameters or the source's
+            check_truth_names(test, [*model.names, *source_names], f"test = {doc['test']!r}")
     elif default_test is not None:
         if "uff" in doc:
             raise BadCase("[uff] applies to UFF test files only")
