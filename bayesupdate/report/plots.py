@@ -14,12 +14,13 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 __all__ = ["convergence_plot", "frequency_error_plot", "geometry_indicator_plot",
-           "mac_matrix_plot"]
+           "mac_matrix_plot", "new_figure", "save_figure"]
 
 _BEFORE, _AFTER, _WITHHELD = "#c0504d", "#1f5fa8", "#efe7c8"
 
 
-def _figure(width: float, height: float):
+def new_figure(width: float, height: float):
+    """A matplotlib Figure of ``width`` × ``height`` inches on the Agg canvas (no pyplot)."""
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -30,7 +31,8 @@ def _figure(width: float, height: float):
     return fig
 
 
-def _save(fig, path: str | os.PathLike) -> str:
+def save_figure(fig, path: str | os.PathLike) -> str:
+    """Write ``fig`` to ``path`` without the software stamp (reproducible bytes); the path."""
     fig.savefig(path, metadata={"Software": None})
     return str(path)
 
@@ -61,7 +63,7 @@ def mac_matrix_plot(
     # (the report shows figures at about 8 in: 880 px at 110 dpi, so that 8 pt reads)
     width = float(np.clip(1.6 + 0.40 * n_model, 5.0, 9.0))
     height = float(np.clip(0.26 * n_test + 1.2, 2.2, 6.5))
-    fig = _figure(width, 2.0 * height)
+    fig = new_figure(width, 2.0 * height)
     fig.set_layout_engine("constrained")
     axes = fig.subplots(2, 1)
     for ax, mm, title in zip(axes, (mac_before, mac_after), ("initial model", "updated model")):
@@ -79,7 +81,7 @@ def mac_matrix_plot(
                             color="white" if v > 0.6 else "black")
     cb = fig.colorbar(im, ax=list(axes), shrink=0.8)
     cb.set_label("MAC")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def frequency_error_plot(
@@ -106,7 +108,7 @@ def frequency_error_plot(
     str
     """
     x = np.arange(len(labels))
-    fig = _figure(9.0, 4.0)
+    fig = new_figure(9.0, 4.0)
     ax = fig.subplots()
     for k in np.flatnonzero(withheld):
         ax.axvspan(k - 0.5, k + 0.5, color=_WITHHELD, zorder=0)
@@ -119,7 +121,7 @@ def frequency_error_plot(
     ax.set_title("Model − test frequency, % of test")
     ax.grid(axis="y", alpha=0.3)
     ax.legend()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def convergence_plot(
@@ -146,7 +148,7 @@ def convergence_plot(
     from matplotlib.ticker import MaxNLocator
 
     n = max(len(stages), 1)
-    fig = _figure(max(3.4 * n, 6.0), 6.4)
+    fig = new_figure(max(3.4 * n, 6.0), 6.4)
     fig.set_layout_engine("constrained")
     axes = np.atleast_2d(fig.subplots(2, n, squeeze=False, sharex="col"))
     handles: dict = {}
@@ -176,7 +178,7 @@ def convergence_plot(
     if handles:  # one legend for every parameter, outside the curves
         fig.legend(list(handles.values()), list(handles), loc="outside lower center",
                    ncol=min(len(handles), 7), fontsize=9, title="parameter", title_fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def geometry_indicator_plot(
@@ -218,7 +220,7 @@ def geometry_indicator_plot(
     ids = sorted(nodes)
     xyz = np.array([nodes[n] for n in ids], dtype=float).reshape(-1, 3)
     view = structure_view(xyz, length_unit)
-    fig = _figure(8.0, 6.0 if view.three_d else 5.0)
+    fig = new_figure(8.0, 6.0 if view.three_d else 5.0)
     fig.set_layout_engine("constrained")
     ax = view.add_axes(fig, 1, 1, 1)
     segs, _ = member_segments(nodes, list(enumerate(segments)))
@@ -242,4 +244,4 @@ def geometry_indicator_plot(
     if sc is not None:
         fig.colorbar(sc, ax=ax, label="share of Σ R̂² (per node)", shrink=0.7)
     ax.set_title(title or "Residual indicator per node (squares: sensors)", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)

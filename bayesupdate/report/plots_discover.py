@@ -90,7 +90,7 @@ def plot_discovery(result, out_dir: str | os.PathLike, *,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plots import _figure
+    from .plots import new_figure
     from .view import structure_view
 
     out_dir = Path(out_dir)
@@ -111,7 +111,7 @@ def plot_discovery(result, out_dir: str | os.PathLike, *,
                     marks.append((geo.nodes[node], f"{s.index}: {c.name}"))
             panels.append((_element_scores(result, geo),
                            "score test: best log-evidence gain (step 1)", "magma_r", marks))
-        fig = _figure(7.5, (4.6 if view.three_d else 3.2) * len(panels))
+        fig = new_figure(7.5, (4.6 if view.three_d else 3.2) * len(panels))
         fig.set_layout_engine("constrained")
         for k, (vals, title, cmap, marks) in enumerate(panels, start=1):
             _draw(fig, k, len(panels), view, geo, vals, title, cmap, marks)

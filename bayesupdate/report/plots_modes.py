@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .plots import _figure, _save
+from .plots import new_figure, save_figure
 
 __all__ = ["mode_shape_plot", "scale_to_test"]
 
@@ -104,7 +104,7 @@ def mode_shape_plot(
     if geometric:
         return _on_geometry(test_shapes, scaled, sensor_dofs, titles, path, dof_pairs, nodes,
                             segments, length_unit, nrows, ncols)
-    fig = _figure(3.6 * ncols, 2.8 * nrows + 0.4)
+    fig = new_figure(3.6 * ncols, 2.8 * nrows + 0.4)
     fig.set_layout_engine("constrained")
     x = np.arange(1, len(sensor_dofs) + 1)
     for j in range(n):
@@ -117,7 +117,7 @@ def mode_shape_plot(
         ax.tick_params(labelsize=7)
         if j == 0:
             ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _on_geometry(test_shapes, scaled, sensor_dofs, titles, path, dof_pairs, nodes, segments,
@@ -144,7 +144,7 @@ def _on_geometry(test_shapes, scaled, sensor_dofs, titles, path, dof_pairs, node
     views = [structure_view(np.vstack([xyz] + [nodes[k] + s * d[k] for k in d if k in nodes]),
                             length_unit) for d, _, _, s in panels]
     tall = any(v.three_d for v in views)
-    fig = _figure(3.8 * ncols, (3.6 if tall else 2.9) * nrows + 0.5)
+    fig = new_figure(3.8 * ncols, (3.6 if tall else 2.9) * nrows + 0.5)
     fig.set_layout_engine("constrained")
     segs, _ = member_segments(nodes, list(enumerate(segments)))
     ends = list(segments)
@@ -164,4 +164,4 @@ def _on_geometry(test_shapes, scaled, sensor_dofs, titles, path, dof_pairs, node
         ax.set_title(titles[j], fontsize=8)
     fig.suptitle("Mode shapes: model (blue lines, rings at the sensors) against test (red "
                  "dots), model scaled to the test", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
