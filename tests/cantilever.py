@@ -109,6 +109,10 @@ def model_and_test(folder: Path, **kwargs):
     from bayesupdate.io.casefile import read_case_file
 
     spec = read_case_file(write_case(folder, **kwargs))
+    if not kwargs.get("noisy", True):
+        # noise-free data: a test file without noise fields gets the Appendix's (the one
+        # noise rule of every command); these tests want perfect data, relative weights
+        return spec.model, spec.test.with_noise(None, None)
     return spec.model, spec.test
 
 
