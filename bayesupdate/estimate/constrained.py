@@ -199,8 +199,9 @@ class _LatentProblem:
             raise ConstrainedError(
                 f"{exc}; or use a residual estimator (method='gauss-newton')") from None
         self._factorizations = [0]
-        ordering: list = [None]  # one sparsity pattern for every mode's bordered matrix
-        self.solvers = [ModeSolver(self._factorizations, ordering)
+        # one sparsity pattern for every lone mode's bordered matrix
+        self._ordering: list = [None]
+        self.solvers = [ModeSolver(self._factorizations, self._ordering)
                         for _ in range(test.n_modes)]
         #: Clusters of close test modes fitted as subspaces (set at the start, then fixed).
         self.clusters: list[np.ndarray] = []
@@ -240,7 +241,10 @@ class _LatentProblem:
                          for c in keep]
         n_slots = n_t + len(kept_extra)
         self._in_cluster = np.zeros(n_slots, dtype=bool)
-        self.solvers = self.solvers[:n_t] + [None] * len(kept_extra)
+        # lone modes get single-mode solvers again (an earlier start may have clustered them)
+        self.solvers = [s if s.ordering is self._ordering else
+                        ModeSolver(self._factorizations, self._ordering)
+                        for s in self.solvers[:n_t]] + [None] * len(kept_extra)
         orderings: dict[int, list] = {}
         for c in self.clusters:
             ordering = orderings.setdefault(c.slots.size, [None])

@@ -119,3 +119,16 @@ def test_sampler_density_is_the_estimators_misfit(case):
         terms = density.terms(p)
         latent = latent_modes(pm, test, p).misfit
         assert abs(terms["frequency"] + terms["shape"] - latent) < 1e-7 * latent
+
+
+def test_a_start_that_clusters_again_leaves_lone_modes_single_mode_solvers(case):
+    # the Ritz start may cluster other modes than the eigen-solution start after it: a
+    # mode clustered first and alone after must get back a solver of the single-mode
+    # pattern (its old factor, of n_dof + k, broke the twin search on the LADDER)
+    pm, _, test = case
+    problem = _LatentProblem(pm, test)
+    problem.set_clusters(np.full(test.n_modes, test.eigenvalues[0]), np.array([]))
+    assert [c.tests.size for c in problem.clusters] == [test.n_modes]  # all partners alike
+    problem.set_clusters(test.eigenvalues, np.array([]))   # partners as the tests: pairs
+    lone = [i for i in range(test.n_modes) if not problem._in_cluster[i]]
+    assert lone and all(problem.solvers[i].ordering is problem._ordering for i in lone)
