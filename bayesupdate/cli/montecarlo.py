@@ -149,7 +149,8 @@ def cmd_simulate(args) -> int:
     check_output_dir(args.out, args.force)
     extra_k, extra_m = _hidden_effect(args, model)
     if args.sigma_omega is None and args.expected_mac is None:
-        state_noise(test, case.test_source)  # the one noise rule, said once
+        # the one noise rule, said once (a bare case's "test source" is the case file)
+        state_noise(test, case.path if test.meta.get("bare") else case.test_source)
     width = max(3, len(str(args.replicates - 1)))
     seeds = replicate_seeds(args.seed, args.replicates)
     with staged_output(args.out, force=args.force) as tmp:
