@@ -42,12 +42,17 @@ N_FINISH = 3
 def needs_search(result: UpdateResult, test=None) -> bool:
     """Whether to search again from other starts (``search="auto"``).
 
-    When the estimate's χ² test is rejected, and when the data are frequencies only
+    When the iteration stopped without converging ("stopped: ...": no damped step
+    decreases J although the gradient is not small, where the objective is not smooth,
+    or a singular curvature), when the estimate's χ² test is rejected, and when the
+    data are frequencies only
     (:attr:`~bayesupdate.testdata.modes.TestModes.frequency_only`) and more than one
     parameter is estimated: n frequencies fix n parameters up to several exact
     solutions as a rule (a 2-storey shear building has two), so that one optimum says
     nothing of the others.
     """
+    if not result.converged and result.reason.startswith("stopped"):
+        return True
     gof = result.goodness_of_fit
     if gof is not None and gof.p_value < REJECT_P:
         return True
