@@ -10,16 +10,19 @@ growth is linear when the time and memory per MB stay the same from size to
 size.  Issue 30 found a 200 MB GRID-only deck at 7.1 GB and still parsing
 after 120 s.
 
-Measured (``--mb 50``, 2 shared CPUs under load from other jobs, so the times
-are upper bounds; the memory is not affected)::
+Measured (2 shared CPUs under load from other jobs, so the times are upper bounds;
+the memory is not affected)::
 
-    12.5 MB    255102 GRIDs   67.3 s   peak RSS 225 MB
-    25.0 MB    510204 GRIDs   53.4 s   peak RSS 400 MB
-    50.0 MB   1020408 GRIDs   81.2 s   peak RSS 749 MB   (13.9 MB per deck MB)
+    --mb 50:   12.5 MB    255102 GRIDs   67.3 s   peak RSS  225 MB
+               25.0 MB    510204 GRIDs   53.4 s   peak RSS  400 MB
+               50.0 MB   1020408 GRIDs   81.2 s   peak RSS  749 MB   (13.9 MB per deck MB)
+    --mb 200 --sizes 2:
+              100.0 MB   2040816 GRIDs  158.0 s   peak RSS 1462 MB   (14.1 MB per deck MB)
+              200.0 MB   4081632 GRIDs  314.4 s   peak RSS 2890 MB   (14.2 MB per deck MB)
 
-The memory grows linearly at about 14 MB per MB of deck (about 680 bytes per
-GRID: the card, its entry and the model's node), which puts a 200 MB deck near
-2.8 GB (not measured: about 6 minutes at the 50 MB rate of 1.6 s/MB).
+Time and memory grow linearly: about 1.6 s and 14 MB per MB of deck (about 700 bytes
+per GRID: the card, its entry and the model's node), so a 200 MB deck reads in about
+5 minutes in 2.9 GB (pyNastran: 7.1 GB, still parsing after 120 s).
 
 Usage::
 
