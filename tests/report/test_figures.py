@@ -1,7 +1,7 @@
 """Figures an engineer reads (issue 31, item 5): every member seen, units, truths marked.
 
 The plotting functions save a PNG; these tests catch the figure at the save
-(``_save`` replaced by one that keeps it) and read what was drawn.
+(``save_figure`` replaced by one that keeps it) and read what was drawn.
 """
 
 from __future__ import annotations
@@ -32,8 +32,9 @@ def caught(monkeypatch):
         figs.append(fig)
         return str(path)
 
-    for module in (plots, plots_modes, plots_mcmc):
-        monkeypatch.setattr(module, "_save", keep)
+    for module, name in ((plots, "save_figure"), (plots_modes, "save_figure"),
+                         (plots_mcmc, "_save")):
+        monkeypatch.setattr(module, name, keep)
     return figs
 
 
@@ -100,13 +101,13 @@ def test_a_map_without_units_has_bare_axis_names(caught):
 
 
 def test_discoverys_map_draws_every_member_in_3d_with_no_label_on_a_title():
-    from bayesupdate.report.plots import _figure
+    from bayesupdate.report.plots import new_figure
 
     elements = {k + 1: types.SimpleNamespace(id=k + 1, nodes=ends)
                 for k, ends in enumerate(MEMBERS)}
     geo = types.SimpleNamespace(nodes=NODES, elements=elements)
     view = structure_view(np.array(list(NODES.values())), "mm")
-    fig = _figure(7.5, 13.8)
+    fig = new_figure(7.5, 13.8)
     fig.set_layout_engine("constrained")
     for k in (1, 2, 3):
         _draw(fig, k, 3, view, geo, {e: float(e) for e in elements}, f"panel {k}", "viridis",

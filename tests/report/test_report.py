@@ -192,7 +192,7 @@ def test_a_flat_objective_is_labelled_without_an_offset(tmp_path, monkeypatch):
     from bayesupdate.report import plots
 
     figs = []
-    monkeypatch.setattr(plots, "_save", lambda fig, path: figs.append(fig) or str(path))
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path: figs.append(fig) or str(path))
     obj = np.array([515020.455, 515020.401, 515020.401])
     plots.convergence_plot([("all", np.arange(1, 4), obj, {"E": np.array([1, .31, .31, .31])})],
                            tmp_path / "c.png")
