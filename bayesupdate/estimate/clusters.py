@@ -446,10 +446,6 @@ def find_twin(K, M, lam: float, chi: np.ndarray, lu, close: float = CLOSE_REL,
     return mu, x / np.sqrt(xMx)
 
 
-def _cluster_matrix(K, M, mu_r: float, MX: np.ndarray):
-    return bordered(K, M, mu_r, MX)
-
-
 def newton_on_cluster(K, M, mu: np.ndarray, X: np.ndarray, max_steps: int,
                       solvers: Sequence[ModeSolver], tol: float = CONSTRAINT_TOL,
                       refactor: bool = True
@@ -507,7 +503,7 @@ def newton_on_cluster(K, M, mu: np.ndarray, X: np.ndarray, max_steps: int,
         MX = np.asarray(M @ X)
         dX = np.zeros_like(X)
         for r in range(k):
-            A = _cluster_matrix(K, M, float(mu[r]), MX)
+            A = bordered(K, M, float(mu[r]), MX)
             d = solvers[r].solve(A, -np.concatenate([res[:, r], np.zeros(k)]),
                                  max(1e-3 * min(1.0, rel[r]), FLOOR), refactor)
             if d is None:
@@ -556,7 +552,7 @@ def cluster_derivatives(K, M, dK: Sequence, dM: Sequence, mu: np.ndarray, X: np.
         top = np.column_stack([-(dKX[j][:, r] - mu[r] * dMX[j][:, r]) for j in range(n_p)])
         bottom = np.column_stack([0.5 * (X.T @ dMX[j][:, r]) for j in range(n_p)])
         dmu[r] = -(X[:, r] @ top)
-        A = _cluster_matrix(K, M, float(mu[r]), MX)
+        A = bordered(K, M, float(mu[r]), MX)
         x = solvers[r].solve(A, np.vstack([top, bottom]), rtol)
         dX[r] = x[:n]
     return dmu, dX

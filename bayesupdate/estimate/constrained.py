@@ -204,7 +204,7 @@ class _LatentProblem:
         self.solvers = [ModeSolver(self._factorizations, self._ordering)
                         for _ in range(test.n_modes)]
         #: Clusters of close test modes fitted as subspaces (set at the start, then fixed).
-        self.clusters: list[np.ndarray] = []
+        self.clusters: list[Cluster] = []
         self._in_cluster = np.zeros(test.n_modes, dtype=bool)
         self.n_newton = 0
         self.start = ""
