@@ -58,7 +58,7 @@ from .bordered import CONSTRAINT_TOL, FLOOR, ModeSolver, bordered, relative_cons
 
 __all__ = ["CLOSE_REL", "CLUSTER_FREQUENCY_WEIGHT", "NOISE_SIGMAS", "Cluster", "chosen_ritz",
            "cluster_derivatives", "cluster_jacobian", "cluster_residuals", "find_clusters",
-           "find_twin", "model_clusters", "model_slots", "newton_on_cluster", "profiled_dof",
+           "find_twin", "model_clusters", "model_slots", "newton_on_cluster", "profiled_by_mode",
            "rayleigh_ritz", "subspace_cosine"]
 
 #: Test modes (or their model partners) closer than this relative frequency form a cluster.
@@ -250,15 +250,22 @@ def model_slots(clusters: Sequence[Cluster], pairing: np.ndarray,
     return np.concatenate([slots, np.array(extra, dtype=int)])
 
 
-def profiled_dof(clusters: Sequence[Cluster], shapes_weighted: bool) -> int:
-    """Data degrees of freedom the clusters' shape fits take beyond one scale factor a mode.
+def profiled_by_mode(clusters: Sequence[Cluster], n_test: int,
+                     shapes_weighted: bool) -> np.ndarray:
+    """Data degrees of freedom each test mode's shape fit takes beyond one scale factor.
 
     A member of a cluster of k latent modes has its test shape fitted by k
     coefficients instead of one: k − 1 more (none when the shapes carry no weight).
+
+    Returns
+    -------
+    ndarray of int, shape (n_test,)
     """
-    if not shapes_weighted:
-        return 0
-    return int(sum(c.tests.size * (c.slots.size - 1) for c in clusters))
+    out = np.zeros(n_test, dtype=int)
+    if shapes_weighted:
+        for c in clusters:
+            out[c.tests] = c.slots.size - 1
+    return out
 
 
 def chosen_ritz(mu: np.ndarray, lam_t: np.ndarray, s_lambda: np.ndarray) -> np.ndarray:

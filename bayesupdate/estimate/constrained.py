@@ -98,7 +98,7 @@ from .clusters import (
     find_clusters,
     find_twin,
     newton_on_cluster,
-    profiled_dof,
+    profiled_by_mode,
     subspace_cosine,
 )
 from .eigensens import (
@@ -169,8 +169,9 @@ class LatentFit(ModalResiduals):
     dlam: np.ndarray | None = field(repr=False, default=None)
     dshapes: np.ndarray | None = field(repr=False, default=None)
     jac: np.ndarray | None = field(repr=False, default=None)
-    #: Data degrees of freedom taken by the clusters' shape fits (``clusters.profiled_dof``).
-    n_profiled: int = 0
+    #: Data degrees of freedom each mode's shape fit takes beyond one scale factor
+    #: (``clusters.profiled_by_mode``), shape (n_test,); None: none.
+    profiled_by_mode: np.ndarray | None = None
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -259,9 +260,10 @@ class _LatentProblem:
         return len(self.solvers)
 
     @property
-    def n_profiled(self) -> int:
-        """Data degrees of freedom the clusters' shape fits take (``clusters.profiled_dof``)."""
-        return profiled_dof(self.clusters, bool(np.all(np.isfinite(self.s_phi))))
+    def profiled_by_mode(self) -> np.ndarray:
+        """Data degrees of freedom each mode's shape fit takes (``clusters.profiled_by_mode``)."""
+        return profiled_by_mode(self.clusters, self.test.n_modes,
+                                bool(np.all(np.isfinite(self.s_phi))))
 
     @property
     def n_factorizations(self) -> int:
@@ -454,7 +456,7 @@ class _LatentProblem:
             lam, chi[self.m], self.lam_t, self.t, self.s_lambda, self.s_phi, self.clusters)
         return LatentFit(p=np.array(p, dtype=float), eigenvalues=lam, shapes=chi, mac=mac,
                          msf=msf, r_lambda=r_lambda, r_phi=r_phi, constraint=rel,
-                         n_profiled=self.n_profiled)
+                         profiled_by_mode=self.profiled_by_mode)
 
     def polished(self, fit: LatentFit) -> LatentFit:
         """``fit`` with its latent modes Newton-polished to the floor of the arithmetic.

@@ -85,7 +85,7 @@ from .clusters import (
     cluster_residuals,
     model_clusters,
     model_slots,
-    profiled_dof,
+    profiled_by_mode,
 )
 from .optimizer import inverse_or_nan, levenberg_marquardt
 from .results import (
@@ -414,6 +414,12 @@ class ModalResiduals:
         return np.sqrt(self.r_lambda**2 + np.sum(self.r_phi**2, axis=0))
 
     @property
+    def n_profiled(self) -> int:
+        """Data degrees of freedom the clusters' shape fits take, in all (0 without clusters)."""
+        profiled = getattr(self, "profiled_by_mode", None)
+        return 0 if profiled is None else int(np.sum(profiled))
+
+    @property
     def misfit(self) -> float:
         """Σ_i (r_λ,i² + ‖r_φ,i‖²)."""
         return float(np.sum(self.r_lambda**2) + np.sum(self.r_phi**2))
@@ -437,8 +443,9 @@ class ModalFit(ModalResiduals):
     jac: np.ndarray | None = None
     #: Model mode of each latent slot (the partners, then the clusters' twins).
     slots: np.ndarray | None = None
-    #: Data degrees of freedom taken by the clusters' shape fits (``clusters.profiled_dof``).
-    n_profiled: int = 0
+    #: Data degrees of freedom each mode's shape fit takes beyond one scale factor
+    #: (``clusters.profiled_by_mode``), shape (n_test,); None: none.
+    profiled_by_mode: np.ndarray | None = None
 
 
 class _ModalProblem:
@@ -493,8 +500,9 @@ class _ModalProblem:
             self.clusters)
         return ModalFit(p=np.array(p, dtype=float), eigenvalues=lam, shapes=shapes, mac=mac,
                         msf=msf, r_lambda=r_lambda, r_phi=r_phi, pairing=slots[:pairing.size],
-                        slots=slots, n_profiled=profiled_dof(
-                            self.clusters, bool(np.all(np.isfinite(self.s_phi)))))
+                        slots=slots, profiled_by_mode=profiled_by_mode(
+                            self.clusters, self.test.n_modes,
+                            bool(np.all(np.isfinite(self.s_phi)))))
 
     def _slots(self, pairing: np.ndarray, lam: np.ndarray) -> np.ndarray:
         """Model mode of each latent slot (:func:`~bayesupdate.estimate.clusters.model_slots`).

@@ -396,7 +396,8 @@ def modal_data_result(model: ParametricModel, test: TestModes, opt: OptimizerRes
         prior=prior, covariance_t=covariance.copy(),
         data_information=jac_t.T @ jac_t,
         prior_conflict=None if test.perfect else check_conflict(prior, fit.p, jac_t.T @ jac_t),
-        mode_fit=None if test.perfect else mode_fit(test, fit.r_lambda, fit.r_phi),
+        mode_fit=None if test.perfect else mode_fit(test, fit.r_lambda, fit.r_phi,
+                                                    fit.profiled_by_mode),
     )
 
 
@@ -404,7 +405,8 @@ def modal_data_result(model: ParametricModel, test: TestModes, opt: OptimizerRes
 MODE_REJECT_P = 0.01
 
 
-def mode_fit(test: TestModes, r_lambda: np.ndarray, r_phi: np.ndarray) -> list[dict]:
+def mode_fit(test: TestModes, r_lambda: np.ndarray, r_phi: np.ndarray,
+             profiled: np.ndarray | None = None) -> list[dict]:
     """The posterior predictive check of each test mode: its χ², degrees of freedom, p-value.
 
     Under the data model (Eqs. A1, A2) mode i's whitened misfit
@@ -419,6 +421,9 @@ def mode_fit(test: TestModes, r_lambda: np.ndarray, r_phi: np.ndarray) -> list[d
     test : TestModes
     r_lambda : ndarray, shape (n_test,)
     r_phi : ndarray, shape (n_meas, n_test)
+    profiled : ndarray of int, shape (n_test,), optional
+        Degrees of freedom each mode's shape fit takes beyond its scale factor (a
+        member of a cluster of k latent modes: k − 1; :mod:`.clusters`).
 
     Returns
     -------
@@ -427,12 +432,15 @@ def mode_fit(test: TestModes, r_lambda: np.ndarray, r_phi: np.ndarray) -> list[d
         ``worst`` (bool), in test order.
     """
     n = test.n_modes
-    dof = 1 if test.frequency_only else test.n_meas
+    dofs = np.full(n, 1 if test.frequency_only else test.n_meas)
+    if profiled is not None and not test.frequency_only:
+        dofs = dofs - np.asarray(profiled, dtype=int)
     c_f = np.asarray(r_lambda, dtype=float) ** 2
     c_s = np.zeros(n) if test.frequency_only else np.sum(np.asarray(r_phi) ** 2, axis=0)
     out = []
     for i in range(n):
         chi2 = float(c_f[i] + c_s[i])
+        dof = int(dofs[i])
         p = float(stats.chi2.sf(chi2, dof))
         out.append({"mode": test.labels[i], "chi2": chi2, "dof": dof, "p_value": p,
                     "chi2_frequency": float(c_f[i]), "chi2_shape": float(c_s[i]),

@@ -100,6 +100,9 @@ def test_repeated_pairs_fit_where_one_mode_each_does_not(case):
     assert clustered.converged
     assert clustered.diagnostics.clusters == [["2", "1"], ["4", "5"], ["7"]]
     assert clustered.goodness_of_fit.p_value >= 0.01
+    # a member of a 2-mode subspace has its shape fitted by 2 coefficients, not 1
+    dof = {row["mode"]: row["dof"] for row in clustered.mode_fit}
+    assert dof == {"1": 95, "2": 95, "3": 96, "4": 95, "5": 95, "6": 96, "7": 95}
     z = (clustered.estimate - truth) / np.sqrt(np.diag(clustered.covariance))
     assert np.all(np.abs(z) < 4.0), z
     single = update(pm, test, search="off", close_modes=False)
