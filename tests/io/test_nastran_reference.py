@@ -506,10 +506,14 @@ def test_modal_likelihood_counts_massless_dofs_out_of_the_modes(tmp_path):
 
 
 # ------------------------------ the massless stick through update, sample and discover
-def test_massless_stick_runs_through_update_sample_and_discover(tmp_path, capsys):
-    # Issue 12, "Must show": the 12-CBAR massless stick (CONM2s at offsets, no inertia:
-    # M singular on every rotation, though its diagonal is positive) through the CLI.
-    # Synthetic test at EI1 = 0.8, EI2 = 1.15, sigma_omega = 0.05 rad/s, E[MAC] = 0.999.
+def _stick_case(tmp_path):
+    """The 12-CBAR massless stick's deck, simulated test and case file; the update checked.
+
+    Issue 12, "Must show": CONM2s at offsets, no inertia: M singular on every rotation,
+    though its diagonal is positive.  Synthetic test at EI1 = 0.8, EI2 = 1.15,
+    sigma_omega = 0.05 rad/s, E[MAC] = 0.999; ``update`` with default options puts the
+    truth within 3 sigma (Eq. 36).
+    """
     from bayesupdate.io.jsonio import write_test_json
     from bayesupdate.testdata.synthetic import simulate
 
@@ -527,29 +531,26 @@ def test_massless_stick_runs_through_update_sample_and_discover(tmp_path, capsys
                      f"prior_cov = 0.3\n" for n, f in (("EI1", "I1"), ("EI2", "I2")))
     case = tmp_path / "case.toml"
     case.write_text(f'model = "stick.bdf"\ntest = "test.json"\n{params}')
-
-    # update, default options: the simulated truth within 3 sigma (Eq. 36)
     assert main(["update", str(case), "--out", str(tmp_path / "u"), "--no-report",
                  "--quiet"]) == 0
     doc = json.loads((tmp_path / "u" / "result.json").read_text())
     assert doc["converged"]
     for row in doc["parameters"]:
         assert abs(row["estimate"] - truth[row["name"]]) < 3.0 * row["std"], row
+    return path, pm, test, case
 
-    # sample, run until its own criteria hold (50 tau, R-hat <= 1.05, bulk ESS >= 200;
-    # a fixed 300-step chain met them on one processor and not on another): on this
-    # nearly Gaussian posterior the chain's mean and std agree with the Laplace
-    # approximation (within 0.25 sd and 25 %; the Monte Carlo error at ESS 200 is
-    # 0.07 sd on the mean and 5 % on the std)
+
+def test_massless_stick_runs_through_update_sample_and_discover(tmp_path):
+    path, pm, test, case = _stick_case(tmp_path)
+    # sample, reduced: a short chain runs and writes its products beside a user's file
     out = tmp_path / "s"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    assert main(["sample", str(case), "--out", str(out), "--force", "--max-steps", "4000",
-                 "--min-ess", "200", "--max-rhat", "1.05", "--quiet"]) == 0
+    assert main(["sample", str(case), "--out", str(out), "--force", "--steps", "120",
+                 "--quiet"]) in (0, 1)
     comp = json.loads((out / "comparison.json").read_text())
-    assert comp["converged"] and (out / "notes.txt").read_text() == "mine"
-    for row in comp["parameters"]:
-        assert abs(row["mean_shift"]) < 0.25 and 0.8 < row["std_ratio"] < 1.25, row
+    assert comp["n_steps"] == 120 and (out / "notes.txt").read_text() == "mine"
+    assert all(np.isfinite(row["std_ratio"]) for row in comp["parameters"])
 
     # discover, one kind of effect: runs (it crashed in the dense eigen-solution) and
     # reports the nominal gap that the modes themselves give
@@ -560,3 +561,21 @@ def test_massless_stick_runs_through_update_sample_and_discover(tmp_path, capsys
     diff = 100.0 * (f_model / test.frequencies_hz - 1.0)
     np.testing.assert_allclose(disc["nominal_gap"]["diff_pct"], diff, rtol=1e-6)
     assert disc["verdict"]["agrees"] is False   # EI1, EI2 are off by -20 %, +15 %
+
+
+@pytest.mark.slow
+def test_massless_stick_sample_agrees_with_the_laplace(tmp_path):
+    _, _, _, case = _stick_case(tmp_path)
+    # sample, run until its own criteria hold (50 tau, R-hat <= 1.05, bulk ESS >= 200;
+    # a fixed 300-step chain met them on one processor and not on another): on this
+    # nearly Gaussian posterior the chain's mean and std agree with the Laplace
+    # approximation (within 0.25 sd and 25 %; the Monte Carlo error at ESS 200 is
+    # 0.07 sd on the mean and 5 % on the std)
+    out = tmp_path / "s"
+    assert main(["sample", str(case), "--out", str(out), "--max-steps", "4000",
+                 "--min-ess", "200", "--max-rhat", "1.05", "--quiet"]) == 0
+    comp = json.loads((out / "comparison.json").read_text())
+    assert comp["converged"]
+    for row in comp["parameters"]:
+        assert abs(row["mean_shift"]) < 0.25 and 0.8 < row["std_ratio"] < 1.25, row
+
