@@ -23,7 +23,7 @@ from bayesupdate.testdata.noise_rule import (
     APPENDIX_SIGMA_OMEGA,
     default_noise,
 )
-from tests.cli.test_own_model import DECK, PARAMS, SENSORS, TRUTH
+from tests.cli.test_own_model import PARAMS, SENSORS, TRUTH, simulate_bare
 
 NOTE = "test data give no noise model: using sigma_omega=0.3376 rad/s, expected_mac=0.999"
 
@@ -32,13 +32,7 @@ NOTE = "test data give no noise model: using sigma_omega=0.3376 rad/s, expected_
 def bare_data(tmp_path_factory):
     """The cantilever's test data at the truth, with the noise fields taken out."""
     root = tmp_path_factory.mktemp("noise")
-    (root / "beam.bdf").write_text(DECK)
-    (root / "bare.toml").write_text(
-        f'model = "beam.bdf"\nsensors = {json.dumps(SENSORS)}\nn_modes = 4\n'
-        f"sigma_omega = 0.5\nexpected_mac = 0.999\n\n{PARAMS}")
-    assert main(["simulate", str(root / "bare.toml"), "--replicates", "1", "--truth",
-                 "EI1=0.8", "EI2=1.15", "--seed", "1", "--out", str(root / "sim"),
-                 "--quiet"]) == 0
+    simulate_bare(root)
     doc = json.loads((root / "sim" / "test_000.json").read_text())
     assert doc.pop("sigma_omega") and doc.pop("expected_mac")
     (root / "test.json").write_text(json.dumps(doc))

@@ -46,16 +46,20 @@ SENSORS = [[g, d] for d in ("uy", "uz") for g in range(2, 7)]
 TRUTH = {"EI1": 0.8, "EI2": 1.15}
 
 
-@pytest.fixture(scope="module")
-def own(tmp_path_factory):
-    root = tmp_path_factory.mktemp("own")
+def simulate_bare(root, truth=("EI1=0.8", "EI2=1.15")):
+    """The deck and its bare case (sensors, 4 modes, noise) in ``root``; ``sim/test_000.json``."""
     (root / "beam.bdf").write_text(DECK)
     (root / "bare.toml").write_text(
         f'model = "beam.bdf"\nsensors = {json.dumps(SENSORS)}\nn_modes = 4\n'
         f"sigma_omega = 0.5\nexpected_mac = 0.999\n\n{PARAMS}")
     assert main(["simulate", str(root / "bare.toml"), "--replicates", "1", "--truth",
-                 "EI1=0.8", "EI2=1.15", "--seed", "1", "--out", str(root / "sim"),
-                 "--quiet"]) == 0
+                 *truth, "--seed", "1", "--out", str(root / "sim"), "--quiet"]) == 0
+
+
+@pytest.fixture(scope="module")
+def own(tmp_path_factory):
+    root = tmp_path_factory.mktemp("own")
+    simulate_bare(root)
     (root / "case.toml").write_text(
         f'model = "beam.bdf"\ntest = "sim/test_000.json"\n\n{PARAMS}')
     return root

@@ -15,7 +15,7 @@ import pytest
 from bayesupdate.cli import main
 from bayesupdate.estimate.bounds import at_bound
 from bayesupdate.fem.parametric import Parameter
-from tests.cli.test_own_model import DECK, PARAMS, SENSORS
+from tests.cli.test_own_model import PARAMS, simulate_bare
 
 MASS = ('[[parameter]]\nname = "Mtip"\ncard = "CONM2"\nid = 30\nfield = "M"\n'
         "prior_cov = 3.0\n")
@@ -24,13 +24,7 @@ MASS = ('[[parameter]]\nname = "Mtip"\ncard = "CONM2"\nid = 30\nfield = "M"\n'
 @pytest.fixture(scope="module")
 def stiff(tmp_path_factory):
     root = tmp_path_factory.mktemp("stiff")
-    (root / "beam.bdf").write_text(DECK)
-    (root / "bare.toml").write_text(
-        f'model = "beam.bdf"\nsensors = {json.dumps(SENSORS)}\nn_modes = 4\n'
-        f"sigma_omega = 0.5\nexpected_mac = 0.999\n\n{PARAMS}")
-    assert main(["simulate", str(root / "bare.toml"), "--replicates", "1", "--truth",
-                 "EI1=2.0", "EI2=2.0", "--seed", "1", "--out", str(root / "sim"),
-                 "--quiet"]) == 0
+    simulate_bare(root, ("EI1=2.0", "EI2=2.0"))
     (root / "mass.toml").write_text(f'model = "beam.bdf"\ntest = "sim/test_000.json"\n\n{MASS}')
     return root
 
