@@ -6,7 +6,7 @@ Minimization of Dynamic Residuals", AIAA Journal 35(5), 1997.
 The names below are the public API, one import away (``import bayesupdate as
 bu; bu.update(...)``).  They are loaded when first used, so that importing the
 package stays cheap and the readers (NASTRAN bulk data, pyuff) load only when
-called.  The folders follow the pipeline: ``fem`` → ``modal`` → ``testdata`` →
+called.  The folders follow the pipeline: ``fem`` → ``modal`` → ``measured`` →
 ``kernel`` → ``estimate`` → ``sampling`` / ``discovery`` / ``experiments`` (the
 core), and ``io``, ``report``, ``cli`` at the edge.
 """
@@ -26,9 +26,9 @@ _API = {
     # modal: eigen-solution and correlation
     "solve_modes": "modal.eigen", "mac": "modal.correlation", "pair_modes": "modal.correlation",
     "correlation_table": "modal.correlation",
-    # testdata: the test-modes container, noise models, synthetic data, sensor units
-    "TestModes": "testdata.modes", "simulate": "testdata.synthetic",
-    "draw_noisy_modes": "testdata.synthetic", "to_sensor_units": "testdata.units",
+    # measured: the test-modes container, noise models, synthetic data, sensor units
+    "TestModes": "measured.modes", "simulate": "measured.synthetic",
+    "draw_noisy_modes": "measured.synthetic", "to_sensor_units": "measured.units",
     # kernel, estimate
     "ResidualProblem": "kernel.residual", "update": "estimate.update",
     "UpdateOptions": "estimate.update",

@@ -29,8 +29,8 @@ from bayesupdate.discovery.discover import (
     parse_hide,
 )
 from bayesupdate.fem.examples import example, measured_dofs
+from bayesupdate.measured import simulate
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.testdata import simulate
 
 
 def ladder() -> tuple[float, float, list[str]]:

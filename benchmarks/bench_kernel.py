@@ -28,8 +28,8 @@ import numpy as np
 from bayesupdate.fem import Model
 from bayesupdate.fem.examples import space_frame, space_frame_node
 from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.measured import TestModes
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.testdata import TestModes
 
 TUBE = {"E": 2.0e5, "A": 1.16e4, "I1": 1.6e8, "I2": 1.0e8, "J": 2.4e8, "rho": 7.85e-9}
 NY, NZ = 3, 5

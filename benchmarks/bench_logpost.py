@@ -47,10 +47,10 @@ import numpy as np  # noqa: E402
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.measured import simulate  # noqa: E402
 from bayesupdate.sampling.compare import compare, format_comparison_table  # noqa: E402
 from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
 from bayesupdate.sampling.sample import sample  # noqa: E402
-from bayesupdate.testdata import simulate  # noqa: E402
 
 SIGMA_OMEGA = float(np.sqrt(0.1140))  # rad/s (Appendix)
 EXPECTED_MAC = 0.999

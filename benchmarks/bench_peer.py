@@ -20,7 +20,7 @@ are separated.  Nine parameters scale E of the columns, x-beams and y-beams in
 the lower, middle and upper thirds (prior COV 30 %).  The truth is drawn
 uniformly within ±20 % of nominal.  The data are the 12 lowest modes at 96
 sensor DOFs (3 translations at the 4 corners of 8 evenly spaced levels) with
-Appendix noise drawn by :func:`bayesupdate.testdata.draw_noisy_modes`:
+Appendix noise drawn by :func:`bayesupdate.measured.draw_noisy_modes`:
 E[MAC] = 0.999 (Eq. A2) and σ_ω = 0.2 % of the first circular frequency (Eq. A1).
 
 Each (size, method) case runs in a fresh process (so that the memory figures
@@ -77,8 +77,8 @@ from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem import Model  # noqa: E402
 from bayesupdate.fem.examples import TOWER_NX, TOWER_NY, frame_tower, measured_dofs  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.measured import TestModes, draw_noisy_modes  # noqa: E402
 from bayesupdate.modal import solve_modes  # noqa: E402
-from bayesupdate.testdata import TestModes, draw_noisy_modes  # noqa: E402
 
 N_MODES = 12
 SENSOR_LEVELS = 8  # 8 levels x 4 corners x 3 translations = 96 sensor DOFs

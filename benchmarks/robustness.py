@@ -5,7 +5,7 @@ building and the ladder frame, the truth is drawn within ±50 % of nominal for
 every parameter, the measured-DOF set is drawn at random, and the test data
 carry Appendix-level noise (σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999).  The
 ladder measures rotations beside translations, so its problems are posed in
-sensor units (rotations × 50 mm, :mod:`bayesupdate.testdata.units`), where the isotropic
+sensor units (rotations × 50 mm, :mod:`bayesupdate.measured.units`), where the isotropic
 A2 noise is the physical one.  Every
 method is run on every problem; the suite counts crashes (exceptions),
 non-finite estimates, converged runs, and the reasons given by the others.
@@ -52,12 +52,12 @@ SETUP = {
 def problem(model_name: str, seed: int):
     """A seeded random problem: (model, test, truth)."""
     from bayesupdate.fem.examples import example, measured_dofs
-    from bayesupdate.testdata import simulate
+    from bayesupdate.measured import simulate
 
     pm = example(model_name).assemble()
     if model_name == "ladder-frame":
         from bayesupdate.cli.demo import ROTATION_LENGTH
-        from bayesupdate.testdata.units import scale_rotations
+        from bayesupdate.measured.units import scale_rotations
 
         pm = scale_rotations(pm, ROTATION_LENGTH)
     rng = np.random.default_rng(seed)

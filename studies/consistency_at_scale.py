@@ -58,8 +58,8 @@ from bayesupdate.fem.elements import Bar
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.fem.model import Model
 from bayesupdate.io.outputs import write_json
+from bayesupdate.measured import simulate
 from bayesupdate.modal import solve_modes
-from bayesupdate.testdata import simulate
 
 EXPECTED_MAC = 0.999
 SIGMA_OMEGA_REL = 0.002

@@ -12,9 +12,9 @@ their Monte Carlo errors (σ/√ESS, σ/√(2 ESS)), beside the Laplace values
 (Eq. 36, the update's) and the truth.
 
 Data.  ``replicates`` synthetic tests at the truth with the Appendix noise
-(σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999, :func:`bayesupdate.testdata.simulate`);
+(σ_ω² = 0.1140 (rad/s)², E[MAC] = 0.999, :func:`bayesupdate.measured.simulate`);
 the first is the test that is updated, and A3 is Eq. A3 on the shapes of all of
-them (:func:`bayesupdate.testdata.covariance.expected_mac`, the paper's form,
+them (:func:`bayesupdate.measured.covariance.expected_mac`, the paper's form,
 averaged over the modes).  Eq. A3 compares with the replicates' mean, so it
 reads 1 − E[MAC] low by the factor (1 − 1/k) (see that module).
 
@@ -61,13 +61,13 @@ import numpy as np  # noqa: E402
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.measured import simulate  # noqa: E402
+from bayesupdate.measured.covariance import expected_mac  # noqa: E402
 from bayesupdate.report.text import Column, text_table  # noqa: E402
 from bayesupdate.sampling.compare import format_with_error  # noqa: E402
 from bayesupdate.sampling.laplace import laplace_approximation  # noqa: E402
 from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
 from bayesupdate.sampling.sample import sample  # noqa: E402
-from bayesupdate.testdata import simulate  # noqa: E402
-from bayesupdate.testdata.covariance import expected_mac  # noqa: E402
 
 SIGMA_OMEGA = float(np.sqrt(0.1140))  # rad/s, Eq. A1
 EXPECTED_MAC = 0.999  # Eq. A2

@@ -112,10 +112,10 @@ import numpy as np  # noqa: E402
 from bayesupdate.discovery.discover import discover  # noqa: E402
 from bayesupdate.discovery.gap import gap_summary  # noqa: E402
 from bayesupdate.io.nastran import read_bdf_model  # noqa: E402
+from bayesupdate.measured import draw_noisy_modes  # noqa: E402
+from bayesupdate.measured.modes import TestModes  # noqa: E402
 from bayesupdate.modal.correlation import mac as mac_matrix  # noqa: E402
 from bayesupdate.modal.eigen import solve_modes  # noqa: E402
-from bayesupdate.testdata import draw_noisy_modes  # noqa: E402
-from bayesupdate.testdata.modes import TestModes  # noqa: E402
 
 KINDS = ("joint_spring", "support_spring", "added_mass", "stiffness_loss", "missing_element")
 STRUCTURES = ("grillage", "frame")

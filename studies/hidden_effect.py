@@ -71,8 +71,8 @@ import numpy as np
 from bayesupdate.discovery.discover import discover, parse_hide
 from bayesupdate.discovery.effects import local_mass
 from bayesupdate.fem.examples import _ladder_sensor_nodes, example, measured_dofs
+from bayesupdate.measured import simulate
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.testdata import simulate
 
 KINDS = ("joint_spring", "added_mass", "support_spring")
 SIGMA_OMEGA = math.sqrt(0.1140)  # rad/s, Appendix

@@ -31,7 +31,7 @@ KL.  R̂, ESS and the 50 τ convergence flag of every chain are kept.
 Noise.  Factor f multiplies the Appendix variances: σ_ω² = f · 0.1140 (rad/s)²
 (Eq. A1) and 1 − E[MAC] = f · 0.001 (Eq. A2's variance is proportional to it),
 f = 0.1, 1, 10, 100.  The same random draws are used at every level (the same
-seed; :func:`bayesupdate.testdata.simulate` scales standard normals), so the
+seed; :func:`bayesupdate.measured.simulate` scales standard normals), so the
 curves against f are not scrambled by a new realization at each level.
 
 Models.  ``planar-truss``: 44 DOFs, the standard 7 measured DOFs, 5 modes, the
@@ -75,17 +75,17 @@ import numpy as np  # noqa: E402
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem.examples import example, measured_dofs  # noqa: E402
 from bayesupdate.kernel.residual import ResidualProblem  # noqa: E402
+from bayesupdate.measured import simulate  # noqa: E402
+from bayesupdate.measured.synthetic import (  # noqa: E402
+    APPENDIX_EXPECTED_MAC,
+    APPENDIX_SIGMA_OMEGA2,
+    appendix_noise,
+)
 from bayesupdate.report.text import Column, text_table  # noqa: E402
 from bayesupdate.sampling.compare import compare, gaussian_kl  # noqa: E402
 from bayesupdate.sampling.laplace import laplace_approximation  # noqa: E402
 from bayesupdate.sampling.likelihood import LogPosterior  # noqa: E402
 from bayesupdate.sampling.sample import sample  # noqa: E402
-from bayesupdate.testdata import simulate  # noqa: E402
-from bayesupdate.testdata.synthetic import (  # noqa: E402
-    APPENDIX_EXPECTED_MAC,
-    APPENDIX_SIGMA_OMEGA2,
-    appendix_noise,
-)
 
 NOISE_FACTORS = (0.1, 1.0, 10.0, 100.0)
 LIKELIHOODS = ("residual", "modal")

@@ -65,8 +65,8 @@ from bayesupdate.estimate.calibrated import residual_covariance_check, sandwich_
 from bayesupdate.estimate.update import RESIDUAL_METHODS, update
 from bayesupdate.experiments.montecarlo import FORMS, replicate_seeds, run_montecarlo
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.testdata import simulate
-from bayesupdate.testdata.synthetic import (
+from bayesupdate.measured import simulate
+from bayesupdate.measured.synthetic import (
     APPENDIX_EXPECTED_MAC,
     APPENDIX_SIGMA_OMEGA2,
     appendix_noise,

@@ -42,8 +42,8 @@ from bayesupdate.estimate.update import prior_precision, update
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.io.outputs import write_json
 from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.measured import simulate
 from bayesupdate.modal import solve_modes
-from bayesupdate.testdata import simulate
 
 N_MODES = 12
 EXPECTED_MAC = 0.999

@@ -32,8 +32,8 @@ from scipy import stats
 from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.io.outputs import write_json
+from bayesupdate.measured import simulate
 from bayesupdate.modal import solve_modes
-from bayesupdate.testdata import simulate
 
 RESULTS = Path(__file__).resolve().parent / "results"
 COV = 0.2

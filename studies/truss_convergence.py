@@ -27,7 +27,7 @@ import numpy as np
 
 from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.testdata import simulate
+from bayesupdate.measured import simulate
 
 TRUTH = (0.6, 1.4)
 

@@ -81,7 +81,7 @@ def write_case(folder: Path, *, free: bool = False, comps: str = "ux,uy,uz",
     """
     from bayesupdate.io.casefile import read_case_file
     from bayesupdate.io.jsonio import write_test_json
-    from bayesupdate.testdata.synthetic import simulate
+    from bayesupdate.measured.synthetic import simulate
 
     folder.mkdir(parents=True, exist_ok=True)
     name = "free.bdf" if free else "cantilever.bdf"

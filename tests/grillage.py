@@ -82,7 +82,7 @@ def write_case(folder: Path, *, conm2: bool = False, seed: int = 1) -> Path:
     """BDF, case.toml and a simulated noisy test.json (at :data:`TRUTH`); returns the case."""
     from bayesupdate.io.casefile import read_case_file
     from bayesupdate.io.jsonio import write_test_json
-    from bayesupdate.testdata.synthetic import simulate
+    from bayesupdate.measured.synthetic import simulate
 
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "grillage.bdf").write_text(bdf_text(conm2))

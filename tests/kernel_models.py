@@ -6,7 +6,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from bayesupdate.fem import Bar, Model
-from bayesupdate.testdata import TestModes
+from bayesupdate.measured import TestModes
 
 
 def small_truss(free: bool = True, bays: int = 4, lumped: bool = False) -> Model:

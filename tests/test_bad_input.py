@@ -25,7 +25,7 @@ from bayesupdate.io.casefile import read_case_file
 from bayesupdate.io.jsonio import read_test_json, write_test_json
 from bayesupdate.io.matrixcase import read_matrix_case, write_matrix_case
 from bayesupdate.io.uff import read_uff_modes, write_uff_modes
-from bayesupdate.testdata.synthetic import simulate
+from bayesupdate.measured.synthetic import simulate
 
 
 @pytest.fixture(scope="module")

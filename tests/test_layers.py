@@ -1,6 +1,6 @@
 """The package's layering, read from the source (every import, lazy ones too).
 
-The core (fem, modal, testdata, kernel, estimate, sampling, discovery,
+The core (fem, modal, measured, kernel, estimate, sampling, discovery,
 experiments) never imports the edges (io, report, cli), and no module imports
 itself through others (no import cycle).  The graph is built with :mod:`ast`
 from the files, so a test module that imported the package could not hide an
@@ -14,7 +14,7 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "bayesupdate"
-CORE = {"fem", "modal", "testdata", "kernel", "estimate", "sampling", "discovery", "experiments"}
+CORE = {"fem", "modal", "measured", "kernel", "estimate", "sampling", "discovery", "experiments"}
 EDGE = {"io", "report", "cli"}
 
 

@@ -83,7 +83,7 @@ def cmd_export_case(args) -> int:
     from ..fem.examples import measured_dofs
     from ..io.loaders import example_names, load_model
     from ..io.matrixcase import write_matrix_case
-    from ..testdata.synthetic import simulate
+    from ..measured.synthetic import simulate
 
     if args.example not in example_names():
         raise InputError(f"{args.example}: not a built-in example ({', '.join(example_names())})")
@@ -130,7 +130,7 @@ def cmd_update(args) -> int:
     from ..io.loaders import check_model_test
 
     check_model_test(before, str(args.case))
-    from ..testdata.noise_rule import state_noise
+    from ..measured.noise_rule import state_noise
 
     state_noise(spec.test, spec.test_source)  # the one noise rule, said once
 

@@ -78,7 +78,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..testdata.units import rotation_scale, to_sensor_units
+from ..measured.units import rotation_scale, to_sensor_units
 from .options import add_output_options
 
 __all__ = [
@@ -230,9 +230,9 @@ def make_ladder_demo_data(out_dir: str | os.PathLike | None = None, *,
     from ..fem.examples import measured_dofs
     from ..io.nastran import ladder_bdf_path
     from ..io.uff import write_uff_modes
+    from ..measured.modes import TestModes
+    from ..measured.synthetic import draw_noisy_modes
     from ..modal.eigen import solve_modes
-    from ..testdata.modes import TestModes
-    from ..testdata.synthetic import draw_noisy_modes
 
     out = Path(out_dir) if out_dir is not None else data_dir()
     out.mkdir(parents=True, exist_ok=True)
@@ -262,7 +262,7 @@ def make_ladder_demo_data(out_dir: str | os.PathLike | None = None, *,
 
 # ------------------------------------------------------------------ update
 def sensor_units(spec, rotation_length: float = ROTATION_LENGTH):
-    """The case in sensor units: :func:`~bayesupdate.testdata.units.to_sensor_units`.
+    """The case in sensor units: :func:`~bayesupdate.measured.units.to_sensor_units`.
 
     Its model and test data with every rotation θ written as ℓ θ (ℓ =
     ``rotation_length``, in the model's length unit); returns the new

@@ -16,8 +16,8 @@ from ..discovery.effects import EFFECTS
 from ..errors import InputError
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
-from ..testdata.modes import TestModes
-from ..testdata.noise_rule import (
+from ..measured.modes import TestModes
+from ..measured.noise_rule import (
     APPENDIX_EXPECTED_MAC,
     APPENDIX_SIGMA_OMEGA,
     default_noise,
@@ -47,7 +47,7 @@ def _mode_list(text: str | None, n: int) -> list[int] | None:
 
 
 def _read_test(path: str, model: ParametricModel) -> TestModes:
-    """A ``--test`` file, under the one noise rule of every command (testdata.noise_rule)."""
+    """A ``--test`` file, under the one noise rule of every command (measured.noise_rule)."""
     from pathlib import Path
 
     if Path(path).suffix.lower() in (".uff", ".unv"):

@@ -16,8 +16,8 @@ from ..errors import InputError
 from ..experiments.montecarlo import format_summary, replicate_seeds, run_montecarlo
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
-from ..testdata.noise_rule import state_noise
-from ..testdata.synthetic import simulate
+from ..measured.noise_rule import state_noise
+from ..measured.synthetic import simulate
 from .options import add_noise_options, add_output_options
 
 __all__ = ["add_subcommands", "cmd_montecarlo", "cmd_simulate"]

@@ -10,7 +10,7 @@
 Without ``--steps`` the run goes on until it is converged (at least 50 τ long,
 every split R̂ ≤ ``--max-rhat``, every bulk ESS ≥ ``--min-ess``), up to
 ``--max-steps`` (default 100,000).  Test data without a noise model get the
-Appendix's (the rule of every command, :mod:`bayesupdate.testdata.noise_rule`); a
+Appendix's (the rule of every command, :mod:`bayesupdate.measured.noise_rule`); a
 case that asks for perfect data (``sigma_omega = 0``, no E[MAC] < 1) is refused:
 with perfect data the density is improper.
 
@@ -408,7 +408,7 @@ def cmd_sample(args) -> int:
         manifest = None
 
     solver = spec.stages[-1].solver
-    from ..testdata.noise_rule import state_noise
+    from ..measured.noise_rule import state_noise
 
     state_noise(spec.test, spec.test_source)  # the one noise rule, said once
     if stage_note:

@@ -87,9 +87,9 @@ from ..estimate.update import prior_precision, update
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
+from ..measured.modes import TestModes
+from ..measured.noise_rule import APPENDIX_EXPECTED_MAC, APPENDIX_SIGMA_OMEGA
 from ..modal.eigen import ModalError
-from ..testdata.modes import TestModes
-from ..testdata.noise_rule import APPENDIX_EXPECTED_MAC, APPENDIX_SIGMA_OMEGA
 from .effects import EFFECTS, Candidate, EffectError, Locations, generate_candidates
 from .evidence import (
     FitTest,

@@ -80,8 +80,8 @@ from ..estimate.optimizer import inverse_or_nan, levenberg_marquardt
 from ..estimate.results import ModalDiagnostics
 from ..estimate.update import UpdateResult, prior_precision
 from ..fem.parametric import ParametricModel
+from ..measured.modes import TestModes
 from ..modal.eigen import ModalError
-from ..testdata.modes import TestModes
 from .modal_fit import (
     DENSE_LIMIT,
     OUTLIER_PROBABILITY,

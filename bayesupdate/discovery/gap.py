@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..fem.parametric import ParametricModel
+from ..measured.modes import TestModes
 from ..modal.eigen import ModalError, solve_modes
-from ..testdata.modes import TestModes
 from .modal_fit import (
     ModalData,
     ModalProblem,

@@ -94,7 +94,7 @@ def parse_hide(text: str, model: ParametricModel) -> tuple[sp.csr_matrix | None,
     Returns
     -------
     extra_stiffness, extra_mass : csr_matrix (n_dof, n_dof) or None
-        For :func:`bayesupdate.testdata.simulate`; add them up for several effects.
+        For :func:`bayesupdate.measured.simulate`; add them up for several effects.
     description : str
         The hidden effect in words.
 

@@ -29,9 +29,9 @@ from ..estimate.eigensens import (
     nelson_derivatives,
 )
 from ..fem.parametric import ParametricModel
+from ..measured.modes import TestModes
 from ..modal.correlation import pair_modes
 from ..modal.eigen import FewerModesError, ModalError, solve_modes
-from ..testdata.modes import TestModes
 
 __all__ = [
     "CLOSE_GAP",

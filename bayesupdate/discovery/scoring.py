@@ -17,8 +17,8 @@ from ..estimate.eigensens import (
     EigensensitivityError,
 )
 from ..estimate.update import prior_precision
+from ..measured.modes import TestModes
 from ..modal.eigen import ModalError, solve_modes
-from ..testdata.modes import TestModes
 from .effects import Candidate
 from .evidence import ModalState, modal_state
 from .modal_fit import (

@@ -77,8 +77,8 @@ import numpy as np
 
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation, ResidualProblem
-from ..testdata.covariance import shape_variance
-from ..testdata.modes import TestModes
+from ..measured.covariance import shape_variance
+from ..measured.modes import TestModes
 from .options import Options
 from .results import prior_precision
 

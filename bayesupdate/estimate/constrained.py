@@ -82,8 +82,8 @@ import scipy.linalg as sla
 
 from ..fem.parametric import ParametricModel
 from ..kernel.weighting import splu_symmetric
+from ..measured.modes import TestModes
 from ..modal.eigen import ModalError, solve_modes
-from ..testdata.modes import TestModes
 from .bordered import (
     CONSTRAINT_TOL,
     ModeSolver,

@@ -72,10 +72,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..fem.parametric import ParametricModel
+from ..measured.covariance import frequency_covariance, shape_variance
+from ..measured.modes import TestModes
 from ..modal.correlation import pair_modes
 from ..modal.eigen import ModalError, solve_modes
-from ..testdata.covariance import frequency_covariance, shape_variance
-from ..testdata.modes import TestModes
 from .bordered import ModeSolver
 from .clusters import (
     CLUSTER_FREQUENCY_WEIGHT,
@@ -219,7 +219,7 @@ def modal_weights(test: TestModes) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     With a noise model (``sigma_omega`` and ``expected_mac`` both given) s_λ,i²
     is the variance of ω² of Eq. A1 and s_φ,i² the shape variance of Eq. A2 on
     the unit test shape; with ``sigma_omega`` alone (frequency-only data,
-    :attr:`~bayesupdate.testdata.modes.TestModes.frequency_only`) s_φ,i = ∞,
+    :attr:`~bayesupdate.measured.modes.TestModes.frequency_only`) s_φ,i = ∞,
     so that the shapes carry no weight; with perfect data (neither given) the
     weights are relative: s_λ,i = λ_E,i and s_φ,i = 1.
 

@@ -17,7 +17,7 @@ from scipy import stats
 from ..fem.parametric import ParametricModel
 from ..fem.prior import Prior
 from ..kernel.residual import KernelEvaluation
-from ..testdata.modes import TestModes
+from ..measured.modes import TestModes
 
 if TYPE_CHECKING:
     from .optimizer import OptimizerResult

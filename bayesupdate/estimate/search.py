@@ -46,7 +46,7 @@ def needs_search(result: UpdateResult, test=None) -> bool:
     decreases J although the gradient is not small, where the objective is not smooth,
     or a singular curvature), when the estimate's χ² test is rejected, and when the
     data are frequencies only
-    (:attr:`~bayesupdate.testdata.modes.TestModes.frequency_only`) and more than one
+    (:attr:`~bayesupdate.measured.modes.TestModes.frequency_only`) and more than one
     parameter is estimated: n frequencies fix n parameters up to several exact
     solutions as a rule (a 2-storey shear building has two), so that one optimum says
     nothing of the others.

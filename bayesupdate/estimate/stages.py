@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..fem.parametric import ParametricModel
-from ..testdata.modes import TestModes
+from ..measured.modes import TestModes
 
 __all__ = ["CaseFileError", "CaseSpec", "SolverOptions", "Stage"]
 
@@ -123,7 +123,7 @@ class CaseSpec:
     description : str
     rotation_length : float or None
         ℓ of the sensor units (``rotation_length`` in the case file): model and
-        test rotations are multiplied by it (:mod:`bayesupdate.testdata.units`).
+        test rotations are multiplied by it (:mod:`bayesupdate.measured.units`).
     units : dict or None
         The model's units from the case file's ``[units]`` (``force``, ``length``,
         ``mass``: labels such as ``"N"``, ``"mm"``, ``"t"``), for reports and axis

@@ -42,7 +42,7 @@ import numpy as np
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation, ResidualProblem
-from ..testdata.modes import TestModes
+from ..measured.modes import TestModes
 from .optimizer import Curvature, levenberg_marquardt
 from .optimizer import inverse_or_nan as _inverse_or_nan
 from .optimizer import is_pd as _is_pd

@@ -2,7 +2,7 @@
 
 :func:`run_montecarlo` draws N independent synthetic tests around a known truth
 with the Appendix noise (ω ~ N(ω_true, σ_ω²) behind Eq. A1, isotropic shape
-noise of Eq. A2; :func:`bayesupdate.testdata.simulate`, one replicate each),
+noise of Eq. A2; :func:`bayesupdate.measured.simulate`, one replicate each),
 updates the model on each (:func:`bayesupdate.estimate.update.update`) and compares the
 spread of the estimates with three covariance forms reported at every estimate:
 
@@ -53,7 +53,7 @@ from ..estimate.calibrated import sandwich_covariance
 from ..estimate.update import RESIDUAL_METHODS, UpdateOptions, update
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
-from ..testdata.synthetic import simulate
+from ..measured.synthetic import simulate
 from .coverage import (
     FORMS,
     IntervalSummary,

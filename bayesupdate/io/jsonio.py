@@ -27,7 +27,7 @@ A JSON object with the keys
     ``meta["frequencies_hz_estimator2"]``.
 
 Any other key is refused.  Every problem is raised as one
-:class:`~bayesupdate.testdata.modes.TestDataError` that names the file and the
+:class:`~bayesupdate.measured.modes.TestDataError` that names the file and the
 problem.  Writing is atomic: the JSON goes to a temporary file in the target
 directory, which then replaces the target with :func:`os.replace`.
 """
@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..testdata.modes import TestDataError, TestModes, warn_frequency_order
+from ..measured.modes import TestDataError, TestModes, warn_frequency_order
 
 __all__ = ["read_test_json", "sensor_dofs", "write_test_json"]
 

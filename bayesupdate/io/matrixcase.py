@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..fem.parametric import Parameter, ParametricModel
-from ..testdata.modes import TestModes
+from ..measured.modes import TestModes
 from .jsonio import read_test_json, write_test_json
 
 __all__ = ["MatrixCase", "read_matrix_case", "write_matrix_case", "check_matrix",

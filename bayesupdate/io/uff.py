@@ -69,7 +69,7 @@ coordinates go to dataset 2411, written with 17 significant digits (exact
 round trip of doubles).  For test data this loss is far below the noise the
 Appendix assumes (σ_ω/ω ≈ 7·10⁻⁴ at the LADDER's first mode).
 
-Every problem is one :class:`~bayesupdate.testdata.modes.TestDataError` line
+Every problem is one :class:`~bayesupdate.measured.modes.TestDataError` line
 that names the file and the problem; pyuff's own exceptions never escape.
 """
 
@@ -83,7 +83,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fem.dofs import DOF_LABELS, DofMap, ModelError, label_index
-from ..testdata.modes import TestDataError, TestModes, warn_frequency_order
+from ..measured.modes import TestDataError, TestModes, warn_frequency_order
 from .uff_sets import R_KEYS, as_dataset55, cartesian_systems, displacement_systems, to_global
 from .uff_sets import PyuffRecorder as _Recorder
 from .uff_sets import UffProblem as _Problem

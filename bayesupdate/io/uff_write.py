@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fem.dofs import DofMap, label_index
-from ..testdata.modes import TestDataError, TestModes
+from ..measured.modes import TestDataError, TestModes
 from .uff_sets import R_KEYS as _R_KEYS
 from .uff_sets import PyuffRecorder as _Recorder
 from .uff_sets import UffProblem as _Problem

@@ -23,8 +23,8 @@ import scipy.sparse as sp
 from ..errors import InputError
 from ..fem.dofs import DofMap
 from ..fem.parametric import ParametricModel
+from ..measured.modes import TestModes
 from ..modal.reduction import craig_bampton, guyan
-from ..testdata.modes import TestModes
 
 __all__ = ["reduce_for_update"]
 

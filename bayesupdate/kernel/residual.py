@@ -42,8 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..fem.parametric import ParametricModel
-from ..testdata.covariance import frequency_covariance, shape_variance
-from ..testdata.modes import TestModes
+from ..measured.covariance import frequency_covariance, shape_variance
+from ..measured.modes import TestModes
 from .condensed import CondensedFactor, CondensedPlan
 from .dense import DenseStack as _DenseStack
 from .sparse import ModeFactor as _ModeFactor

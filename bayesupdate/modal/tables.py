@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..fem.parametric import ParametricModel
-from ..testdata.modes import TestModes
+from ..measured.modes import TestModes
 from .correlation import CorrelationRow, correlation_table, format_correlation_table
 from .eigen import solve_modes
 

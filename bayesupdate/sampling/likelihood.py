@@ -114,8 +114,8 @@ from ..estimate.update import prior_precision
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
+from ..measured.modes import TestModes
 from ..modal.eigen import ModalError
-from ..testdata.modes import TestModes
 from .densities import density_class, density_names, register_density
 from .modal_density import ModalDensity
 from .residual_density import MarginalResidualDensity, ResidualDensity

@@ -11,10 +11,10 @@ import scipy.linalg as sla
 from ..estimate.clusters import CLUSTER_FREQUENCY_WEIGHT, model_clusters, model_slots
 from ..estimate.eigensens import clustered_residuals
 from ..kernel.residual import ResidualProblem
+from ..measured.covariance import frequency_covariance
 from ..modal.correlation import mac, pair_modes
 from ..modal.eigen import RIGID_TOL, solve_modes
 from ..modal.massless import dense_mass_coordinates
-from ..testdata.covariance import frequency_covariance
 from .densities import Density
 
 __all__ = ["ModalDensity"]

@@ -17,8 +17,8 @@ import bayesupdate as bu
 from bayesupdate.cli import main
 from bayesupdate.io.casefile import load_case_any
 from bayesupdate.io.jsonio import read_test_json
-from bayesupdate.testdata.modes import TestModes
-from bayesupdate.testdata.noise_rule import (
+from bayesupdate.measured.modes import TestModes
+from bayesupdate.measured.noise_rule import (
     APPENDIX_EXPECTED_MAC,
     APPENDIX_SIGMA_OMEGA,
     default_noise,

@@ -15,8 +15,8 @@ import scipy.sparse as sp
 from bayesupdate.cli import main
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.io.matrixcase import write_matrix_case
-from bayesupdate.testdata import TestModes
-from bayesupdate.testdata.covariance import frequency_covariance
+from bayesupdate.measured import TestModes
+from bayesupdate.measured.covariance import frequency_covariance
 
 K = np.array([4.0e4, 9.0e4, 1.6e5])
 RATIOS = np.array([1.05, 0.97, 1.02])

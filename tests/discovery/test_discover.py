@@ -35,8 +35,8 @@ from bayesupdate.errors import InputError
 from bayesupdate.estimate.eigensens import update_eigensensitivity
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.io.jsonio import write_test_json
+from bayesupdate.measured import simulate
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.testdata import simulate
 
 N_MODES = 14
 FAST = {"n_refine": 2, "max_iter": 10}
@@ -240,7 +240,7 @@ def test_flags_a_test_mode_the_model_cannot_produce(rng):
 def test_repeated_eigenvalues_end_in_one_input_error():
     """Issue 13: a model with a repeated eigenvalue is refused with one line, not a traceback."""
     from bayesupdate.fem.parametric import Parameter, ParametricModel
-    from bayesupdate.testdata.modes import TestModes
+    from bayesupdate.measured.modes import TestModes
 
     K = np.diag([1.0e4, 1.0e4, 4.0e4, 9.0e4])  # λ = 1e4 twice: ω = 100 rad/s repeated
     pm = ParametricModel.from_matrices(K, np.eye(4), [Parameter("k", 1.0, 0.05)],

@@ -40,9 +40,9 @@ from bayesupdate.discovery.effects import Locations, generate_candidates
 from bayesupdate.discovery.evidence import ModalData, modal_state
 from bayesupdate.discovery.scoring import score_candidates
 from bayesupdate.io.nastran import read_bdf_model
+from bayesupdate.measured import draw_noisy_modes
+from bayesupdate.measured.modes import TestModes
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.testdata import draw_noisy_modes
-from bayesupdate.testdata.modes import TestModes
 
 NX, NY, SPACING = 5, 4, 300.0  # grids along x and y, mm
 N_MODES = 8

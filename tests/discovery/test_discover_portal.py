@@ -27,10 +27,10 @@ from bayesupdate.discovery.evidence import ModalData, modal_state
 from bayesupdate.discovery.findings import Pruned
 from bayesupdate.discovery.reanalysis import Reanalysis
 from bayesupdate.io.nastran import read_bdf_model
+from bayesupdate.measured import draw_noisy_modes
+from bayesupdate.measured.modes import TestModes
 from bayesupdate.modal.eigen import solve_modes
 from bayesupdate.report.plots_discover import plot_discovery
-from bayesupdate.testdata import draw_noisy_modes
-from bayesupdate.testdata.modes import TestModes
 
 K_BASE = 1.0e10  # N mm / rad; a column's 4EI/L is 6.7e9
 GRIDS = {1: (0, 0), 2: (0, 1000), 3: (0, 2000), 4: (0, 3000), 5: (1000, 3000),

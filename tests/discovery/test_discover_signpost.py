@@ -26,7 +26,7 @@ import numpy as np
 
 from bayesupdate.discovery.discover import discover
 from bayesupdate.io.nastran import read_bdf_model
-from bayesupdate.testdata import simulate
+from bayesupdate.measured import simulate
 
 PARAMETERS = [
     {"name": "mast_E", "card": "MAT1", "id": 1, "field": "E", "prior_cov": 0.3},

@@ -14,7 +14,7 @@ from bayesupdate.discovery.localize import localize, rank_parameters
 from bayesupdate.estimate.update import prior_precision
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.kernel.residual import ResidualProblem
-from bayesupdate.testdata import simulate
+from bayesupdate.measured import simulate
 
 
 @pytest.fixture(scope="module")

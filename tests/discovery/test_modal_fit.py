@@ -19,8 +19,8 @@ import pytest
 import bayesupdate.discovery.modal_fit as modal_fit
 from bayesupdate.discovery.evidence import ModalData, ModalProblem
 from bayesupdate.fem.examples import example, measured_dofs
+from bayesupdate.measured import simulate
 from bayesupdate.modal.eigen import FewerModesError, ModalError, solve_modes
-from bayesupdate.testdata import simulate
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ from bayesupdate.estimate.update import update
 from bayesupdate.experiments.montecarlo import replicate_seeds
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.kernel.residual import ResidualProblem
-from bayesupdate.testdata import simulate
+from bayesupdate.measured import simulate
 
 TRUTH = np.array([0.6, 1.4])
 SIGMA_OMEGA = 0.3376  # rad/s, sqrt(0.1140) (Appendix)

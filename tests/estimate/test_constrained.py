@@ -14,9 +14,9 @@ from bayesupdate.estimate.eigensens import update_eigensensitivity
 from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.fem.parametric import Parameter, ParametricModel
+from bayesupdate.measured import TestModes, simulate
+from bayesupdate.measured.covariance import frequency_covariance
 from bayesupdate.modal import solve_modes
-from bayesupdate.testdata import TestModes, simulate
-from bayesupdate.testdata.covariance import frequency_covariance
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "studies"))
 from consistency_at_scale import Structure, run_structure  # noqa: E402

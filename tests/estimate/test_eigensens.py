@@ -27,8 +27,8 @@ from bayesupdate.estimate.eigensens import (
 from bayesupdate.estimate.update import update
 from bayesupdate.fem import Beam3D, Model
 from bayesupdate.fem.parametric import Parameter, ParametricModel
+from bayesupdate.measured import TestModes, frequency_covariance, simulate
 from bayesupdate.modal import solve_modes
-from bayesupdate.testdata import TestModes, frequency_covariance, simulate
 from tests.kernel_models import exact_modes, small_truss
 
 

@@ -58,7 +58,7 @@ def test_the_residual_estimator_finds_the_minimum_of_j_in_ln_p():
     from bayesupdate.fem.examples import example, measured_dofs
     from bayesupdate.fem.parametric import Parameter
     from bayesupdate.kernel.residual import ResidualProblem
-    from bayesupdate.testdata import simulate
+    from bayesupdate.measured import simulate
 
     base = example("planar-truss").assemble()
     model = base.with_parameters([Parameter(q.name, q.initial, 0.3, prior="lognormal")

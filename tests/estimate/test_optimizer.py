@@ -15,7 +15,7 @@ import pytest
 from bayesupdate.estimate.optimizer import Curvature, levenberg_marquardt
 from bayesupdate.estimate.update import UpdateOptions, update
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.testdata import simulate
+from bayesupdate.measured import simulate
 
 
 @dataclass

@@ -9,8 +9,8 @@ import scipy.sparse as sp
 from bayesupdate.estimate.conflict import prior_conflict
 from bayesupdate.estimate.constrained import update_constrained
 from bayesupdate.fem.parametric import Parameter, ParametricModel
-from bayesupdate.testdata import TestModes
-from bayesupdate.testdata.covariance import frequency_covariance
+from bayesupdate.measured import TestModes
+from bayesupdate.measured.covariance import frequency_covariance
 
 K = np.array([4.0e4, 9.0e4])
 

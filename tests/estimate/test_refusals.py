@@ -9,8 +9,8 @@ import scipy.sparse as sp
 from bayesupdate.estimate.update import update
 from bayesupdate.fem.dofs import ModelError
 from bayesupdate.fem.parametric import Parameter, ParametricModel
-from bayesupdate.testdata import TestModes
-from bayesupdate.testdata.modes import TestDataError
+from bayesupdate.measured import TestModes
+from bayesupdate.measured.modes import TestDataError
 
 
 def test_sigma_omega_zero_is_refused_by_the_test_data_themselves():

@@ -11,7 +11,7 @@ import pytest
 from bayesupdate.estimate.update import fix_parameters, update
 from bayesupdate.fem.parametric import Parameter
 from bayesupdate.kernel.residual import ResidualProblem
-from bayesupdate.testdata import TestModes
+from bayesupdate.measured import TestModes
 from tests.kernel_models import exact_modes, small_truss
 
 MEAS = np.array([2, 5, 9, 12, 15, 17])

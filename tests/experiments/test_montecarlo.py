@@ -26,7 +26,7 @@ from bayesupdate.experiments.montecarlo import (
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.io.jsonio import read_test_json
 from bayesupdate.io.matrixcase import read_matrix_case, write_matrix_case
-from bayesupdate.testdata import simulate
+from bayesupdate.measured import simulate
 
 TRUTH = np.array([0.6, 1.4])
 SIGMA_OMEGA = 0.3376  # rad/s: sqrt(0.1140), Appendix

@@ -24,7 +24,7 @@ from bayesupdate.io.casefile import load_case_any, read_case_file
 from bayesupdate.io.jsonio import read_test_json, write_test_json
 from bayesupdate.io.matrixcase import write_matrix_case
 from bayesupdate.io.uff import read_uff_modes, write_uff_modes
-from bayesupdate.testdata.synthetic import simulate
+from bayesupdate.measured.synthetic import simulate
 
 TRUTH = {"E1": 0.6, "E2": 1.4}
 

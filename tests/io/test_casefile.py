@@ -22,8 +22,8 @@ from bayesupdate.io.casefile import (
 from bayesupdate.io.jsonio import write_test_json
 from bayesupdate.io.matrixcase import write_matrix_case
 from bayesupdate.io.uff import write_uff_modes
-from bayesupdate.testdata import TestModes
-from bayesupdate.testdata.synthetic import simulate
+from bayesupdate.measured import TestModes
+from bayesupdate.measured.synthetic import simulate
 
 TRUTH = {"E1": 0.6, "E2": 1.4}
 

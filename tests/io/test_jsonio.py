@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from bayesupdate.io.jsonio import read_test_json, write_test_json
-from bayesupdate.testdata import TestDataError, TestModes
+from bayesupdate.measured import TestDataError, TestModes
 
 GOOD = {
     "dofs": [0, 3, 7],

@@ -295,7 +295,7 @@ def test_massless_stick_model_updates_by_gauss_newton(tmp_path):
     # is 0.8019 ± 0.0006, 1.1481 ± 0.0007 for this model and for the same stick with a
     # coupled, definite mass alike: the residual estimator's own bias, DESIGN.md 4c.)
     from bayesupdate.io.jsonio import write_test_json
-    from bayesupdate.testdata.synthetic import simulate
+    from bayesupdate.measured.synthetic import simulate
 
     path = deck(tmp_path, stick_bulk(12), "stick.bdf")
     specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]
@@ -451,7 +451,7 @@ def test_massless_stick_model_default_update_with_noise(tmp_path):
     pm = read_bdf_model(path, parameters=specs).assemble()
     meas = pm.dofs.indices([(g, lab) for g in range(2, 14, 2) for lab in ("uy", "uz")])
     truth = np.array([0.8, 1.15])
-    from bayesupdate.testdata.synthetic import simulate
+    from bayesupdate.measured.synthetic import simulate
 
     z = []
     for seed in range(8):
@@ -469,7 +469,7 @@ def test_massless_stick_model_default_update_with_noise(tmp_path):
 # ------------------------------------- flexible-mode counts with massless DOFs (issue 12)
 def _short_stick(tmp_path, n_test):
     """2 massless CBARs with offset CONM2s: 12 DOFs, 6 massless, so 6 modes in all."""
-    from bayesupdate.testdata.synthetic import simulate
+    from bayesupdate.measured.synthetic import simulate
 
     pm = read_bdf_model(deck(tmp_path, stick_bulk(2), "short.bdf"), parameters=[
         ("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]).assemble()
@@ -515,7 +515,7 @@ def _stick_case(tmp_path):
     truth within 3 sigma (Eq. 36).
     """
     from bayesupdate.io.jsonio import write_test_json
-    from bayesupdate.testdata.synthetic import simulate
+    from bayesupdate.measured.synthetic import simulate
 
     path = deck(tmp_path, stick_bulk(12), "stick.bdf")
     specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]

@@ -20,9 +20,9 @@ from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.fem.model import Model
 from bayesupdate.io.uff import read_uff_modes, write_uff_modes
 from bayesupdate.io.uff_sets import uff_method_name
+from bayesupdate.measured import TestDataError, TestModes
+from bayesupdate.measured.synthetic import simulate
 from bayesupdate.modal.eigen import solve_modes
-from bayesupdate.testdata import TestDataError, TestModes
-from bayesupdate.testdata.synthetic import simulate
 
 #: Relative precision of a dataset 55 value: six significant digits (E13.5).
 UFF_RTOL = 5e-6

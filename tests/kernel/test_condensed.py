@@ -26,8 +26,8 @@ import scipy.linalg as sla
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.kernel.condensed import CondensedStack
 from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.measured import TestModes, simulate
 from bayesupdate.sampling.likelihood import LogPosterior
-from bayesupdate.testdata import TestModes, simulate
 
 SIGMA_OMEGA = float(np.sqrt(0.1140))  # rad/s (Appendix)
 N_MODES = {"planar-truss": 5, "ladder-frame": 14, "shear-building": 2}

@@ -13,7 +13,7 @@ import numpy as np
 from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.kernel.reduced import reduce_for_update
-from bayesupdate.testdata import simulate
+from bayesupdate.measured import simulate
 
 
 def _case():

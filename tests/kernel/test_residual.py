@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from bayesupdate.kernel.residual import ResidualProblem
-from bayesupdate.testdata import TestModes
+from bayesupdate.measured import TestModes
 from tests.kernel_models import exact_modes, small_truss
 
 MEAS = [2, 5, 9, 12, 15, 17]  # global DOF indices of the 20-DOF truss
@@ -175,8 +175,8 @@ def test_sparse_backend_is_accurate_near_resonance(weighting):
     normal-equation kernel is the reference; the misfit must be smooth too.
     """
     from bayesupdate.fem.examples import example, measured_dofs
+    from bayesupdate.measured import draw_noisy_modes
     from bayesupdate.modal import solve_modes
-    from bayesupdate.testdata import draw_noisy_modes
 
     pm = example("frame-tower", levels=8).assemble()
     dofs = pm.dofs.indices(measured_dofs("frame-tower", levels=8))

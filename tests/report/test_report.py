@@ -10,9 +10,9 @@ import pytest
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.io.casefile import read_case_file, run_stages, staged_estimate
 from bayesupdate.io.jsonio import write_test_json
+from bayesupdate.measured import simulate
 from bayesupdate.modal.tables import correlate
 from bayesupdate.report.document import markdown_to_html, withheld_modes, write_update_report
-from bayesupdate.testdata import simulate
 
 CASE = """
 example = "planar-truss"

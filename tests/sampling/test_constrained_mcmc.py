@@ -25,9 +25,9 @@ import pytest
 from bayesupdate.estimate.constrained import update_constrained
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.measured import simulate
 from bayesupdate.sampling.likelihood import LogPosterior
 from bayesupdate.sampling.sample import sample
-from bayesupdate.testdata import simulate
 
 
 def _truss_case(seed: int):

@@ -10,9 +10,9 @@ from scipy import integrate
 from bayesupdate.estimate.update import prior_precision, update
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.measured.covariance import frequency_covariance
+from bayesupdate.measured.modes import TestModes
 from bayesupdate.sampling.likelihood import LogPosterior, Prior
-from bayesupdate.testdata.covariance import frequency_covariance
-from bayesupdate.testdata.modes import TestModes
 
 # ----------------------------------------------------------------- models
 SPRINGS = np.array([1000.0, 800.0, 600.0, 400.0])  # N/m, ground-1, 1-2, 2-3, 3-4
@@ -289,7 +289,7 @@ def test_modal_dense_path_equals_solve_modes(name, rng):
     # the one-call LAPACK path (rigid modes counted once: 3 on the free planar truss, 6 on
     # the free-free ladder frame) against the general eigen-solver, around the truth
     from bayesupdate.fem.examples import example, measured_dofs
-    from bayesupdate.testdata import simulate
+    from bayesupdate.measured import simulate
 
     pm = example(name).assemble()
     dofs = pm.dofs.indices(measured_dofs(name))
@@ -318,7 +318,7 @@ def _grillage_case(tmp_path):
 
 def _stick_case(tmp_path):
     from bayesupdate.io.nastran import read_bdf_model
-    from bayesupdate.testdata import simulate
+    from bayesupdate.measured import simulate
     from tests.io.test_nastran_reference import deck, stick_bulk
 
     specs = [("EI1", "PBAR", 10, "I1", 0.3), ("EI2", "PBAR", 10, "I2", 0.3)]

@@ -20,10 +20,10 @@ from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example
 from bayesupdate.fem.parametric import Parameter
 from bayesupdate.io.matrixcase import write_matrix_case
+from bayesupdate.measured import TestModes
 from bayesupdate.modal import solve_modes
 from bayesupdate.sampling.likelihood import LogPosterior
 from bayesupdate.sampling.moves import basin_of
-from bayesupdate.testdata import TestModes
 
 SOLUTIONS = np.array([[1.0, 1.0], [2.0, 0.5]])
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from bayesupdate.estimate.update import update
-from bayesupdate.testdata import simulate
-from bayesupdate.testdata.covariance import expected_mac
+from bayesupdate.measured import simulate
+from bayesupdate.measured.covariance import expected_mac
 from tests._scripts import load_script
 
 

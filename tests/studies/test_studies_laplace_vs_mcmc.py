@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from bayesupdate.estimate.update import update
-from bayesupdate.testdata import appendix_noise, simulate
+from bayesupdate.measured import appendix_noise, simulate
 from tests._scripts import load_script
 
 

@@ -36,7 +36,7 @@ from ...estimate.stages import (
 from ...fem.dofs import DOF_LABELS, ModelError, label_index
 from ...fem.parametric import Parameter, ParametricModel
 from ...fem.prior import PRIOR_KINDS, check_prior
-from ...testdata.modes import TestModes
+from ...measured.modes import TestModes
 
 __all__ = ["load_case_any", "read_case_file"]
 
@@ -601,23 +601,23 @@ def _units(doc: dict) -> dict[str, str] | None:
 def _noise_rule(test: TestModes) -> TestModes:
     """Test data without a noise model get the Appendix's, and the note that says so.
 
-    :func:`bayesupdate.testdata.noise_rule.default_noise`; every command reads its test
+    :func:`bayesupdate.measured.noise_rule.default_noise`; every command reads its test
     data through here (or, for ``discover --test``, through the same function) and
-    states the note once (:func:`~bayesupdate.testdata.noise_rule.state_noise`).
+    states the note once (:func:`~bayesupdate.measured.noise_rule.state_noise`).
     """
-    from ...testdata.noise_rule import default_noise
+    from ...measured.noise_rule import default_noise
 
     return default_noise(test)[0]
 
 
 def _sensor_units(model: ParametricModel, test: TestModes, length: float):
-    """Model and test with every rotation θ written as ℓ θ (:mod:`bayesupdate.testdata.units`).
+    """Model and test with every rotation θ written as ℓ θ (:mod:`bayesupdate.measured.units`).
 
     The same eigenvalues and parameters; shapes in the units in which the
     isotropic noise of Eq. A2 is the physical one when rotations come from
     translational sensors a lever arm ℓ apart.
     """
-    from ...testdata.units import rotation_scale, scale_rotations
+    from ...measured.units import rotation_scale, scale_rotations
 
     s = rotation_scale(model.dofs, length)
     test = replace(test, shapes=test.shapes * s[test.dofs][:, None],

@@ -7,7 +7,7 @@
 * :func:`simulate` eigen-solves a :class:`~bayesupdate.fem.parametric.ParametricModel`
   at a "truth" (optionally with a hidden stiffness or mass effect added), keeps
   the lowest flexible modes at the measured DOFs and returns one
-  :class:`~bayesupdate.testdata.modes.TestModes` per replicate.
+  :class:`~bayesupdate.measured.modes.TestModes` per replicate.
 
 What the shape noise means.  With σ_φ² from A2, E[MAC(φ̃, φ_true)] equals the
 requested E[MAC] to first order; the exact value is
@@ -15,8 +15,8 @@ requested E[MAC] to first order; the exact value is
 target by a relative ε(N_m − 2)/(N_m − 1) in ε = 1 − E[MAC] (8·10⁻⁴ for
 E[MAC] = 0.999, N_m = 7).  Eq. A3 applied to k replicates compares each with
 their mean and returns about 1 − (1 − 1/k) ε; see
-:mod:`bayesupdate.testdata.covariance` for the derivation and
-:func:`~bayesupdate.testdata.covariance.mac_expectation` for exact values.
+:mod:`bayesupdate.measured.covariance` for the derivation and
+:func:`~bayesupdate.measured.covariance.mac_expectation` for exact values.
 
 Mode identity.  Replicate columns always follow the order of the true modes;
 they are never re-sorted by their noisy frequencies, even when noise makes two

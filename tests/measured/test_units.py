@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from bayesupdate.fem.examples import example
+from bayesupdate.measured.units import rotation_scale, scale_rotations
 from bayesupdate.modal import solve_modes
-from bayesupdate.testdata.units import rotation_scale, scale_rotations
 
 
 def test_scaled_model_has_the_same_eigenvalues_and_scaled_shapes():
@@ -41,8 +41,8 @@ def test_rotation_length_must_be_positive():
 def test_to_sensor_units_scales_the_model_and_the_measured_shapes_alike():
     """The test shapes at rotations × ℓ, translations unchanged; eigenvalues kept (A2 units)."""
     from bayesupdate.fem.examples import measured_dofs
-    from bayesupdate.testdata import simulate
-    from bayesupdate.testdata.units import to_sensor_units
+    from bayesupdate.measured import simulate
+    from bayesupdate.measured.units import to_sensor_units
 
     pm = example("ladder-frame").assemble()
     dofs = pm.dofs.indices(measured_dofs("ladder-frame"))

@@ -7,7 +7,7 @@ import scipy.sparse as sp
 from scipy import stats
 
 from bayesupdate.fem.parametric import Parameter, ParametricModel
-from bayesupdate.testdata import (
+from bayesupdate.measured import (
     TestModes,
     appendix_noise,
     draw_noisy_modes,

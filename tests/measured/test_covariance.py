@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bayesupdate.testdata import (
+from bayesupdate.measured import (
     align_replicates,
     draw_noisy_modes,
     expected_mac,
