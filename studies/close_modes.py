@@ -7,7 +7,7 @@ one it was not developed on — a 4 × 4-node square plan of Beam3D columns
 faces, 31 storeys of 3 m, clamped base: 2,976 DOFs — and measures, by Monte
 Carlo over noisy replicate tests, bias and 95 % coverage of the default
 estimator with and without the subspace fit of close modes
-(``close_modes``, :mod:`bayesupdate.estimate.clusters`).
+(``close_modes``, :mod:`bayesupdate.modalfit.clusters`).
 
 Parameters: E of the columns and of the bracing in the lower, middle and
 upper thirds (6, prior COV 30 %; the truth of each replicate drawn from the

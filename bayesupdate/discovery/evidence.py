@@ -53,7 +53,7 @@ derivatives (Fox and Kapoor 1968; with every mode kept, it equals Nelson's
 result), for the parameters and for thousands of candidates at once — the
 candidates' ∂K φ are sparse, so their columns cost a sparse product each.
 Larger models use :func:`bayesupdate.modal.solve_modes` and Nelson's method
-(:func:`bayesupdate.estimate.eigensens.nelson_derivatives`).
+(:func:`bayesupdate.modalfit.derivatives.nelson_derivatives`).
 
 **Scores** (:func:`score_candidates`): a score test (the Schur-complement
 Gauss–Newton gain of each candidate over the paired modes), a rigid-body

@@ -20,18 +20,14 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy import special
 
-from ..estimate.eigensens import (
-    ModalFit,
-    check_distinct,
-    modal_jacobian,
-    modal_residuals,
-    modal_weights,
-    nelson_derivatives,
-)
 from ..fem.parametric import ParametricModel
 from ..measured.modes import TestModes
-from ..modal.correlation import pair_modes
 from ..modal.eigen import FewerModesError, ModalError, solve_modes
+from ..modalfit import data as modal_data
+from ..modalfit.derivatives import check_distinct, expansion_derivatives, nelson_derivatives
+from ..modalfit.eigenfit import ModalFit
+from ..modalfit.misfit import modal_jacobian, modal_residuals
+from ..modalfit.pairing import pair_robust
 
 __all__ = [
     "CLOSE_GAP",
@@ -85,8 +81,11 @@ RIGID_TOL = 1e-6
 
 
 # ------------------------------------------------------------------ the data
-class ModalData:
+class ModalData(modal_data.ModalData):
     """Test modes with their whitening weights and the cost of an unmatched mode.
+
+    The fields of :class:`bayesupdate.modalfit.data.ModalData`, and ``c_u`` (the
+    mixture's cost of each unmatched mode) and ``window_lambda`` (the pairing window).
 
     Parameters
     ----------
@@ -98,19 +97,11 @@ class ModalData:
     """
 
     def __init__(self, test: TestModes, outlier_probability: float = OUTLIER_PROBABILITY):
-        self.test = test
-        self.t, self.s_lambda, self.s_phi, self.weights = modal_weights(test)
-        self.m = np.asarray(test.dofs, dtype=int)
-        self.lam_t = test.eigenvalues
+        super().__init__(test)
         self.c_u = outlier_cost(test, self.s_lambda, self.s_phi, outlier_probability)
         #: Model modes up to this eigenvalue are pairing candidates (besides the
         #: n_test + n_extra lowest): (PAIRING_WINDOW × highest test ω)².
         self.window_lambda = (PAIRING_WINDOW * float(np.max(test.omega))) ** 2
-
-    @property
-    def n_modes(self) -> int:
-        """Number of test modes."""
-        return self.test.n_modes
 
 
 def outlier_cost(test: TestModes, s_lambda: np.ndarray, s_phi: np.ndarray,
@@ -134,7 +125,7 @@ def as_data(test: TestModes | ModalData) -> ModalData:
 class RobustFit(ModalFit):
     """Model modes paired with every test mode at one parameter vector.
 
-    The fields of :class:`~bayesupdate.estimate.eigensens.ModalFit` (``pairing``
+    The fields of :class:`~bayesupdate.modalfit.eigenfit.ModalFit` (``pairing``
     −1 for a test mode without partner), and:
 
     Attributes
@@ -217,19 +208,9 @@ class RobustFit(ModalFit):
 def paired_fit(data: ModalData, p, lam: np.ndarray, shapes, phi_m: np.ndarray,
                 n_candidates: int) -> RobustFit:
     """Pair every test mode with a model mode by MAC; per-mode χ², inliers (min with c_u)."""
-    n_t = data.n_modes
     nc = min(n_candidates, lam.size)
     f_m = np.sqrt(np.maximum(lam, 0.0)) / (2.0 * np.pi)
-    pairing = np.full(n_t, -1)
-    if nc >= n_t:
-        pairing = pair_modes(data.t, phi_m[:, :nc], data.test.frequencies_hz, f_m[:nc])
-    elif nc > 0:  # fewer model modes than test modes: pair what can be paired
-        from scipy.optimize import linear_sum_assignment
-
-        a = phi_m[:, :nc]
-        mm = (data.t.T @ a) ** 2 / np.sum(a**2, axis=0)[None, :]
-        r, c = linear_sum_assignment(-mm)
-        pairing[r] = c
+    pairing = pair_robust(data.t, phi_m[:, :nc], data.test.frequencies_hz, f_m[:nc])
     ok = pairing >= 0
     if nc > 0:
         a = np.where(ok[None, :], phi_m[:, np.maximum(pairing, 0)], data.t)
@@ -380,21 +361,9 @@ class ModalProblem:
             if self.dense:
                 g = int(idx[i])
                 check_distinct(self.data.test.labels[i], g, lam_all)
-                lam_i, phi = float(lam_all[g]), phi_all[:, g]
-                Fk = (SK @ phi).reshape(n_c, self.n) if SK is not None else None
-                Fm = (SM @ phi).reshape(n_c, self.n) if SM is not None else None
-                G = np.zeros((self.n, n_c))
-                if Fk is not None:
-                    G += phi_all.T @ Fk.T
-                if Fm is not None:
-                    G -= lam_i * (phi_all.T @ Fm.T)
-                dlam = G[g].copy()
-                denom = lam_i - lam_all
-                denom[g] = np.inf
-                C = G / denom[:, None]
-                C[g] = -0.5 * (Fm @ phi) if Fm is not None else 0.0
+                dlam, C = expansion_derivatives(lam_all, phi_all, g, SK, SM, n_c)
                 da = phi_m_all @ C
-                a = phi[data.m]
+                a = phi_m_all[:, g]
             else:
                 check_distinct(self.data.test.labels[i], j, fit.eigenvalues)
                 dlam, dphi = nelson_derivatives(K, M, float(fit.eigenvalues[j]),

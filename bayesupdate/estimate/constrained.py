@@ -13,7 +13,7 @@ and holds the paper's residual at zero instead of minimizing it:
     subject to  (K(p) − λ̃_i M(p)) χ_i = 0,   χ_iᵀ M(p) χ_i = 1,
 
 with t_i the unit test shape, α_i the profiled modal scale factor and the
-whitening s_λ (Eq. A1), s_φ (Eq. A2) of :func:`bayesupdate.estimate.eigensens.modal_weights`.
+whitening s_λ (Eq. A1), s_φ (Eq. A2) of :func:`bayesupdate.modalfit.data.modal_weights`.
 Its minimum is the maximum of the modal-data posterior (the density that
 ``bayesupdate sample --likelihood modal`` samples with eigen-solutions), so
 the estimate equals the eigensensitivity peer's; what differs is the cost.
@@ -75,38 +75,17 @@ clear error names the mode).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..fem.parametric import ParametricModel
-from ..kernel.weighting import splu_symmetric
 from ..measured.modes import TestModes
-from ..modal.eigen import ModalError, solve_modes
-from .bordered import (
-    CONSTRAINT_TOL,
-    ModeSolver,
-    bordered,
-    newton_on_constraint,
-)
-from .clusters import (
-    Cluster,
-    chosen_ritz,
-    cluster_derivatives,
-    cluster_jacobian,
-    find_clusters,
-    find_twin,
-    newton_on_cluster,
-    profiled_by_mode,
-    subspace_cosine,
-)
-from .eigensens import (
-    EigensensitivityError,
-    ModalResiduals,
-    clustered_residuals,
-    modal_jacobian,
-    modal_weights,
+from ..modalfit.latent import (
+    DERIVATIVE_RTOL,
+    FINAL_RTOL,
+    LatentError,
+    LatentFit,
+    LatentProblem,
 )
 from .optimizer import inverse_or_nan, levenberg_marquardt
 from .results import (
@@ -124,446 +103,13 @@ from .results import (
 __all__ = ["ConstrainedError", "LatentFit", "latent_modes",
            "modal_fit_test", "update_constrained"]
 
-#: Newton steps allowed on the constraint at a trial point (and at the start).
-MAX_NEWTON = 8
-MAX_NEWTON_START = 30
 #: Steps shorter than this many posterior standard deviations end the iteration.
 SIGMA_TOL = 1e-4
-#: Block inverse-iteration sweeps that expand the test shapes for the start.
-START_SWEEPS = 3
-#: Relative residual of the derivative solves during the iteration, and at the estimate.
-DERIVATIVE_RTOL = 1e-6
-FINAL_RTOL = 1e-10
 #: Largest final polishing step (posterior σ) taken from the tight derivative solves.
 POLISH_SIGMA = 1e-2
-#: Largest constraint backward error of an accepted latent mode (a stalled Newton
-#: iteration ends at the floor of the arithmetic, a few times 1e-16).
-ACCEPT_TOL = 1e-9
 
-
-class ConstrainedError(EigensensitivityError):
-    """Data or modes that the constrained estimator cannot use (one clear message)."""
-
-
-@dataclass
-class LatentFit(ModalResiduals):
-    """Latent model modes tracking the test modes at one parameter vector.
-
-    The fields of :class:`~bayesupdate.estimate.eigensens.ModalResiduals`
-    (``eigenvalues``, ``shapes``: the latent λ̃_i and mass-normalized χ_i, one
-    per test mode), and:
-
-    Attributes
-    ----------
-    constraint : ndarray, shape (n_test,)
-        Relative constraint residual of each latent mode.
-    dlam : ndarray, shape (n_test, n_p)
-        ∂λ̃_i/∂p_j (filled by the Jacobian, for accepted fits).
-    dshapes : ndarray, shape (n_test, n_dof, n_p)
-        ∂χ_i/∂p_j.
-    jac : ndarray, shape (n_test (1 + n_meas), n_p)
-        ∂r/∂p of :attr:`residual`.
-    """
-
-    constraint: np.ndarray
-    dlam: np.ndarray | None = field(repr=False, default=None)
-    dshapes: np.ndarray | None = field(repr=False, default=None)
-    jac: np.ndarray | None = field(repr=False, default=None)
-    #: Data degrees of freedom each mode's shape fit takes beyond one scale factor
-    #: (``clusters.profiled_by_mode``), shape (n_test,); None: none.
-    profiled_by_mode: np.ndarray | None = None
-
-    @property
-    def frequencies_hz(self) -> np.ndarray:
-        """Latent natural frequencies √λ̃ / 2π, Hz, shape (n_test,)."""
-        return np.sqrt(np.maximum(self.eigenvalues, 0.0)) / (2.0 * np.pi)
-
-
-def _mass_mac(M, x: np.ndarray, y: np.ndarray) -> float:
-    My = np.asarray(M @ y).ravel()
-    xy = float(x @ My)
-    return xy * xy / (float(x @ np.asarray(M @ x).ravel()) * float(y @ My))
-
-
-class _LatentProblem:
-    """A model, test modes and their weights: latent modes, residuals and their Jacobian."""
-
-    def __init__(self, model: ParametricModel, test: TestModes, close_modes: bool = True):
-        test.check_against(model.n_dof)
-        self.close_modes = close_modes
-        self.model, self.test = model, test
-        self.m = np.asarray(test.dofs, dtype=int)
-        self.lam_t = test.eigenvalues
-        try:
-            self.t, self.s_lambda, self.s_phi, self.weights = modal_weights(test)
-        except EigensensitivityError as exc:
-            raise ConstrainedError(
-                f"{exc}; or use a residual estimator (method='gauss-newton')") from None
-        self._factorizations = [0]
-        # one sparsity pattern for every lone mode's bordered matrix
-        self._ordering: list = [None]
-        self.solvers = [ModeSolver(self._factorizations, self._ordering)
-                        for _ in range(test.n_modes)]
-        #: Clusters of close test modes fitted as subspaces (set at the start, then fixed).
-        self.clusters: list[Cluster] = []
-        self._in_cluster = np.zeros(test.n_modes, dtype=bool)
-        self.n_newton = 0
-        self.start = ""
-
-    def set_clusters(self, lam_partner: np.ndarray, lam_free: np.ndarray) -> np.ndarray:
-        """Find the clusters of close test modes (and of close start partners); fix them.
-
-        A cluster's latent modes get solvers of their own bordered pattern
-        (n_dof + k, one ordering per k).  Clusters of as many latent modes as
-        measured DOFs are not formed (their subspace would fit any shape).
-
-        Parameters
-        ----------
-        lam_partner : ndarray, shape (n_test,)
-            Start eigenvalue of each test mode's partner.
-        lam_free : ndarray
-            Start eigenvalues of the candidate modes partnering no test mode.
-
-        Returns
-        -------
-        ndarray of int
-            Indices into ``lam_free`` of the extra latent modes (unmeasured twins).
-        """
-        n_t = self.test.n_modes
-        if not self.close_modes:
-            return np.array([], dtype=int)
-        noise = None if self.test.perfect else self.s_lambda
-        clusters, extra = find_clusters(self.lam_t, noise, lam_partner, lam_free)
-        keep = [c for c in clusters if c.slots.size < self.m.size]
-        kept_extra = sorted(int(s) - n_t for c in keep for s in c.slots if s >= n_t)
-        renumber = {n_t + q: n_t + r for r, q in enumerate(kept_extra)}
-        self.clusters = [Cluster(c.tests, np.array([renumber.get(int(s), int(s))
-                                                    for s in c.slots]))
-                         for c in keep]
-        n_slots = n_t + len(kept_extra)
-        self._in_cluster = np.zeros(n_slots, dtype=bool)
-        # lone modes get single-mode solvers again (an earlier start may have clustered them)
-        self.solvers = [s if s.ordering is self._ordering else
-                        ModeSolver(self._factorizations, self._ordering)
-                        for s in self.solvers[:n_t]] + [None] * len(kept_extra)
-        orderings: dict[int, list] = {}
-        for c in self.clusters:
-            ordering = orderings.setdefault(c.slots.size, [None])
-            for i in c.slots:
-                self.solvers[i] = ModeSolver(self._factorizations, ordering)
-                self._in_cluster[i] = True
-        return extra[kept_extra] if len(kept_extra) else np.array([], dtype=int)
-
-    @property
-    def n_slots(self) -> int:
-        """Latent modes: one per test mode, and the clusters' extra ones."""
-        return len(self.solvers)
-
-    @property
-    def profiled_by_mode(self) -> np.ndarray:
-        """Data degrees of freedom each mode's shape fit takes (``clusters.profiled_by_mode``)."""
-        return profiled_by_mode(self.clusters, self.test.n_modes,
-                                bool(np.all(np.isfinite(self.s_phi))))
-
-    @property
-    def n_factorizations(self) -> int:
-        """Sparse LUs of bordered matrices made so far."""
-        return self._factorizations[0]
-
-    # ----------------------------------------------------------------- start
-    def start_fit(self, p: np.ndarray) -> LatentFit:
-        """Latent modes at ``p`` from the test shapes (block inverse iteration, Ritz, Newton).
-
-        The test shapes, zero at the unmeasured DOFs, X₀ = [φ_m; 0], are
-        expanded by :data:`START_SWEEPS` sweeps of inverse iteration with one
-        shift below the lowest test eigenvalue, X_k = (K − σM)⁻¹ M X_{k−1}
-        (one sparse LU for all modes); the Rayleigh–Ritz pairs of K and M on
-        span[X_1, …] are matched to the test modes by MAC at the sensors, and
-        Newton steps on the constraint polish each one.
-        """
-        K, M = self.model.stiffness(p), self.model.mass(p)
-        n, n_t = self.model.n_dof, self.test.n_modes
-        X = np.zeros((n, n_t))
-        X[self.m] = self.test.shapes
-        sigma = 0.5 * float(self.lam_t.min())
-        blocks = []
-        try:
-            lu = splu_symmetric(K - sigma * M)
-            self._factorizations[0] += 1
-            for _ in range(START_SWEEPS):
-                X = lu.solve(np.asfortranarray(M @ X))
-                X /= np.maximum(np.linalg.norm(X, axis=0), 1e-300)
-                blocks.append(X)
-            fit = self._ritz_start(p, K, M, np.hstack(blocks))
-        except (RuntimeError, np.linalg.LinAlgError):
-            fit = None
-        reason = self._start_problem(fit, M)
-        self.start = "Ritz vectors of inverse iteration from the test shapes"
-        if reason:
-            fit = self._eigen_start(p, K, M)
-            self.start = f"eigen-solution paired by MAC ({reason} from the test shapes)"
-        fit = self._with_twins(fit, K, M)
-        try:
-            self.jacobian(fit)
-        except RuntimeError:
-            raise ConstrainedError(
-                "the latent modes cannot be started: a model eigenvalue is repeated (its "
-                "bordered matrix is singular); drop one of the repeated test modes") from None
-        return fit
-
-    def _with_twins(self, fit: LatentFit, K, M) -> LatentFit:
-        """``fit`` with each lone test mode whose model eigenvalue is repeated made a cluster.
-
-        A test of one mode of a repeated (or near-repeated, :data:`clusters.CLOSE_REL`)
-        pair: the model's twin (:func:`~bayesupdate.estimate.clusters.find_twin`,
-        from the mode's own factor) joins it as an extra latent mode, so that the
-        test shape is fitted to the pair's plane.  Unchanged where no lone mode has
-        a twin, or where the enlarged fit fails.
-        """
-        n_t = self.test.n_modes
-        if not self.close_modes:
-            return fit
-        twins = []
-        for i in np.flatnonzero(~self._in_cluster[:n_t]):
-            lu = self.solvers[i].lu
-            found = None if lu is None else find_twin(K, M, float(fit.eigenvalues[i]),
-                                                      fit.shapes[:, i], lu)
-            if found is not None:
-                twins.append((int(i), *found))
-        if not twins or len(self.solvers) + len(twins) > self.m.size + n_t:
-            return fit
-        saved = (list(self.clusters), list(self.solvers), self._in_cluster.copy())
-        ordering: list = [None]
-        lam0, chi0 = [fit.eigenvalues], [fit.shapes]
-        for i, mu, x in twins:
-            slot = len(self.solvers)
-            self.clusters.append(Cluster(np.array([i]), np.array([i, slot])))
-            self.solvers[i] = ModeSolver(self._factorizations, ordering)
-            self.solvers.append(ModeSolver(self._factorizations, ordering))
-            lam0.append(np.array([mu]))
-            chi0.append(x[:, None])
-        self._in_cluster = np.zeros(len(self.solvers), dtype=bool)
-        for c in self.clusters:
-            self._in_cluster[c.slots] = True
-        out = self._fit(fit.p, K, M, np.concatenate(lam0), np.hstack(chi0), MAX_NEWTON_START)
-        if out is None:
-            self.clusters, self.solvers, self._in_cluster = saved
-            return fit
-        return out
-
-    def _ritz_start(self, p, K, M, basis: np.ndarray) -> LatentFit | None:
-        Q, _ = np.linalg.qr(basis)
-        Kr = Q.T @ (K @ Q)
-        Mr = Q.T @ (M @ Q)
-        theta, V = sla.eigh(0.5 * (Kr + Kr.T), 0.5 * (Mr + Mr.T))
-        keep = theta > 0.0
-        theta, V = theta[keep], V[:, keep]
-        if theta.size < self.test.n_modes:
-            return None
-        shapes = Q @ V  # M-normalized: Vᵀ Mr V = I
-        pairing = _pair(self.t, shapes[self.m], self.test.frequencies_hz,
-                        np.sqrt(theta) / (2 * np.pi))
-        free = np.setdiff1d(np.arange(theta.size), pairing)
-        slots = np.concatenate([pairing, free[self.set_clusters(theta[pairing], theta[free])]])
-        return self._fit(p, K, M, theta[slots], shapes[:, slots], MAX_NEWTON_START)
-
-    def _start_problem(self, fit: LatentFit | None, M) -> str:
-        if fit is None:
-            return "Newton on the constraint did not converge"
-        if np.any(fit.mac < 0.5):
-            return f"latent MAC {fit.mac.min():.2f} below 0.5"
-        if _duplicates(fit, M):
-            return "two latent modes reached one eigenpair"
-        return ""
-
-    def _eigen_start(self, p: np.ndarray, K, M) -> LatentFit:
-        n_t = self.test.n_modes
-        n_solve = min(n_t + 4, self.model.n_dof - 1)
-        try:
-            sol = solve_modes(K, M, n_solve)
-        except ModalError as exc:
-            raise ConstrainedError(f"cannot start the latent modes: {exc}") from None
-        nc = min(n_solve, sol.eigenvalues.size)
-        if nc < n_t:
-            raise ConstrainedError(
-                f"the model has {nc} flexible modes, fewer than the {n_t} test modes")
-        pairing = _pair(self.t, sol.shapes[self.m, :nc], self.test.frequencies_hz,
-                        sol.frequencies_hz[:nc])
-        free = np.setdiff1d(np.arange(sol.eigenvalues.size), pairing)
-        lam = sol.eigenvalues
-        slots = np.concatenate([pairing, free[self.set_clusters(lam[pairing], lam[free])]])
-        fit = self._fit(p, K, M, lam[slots], sol.shapes[:, slots], MAX_NEWTON_START)
-        if fit is None:
-            raise ConstrainedError(
-                "the latent modes cannot be started: a paired model eigenvalue is repeated "
-                "(its bordered matrix is singular); drop one of the repeated test modes")
-        return fit
-
-    # ------------------------------------------------------------ evaluation
-    def fit(self, p: np.ndarray, base: LatentFit) -> LatentFit | None:
-        """Latent modes at ``p`` continued from ``base`` (``None``: not tracked there)."""
-        dp = p - base.p
-        lam = base.eigenvalues + base.dlam @ dp
-        chi = base.shapes + np.einsum("inp,p->ni", base.dshapes, dp)
-        K, M = self.model.stiffness(p), self.model.mass(p)
-        fit = self._fit(p, K, M, lam, chi, MAX_NEWTON)
-        if fit is None:
-            return None
-        for i in np.flatnonzero(~self._in_cluster):
-            if _mass_mac(M, fit.shapes[:, i], chi[:, i]) < 0.9:
-                return None  # the Newton correction landed on another mode
-        for c in self.clusters:  # a cluster may rotate inside; its subspace must stay
-            if subspace_cosine(M, fit.shapes[:, c.slots], chi[:, c.slots]) ** 2 < 0.9:
-                return None
-        if _duplicates(fit, M):
-            return None
-        return fit
-
-    def _fit(self, p, K, M, lam0, chi0, max_steps: int,
-             tol: float = CONSTRAINT_TOL, refactor: bool = True) -> LatentFit | None:
-        n_s = self.n_slots
-        lam = np.empty(n_s)
-        chi = np.empty((self.model.n_dof, n_s))
-        rel = np.empty(n_s)
-        for c in self.clusters:
-            s = c.slots
-            try:
-                mu, X, rel[s], steps = newton_on_cluster(
-                    K, M, lam0[s], chi0[:, s].copy(), max_steps, [self.solvers[i] for i in s],
-                    tol, refactor)
-            except (RuntimeError, np.linalg.LinAlgError):
-                for i in s:
-                    self.solvers[i].lu = None
-                return None
-            self.n_newton += steps
-            if (not (np.all(np.isfinite(mu)) and np.all(np.isfinite(X)))
-                    or rel[s].max() > ACCEPT_TOL):
-                return None
-            lam[s], chi[:, s] = mu, X
-        for i in np.flatnonzero(~self._in_cluster):
-            try:
-                li, ci, _, rel[i], steps = newton_on_constraint(
-                    K, M, float(lam0[i]), chi0[:, i].copy(), max_steps, self.solvers[i], tol,
-                    refactor)
-            except RuntimeError:  # SuperLU: exactly singular (a repeated eigenvalue)
-                self.solvers[i].lu = None
-                return None
-            self.n_newton += steps
-            if not (np.isfinite(li) and np.all(np.isfinite(ci))) or rel[i] > ACCEPT_TOL:
-                return None
-            lam[i], chi[:, i] = li, ci
-        r_lambda, r_phi, msf, mac = clustered_residuals(
-            lam, chi[self.m], self.lam_t, self.t, self.s_lambda, self.s_phi, self.clusters)
-        return LatentFit(p=np.array(p, dtype=float), eigenvalues=lam, shapes=chi, mac=mac,
-                         msf=msf, r_lambda=r_lambda, r_phi=r_phi, constraint=rel,
-                         profiled_by_mode=self.profiled_by_mode)
-
-    def polished(self, fit: LatentFit) -> LatentFit:
-        """``fit`` with its latent modes Newton-polished to the floor of the arithmetic.
-
-        The iteration accepts a constraint backward error of :data:`CONSTRAINT_TOL`;
-        relative to a low mode's eigenvalue that can be 1e-9 on a stiff model, enough
-        to move J by 1e-8.  The reported estimate gets the modes as exact as they can be,
-        with the factors the iteration left (no new LU: on 10^5 DOFs a new factor per mode
-        here cost a third of the estimator's time).
-        """
-        K, M = self.model.stiffness(fit.p), self.model.mass(fit.p)
-        out = self._fit(fit.p, K, M, fit.eigenvalues, fit.shapes, MAX_NEWTON, tol=0.0,
-                        refactor=False)
-        if out is None or np.any(out.constraint > np.maximum(fit.constraint, ACCEPT_TOL)):
-            return fit
-        return out
-
-    def jacobian(self, fit: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
-        """Fill ``fit.dlam``, ``fit.dshapes`` and ``fit.jac`` (an accepted fit only).
-
-        ``rtol`` is the relative residual of the derivative solves: loose
-        during the iteration (Gauss–Newton needs no more), tight for the
-        final covariance.
-
-        Implicit-function derivatives of the latent modes,
-        A [∂χ/∂p_j; ∂λ̃/∂p_j] = [−(∂K_j − λ̃ ∂M_j)χ; ½ χᵀ∂M_jχ], then
-        :func:`~bayesupdate.estimate.eigensens.modal_jacobian`.
-
-        Raises
-        ------
-        RuntimeError
-            SuperLU: a bordered matrix is exactly singular (repeated eigenvalue).
-        """
-        if fit.jac is not None:
-            return
-        p = fit.p
-        n, n_t, n_m, n_p = self.model.n_dof, self.test.n_modes, self.m.size, self.model.n_params
-        n_s = self.n_slots
-        K, M = self.model.stiffness(p), self.model.mass(p)
-        dK = self.model.stiffness_derivatives(p)
-        dM = self.model.mass_derivatives(p)
-        fit.dlam = np.zeros((n_s, n_p))
-        fit.dshapes = np.zeros((n_s, n, n_p))
-        jac = np.zeros((n_t, 1 + n_m, n_p))
-        for c in self.clusters:
-            s, tt = c.slots, c.tests
-            X = fit.shapes[:, s]
-            fit.dlam[s], fit.dshapes[s] = cluster_derivatives(
-                K, M, dK, dM, fit.eigenvalues[s], X, [self.solvers[i] for i in s], rtol)
-            chosen = chosen_ritz(fit.eigenvalues[s], self.lam_t[tt], self.s_lambda[tt])
-            jac[tt] = cluster_jacobian(X[self.m], fit.dshapes[s][:, self.m],
-                                       fit.dlam[s][chosen], self.t[:, tt], self.s_lambda[tt],
-                                       self.s_phi[tt])
-        for i in np.flatnonzero(~self._in_cluster):
-            li, ci = float(fit.eigenvalues[i]), fit.shapes[:, i]
-            if n_p:
-                dMc = [np.asarray(dM[j] @ ci).ravel() for j in range(n_p)]
-                top = np.column_stack([-(np.asarray(dK[j] @ ci).ravel() - li * dMc[j])
-                                       for j in range(n_p)])
-                bottom = np.array([0.5 * float(ci @ dMc[j]) for j in range(n_p)])
-                A = bordered(K, M, li, np.asarray(M @ ci).ravel())
-                x = self.solvers[i].solve(A, np.vstack([top, bottom]), rtol)
-                fit.dshapes[i], fit.dlam[i] = x[:n], x[n]
-            jac[i] = modal_jacobian(fit.shapes[self.m, i], fit.dshapes[i][self.m], fit.dlam[i],
-                                    fit.msf[i], self.t[:, i], self.s_lambda[i], self.s_phi[i])
-        fit.jac = jac.reshape(n_t * (1 + n_m), n_p)
-
-
-def _pair(t: np.ndarray, a: np.ndarray, f_test: np.ndarray, f_model: np.ndarray) -> np.ndarray:
-    """Start partners: the assignment maximizing Σ (MAC − |f_model − f_test| / f_test).
-
-    MAC alone can pair the first bending mode of a tall tower with a much
-    higher one of the same direction (MAC 0.93 at 8 sensor levels, 6.6 times
-    the frequency); the relative frequency distance, weighted like a MAC
-    deficit, keeps the partners near in frequency.
-
-    Parameters
-    ----------
-    t : ndarray, shape (n_meas, n_test)
-        Unit test shapes.
-    a : ndarray, shape (n_meas, n_model)
-        Model shapes at the sensors.
-    f_test : ndarray, shape (n_test,)
-    f_model : ndarray, shape (n_model,)
-
-    Returns
-    -------
-    ndarray of int, shape (n_test,)
-    """
-    from scipy.optimize import linear_sum_assignment
-
-    mac = (t.T @ a) ** 2 / np.maximum(np.sum(a**2, axis=0), 1e-300)
-    score = mac - np.abs(f_model[None, :] - f_test[:, None]) / f_test[:, None]
-    rows, cols = linear_sum_assignment(-score)
-    pairing = np.empty(t.shape[1], dtype=int)
-    pairing[rows] = cols
-    return pairing
-
-
-def _duplicates(fit: LatentFit, M) -> bool:
-    lam = fit.eigenvalues
-    for i in range(lam.size):
-        for k in range(i + 1, lam.size):
-            if (abs(lam[i] - lam[k]) <= 1e-8 * max(abs(lam[i]), 1e-300)
-                    and _mass_mac(M, fit.shapes[:, i], fit.shapes[:, k]) > 0.99):
-                return True
-    return False
+#: Data or modes that the constrained estimator cannot use (one clear message).
+ConstrainedError = LatentError
 
 
 def latent_modes(model: ParametricModel, test: TestModes, p: np.ndarray | None = None
@@ -580,7 +126,7 @@ def latent_modes(model: ParametricModel, test: TestModes, p: np.ndarray | None =
     -------
     LatentFit
     """
-    problem = _LatentProblem(model, test)
+    problem = LatentProblem(model, test)
     return problem.start_fit(model.check_p(p))
 
 
@@ -640,7 +186,7 @@ def update_constrained(
         standard deviations (:func:`~bayesupdate.estimate.optimizer.levenberg_marquardt`).
     close_modes : bool
         Fit clusters of close or repeated modes as subspaces
-        (:mod:`bayesupdate.estimate.clusters`; ``diagnostics.clusters`` names them).
+        (:mod:`bayesupdate.modalfit.clusters`; ``diagnostics.clusters`` names them).
 
     Returns
     -------
@@ -660,7 +206,7 @@ def update_constrained(
     """
     if fixed:
         model = fix_parameters(model, fixed, start)
-    problem = _LatentProblem(model, test, close_modes)
+    problem = LatentProblem(model, test, close_modes)
     prec, t0, log = prior_in_t(model)
     prior = model.prior
     positive = np.array([q.positive for q in model.parameters])

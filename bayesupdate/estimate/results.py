@@ -118,7 +118,7 @@ class ModalDiagnostics:
         Work counts of the estimator.
     clusters : list of list of str or None
         Labels of the test modes fitted together as one subspace (close or
-        repeated modes: :mod:`bayesupdate.estimate.clusters`).
+        repeated modes: :mod:`bayesupdate.modalfit.clusters`).
     """
 
     fit: object | None = None

@@ -116,7 +116,7 @@ class UpdateOptions(Options):
     close_modes : bool
         Modal-data methods: fit each cluster of close or repeated test modes
         (and a measured mode's unmeasured twin) to one subspace of the model,
-        invariant to rotations inside it (:mod:`bayesupdate.estimate.clusters`);
+        invariant to rotations inside it (:mod:`bayesupdate.modalfit.clusters`);
         ``False`` fits every test mode to a mode of its own.
     """
 

@@ -26,6 +26,7 @@ from .eigen import ModalError
 
 __all__ = [
     "CorrelationRow",
+    "assign_pairs",
     "comac",
     "correlation_table",
     "format_correlation_table",
@@ -191,6 +192,7 @@ def pair_modes(
     *,
     min_mac: float = 0.0,
     frequency_weight: float | None = None,
+    frequency_cap: float = 1.0,
 ) -> np.ndarray:
     """Pair each test mode with a model mode by maximizing the total MAC.
 
@@ -217,7 +219,10 @@ def pair_modes(
         MAC deficit; default 1e-6, a tie-break.  Where a model's modes are
         repeated their individual MACs are those of an arbitrary basis, and a
         weight of 1 keeps the partners near in frequency (as
-        :mod:`bayesupdate.estimate.clusters` needs).
+        :mod:`bayesupdate.modalfit.clusters` needs).
+    frequency_cap : float, optional
+        The relative frequency difference is capped at this value (``inf``:
+        not capped, so that a mode far away in frequency never wins on MAC).
 
     Returns
     -------
@@ -228,15 +233,44 @@ def pair_modes(
     mm = mac(test_shapes, model_shapes)
     if not 0.0 <= min_mac <= 1.0:
         raise ModalError(f"min_mac must be in [0, 1], got {min_mac!r}")
-    gain = np.where(mm >= min_mac, mm, 0.0)
-    cost = -gain
     if (test_freq is None) != (model_freq is None):
         raise ModalError("give both test_freq and model_freq, or neither")
+    ft = fm = None
     if test_freq is not None:
         ft = _as_freq(test_freq, mm.shape[0], "test_freq")
         fm = _as_freq(model_freq, mm.shape[1], "model_freq")
-        rel = np.minimum(np.abs(fm[None, :] - ft[:, None]) / ft[:, None], 1.0)
-        weight = _FREQ_TIE_WEIGHT if frequency_weight is None else float(frequency_weight)
+    weight = _FREQ_TIE_WEIGHT if frequency_weight is None else float(frequency_weight)
+    return assign_pairs(mm, ft, fm, weight=weight, cap=frequency_cap, min_mac=min_mac)
+
+
+def assign_pairs(mm: np.ndarray, test_freq: np.ndarray | None = None,
+                 model_freq: np.ndarray | None = None, *, weight: float = _FREQ_TIE_WEIGHT,
+                 cap: float = 1.0, min_mac: float = 0.0) -> np.ndarray:
+    """The assignment of :func:`pair_modes` from a MAC matrix, without input checks.
+
+    The inner-loop form (the estimators' pairing at every evaluation): the cost
+    of a pair is −MAC (0 below ``min_mac``) + ``weight`` · min(|f_m − f_t| / f_t,
+    ``cap``).
+
+    Parameters
+    ----------
+    mm : ndarray, shape (n_test, n_model)
+        MAC of each test mode with each model mode.
+    test_freq : ndarray, shape (n_test,), optional
+    model_freq : ndarray, shape (n_model,), optional
+        Positive frequencies in one unit (both or neither).
+    weight, cap, min_mac : float
+        As in :func:`pair_modes`.
+
+    Returns
+    -------
+    ndarray of int, shape (n_test,)
+        0-based model mode per test mode, −1 where none.
+    """
+    cost = -np.where(mm >= min_mac, mm, 0.0)
+    if test_freq is not None:
+        rel = np.minimum(np.abs(model_freq[None, :] - test_freq[:, None]) / test_freq[:, None],
+                         cap)
         cost = cost + weight * rel
     rows, cols = linear_sum_assignment(cost)
     out = np.full(mm.shape[0], -1, dtype=int)

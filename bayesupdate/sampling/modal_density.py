@@ -8,13 +8,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from ..estimate.clusters import CLUSTER_FREQUENCY_WEIGHT, model_clusters, model_slots
-from ..estimate.eigensens import clustered_residuals
 from ..kernel.residual import ResidualProblem
-from ..measured.covariance import frequency_covariance
-from ..modal.correlation import mac, pair_modes
 from ..modal.eigen import RIGID_TOL, solve_modes
 from ..modal.massless import dense_mass_coordinates
+from ..modalfit.clusters import CLUSTER_FREQUENCY_WEIGHT, model_clusters, model_slots
+from ..modalfit.data import ModalData
+from ..modalfit.misfit import clustered_residuals
+from ..modalfit.pairing import pair_strict
 from .densities import Density
 
 __all__ = ["ModalDensity"]
@@ -67,18 +67,14 @@ class ModalDensity(Density):
                              f"{test.n_modes} test modes")
         self.n_model_modes = int(n_model_modes)
         self.min_mac = float(min_mac)
-        self.q_lambda = frequency_covariance(test.omega, test.sigma_omega)
-        if test.expected_mac is None:
-            self.shape_weight = None
-        else:
-            self.shape_weight = (test.n_meas - 1) / (1.0 - float(test.expected_mac))
+        # the whitening of every modal-data fit: Eq. A1, and Eq. A2 unless frequency-only
+        self.data = ModalData(test)
         # close and repeated modes as subspaces, as the estimators fit them (found at p0)
         lam0, shapes0 = self.model_modes(model.initial)
-        pairs0 = pair_modes(test.shapes, shapes0[test.dofs], test.frequencies_hz,
-                            np.sqrt(np.maximum(lam0, 0.0)) / (2.0 * np.pi),
-                            frequency_weight=CLUSTER_FREQUENCY_WEIGHT)
+        pairs0 = pair_strict(self.data.t, shapes0[test.dofs], test.frequencies_hz,
+                             _hz(lam0), frequency_weight=CLUSTER_FREQUENCY_WEIGHT)
         self.clusters = [] if np.any(pairs0 < 0) else model_clusters(
-            test.eigenvalues, np.sqrt(self.q_lambda), pairs0, lam0, test.n_meas)
+            test.eigenvalues, self.data.s_lambda, pairs0, lam0, test.n_meas)
 
     def model_modes(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The lowest ``n_model_modes`` flexible eigenvalues (n,) and shapes (n_dof, n) at p."""
@@ -133,43 +129,42 @@ class ModalDensity(Density):
         return None
 
     def terms(self, p: np.ndarray) -> dict[str, float]:
-        """``frequency`` (Σ (λ_E − λ)²/q_λ) and ``shape`` (Σ (N_m−1)(1−MAC)/(1−E[MAC]))."""
-        test = self.problem.test
+        """``frequency`` (Σ (λ_E − λ)²/q_λ) and ``shape`` (Σ (N_m−1)(1−MAC)/(1−E[MAC])).
+
+        The misfit of :func:`~bayesupdate.modalfit.misfit.clustered_residuals` split
+        into its two terms: ‖r_φ,i‖² = (1 − MAC_i)/s_φ,i² with s_φ² = (1 − E[MAC])/(N_m − 1)
+        on the unit test shape (Eq. A2), zero for frequency-only data.
+        """
+        d = self.data
         lam, shapes = self.model_modes(p)
-        psi = shapes[test.dofs]
-        macs = mac(test.shapes, psi)
-        pairs = pair_modes(test.shapes, psi, test.frequencies_hz,
-                           np.sqrt(np.maximum(lam, 0.0)) / (2.0 * np.pi), min_mac=self.min_mac,
-                           frequency_weight=CLUSTER_FREQUENCY_WEIGHT if self.clusters else None)
+        psi = shapes[d.m]
+        pairs = pair_strict(d.t, psi, d.test.frequencies_hz, _hz(lam), min_mac=self.min_mac,
+                            frequency_weight=CLUSTER_FREQUENCY_WEIGHT if self.clusters else None)
         if np.any(pairs < 0):
             return {"frequency": np.inf, "shape": np.inf}
-        if not self.clusters:
-            freq = float(np.sum((test.eigenvalues - lam[pairs]) ** 2 / self.q_lambda))
-            mac_i = macs[np.arange(test.n_modes), pairs]
-        else:
-            slots = model_slots(self.clusters, pairs, lam)
-            t = test.shapes / np.linalg.norm(test.shapes, axis=0)
-            s_l = np.sqrt(self.q_lambda)
-            r_l, _, _, mac_i = clustered_residuals(lam[slots], psi[:, slots], test.eigenvalues,
-                                                   t, s_l, np.ones(test.n_modes), self.clusters)
-            freq = float(np.sum(r_l**2))
-        shape = 0.0
-        if self.shape_weight is not None:
-            shape = float(self.shape_weight * np.sum(1.0 - mac_i))
-        return {"frequency": freq, "shape": shape}
+        slots = model_slots(self.clusters, pairs, lam)
+        r_l, r_p, _, _ = clustered_residuals(lam[slots], psi[:, slots], d.lam_t, d.t,
+                                             d.s_lambda, d.s_phi, self.clusters)
+        shape = float(np.sum(r_p**2)) if d.shapes_weighted else 0.0
+        return {"frequency": float(np.sum(r_l**2)), "shape": shape}
 
     def describe(self) -> dict[str, str]:
         """``n_model_modes`` and whether the shape term is on."""
         return {"n_model_modes": str(self.n_model_modes),
-                "shape_term": "off" if self.shape_weight is None else "on"}
+                "shape_term": "on" if self.data.shapes_weighted else "off"}
 
     @classmethod
     def start_method(cls, test) -> str | None:
         """The constrained estimate (DESIGN §4c) when σ_ω is given, with or without Eq. A2.
 
         With σ_ω alone the data are frequency-only, and the constrained estimator
-        fits that density too (:func:`~bayesupdate.estimate.eigensens.modal_weights`).
+        fits that density too (:func:`~bayesupdate.modalfit.data.modal_weights`).
         """
         both = (bool(test.sigma_omega) and test.expected_mac is not None
                 and test.expected_mac < 1)
         return "constrained" if both or test.frequency_only else None
+
+
+def _hz(lam: np.ndarray) -> np.ndarray:
+    """Natural frequencies √λ / 2π, Hz, of eigenvalues λ, (rad/s)² (negative ones: 0)."""
+    return np.sqrt(np.maximum(lam, 0.0)) / (2.0 * np.pi)

@@ -153,7 +153,7 @@ def test_bad_sensors_are_one_line(own, capsys, argv, words):
 
 def test_a_square_section_is_fitted_pair_by_pair(tmp_path, capsys):
     # I1 = I2: the y- and z-bending modes come in exactly repeated pairs, whose shapes are
-    # any basis of their plane (estimate/clusters.py); the update says which it fitted so
+    # any basis of their plane (modalfit/clusters.py); the update says which it fitted so
     (tmp_path / "sq.bdf").write_text(DECK.replace("PBAR,10,20,400.,2.0+4,1.2+4,3.0+4",
                                                   "PBAR,10,20,400.,2.0+4,2.0+4,3.0+4"))
     (tmp_path / "sq.toml").write_text(

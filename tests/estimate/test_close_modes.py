@@ -1,4 +1,4 @@
-"""Close and repeated modes fitted as one subspace (bayesupdate/estimate/clusters.py).
+"""Close and repeated modes fitted as one subspace (bayesupdate/modalfit/clusters.py).
 
 The model: the braced square-plan lattice tower of ``studies/close_modes.py`` at 10
 storeys (960 DOFs), exactly square (its x/y bending pairs repeated to rounding: the
@@ -19,14 +19,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bayesupdate.estimate.clusters import (
+from bayesupdate.estimate.constrained import latent_modes
+from bayesupdate.estimate.update import update
+from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.modalfit.clusters import (
     chosen_ritz,
     cluster_residuals,
     find_clusters,
 )
-from bayesupdate.estimate.constrained import _LatentProblem, latent_modes
-from bayesupdate.estimate.update import update
-from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.modalfit.latent import LatentProblem
 from bayesupdate.sampling.modal_density import ModalDensity
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "studies"))
@@ -80,7 +81,7 @@ def test_cluster_misfit_is_invariant_to_the_basis_and_reduces_to_one_mode():
 
 def test_cluster_jacobian_matches_central_differences(case):
     pm, _, test = case
-    problem = _LatentProblem(pm, test)
+    problem = LatentProblem(pm, test)
     p = pm.initial * np.array([1.1, 0.9, 1.05, 1.2, 0.95, 1.0])
     fit = problem.start_fit(p)
     assert len(problem.clusters) == 3 and problem.n_slots == test.n_modes + 1  # the twin
@@ -129,7 +130,7 @@ def test_a_start_that_clusters_again_leaves_lone_modes_single_mode_solvers(case)
     # mode clustered first and alone after must get back a solver of the single-mode
     # pattern (its old factor, of n_dof + k, broke the twin search on the LADDER)
     pm, _, test = case
-    problem = _LatentProblem(pm, test)
+    problem = LatentProblem(pm, test)
     problem.set_clusters(np.full(test.n_modes, test.eigenvalues[0]), np.array([]))
     assert [c.tests.size for c in problem.clusters] == [test.n_modes]  # all partners alike
     problem.set_clusters(test.eigenvalues, np.array([]))   # partners as the tests: pairs

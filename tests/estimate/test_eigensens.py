@@ -17,18 +17,14 @@ import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from bayesupdate.estimate.eigensens import (
-    EigensensitivityError,
-    _ModalProblem,
-    eigenvalue_derivatives,
-    nelson_derivatives,
-    update_eigensensitivity,
-)
+from bayesupdate.estimate.eigensens import EigensensitivityError, update_eigensensitivity
 from bayesupdate.estimate.update import update
 from bayesupdate.fem import Beam3D, Model
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.measured import TestModes, frequency_covariance, simulate
 from bayesupdate.modal import solve_modes
+from bayesupdate.modalfit.derivatives import eigenvalue_derivatives, nelson_derivatives
+from bayesupdate.modalfit.eigenfit import EigenProblem
 from tests.kernel_models import exact_modes, small_truss
 
 
@@ -134,7 +130,7 @@ def test_residual_jacobian_with_msf_matches_central_differences():
     dofs = np.array([1, 3, 4, 6, 7])
     truth = np.array([0.9, 1.15, 1.05, 0.95])
     test = modes_at(pm, truth, 4, dofs, scale=[2.0, -0.5, 3.0, 1.0])
-    prob = _ModalProblem(pm, test, n_extra_modes=2)
+    prob = EigenProblem(pm, test, n_extra_modes=2)
     p = np.array([1.1, 0.9, 1.2, 1.05])
     fit = prob.fit(p)
     prob.jacobian(fit)
@@ -234,7 +230,7 @@ def test_repeated_frequency_is_refused_clearly_when_modes_are_fitted_one_by_one(
 @pytest.mark.parametrize("method", ["eigensensitivity", "constrained"])
 def test_repeated_pair_is_fitted_as_one_subspace(method):
     """At p₀ = (1, 1) the cantilever's section is square and its bending pairs are exactly
-    repeated (the partners' closeness forms the clusters: estimate/clusters.py).  Perfect
+    repeated (the partners' closeness forms the clusters: modalfit/clusters.py).  Perfect
     data of four modes (two pairs) at p = (1.15, 0.9), the first pair's shapes given in a
     basis of its plane rotated by 0.7 rad: the subspace fit, invariant to that rotation,
     gives back p from the start p₀, every subspace MAC 1."""
@@ -275,7 +271,7 @@ def test_noisy_weights_are_a1_a2_and_laplace_covariance_is_calibrated(rng):
     dofs = np.array([1, 2, 3, 4, 5, 6, 7])
     reps = simulate(pm, dofs, 5, truth=truth, sigma_omega=0.05, expected_mac=0.999,
                     replicates=30, rng=rng)
-    prob = _ModalProblem(pm, reps[0], n_extra_modes=2)
+    prob = EigenProblem(pm, reps[0], n_extra_modes=2)
     fit = prob.fit(truth)
     t = reps[0].shapes / np.linalg.norm(reps[0].shapes, axis=0)
     s_l = np.sqrt(frequency_covariance(reps[0].omega, 0.05))

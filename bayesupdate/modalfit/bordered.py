@@ -46,7 +46,7 @@ def bordered(K, M, lam: float, Mchi: np.ndarray) -> sp.csc_matrix:
     """A = [[K − λM, −Mχ], [−χᵀM, 0]], shape (n_dof + k, n_dof + k).
 
     ``Mchi`` of shape (n_dof,) (one mode, k = 1) or (n_dof, k) (a cluster's basis:
-    :mod:`bayesupdate.estimate.clusters`).
+    :mod:`bayesupdate.modalfit.clusters`).
     """
     n = K.shape[0]
     col = sp.csc_matrix(-Mchi.reshape(n, -1))

@@ -24,7 +24,7 @@ by a misfit invariant to any basis of that subspace:
   span X_m.  The modal scale factor of a single mode becomes k profiled
   coefficients; ‖(I − P) t‖² = 1 − (the subspace MAC of t), the cosine² of
   the angle between t and the subspace.  For k = 1 both reduce to the
-  single-mode residuals of :func:`~bayesupdate.estimate.eigensens.modal_residuals`.
+  single-mode residuals of :func:`~bayesupdate.modalfit.misfit.modal_residuals`.
 
 Derivatives never divide by a gap inside the cluster.  With the cluster's
 whole basis as border,
@@ -474,7 +474,7 @@ def newton_on_cluster(K, M, mu: np.ndarray, X: np.ndarray, max_steps: int,
     solvers : sequence of ModeSolver, length k
         One per member (each keeps its factor of A_r).
     tol : float
-        Backward error accepted (:func:`~bayesupdate.estimate.bordered.relative_constraint`).
+        Backward error accepted (:func:`~bayesupdate.modalfit.bordered.relative_constraint`).
     refactor : bool
         ``False``: only the existing factors serve.
 
