@@ -38,7 +38,7 @@ import numpy as np
 
 from bayesupdate.estimate.constrained import update_constrained
 from bayesupdate.estimate.eigensens import update_eigensensitivity
-from bayesupdate.estimate.update import prior_precision, update
+from bayesupdate.estimate.update import update
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.io.outputs import write_json
 from bayesupdate.kernel.residual import ResidualProblem
@@ -67,7 +67,7 @@ def case(levels: int, seed: int):
 def run(levels: int, seed: int, max_iter: int = 40, tol: float = 1e-6) -> list[dict]:
     """Every estimator on one case, started at the truth."""
     pm, test, truth = case(levels, seed)
-    prec, _ = prior_precision(pm)
+    prec = pm.prior.precision_p
     rows = []
     for label in ESTIMATORS:
         t0 = time.perf_counter()

@@ -14,7 +14,8 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "bayesupdate"
-CORE = {"fem", "modal", "measured", "kernel", "modalfit", "estimate", "sampling", "discovery", "experiments"}
+CORE = {"fem", "modal", "measured", "kernel", "modalfit", "estimate", "sampling", "discovery",
+        "experiments"}
 EDGE = {"io", "report", "cli"}
 
 

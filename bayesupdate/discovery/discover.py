@@ -83,7 +83,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..estimate.eigensens import EigensensitivityError
-from ..estimate.update import prior_precision, update
+from ..estimate.update import update
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
@@ -313,7 +313,7 @@ def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_step
             except ValueError:  # the condensed kernel's path can fail where the full one works
                 ev = problem.evaluate(st.estimate, jacobian=True)
             dp = st.estimate - st.model.initial
-            prec, _ = prior_precision(st.model)
+            prec = st.model.prior.precision_p
             res_j = ev.misfit + float(dp @ (prec * dp))
             maps.append(localize(st.model, ev))
         except (InputError, ValueError, np.linalg.LinAlgError, ModalError):

@@ -76,9 +76,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from ..estimate.optimizer import inverse_or_nan, levenberg_marquardt
+from ..estimate.optimizer import LoopSettings, Objective, inverse_or_nan, levenberg_marquardt
 from ..estimate.results import ModalDiagnostics
-from ..estimate.update import UpdateResult, prior_precision
+from ..estimate.update import UpdateResult
 from ..fem.parametric import ParametricModel
 from ..measured.modes import TestModes
 from ..modal.eigen import ModalError
@@ -231,7 +231,7 @@ def _curvature(model: ParametricModel, fit: RobustFit) -> tuple[np.ndarray, np.n
     modes are all outside the noise model (a large missing effect) keeps a
     finite evidence for parameters without a prior.
     """
-    prec, _ = prior_precision(model)
+    prec = model.prior.precision_p
     return fit.jac.T @ fit.jac, prec
 
 
@@ -260,7 +260,7 @@ def log_evidence(model: ParametricModel, result: UpdateResult,
     """
     extras = dict(extras or {})
     H, prec = _curvature(model, result.diagnostics.fit)
-    _, std = prior_precision(model)
+    std = model.prior.std_p
     width = np.array([float(extras[q.name].evidence_precision(float(v))) if q.name in extras
                       else 0.0 for q, v in zip(model.parameters, result.estimate)])
     try:
@@ -306,7 +306,7 @@ def modal_state(model: ParametricModel, test: TestModes | ModalData,
     """
     data = as_data(test)
     problem = ModalProblem(model, data, n_extra_modes)
-    prec, prior_std = prior_precision(model)
+    prec, prior_std = model.prior.precision_p, model.prior.std_p
     p0 = model.initial
     positive = np.array([q.positive for q in model.parameters], dtype=bool)
     p = p0.copy() if start is None else model.check_p(start).copy()
@@ -320,8 +320,8 @@ def modal_state(model: ParametricModel, test: TestModes | ModalData,
             return None
 
     if model.n_params and max_iter > 0:
-        opt = levenberg_marquardt(fit, trial_fit, problem.jacobian, precision=prec, p0=p0,
-                                  positive=positive, max_iter=max_iter, tol=tol)
+        opt = levenberg_marquardt(fit, Objective(trial_fit, problem.jacobian), LoopSettings(
+            precision=prec, p0=p0, positive=positive, max_iter=max_iter, tol=tol))
         fit, p = opt.fit, opt.p
         converged, reason, it, history = opt.converged, opt.reason, opt.iterations, opt.history
     else:
@@ -363,6 +363,6 @@ def modal_objective(model: ParametricModel, test: TestModes | ModalData, p: np.n
         fit = ModalProblem(model, data, n_extra_modes).fit(p)
     except (ModalError, np.linalg.LinAlgError):
         return math.inf
-    prec, _ = prior_precision(model)
+    prec = model.prior.precision_p
     dp = np.asarray(p, dtype=float) - model.initial
     return fit.evidence_misfit + float(dp @ (prec * dp))

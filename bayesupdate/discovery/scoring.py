@@ -16,7 +16,6 @@ import numpy as np
 from ..estimate.eigensens import (
     EigensensitivityError,
 )
-from ..estimate.update import prior_precision
 from ..measured.modes import TestModes
 from ..modal.eigen import ModalError, solve_modes
 from .effects import Candidate
@@ -148,7 +147,7 @@ def _screen(state: ModalState, candidates: Sequence[Candidate],
         problem.jacobian(fit)
     keep = _screen_mask(fit, data)
     r, J = fit.residual * keep, fit.jac * keep[:, None]
-    prec, _ = prior_precision(model)
+    prec = model.prior.precision_p
     p = state.estimate
     A = J.T @ J + np.diag(prec)
     g = J.T @ r + prec * (p - model.initial)
@@ -380,7 +379,7 @@ def _refine(state: ModalState, score: CandidateScore, lines: Sequence, max_iter:
     values = list(c.trial_values(score.step, score.lift_value)) + [
         float(v) for v in extra_values if np.isfinite(v)]
     problem = ModalProblem(new, data)
-    prec, _ = prior_precision(new)
+    prec = new.prior.precision_p
 
     def objective(base: np.ndarray, v: float) -> float:
         pp = np.append(base, v)
@@ -494,7 +493,7 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
         idx = list(reset)
         p = state.estimate.copy()
         p[idx] = state.model.initial[idx]
-        _, std = prior_precision(state.model)
+        std = state.model.prior.std_p
         with np.errstate(invalid="ignore", divide="ignore"):
             far = np.abs(state.estimate[idx] - p[idx]) / std[idx]
         moved = ~np.isclose(state.estimate[idx], p[idx], rtol=1e-3)

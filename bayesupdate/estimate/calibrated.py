@@ -80,7 +80,6 @@ from ..kernel.residual import KernelEvaluation, ResidualProblem
 from ..measured.covariance import shape_variance
 from ..measured.modes import TestModes
 from .options import Options
-from .results import prior_precision
 
 __all__ = [
     "SandwichOptions",
@@ -252,7 +251,7 @@ def sandwich_parts(
         problem = ResidualProblem(model, test, weighting=weighting)
     elif problem.test is not test:
         problem = problem.with_test(test)
-    prec, _ = prior_precision(model)
+    prec = model.prior.precision_p
     ev0 = problem.evaluate(p)
     q0 = [m.q for m in ev0.modes] if hold_q else None
 

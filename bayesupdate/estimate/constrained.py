@@ -75,6 +75,7 @@ clear error names the mode).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -87,20 +88,19 @@ from ..modalfit.latent import (
     LatentFit,
     LatentProblem,
 )
-from .optimizer import inverse_or_nan, levenberg_marquardt
+from .optimizer import Objective, OptimizerResult, inverse_or_nan, levenberg_marquardt
+from .options import UpdateOptions
 from .results import (
     GoodnessOfFit,
-    IterationRecord,
     ModalDiagnostics,
     UpdateResult,
-    fix_parameters,
     goodness_of_fit,
     laplace_precision,
     modal_data_result,
-    prior_in_t,
 )
+from .setup import FitSetup, prepare
 
-__all__ = ["ConstrainedError", "LatentFit", "latent_modes",
+__all__ = ["ConstrainedError", "LatentFit", "fit_constrained", "latent_modes",
            "modal_fit_test", "update_constrained"]
 
 #: Steps shorter than this many posterior standard deviations end the iteration.
@@ -159,34 +159,26 @@ def modal_fit_test(model: ParametricModel, test: TestModes, p: np.ndarray
 
 
 def update_constrained(
-    model: ParametricModel,
-    test: TestModes,
-    *,
-    max_iter: int = 100,
-    tol: float = 1e-8,
-    fixed: Sequence[str] | dict | None = None,
-    start: np.ndarray | None = None,
-    keep_evaluation: bool = False,
-    callback: Callable[[IterationRecord], None] | None = None,
-    sigma_tol: float = SIGMA_TOL,
-    close_modes: bool = True,
+    model: ParametricModel, test: TestModes, options: UpdateOptions | None = None, *,
+    fixed: Sequence[str] | dict | None = None, start: np.ndarray | None = None,
+    callback: Callable | None = None, **changes: Any,
 ) -> UpdateResult:
     """Update ``model`` to ``test`` with the residual held as a constraint (module docstring).
 
+    :func:`~bayesupdate.estimate.update.update` with ``method="constrained"`` and
+    no global search.
+
     Parameters
     ----------
-    model, test, max_iter, tol, fixed, start, callback
+    model, test, options
         As in :func:`~bayesupdate.estimate.update.update` (the test with both
-        of A1/A2, or neither for perfect data with relative weights; ``max_iter``
-        caps the Gauss–Newton iterations).
-    keep_evaluation : bool
-        Keep the final :class:`LatentFit` in ``diagnostics.fit``.
-    sigma_tol : float
-        Also converged when a step is shorter than this many posterior
-        standard deviations (:func:`~bayesupdate.estimate.optimizer.levenberg_marquardt`).
-    close_modes : bool
-        Fit clusters of close or repeated modes as subspaces
-        (:mod:`bayesupdate.modalfit.clusters`; ``diagnostics.clusters`` names them).
+        of A1/A2, σ_ω alone, or neither for perfect data with relative weights).
+    fixed, start, callback
+        As in :func:`~bayesupdate.estimate.update.update`.
+    **changes
+        Fields of
+        :class:`~bayesupdate.estimate.options.UpdateOptions` (``sigma_tol``,
+        ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``).
 
     Returns
     -------
@@ -197,21 +189,38 @@ def update_constrained(
         :class:`~bayesupdate.estimate.results.ModalDiagnostics`) holds
         ``model_frequencies_hz`` (latent), ``mac``, ``start`` (how the latent
         modes were started), ``factorizations`` and ``newton_steps``
-        (counts), ``weights``.
+        (counts), ``weights``, and ``fit`` (the final
+        :class:`~bayesupdate.modalfit.latent.LatentFit`) with ``keep_evaluation``.
 
     Raises
     ------
     ConstrainedError
         Incomplete noise model, or latent modes that cannot be started.
     """
-    if fixed:
-        model = fix_parameters(model, fixed, start)
-    problem = LatentProblem(model, test, close_modes)
-    prec, t0, log = prior_in_t(model)
-    prior = model.prior
-    positive = np.array([q.positive for q in model.parameters])
-    p = model.initial if start is None else model.check_p(start).copy()
-    fit = problem.start_fit(p)
+    opts = (options or UpdateOptions()).with_changes({**changes, "method": "constrained"})
+    return fit_constrained(prepare(model, test, fixed, start, callback), opts)
+
+
+def fit_constrained(setup: FitSetup, opts: UpdateOptions, problem: None = None
+                    ) -> UpdateResult:
+    """The registry's fit of ``constrained`` (:mod:`bayesupdate.estimate.registry`).
+
+    Parameters
+    ----------
+    setup : FitSetup
+    opts : UpdateOptions
+        ``sigma_tol``, ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``.
+    problem : None
+        No residual kernel.
+
+    Returns
+    -------
+    UpdateResult
+    """
+    model, test, prior = setup.model, setup.test, setup.prior
+    problem = LatentProblem(model, test, opts.close_modes)
+    fit = problem.start_fit(setup.start)
+
     def jacobian(f: LatentFit, rtol: float = DERIVATIVE_RTOL) -> None:
         try:
             problem.jacobian(f, rtol)
@@ -220,28 +229,12 @@ def update_constrained(
                 "a latent mode's eigenvalue became repeated during the update (its bordered "
                 "matrix is singular); drop one of the repeated test modes") from None
 
-    opt = levenberg_marquardt(fit, problem.fit, jacobian, precision=prec, p0=t0,
-                              positive=positive, max_iter=max_iter, tol=tol, callback=callback,
-                              sigma_tol=sigma_tol, acceleration=True, log=log)
-    fit = problem.polished(opt.fit)
-    fit.jac = None
-    jacobian(fit, FINAL_RTOL)  # the covariance from tight derivative solves
-    H = laplace_precision(prior, fit)
-    if opt.converged:
-        # The iteration's loose derivative solves (DERIVATIVE_RTOL) leave the gradient, and so
-        # the estimate, about 1e-6 sigma off; one Gauss-Newton step from the tight ones
-        # polishes it (J itself cannot tell such steps apart: they change it by rounding).
-        jt = fit.jac * prior.dp_dt(fit.p)
-        dt = -np.linalg.solve(H, jt.T @ fit.residual + prec * (prior.to_t(fit.p) - t0))
-        if float(dt @ (H @ dt)) < POLISH_SIGMA**2:
-            better = problem.fit(prior.to_p(prior.to_t(fit.p) + dt), fit)
-            if better is not None:
-                better = problem.polished(better)
-                jacobian(better, FINAL_RTOL)
-                fit = better
-                H = laplace_precision(prior, fit)
+    settings = setup.settings(opts.max_iter, opts.tol, sigma_tol=opts.sigma_tol,
+                              acceleration=True)
+    opt = levenberg_marquardt(fit, Objective(problem.fit, jacobian), settings)
+    fit, H = _polished_estimate(problem, opt, jacobian, setup)
     diagnostics = ModalDiagnostics(
-        fit=fit if keep_evaluation else None, mac=fit.mac.copy(),
+        fit=fit if opts.keep_evaluation else None, mac=fit.mac.copy(),
         model_frequencies_hz=fit.frequencies_hz[:test.n_modes], start=problem.start,
         factorizations=problem.n_factorizations, newton_steps=problem.n_newton,
         weights=problem.weights,
@@ -250,5 +243,32 @@ def update_constrained(
         model, test, opt, fit, method="constrained", covariance=inverse_or_nan(H),
         note="Laplace covariance of the latent-mode (modal-data) posterior, (C^T C + Q_p^-1)^-1"
              + (" in ln p for the lognormal parameters, mapped to p by the delta method"
-                if log is not None else ""),
+                if prior.any_log else ""),
         diagnostics=diagnostics)
+
+
+def _polished_estimate(problem: LatentProblem, opt: OptimizerResult, jacobian: Callable,
+                       setup: FitSetup) -> tuple[LatentFit, np.ndarray]:
+    """The final fit, its latent modes polished and its derivatives tight, and its curvature.
+
+    The iteration's loose derivative solves (``DERIVATIVE_RTOL``) leave the gradient,
+    and so the estimate, about 1e-6 σ off; one Gauss–Newton step from the tight ones
+    polishes it (J itself cannot tell such steps apart: they change it by rounding).
+    """
+    prior = setup.prior
+    fit = problem.polished(opt.fit)
+    fit.jac = None
+    jacobian(fit, FINAL_RTOL)  # the covariance from tight derivative solves
+    H = laplace_precision(prior, fit)
+    if opt.converged:
+        jt = fit.jac * prior.dp_dt(fit.p)
+        dt = -np.linalg.solve(H, jt.T @ fit.residual
+                              + prior.precision * (prior.to_t(fit.p) - prior.center))
+        if float(dt @ (H @ dt)) < POLISH_SIGMA**2:
+            better = problem.fit(prior.to_p(prior.to_t(fit.p) + dt), fit)
+            if better is not None:
+                better = problem.polished(better)
+                jacobian(better, FINAL_RTOL)
+                fit = better
+                H = laplace_precision(prior, fit)
+    return fit, H

@@ -65,6 +65,7 @@ calibrated posterior (``covariance_note`` says so).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -73,18 +74,12 @@ from ..measured.modes import TestModes
 from ..modal.eigen import ModalError
 from ..modalfit.data import ModalDataError
 from ..modalfit.eigenfit import EigenProblem, ModalFit
-from .optimizer import inverse_or_nan, levenberg_marquardt
-from .results import (
-    IterationRecord,
-    ModalDiagnostics,
-    UpdateResult,
-    fix_parameters,
-    laplace_precision,
-    modal_data_result,
-    prior_in_t,
-)
+from .optimizer import Objective, inverse_or_nan, levenberg_marquardt
+from .options import UpdateOptions
+from .results import ModalDiagnostics, UpdateResult, laplace_precision, modal_data_result
+from .setup import FitSetup, prepare
 
-__all__ = ["EigensensitivityError", "update_eigensensitivity"]
+__all__ = ["EigensensitivityError", "fit_eigensensitivity", "update_eigensensitivity"]
 
 #: Data or modes that the eigensensitivity estimator cannot use (one clear message):
 #: the modal-data fits' error (:class:`~bayesupdate.modalfit.data.ModalDataError`).
@@ -99,40 +94,29 @@ def _pairing_note(old: np.ndarray, new: np.ndarray, mac: np.ndarray, labels) -> 
 
 # ---------------------------------------------------------------- estimator
 def update_eigensensitivity(
-    model: ParametricModel,
-    test: TestModes,
-    *,
-    max_iter: int = 50,
-    tol: float = 1e-8,
-    fixed: Sequence[str] | dict | None = None,
-    start: np.ndarray | None = None,
-    n_extra_modes: int = 4,
-    keep_evaluation: bool = False,
-    callback: Callable[[IterationRecord], None] | None = None,
-    close_modes: bool = True,
+    model: ParametricModel, test: TestModes, options: UpdateOptions | None = None, *,
+    fixed: Sequence[str] | dict | None = None, start: np.ndarray | None = None,
+    callback: Callable | None = None, **changes: Any,
 ) -> UpdateResult:
     """Update the parameters of ``model`` to ``test`` by inverse eigensensitivity.
 
-    The peer of :func:`bayesupdate.estimate.update.update`: same inputs, same prior, same
-    result type (``method="eigensensitivity"``, ``weighting="n/a"``), but the
-    residuals are the differences between paired model and test eigenvalues
+    :func:`~bayesupdate.estimate.update.update` with ``method="eigensensitivity"``
+    and no global search (nor the correlation tables): the peer of the default
+    estimator, with the same inputs, prior and result type (``weighting="n/a"``),
+    whose residuals are the differences between paired model and test eigenvalues
     and MSF-scaled mode shapes (module docstring).
 
     Parameters
     ----------
-    model, test, max_iter, tol, fixed, start, callback
+    model, test, options
         As in :func:`~bayesupdate.estimate.update.update` (the test with both
-        of A1/A2, or neither for perfect data with relative weights; ``max_iter``
-        caps the Gauss–Newton iterations).
-    n_extra_modes : int
-        Model modes computed beyond the number of test modes, as candidates
-        for the MAC pairing.
-    close_modes : bool
-        Fit clusters of close or repeated modes as subspaces
-        (:mod:`bayesupdate.modalfit.clusters`; ``diagnostics.clusters`` names them).
-    keep_evaluation : bool
-        Keep the final :class:`ModalFit` in ``diagnostics.fit``
-        (``evaluation`` is always ``None``: there is no residual kernel).
+        of A1/A2, or neither for perfect data with relative weights).
+    fixed, start, callback
+        As in :func:`~bayesupdate.estimate.update.update`.
+    **changes
+        Fields of
+        :class:`~bayesupdate.estimate.options.UpdateOptions` (``n_extra_modes``,
+        ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``).
 
     Returns
     -------
@@ -141,7 +125,9 @@ def update_eigensensitivity(
         ``mac``, ``model_frequencies_hz`` (paired), ``pairing_history`` (one
         array per iteration, the start first), ``mode_switches`` (tuples
         ``(iteration, test label, old model mode, new model mode)``, 1-based
-        modes), ``weights``, ``eigensolutions`` and ``factorizations`` (counts).
+        modes), ``weights``, ``eigensolutions`` and ``factorizations`` (counts),
+        and ``fit`` (the final :class:`~bayesupdate.modalfit.eigenfit.ModalFit`)
+        with ``keep_evaluation``.
 
     Raises
     ------
@@ -149,12 +135,28 @@ def update_eigensensitivity(
         Incomplete noise model, too few model modes, or a paired mode whose
         eigenvalue is repeated.
     """
-    if fixed:
-        model = fix_parameters(model, fixed, start)
-    problem = EigenProblem(model, test, n_extra_modes, close_modes)
-    prec, t0, log = prior_in_t(model)
-    p0 = model.initial
-    positive = np.array([q.positive for q in model.parameters])
+    opts = (options or UpdateOptions()).with_changes({**changes, "method": "eigensensitivity"})
+    return fit_eigensensitivity(prepare(model, test, fixed, start, callback), opts)
+
+
+def fit_eigensensitivity(setup: FitSetup, opts: UpdateOptions, problem: None = None
+                         ) -> UpdateResult:
+    """The registry's fit of ``eigensensitivity`` (:mod:`bayesupdate.estimate.registry`).
+
+    Parameters
+    ----------
+    setup : FitSetup
+    opts : UpdateOptions
+        ``n_extra_modes``, ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``.
+    problem : None
+        No residual kernel.
+
+    Returns
+    -------
+    UpdateResult
+    """
+    model, test = setup.model, setup.test
+    problem = EigenProblem(model, test, opts.n_extra_modes, opts.close_modes)
 
     def trial_fit(pp: np.ndarray, base: ModalFit) -> ModalFit | None:
         try:
@@ -162,8 +164,7 @@ def update_eigensensitivity(
         except ModalError:  # e.g. K not positive semi-definite far from p0
             return None
 
-    p = p0.copy() if start is None else model.check_p(start).copy()
-    fit = problem.fit(p)
+    fit = problem.fit(setup.start)
     problem.jacobian(fit)
     labels = test.labels
     pairing_history = [fit.pairing.copy()]
@@ -177,12 +178,11 @@ def update_eigensensitivity(
                         for i in range(new.pairing.size) if new.pairing[i] != old.pairing[i])
         return _pairing_note(old.pairing, new.pairing, new.mac, labels)
 
-    opt = levenberg_marquardt(fit, trial_fit, problem.jacobian, precision=prec, p0=t0,
-                              positive=positive, max_iter=max_iter, tol=tol, callback=callback,
-                              on_accept=on_accept, log=log)
+    opt = levenberg_marquardt(fit, Objective(trial_fit, problem.jacobian, on_accept=on_accept),
+                              setup.settings(opts.max_iter, opts.tol))
     fit = opt.fit
     diagnostics = ModalDiagnostics(
-        fit=fit if keep_evaluation else None,
+        fit=fit if opts.keep_evaluation else None,
         pairing=fit.pairing.copy(),
         mac=fit.mac.copy(),
         model_frequencies_hz=np.sqrt(fit.eigenvalues[fit.pairing]) / (2.0 * np.pi),

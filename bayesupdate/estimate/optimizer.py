@@ -43,13 +43,13 @@ shape (n_r, n_p), filled by the problem's ``jacobian``).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Curvature", "OptimizerResult", "levenberg_marquardt", "keep_positive", "tiny_gradient",
-           "inverse_or_nan", "is_pd"]
+__all__ = ["Curvature", "LoopSettings", "Objective", "OptimizerResult", "inverse_or_nan", "is_pd",
+           "keep_positive", "levenberg_marquardt", "tiny_gradient"]
 
 
 #: Geodesic acceleration: the finite-difference step along v and the largest 2‖a‖/‖v‖.
@@ -123,36 +123,12 @@ STALL_SIGMA = 1e-2
 STALL_DAMPING = 1.0
 
 
-def levenberg_marquardt(
-    fit: Any,
-    trial_fit: Callable[[np.ndarray, Any], Any | None],
-    jacobian: Callable[[Any], Any | None],
-    *,
-    precision: np.ndarray,
-    p0: np.ndarray,
-    positive: np.ndarray,
-    max_iter: int,
-    tol: float,
-    callback: Callable | None = None,
-    on_accept: Callable[[int, Any, Any], str] | None = None,
-    sigma_tol: float = 0.0,
-    acceleration: bool = False,
-    curvature: Callable[[Any], Curvature] | None = None,
-    damped: bool = True,
-    after_step: Callable[[float, Any], tuple[Any, str] | None] | None = None,
-    log: np.ndarray | None = None,
-    unit_step: np.ndarray | None = None,
-) -> OptimizerResult:
-    """Minimize J(p) = ‖r(p)‖² + (p − p₀)ᵀ diag(precision) (p − p₀) by damped Gauss–Newton.
+@dataclass(frozen=True)
+class Objective:
+    """The problem's side of :func:`levenberg_marquardt`: how to evaluate and complete fits.
 
-    The one loop of every estimator: the modal-data ones (Gauss–Newton curvature
-    JᵀJ + Q_p⁻¹ from ``fit.jac``) and the paper's residual ones (their curvature
-    from ``curvature``; Table 1 undamped with ``damped=False``).
-
-    Parameters
+    Attributes
     ----------
-    fit : object
-        The fit at the starting point, with its Jacobian.
     trial_fit : callable ``(p, base_fit) -> fit or None``
         The fit at a trial point (``None`` where the model cannot be
         evaluated there); ``base_fit`` is the current accepted fit (a warm
@@ -160,19 +136,39 @@ def levenberg_marquardt(
     jacobian : callable ``(fit) -> fit or None``
         Completes an accepted fit: fills its ``jac`` in place (returning
         ``None``) or returns the complete fit, whose J is then taken.
+    curvature : callable ``(fit) -> Curvature``, optional
+        The gradient and curvature at a fit (default: Gauss–Newton from
+        ``fit.residual`` and ``fit.jac``).
+    on_accept : callable ``(iteration, old_fit, new_fit) -> str``, optional
+        A note for the iteration record (e.g. a change of mode pairing).
+    after_step : callable ``(step, fit) -> (fit, note) or None``, optional
+        Called after each recorded step with its relative size; a returned fit
+        replaces the current one (its J is taken, the note added to the
+        record), e.g. the residual estimator freezing its Q_i.
+    """
+
+    trial_fit: Callable[[np.ndarray, Any], Any | None]
+    jacobian: Callable[[Any], Any | None]
+    curvature: Callable[[Any], Curvature] | None = None
+    on_accept: Callable[[int, Any, Any], str] | None = None
+    after_step: Callable[[float, Any], tuple[Any, str] | None] | None = None
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """The prior and the stopping rules of :func:`levenberg_marquardt`.
+
+    Attributes
+    ----------
     precision : ndarray, shape (n_p,)
-        Diagonal prior precision Q_p⁻¹ (0 for no prior).
+        Diagonal prior precision Q_p⁻¹ (0 for no prior; in t with ``log``).
     p0 : ndarray, shape (n_p,)
-        Prior mean.
+        Prior mean (in t with ``log``).
     positive : ndarray of bool, shape (n_p,)
         Parameters kept positive.
     max_iter : int
     tol : float
         Convergence threshold on the relative parameter step.
-    callback : callable, optional
-        Called with every :class:`~bayesupdate.estimate.update.IterationRecord`.
-    on_accept : callable ``(iteration, old_fit, new_fit) -> str``, optional
-        A note for the iteration record (e.g. a change of mode pairing).
     sigma_tol : float
         Also converged when an accepted step is shorter than ``sigma_tol``
         posterior standard deviations, √(Δpᵀ H Δp) < sigma_tol with H the
@@ -181,17 +177,10 @@ def levenberg_marquardt(
     acceleration : bool
         Retry a trial step that raised J with its geodesic acceleration before
         damping more (module docstring; one more ``trial_fit`` per retry).
-    curvature : callable ``(fit) -> Curvature``, optional
-        The gradient and curvature at a fit (default: Gauss–Newton from
-        ``fit.residual`` and ``fit.jac``).
     damped : bool
         Levenberg–Marquardt steps with the acceptance test (the default); with
         ``False`` the full step Δp = −H⁻¹g is taken every iteration, as in the
         paper's Table 1 (a singular H or a non-finite J after it stops the run).
-    after_step : callable ``(step, fit) -> (fit, note) or None``, optional
-        Called after each recorded step with its relative size; a returned fit
-        replaces the current one (its J is taken, the note added to the
-        record), e.g. the residual estimator freezing its Q_i.
     log : ndarray of bool, shape (n_p,), optional
         Parameters with a lognormal prior (:mod:`bayesupdate.fem.prior`): the
         loop runs in t = ln p for them, with ``precision`` and ``p0`` given in t
@@ -201,6 +190,39 @@ def levenberg_marquardt(
     unit_step : ndarray of bool, shape (n_p,), optional
         Parameters whose step counts as absolute, not relative (logarithms; set
         by ``log``).
+    callback : callable, optional
+        Called with every :class:`~bayesupdate.estimate.results.IterationRecord`.
+    """
+
+    precision: np.ndarray
+    p0: np.ndarray
+    positive: np.ndarray
+    max_iter: int
+    tol: float
+    sigma_tol: float = 0.0
+    acceleration: bool = False
+    damped: bool = True
+    log: np.ndarray | None = None
+    unit_step: np.ndarray | None = None
+    callback: Callable | None = None
+
+
+def levenberg_marquardt(fit: Any, objective: Objective, settings: LoopSettings
+                        ) -> OptimizerResult:
+    """Minimize J(p) = ‖r(p)‖² + (p − p₀)ᵀ diag(precision) (p − p₀) by damped Gauss–Newton.
+
+    The one loop of every estimator: the modal-data ones (Gauss–Newton curvature
+    JᵀJ + Q_p⁻¹ from ``fit.jac``) and the paper's residual ones (their curvature
+    from ``objective.curvature``; Table 1 undamped with ``damped=False``).
+
+    Parameters
+    ----------
+    fit : object
+        The fit at the starting point, with its Jacobian.
+    objective : Objective
+        The problem's callbacks.
+    settings : LoopSettings
+        The prior, positivity, and the stopping rules.
 
     Returns
     -------
@@ -218,106 +240,175 @@ def levenberg_marquardt(
     than ``tol`` (relative) is convergence unless it was taken with μ ≥
     :data:`STALL_DAMPING` and the gradient does not vanish.
     """
-    from .results import IterationRecord
-
-    if log is not None and np.any(log):
-        return _in_log_space(fit, trial_fit, jacobian, log=np.asarray(log, dtype=bool),
-                             precision=precision, p0=p0, positive=positive, max_iter=max_iter,
-                             tol=tol, callback=callback, on_accept=on_accept,
-                             sigma_tol=sigma_tol, acceleration=acceleration,
-                             curvature=curvature, damped=damped, after_step=after_step)
-    scale = np.maximum(np.abs(p0), 1e-12)
-    unit = unit_step
-
-    def objective(f) -> float:
-        dp = f.p - p0
-        return f.misfit + float(dp @ (precision * dp))
-
-    def gauss_newton(f) -> Curvature:
-        return Curvature(f.jac.T @ f.residual + precision * (f.p - p0),
-                         f.jac.T @ f.jac + np.diag(precision))
-
-    curvature = curvature or gauss_newton
-    p = fit.p.copy()
-    J = objective(fit)
-    history: list = []
-    mu = 1e-4 if damped else None
+    if settings.log is not None and np.any(settings.log):
+        return _in_log_space(fit, objective, settings)
+    loop = _Loop(fit, objective, settings)
+    s = settings
+    reason = f"reached the iteration limit ({s.max_iter}) before the step fell below tol"
     converged = False
-    reason = f"reached the iteration limit ({max_iter}) before the step fell below tol"
     it = 0
-    for it in range(1, max_iter + 1):
-        c = curvature(fit)
-        g, H = c.gradient, c.hessian
+    for it in range(1, s.max_iter + 1):
+        c = loop.curvature()
         # once per damped iteration: its acceptance, stall and convergence tests
-        dec = newton_decrement(g, H) if damped else np.nan
-        mu_used = mu
-        if not damped:
-            try:
-                dp = -np.linalg.solve(H, g)
-            except np.linalg.LinAlgError:
-                reason = "stopped: the curvature matrix is singular"
+        dec = newton_decrement(c.gradient, c.hessian) if s.damped else np.nan
+        if s.damped:
+            taken = loop.damped_step(c, dec)
+            if taken is None:
+                converged, reason = loop.no_step(it, c, dec)
                 break
-            dp, cut = keep_positive(p, dp, positive)
-            trial = trial_fit(p + dp, fit)
-            J_trial = objective(trial) if trial is not None else np.inf
-            if not np.isfinite(J_trial):
-                reason = "stopped: the objective is not finite after the step"
-                break
-            note = _join(c.note, "step shortened to stay positive" if cut else "")
         else:
-            trial, dp, J_trial, note, mu_used = _damped_step(
-                fit, p, g, H, dec, mu, J, objective, trial_fit, positive, acceleration, c.note)
-            if trial is None:
-                history.append(IterationRecord(it, p.copy(), J, 0.0, None, mu_used,
-                                               "no damped step decreases J"))
-                newton = _sigma(dec)
-                if _tiny(dec, H):
-                    converged = True
-                    reason = "converged: the gradient vanishes (no damped step decreases J)"
-                elif newton < STALL_SIGMA:
-                    converged = True
-                    reason = (f"converged: no damped step decreases J, and the Newton step is "
-                              f"{newton:.1e} posterior sigma (J is flat to its rounding or "
-                              "noise here)")
-                else:
-                    reason = ("stopped: no damped step decreases J although the gradient is "
-                              "not small (the objective may be non-smooth here)")
+            taken = loop.full_step(c)
+            if isinstance(taken, str):
+                reason = taken
                 break
-            mu = max(mu_used / 10.0, 1e-12)
-        denom = np.maximum(np.abs(p), scale) if unit is None else np.where(
-            unit, 1.0, np.maximum(np.abs(p), scale))
-        step = float(np.max(np.abs(dp) / denom))
-        if on_accept is not None:
-            note = _join(note, on_accept(it, fit, trial))
-        p, fit, J = p + dp, trial, J_trial
-        complete = jacobian(fit)
-        if complete is not None:
-            fit = complete
-            J = objective(fit)
-        rec = IterationRecord(it, p.copy(), J, step, c.beta, mu, note)
-        history.append(rec)
-        if callback is not None:
-            callback(rec)
-        if not np.all(np.isfinite(p)):
+        dp, trial, J_trial, note, mu_used = taken
+        step = loop.accept(it, c, dp, trial, J_trial, note)
+        if not np.all(np.isfinite(loop.p)):
             reason = "stopped: parameters became non-finite"
             break
-        if after_step is not None:
-            changed = after_step(step, fit)
-            if changed is not None:
-                fit, extra = changed
-                J = objective(fit)
-                history[-1] = IterationRecord(it, p.copy(), J, step, c.beta, mu,
-                                              _join(note, extra))
-        if step < tol and (mu_used is None or mu_used < STALL_DAMPING or _tiny(dec, H)):
+        if step < s.tol and (mu_used is None or mu_used < STALL_DAMPING
+                             or _tiny(dec, c.hessian)):
             # a tiny step taken under heavy damping is a stall, not convergence
-            converged, reason = True, f"converged: relative step {step:.2e} < tol {tol:.1e}"
+            converged, reason = True, f"converged: relative step {step:.2e} < tol {s.tol:.1e}"
             break
-        sigma_step = float(np.sqrt(max(dp @ (H @ dp), 0.0)))
-        if sigma_step < sigma_tol:
+        sigma_step = float(np.sqrt(max(dp @ (c.hessian @ dp), 0.0)))
+        if sigma_step < s.sigma_tol:
             converged, reason = True, (f"converged: step {sigma_step:.1e} posterior sigma "
-                                       f"< {sigma_tol:.0e}")
+                                       f"< {s.sigma_tol:.0e}")
             break
-    return OptimizerResult(fit, p, J, converged, reason, it, history)
+    return OptimizerResult(loop.fit, loop.p, loop.J, converged, reason, it, loop.history)
+
+
+class _Loop:
+    """The state of one :func:`levenberg_marquardt` run: point, fit, J, damping, records."""
+
+    def __init__(self, fit: Any, objective: Objective, settings: LoopSettings):
+        self.o, self.s = objective, settings
+        self.scale = np.maximum(np.abs(settings.p0), 1e-12)
+        self.fit = fit
+        self.p = fit.p.copy()
+        self.J = self.objective(fit)
+        self.history: list = []
+        self.mu = 1e-4 if settings.damped else None
+
+    def objective(self, f) -> float:
+        """J of a fit."""
+        dp = f.p - self.s.p0
+        return f.misfit + float(dp @ (self.s.precision * dp))
+
+    def curvature(self) -> Curvature:
+        """The problem's curvature at the current fit, or Gauss–Newton's."""
+        if self.o.curvature is not None:
+            return self.o.curvature(self.fit)
+        f, prec = self.fit, self.s.precision
+        return Curvature(f.jac.T @ f.residual + prec * (f.p - self.s.p0),
+                         f.jac.T @ f.jac + np.diag(prec))
+
+    def full_step(self, c: Curvature) -> tuple | str:
+        """Table 1's undamped step −H⁻¹g, or why the run stops."""
+        try:
+            dp = -np.linalg.solve(c.hessian, c.gradient)
+        except np.linalg.LinAlgError:
+            return "stopped: the curvature matrix is singular"
+        dp, cut = keep_positive(self.p, dp, self.s.positive)
+        trial = self.o.trial_fit(self.p + dp, self.fit)
+        J_trial = self.objective(trial) if trial is not None else np.inf
+        if not np.isfinite(J_trial):
+            return "stopped: the objective is not finite after the step"
+        return dp, trial, J_trial, _join(c.note, "step shortened to stay positive"
+                                         if cut else ""), None
+
+    def damped_step(self, c: Curvature, dec: float) -> tuple | None:
+        """One accepted Levenberg–Marquardt step, raising μ until J falls enough.
+
+        Returns ``(dp, trial, J_trial, note, mu_used)``, or None when no step
+        in 30 dampings is accepted (μ is then the last one tried).
+        """
+        g, H = c.gradient, c.hessian
+        dH = np.maximum(np.diag(H), 1e-300)
+        invisible = dec < ROUNDING * abs(self.J)
+        mu = self.mu
+        for _ in range(30):
+            try:
+                v = -np.linalg.solve(H + mu * np.diag(dH), g)
+            except np.linalg.LinAlgError:
+                mu = max(mu * 10, 1e-8)
+                continue
+            found = self._try(v, c, H + mu * np.diag(dH), dH, invisible)
+            if found is not None:
+                self.mu = max(mu / 10.0, 1e-12)
+                return (*found, mu)
+            mu = max(mu * 10.0, 1e-8)
+        self.mu = mu
+        return None
+
+    def _try(self, v: np.ndarray, c: Curvature, A: np.ndarray, dH: np.ndarray,
+             invisible: bool) -> tuple | None:
+        """The plain step ``v``, then (where it raises J) v with its geodesic acceleration."""
+        candidates = [v]
+        if self.s.acceleration and v @ (c.hessian @ v) > ACCEL_MIN_SIGMA**2:
+            candidates.append(None)
+        note = c.note
+        for dp in candidates:
+            if dp is None:
+                dp = _accelerated(v, self.p, A, dH, self.fit, self.o.trial_fit)
+                if dp is None:
+                    return None
+                note = _join(c.note, "geodesic acceleration")
+            dp, cut = keep_positive(self.p, dp, self.s.positive)
+            trial = self.o.trial_fit(self.p + dp, self.fit)
+            J_trial = self.objective(trial) if trial is not None else np.inf
+            if np.isfinite(J_trial) and _sufficient(self.J, J_trial, c.gradient, c.hessian,
+                                                     dp, invisible):
+                return dp, trial, J_trial, _join(note, "step shortened to stay positive"
+                                                 if cut else "")
+        return None
+
+    def no_step(self, it: int, c: Curvature, dec: float) -> tuple[bool, str]:
+        """Record a refused iteration; (converged, reason) of the stop."""
+        from .results import IterationRecord
+
+        self.history.append(IterationRecord(it, self.p.copy(), self.J, 0.0, None, self.mu,
+                                            "no damped step decreases J"))
+        newton = _sigma(dec)
+        if _tiny(dec, c.hessian):
+            return True, "converged: the gradient vanishes (no damped step decreases J)"
+        if newton < STALL_SIGMA:
+            return True, (f"converged: no damped step decreases J, and the Newton step is "
+                          f"{newton:.1e} posterior sigma (J is flat to its rounding or "
+                          "noise here)")
+        return False, ("stopped: no damped step decreases J although the gradient is "
+                       "not small (the objective may be non-smooth here)")
+
+    def accept(self, it: int, c: Curvature, dp: np.ndarray, trial: Any, J_trial: float,
+               note: str) -> float:
+        """Move to the trial point, complete its fit, record the iteration; its relative step."""
+        from .results import IterationRecord
+
+        s, o = self.s, self.o
+        denom = np.maximum(np.abs(self.p), self.scale)
+        if s.unit_step is not None:
+            denom = np.where(s.unit_step, 1.0, denom)
+        step = float(np.max(np.abs(dp) / denom))
+        if o.on_accept is not None:
+            note = _join(note, o.on_accept(it, self.fit, trial))
+        self.p, self.fit, self.J = self.p + dp, trial, J_trial
+        complete = o.jacobian(self.fit)
+        if complete is not None:
+            self.fit = complete
+            self.J = self.objective(self.fit)
+        rec = IterationRecord(it, self.p.copy(), self.J, step, c.beta, self.mu, note)
+        self.history.append(rec)
+        if s.callback is not None:
+            s.callback(rec)
+        if o.after_step is not None and np.all(np.isfinite(self.p)):
+            changed = o.after_step(step, self.fit)
+            if changed is not None:
+                self.fit, extra = changed
+                self.J = self.objective(self.fit)
+                self.history[-1] = IterationRecord(it, self.p.copy(), self.J, step, c.beta,
+                                                   self.mu, _join(note, extra))
+        return step
 
 
 class _InT:
@@ -342,13 +433,14 @@ class _InT:
         return getattr(self.raw, name)
 
 
-def _in_log_space(fit, trial_fit, jacobian, *, log, precision, p0, positive, curvature,
-                  callback, on_accept, after_step, **loop) -> OptimizerResult:
+def _in_log_space(fit: Any, objective: Objective, settings: LoopSettings) -> OptimizerResult:
     """:func:`levenberg_marquardt` in t = ln p for the ``log`` parameters (its ``log`` option).
 
     A ``curvature`` callback gets the raw fit (in p) and returns the gradient and
     curvature in t.
     """
+    log = np.asarray(settings.log, dtype=bool)
+    o = objective
 
     def to_p(t: np.ndarray) -> np.ndarray:
         return np.where(log, np.exp(np.where(log, t, 0.0)), t)
@@ -361,21 +453,23 @@ def _in_log_space(fit, trial_fit, jacobian, *, log, precision, p0, positive, cur
                          rec.damping, rec.note)
 
     def jacobian_t(view):
-        out = jacobian(view.raw)
+        out = o.jacobian(view.raw)
         return None if out is None else wrap(out)
 
     def after_t(step, view):
-        out = after_step(step, view.raw)
+        out = o.after_step(step, view.raw)
         return None if out is None else (wrap(out[0]), out[1])
 
-    res = levenberg_marquardt(
-        wrap(fit), lambda t, base: wrap(trial_fit(to_p(t), base.raw)), jacobian_t,
-        precision=precision, p0=p0, positive=np.asarray(positive) & ~log,
-        callback=None if callback is None else (lambda rec: callback(record_in_p(rec))),
-        on_accept=None if on_accept is None else (
-            lambda it, old, new: on_accept(it, old.raw, new.raw)),
-        after_step=None if after_step is None else after_t, unit_step=log,
-        curvature=None if curvature is None else (lambda view: curvature(view.raw)), **loop)
+    in_t = Objective(
+        lambda t, base: wrap(o.trial_fit(to_p(t), base.raw)), jacobian_t,
+        curvature=None if o.curvature is None else (lambda view: o.curvature(view.raw)),
+        on_accept=None if o.on_accept is None else (
+            lambda it, old, new: o.on_accept(it, old.raw, new.raw)),
+        after_step=None if o.after_step is None else after_t)
+    cb = settings.callback
+    res = levenberg_marquardt(wrap(fit), in_t, replace(
+        settings, positive=np.asarray(settings.positive) & ~log, log=None, unit_step=log,
+        callback=None if cb is None else (lambda rec: cb(record_in_p(rec)))))
     return OptimizerResult(res.fit.raw, to_p(res.p), res.objective, res.converged, res.reason,
                            res.iterations, [record_in_p(r) for r in res.history])
 
@@ -399,54 +493,8 @@ def _sufficient(J: float, J_trial: float, g: np.ndarray, H: np.ndarray, dp: np.n
     return predicted > 0 and J - J_trial >= SUFFICIENT_DECREASE * predicted
 
 
-def _damped_step(fit, p, g, H, dec, mu, J, objective, trial_fit, positive, acceleration,
-                 base_note):
-    """One accepted Levenberg–Marquardt step from ``p``, raising μ until J falls enough.
-
-    Returns
-    -------
-    trial : fit or None
-        The fit at the accepted point (``None``: no step in 30 dampings).
-    dp : ndarray, shape (n_p,)
-    J_trial : float
-    note : str
-    mu : float
-        The damping of the accepted step (the last one tried when none was).
-    """
-    dH = np.maximum(np.diag(H), 1e-300)
-    dp = np.zeros_like(p)
-    invisible = dec < ROUNDING * abs(J)
-    for _ in range(30):
-        try:
-            v = -np.linalg.solve(H + mu * np.diag(dH), g)
-        except np.linalg.LinAlgError:
-            mu = max(mu * 10, 1e-8)
-            continue
-        # the plain step first; where it raises J, the same step with its geodesic
-        # acceleration before more damping
-        candidates = [v]
-        if acceleration and v @ (H @ v) > ACCEL_MIN_SIGMA**2:
-            candidates.append(None)
-        note = base_note
-        for dp in candidates:
-            if dp is None:
-                dp = _accelerated(v, p, fit.residual, fit.jac, H + mu * np.diag(dH), dH, fit,
-                                  trial_fit)
-                if dp is None:
-                    break
-                note = _join(base_note, "geodesic acceleration")
-            dp, cut = keep_positive(p, dp, positive)
-            trial = trial_fit(p + dp, fit)
-            J_trial = objective(trial) if trial is not None else np.inf
-            if np.isfinite(J_trial) and _sufficient(J, J_trial, g, H, dp, invisible):
-                return trial, dp, J_trial, _join(
-                    note, "step shortened to stay positive" if cut else ""), mu
-        mu = max(mu * 10.0, 1e-8)
-    return None, dp, np.inf, "", mu
-
-
-def _accelerated(v: np.ndarray, p: np.ndarray, r: np.ndarray, Jr: np.ndarray,
-                 A: np.ndarray, dH: np.ndarray, fit: Any, trial_fit: Callable):
+def _accelerated(v: np.ndarray, p: np.ndarray, A: np.ndarray, dH: np.ndarray, fit: Any,
+                 trial_fit: Callable):
     """v + a/2 with the geodesic acceleration a (module docstring); None if refused.
 
     r_vv, the second directional derivative of the residual along v, comes from
@@ -458,6 +506,7 @@ def _accelerated(v: np.ndarray, p: np.ndarray, r: np.ndarray, Jr: np.ndarray,
     probe = trial_fit(p + ACCEL_H * v, fit)
     if probe is None:
         return None
+    r, Jr = fit.residual, fit.jac
     r_vv = (2.0 / ACCEL_H) * ((probe.residual - r) / ACCEL_H - Jr @ v)
     acc = -np.linalg.solve(A, Jr.T @ r_vv)
     ratio = 2.0 * np.sqrt(acc @ (dH * acc) / max(v @ (dH * v), 1e-300))

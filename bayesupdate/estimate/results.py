@@ -23,8 +23,8 @@ if TYPE_CHECKING:
     from .optimizer import OptimizerResult
 
 __all__ = ["GoodnessOfFit", "IterationRecord", "ModalDiagnostics", "UpdateResult",
-           "check_conflict", "fix_parameters", "goodness_of_fit", "laplace_precision",
-           "modal_data_result", "mode_fit", "prior_in_t", "prior_precision"]
+           "check_conflict", "goodness_of_fit", "laplace_precision",
+           "modal_data_result", "mode_fit"]
 
 
 @dataclass(frozen=True)
@@ -376,7 +376,7 @@ def modal_data_result(model: ParametricModel, test: TestModes, opt: OptimizerRes
     UpdateResult
     """
     prior = model.prior
-    _, prior_std = prior_precision(model)
+    prior_std = model.prior.std_p
     if test.perfect:
         note += "; perfect data: the weights are relative, not variances, so it is not calibrated"
     if not np.all(np.isfinite(covariance)):
@@ -463,61 +463,3 @@ def laplace_precision(prior, fit) -> np.ndarray:
     """
     jt = fit.jac * prior.dp_dt(fit.p)
     return jt.T @ jt + np.diag(prior.precision)
-
-
-def prior_precision(model: ParametricModel) -> tuple[np.ndarray, np.ndarray]:
-    """Diagonal prior precision Q_p⁻¹ and prior std in p, from the model's :class:`Prior`.
-
-    A lognormal parameter gets its delta-method normal at the median (σ = COV·p₀);
-    the estimators that work in ln p read ``model.prior`` itself
-    (:func:`prior_in_t`).
-
-    Returns
-    -------
-    precision : ndarray, shape (n_p,)
-        1/σ_j² (0 where a parameter has no prior).
-    std : ndarray, shape (n_p,)
-        σ_j = COV_j |p₀_j| (``inf`` where there is no prior).
-
-    Raises
-    ------
-    ModelError
-        For a prior that cannot be set up (one line, naming the parameter).
-    """
-    std = model.prior.std_p
-    with np.errstate(divide="ignore"):
-        precision = np.where(np.isfinite(std), 1.0 / std**2, 0.0)
-    return precision, std
-
-
-def prior_in_t(model: ParametricModel) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """The prior in the space each parameter's Gaussian is in (ln p where lognormal).
-
-    Returns
-    -------
-    precision : ndarray, shape (n_p,)
-        Q_t⁻¹.
-    center : ndarray, shape (n_p,)
-        t₀.
-    log : ndarray of bool, shape (n_p,), or None
-        The lognormal parameters (``None`` when there are none: the optimizer then
-        works in p exactly as before).
-    """
-    prior = model.prior
-    return prior.precision, prior.center, (prior.log if prior.any_log else None)
-
-
-def fix_parameters(model: ParametricModel, fixed, start=None) -> ParametricModel:
-    """The model with the ``fixed`` parameters frozen (at their initial or given values).
-
-    Parameters
-    ----------
-    model : ParametricModel
-    fixed : sequence of str or dict
-        Names (held at their initial values) or ``{name: value}``.
-    start : ndarray, optional
-        Must be None: a start vector would be ambiguous with parameters removed.
-    """
-    if start is not None:
-        raise ValueError("give start for the free parameters only, without fixed")
-    return model.fixed(fixed)

@@ -34,7 +34,7 @@ zero.  Convergence is declared when the relative parameter step is below
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -43,105 +43,29 @@ from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation, ResidualProblem
 from ..measured.modes import TestModes
-from .optimizer import Curvature, levenberg_marquardt
+from .optimizer import Curvature, LoopSettings, Objective, OptimizerResult, levenberg_marquardt
 from .optimizer import inverse_or_nan as _inverse_or_nan
 from .optimizer import is_pd as _is_pd
-from .options import Options
+from .options import SEARCH_MODES, UpdateOptions
+from .registry import ESTIMATORS, Estimator, estimator, names
 from .results import (
     GoodnessOfFit,
     IterationRecord,
     UpdateResult,
     check_conflict,
-    fix_parameters,
     goodness_of_fit,
-    prior_in_t,
-    prior_precision,
 )
+from .setup import FitSetup, fix_parameters, prepare
 
-__all__ = ["METHODS", "RESIDUAL_METHODS", "GoodnessOfFit", "IterationRecord", "UpdateOptions",
-           "UpdateResult", "update", "prior_precision", "fix_parameters", "goodness_of_fit"]
+__all__ = ["METHODS", "RESIDUAL_METHODS", "SEARCH_MODES", "GoodnessOfFit", "IterationRecord",
+           "UpdateOptions", "UpdateResult", "fit_residual", "fix_parameters", "goodness_of_fit",
+           "update"]
 
 #: The paper's estimators on the dynamic residual (Table 1 and its Gauss–Newton variant).
-RESIDUAL_METHODS = ("basic", "consistent", "gauss-newton")
-#: Every estimator :func:`update` runs; ``constrained`` (DESIGN §4c) is the default.
-METHODS = ("constrained", *RESIDUAL_METHODS, "eigensensitivity")
-#: When the modal-data methods search globally (:mod:`bayesupdate.estimate.search`).
-SEARCH_MODES = ("auto", "always", "off")
-
-
-@dataclass(frozen=True)
-class UpdateOptions(Options):
-    """How :func:`update` runs; each field is also a keyword of :func:`update`.
-
-    Attributes
-    ----------
-    method : {"constrained", "basic", "consistent", "gauss-newton", "eigensensitivity"}
-        ``constrained`` (the default): latent test modes with the dynamic
-        residual held as a constraint (:mod:`bayesupdate.estimate.constrained`, DESIGN
-        §4c), consistent when few DOFs are measured.  ``basic``,
-        ``consistent`` and ``gauss-newton`` minimize the paper's dynamic
-        residual (module docstring); ``eigensensitivity`` is the classical
-        peer (:mod:`bayesupdate.estimate.eigensens`).  ``beta``, ``weighting``,
-        ``backend``, ``q_freeze`` and ``hybrid`` apply to the residual methods
-        only.
-    max_iter : int
-    tol : float
-        Convergence threshold on the relative parameter step.
-    beta : float
-        β of Eq. 35 for ``consistent``.
-    weighting : str
-        W of Eq. 32 (:data:`bayesupdate.kernel.weighting.WEIGHTINGS`).
-    backend : {"auto", "dense", "sparse"}
-        The residual kernel's projector (:class:`~bayesupdate.kernel.residual.ResidualProblem`).
-    q_freeze : float
-        Once a relative step is below this, the residual variances Q_i are
-        held at their current values (recomputing them at every pass can make
-        the iteration cycle between two points); the estimate is then the
-        minimum of J for those Q_i, and Eq. 36 is evaluated with them.
-    hybrid : bool
-        ``gauss-newton``: the exact Newton curvature where it is positive definite.
-    keep_evaluation : bool
-        Keep the final kernel evaluation in the result.
-    correlate : bool
-        Also solve the model's modes at the initial parameters and at the
-        estimate and pair them with the test modes (Tables 4 and 6).
-    fit_test : bool
-        Also test the goodness of fit of the modal data at the estimate
-        (:func:`bayesupdate.estimate.constrained.modal_fit_test`; residual methods:
-        the latent modes are solved once there).  Skipped for perfect data.
-    search : {"auto", "always", "off"}
-        Global search from a Sobol design of starts over the prior
-        (:mod:`bayesupdate.estimate.search`; modal-data methods): ``auto`` when the
-        estimate's χ² test is rejected (p < 0.001), ``always``, or never.
-    close_modes : bool
-        Modal-data methods: fit each cluster of close or repeated test modes
-        (and a measured mode's unmeasured twin) to one subspace of the model,
-        invariant to rotations inside it (:mod:`bayesupdate.modalfit.clusters`);
-        ``False`` fits every test mode to a mode of its own.
-    """
-
-    method: str = "constrained"
-    max_iter: int = 200
-    tol: float = 1e-8
-    beta: float = 0.95
-    weighting: str = "flexibility"
-    backend: str = "auto"
-    q_freeze: float = 1e-3
-    hybrid: bool = True
-    keep_evaluation: bool = True
-    correlate: bool = False
-    fit_test: bool = True
-    search: str = "auto"
-    close_modes: bool = True
-
-    owner = "update()"
-
-    def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}; use one of {', '.join(METHODS)}")
-        if self.search not in SEARCH_MODES:
-            raise ValueError(f"unknown search {self.search!r}; use one of "
-                             f"{', '.join(SEARCH_MODES)}")
+RESIDUAL_METHODS = tuple(n for n, e in ESTIMATORS.items() if not e.modal)
+#: Every estimator :func:`update` runs (:data:`~bayesupdate.estimate.registry.ESTIMATORS`);
+#: ``constrained`` (docs/DESIGN.md §4c) is the default.
+METHODS = names()
 
 
 def update(
@@ -184,32 +108,74 @@ def update(
     -------
     UpdateResult
     """
-    _check_inputs(model, test)
     opts = (options or UpdateOptions()).with_changes(changes)
-    method, beta, max_iter, tol = opts.method, opts.beta, opts.max_iter, opts.tol
-    _check_identifiable(fix_parameters(model, fixed, start) if fixed else model, test)
-    keep_evaluation, correlate = opts.keep_evaluation, opts.correlate
-    if method in ("constrained", "eigensensitivity"):
-        return _modal_update(model, test, method, max_iter=max_iter, tol=tol, fixed=fixed,
-                             start=start, keep_evaluation=keep_evaluation,
-                             correlate=correlate, callback=callback, search=opts.search,
-                             close_modes=opts.close_modes)
-    if fixed:
-        if problem is not None:
-            raise ValueError("problem= is built on all the model's parameters and fixed= "
-                             "removes some: pass a problem built on fix_parameters(model, "
-                             "fixed), or no problem")
-        model = fix_parameters(model, fixed, start)
+    if fixed and problem is not None:
+        raise ValueError("problem= is built on all the model's parameters and fixed= "
+                         "removes some: pass a problem built on fix_parameters(model, "
+                         "fixed), or no problem")
+    setup = prepare(model, test, fixed, start, callback)
+    entry = estimator(opts.method)
+    result = entry.fit(setup, opts, problem if not entry.modal else None)
+    if entry.modal:
+        result = _searched(entry, setup, opts, result)
+    if opts.correlate:
+        from ..modal.tables import correlate as correlate_modes
+
+        result.correlation_initial = correlate_modes(setup.model, setup.model.initial, test)
+        result.correlation = correlate_modes(setup.model, result.estimate, test)
+    return result
+
+
+def _searched(entry: Estimator, setup: FitSetup, opts: UpdateOptions,
+              result: UpdateResult) -> UpdateResult:
+    """``result``, or the best of a global search when it is asked for or needed."""
+    from .search import global_search, needs_search
+
+    if not (opts.search == "always" or (opts.search == "auto"
+                                        and needs_search(result, setup.test))):
+        return result
+    from ..modal.eigen import ModalError
+    from ..modalfit.data import ModalDataError
+
+    def again(s, n_iter):
+        return entry.fit(replace(setup, start=s, callback=None),
+                         replace(opts, max_iter=n_iter or opts.max_iter))
+
+    return global_search(setup.model, result, again,
+                         catch=(ModalDataError, ModalError, ModelError, RuntimeError,
+                                np.linalg.LinAlgError))
+
+
+def fit_residual(setup: FitSetup, opts: UpdateOptions, problem: ResidualProblem | None = None
+                 ) -> UpdateResult:
+    """The paper's estimators on the dynamic residual (module docstring; the registry's fit).
+
+    Parameters
+    ----------
+    setup : FitSetup
+    opts : UpdateOptions
+        ``method`` one of :data:`RESIDUAL_METHODS`, and its fields.
+    problem : ResidualProblem, optional
+        A prepared kernel on ``setup.model``.
+
+    Returns
+    -------
+    UpdateResult
+    """
+    model, test = setup.model, setup.test
     if problem is None:
         problem = ResidualProblem(model, test, weighting=opts.weighting, backend=opts.backend)
-    _, prior_std = prior_precision(model)
-    # the prior where it is Gaussian: t = ln p for the lognormal parameters (p otherwise);
-    # the kernel's gradient and curvature in p are carried to t by D = dp/dt
-    prior = model.prior
-    prec_t, t0, log = prior_in_t(model)
-    p0 = model.initial
-    positive = np.array([q.positive for q in model.parameters])
-    p = p0.copy() if start is None else model.check_p(start).copy()
+    objective, settings = _residual_loop(setup, opts, problem)
+    opt = levenberg_marquardt(problem.evaluate(setup.start, q_fixed=None), objective,
+                              settings)
+    return _residual_result(setup, opts, problem, opt)
+
+
+def _residual_loop(setup: FitSetup, opts: UpdateOptions, problem: ResidualProblem
+                   ) -> tuple[Objective, LoopSettings]:
+    """The loop of a residual estimator: its curvature, trial fits and the Q_i freeze."""
+    prior, method = setup.prior, opts.method
+    prec_t, t0 = prior.precision, prior.center
     perfect = problem.test.perfect
     # Q_i (Eq. 34) depends on p; recomputing it at every pass (Sec. IV) can make the
     # iteration cycle.  Once the relative step falls below q_freeze it is held fixed.
@@ -222,23 +188,8 @@ def update(
         # in p with the prior's terms seen in p (prec_t / D² and its gradient), then to t:
         # g_t = D g, H_t = D H D (the Gauss-Newton form; D = 1 for a normal prior)
         D = prior.dp_dt(ev.p)
-        prec = prec_t / D**2
         g = ev.gradient + prec_t * (prior.to_t(ev.p) - t0) / D
-        return _to_t(_curvature_in_p(ev, g, prec), D)
-
-    def _curvature_in_p(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray) -> Curvature:
-        if method == "basic":
-            return Curvature(g, ev.hessian("basic") + np.diag(prec))
-        if method == "consistent":
-            return _consistent_curvature(ev, g, prec, float(beta))
-        H = ev.hessian("gauss-newton") + np.diag(prec)
-        if opts.hybrid:
-            # the exact (Newton) curvature, when positive definite, converges
-            # quadratically on noisy data where Gauss-Newton is only linear
-            H_newton = ev.hessian("consistent", 1.0) + np.diag(prec)
-            if _is_pd(H_newton):
-                return Curvature(g, H_newton, "Newton curvature")
-        return Curvature(g, H)
+        return _to_t(_curvature_in_p(ev, g, prec_t / D**2, opts), D)
 
     damped = method == "gauss-newton"
     if damped:
@@ -263,48 +214,60 @@ def update(
         q_frozen = [m.q for m in ev.modes]
         return evaluate(ev.p), "Q_i frozen from here on"
 
-    opt = levenberg_marquardt(evaluate(p), trial_fit, complete, precision=prec_t, p0=t0,
-                              positive=positive, max_iter=max_iter, tol=tol,
-                              callback=callback, curvature=curvature, damped=damped,
-                              after_step=freeze, log=log)
-    ev, p, J, it = opt.fit, opt.p, opt.objective, opt.iterations
-    converged, reason, history = opt.converged, opt.reason, opt.history
+    return (Objective(trial_fit, complete, curvature=curvature, after_step=freeze),
+            setup.settings(opts.max_iter, opts.tol, damped=damped))
 
+
+def _curvature_in_p(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray,
+                    opts: UpdateOptions) -> Curvature:
+    """The residual method's curvature in p: Table 1, Eq. 35's Ḡ(β), or Gauss–Newton/Newton."""
+    if opts.method == "basic":
+        return Curvature(g, ev.hessian("basic") + np.diag(prec))
+    if opts.method == "consistent":
+        return _consistent_curvature(ev, g, prec, float(opts.beta))
+    H = ev.hessian("gauss-newton") + np.diag(prec)
+    if opts.hybrid:
+        # the exact (Newton) curvature, when positive definite, converges
+        # quadratically on noisy data where Gauss-Newton is only linear
+        H_newton = ev.hessian("consistent", 1.0) + np.diag(prec)
+        if _is_pd(H_newton):
+            return Curvature(g, H_newton, "Newton curvature")
+    return Curvature(g, H)
+
+
+def _residual_result(setup: FitSetup, opts: UpdateOptions, problem: ResidualProblem,
+                     opt: OptimizerResult) -> UpdateResult:
+    """The estimate of a residual method, its Eq. 36 covariance and the χ² test."""
+    model, test, prior = setup.model, setup.test, setup.prior
+    ev, p = opt.fit, opt.p
     # the Laplace curvature in t: D H D + Q_t⁻¹, and for the Newton form the term of
     # d²p/dt² = p (lognormal): diag(g_misfit p)
     D = prior.dp_dt(p)
     info = D[:, None] * ev.hessian("gauss-newton") * D[None, :]
-    H_newton = (D[:, None] * ev.hessian("consistent", 1.0) * D[None, :] + np.diag(prec_t)
+    H_newton = (D[:, None] * ev.hessian("consistent", 1.0) * D[None, :] + np.diag(prior.precision)
                 + np.diag(np.where(prior.log, ev.gradient * p, 0.0)))
-    H_gn = info + np.diag(prec_t)
+    H_gn = info + np.diag(prior.precision)
     cov_t = _inverse_or_nan(H_newton)
     cov = prior.covariance_in_p(p, cov_t) if np.all(np.isfinite(cov_t)) else cov_t
     note = "" if np.all(np.isfinite(cov)) else (
         "the Newton curvature (beta = 1) is not positive definite at the estimate; "
         "use the Gauss-Newton covariance")
-    before = after = None
-    if correlate:
-        from ..modal.tables import correlate as correlate_modes
-
-        before = correlate_modes(model, p0, test)
-        after = correlate_modes(model, p, test)
     gof = None
     if opts.fit_test and not test.perfect:
         from .constrained import modal_fit_test
 
         gof = modal_fit_test(model, test, p)
     return UpdateResult(goodness_of_fit=gof,
-        correlation_initial=before, correlation=after,
-        names=model.names, initial=p0, estimate=p, prior_std=prior_std, covariance=cov,
-        covariance_gn=prior.covariance_in_p(p, _inverse_or_nan(H_gn)), converged=converged,
-        reason=reason,
-        iterations=it, method=method, weighting=problem.weighting,
-        beta=float(beta) if method == "consistent" else None, history=history,
-        objective=J, misfit=ev.misfit,
+        names=model.names, initial=model.initial, estimate=p, prior_std=prior.std_p,
+        covariance=cov, covariance_gn=prior.covariance_in_p(p, _inverse_or_nan(H_gn)),
+        converged=opt.converged, reason=opt.reason, iterations=opt.iterations,
+        method=opts.method, weighting=problem.weighting,
+        beta=float(opts.beta) if opts.method == "consistent" else None, history=opt.history,
+        objective=opt.objective, misfit=ev.misfit,
         residual_norms=np.array([np.linalg.norm(m.r) for m in ev.modes]),
-        evaluation=ev if keep_evaluation else None, covariance_note=note,
-        prior=model.prior, covariance_t=cov_t, data_information=info,
-        prior_conflict=None if test.perfect else check_conflict(model.prior, p, info),
+        evaluation=ev if opts.keep_evaluation else None, covariance_note=note,
+        prior=prior, covariance_t=cov_t, data_information=info,
+        prior_conflict=None if test.perfect else check_conflict(prior, p, info),
     )
 
 
@@ -329,64 +292,3 @@ def _consistent_curvature(ev: KernelEvaluation, g: np.ndarray, prec: np.ndarray,
         return Curvature(g, ev.hessian("basic") + np.diag(prec),
                          "curvature not positive definite: fell back to beta = 0", 0.0)
     return Curvature(g, H, note, beta_used)
-
-
-def _check_inputs(model, test) -> None:
-    """Refuse, in one line, a model or test of the wrong kind (an un-assembled Model)."""
-    if not isinstance(model, ParametricModel):
-        hint = (" (a bayesupdate.Model: pass model.assemble())"
-                if callable(getattr(model, "assemble", None)) else "")
-        raise TypeError(f"update(model, test): model must be a ParametricModel, got "
-                        f"{type(model).__name__}{hint}")
-    if not isinstance(test, TestModes):
-        raise TypeError(f"update(model, test): test must be a TestModes (read_uff_modes, "
-                        f"read_test_json), got {type(test).__name__}")
-
-
-def _check_identifiable(model: ParametricModel, test: TestModes) -> None:
-    """Refuse, in one line, more parameters without a prior than the test has data.
-
-    Their posterior is improper (flat in a direction the data cannot see), and the
-    Laplace covariance does not exist.
-    """
-    flat = [n for n, s in zip(model.names, model.prior.std) if not np.isfinite(s)]
-    if len(flat) > test.n_data:
-        raise ModelError(
-            f"{len(flat)} parameters without a prior ({', '.join(flat)}) but only "
-            f"{test.n_data} data ({test.n_modes} modes x {test.n_meas} measured DOFs"
-            f"{', frequencies only' if test.frequency_only else ''}): the posterior is "
-            f"improper; give prior_cov to at least {len(flat) - test.n_data} of them")
-
-
-def _modal_update(model, test, method, *, max_iter, tol, fixed, start, keep_evaluation,
-                  correlate, callback, search="auto", close_modes=True) -> UpdateResult:
-    """The modal-data estimators behind :func:`update` (imported lazily: they are heavier)."""
-    if method == "constrained":
-        from .constrained import ConstrainedError as failure
-        from .constrained import update_constrained as run
-    else:
-        from .eigensens import EigensensitivityError as failure
-        from .eigensens import update_eigensensitivity as run
-    result = run(model, test, max_iter=max_iter, tol=tol, fixed=fixed, start=start,
-                 keep_evaluation=keep_evaluation, callback=callback, close_modes=close_modes)
-    from .search import global_search, needs_search
-
-    if search == "always" or (search == "auto" and needs_search(result, test)):
-        from ..modal.eigen import ModalError
-
-        fitted = fix_parameters(model, fixed, start) if fixed else model
-
-        def again(s, n_iter):
-            return run(fitted, test, max_iter=n_iter or max_iter, tol=tol, start=s,
-                       keep_evaluation=keep_evaluation, close_modes=close_modes)
-
-        result = global_search(fitted, result, again,
-                               catch=(failure, ModalError, ModelError, RuntimeError,
-                                      np.linalg.LinAlgError))
-    if correlate:
-        from ..modal.tables import correlate as correlate_modes
-
-        fitted = fix_parameters(model, fixed, start) if fixed else model
-        result.correlation_initial = correlate_modes(fitted, fitted.initial, test)
-        result.correlation = correlate_modes(fitted, result.estimate, test)
-    return result

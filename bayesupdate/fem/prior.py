@@ -151,6 +151,22 @@ class Prior:
         return np.where(np.isnan(self.prior_cov), np.inf,
                         np.nan_to_num(self.prior_cov, nan=0.0) * np.abs(self.initial))
 
+    @property
+    def precision_p(self) -> np.ndarray:
+        """Diagonal prior precision in p, 1/σ_p² of :attr:`std_p` (0: no prior), shape (n_p,).
+
+        The normal that a lognormal parameter's prior looks like at its median
+        (the delta method); the estimators working in ln p use :attr:`precision`.
+        """
+        std = self.std_p
+        with np.errstate(divide="ignore"):
+            return np.where(np.isfinite(std), 1.0 / std**2, 0.0)
+
+    @property
+    def log_or_none(self) -> np.ndarray | None:
+        """:attr:`log`, or None when no parameter is lognormal (the optimizer's ``log``)."""
+        return self.log if self.any_log else None
+
     def penalty(self, p: np.ndarray) -> float:
         """(t − t₀)ᵀ Q_t⁻¹ (t − t₀): the prior part of J (Eq. 34 in t); inf off the support."""
         d = self.to_t(p) - self.center

@@ -110,7 +110,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..estimate.update import prior_precision
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
@@ -149,7 +148,7 @@ class Prior:
     @classmethod
     def from_model(cls, model: ParametricModel) -> Prior:
         """The prior of ``model``'s parameters (initial values, prior COVs)."""
-        precision, _ = prior_precision(model)
+        precision = model.prior.precision_p
         positive = np.array([q.positive for q in model.parameters], dtype=bool)
         return cls(model.initial, precision, positive)
 

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from bayesupdate.discovery.localize import localize, rank_parameters
-from bayesupdate.estimate.update import prior_precision
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.measured import simulate
@@ -47,7 +46,7 @@ def test_parameter_ranking_names_the_parameter_in_error(truss, truth, first):
                     rng=np.random.default_rng(0))[0]
     for weighting in ("identity", "flexibility"):
         ev = ResidualProblem(pm, test, weighting=weighting).evaluate()
-        prec, _ = prior_precision(pm)
+        prec = pm.prior.precision_p
         ranking = rank_parameters(ev, prec, pm.initial, pm.names)
         assert ranking[0][0] == first
         assert ranking[0][1] > 2 * ranking[1][1]

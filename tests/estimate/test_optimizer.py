@@ -12,7 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from bayesupdate.estimate.optimizer import Curvature, levenberg_marquardt
+from bayesupdate.estimate.optimizer import (
+    Curvature,
+    LoopSettings,
+    Objective,
+    levenberg_marquardt,
+)
 from bayesupdate.estimate.update import UpdateOptions, update
 from bayesupdate.fem.examples import example, measured_dofs
 from bayesupdate.measured import simulate
@@ -45,8 +50,8 @@ def test_linear_least_squares_reaches_the_normal_equations_solution():
     at, jacobian = _problem(A, b)
     fit = at(p0.copy())
     jacobian(fit)
-    opt = levenberg_marquardt(fit, at, jacobian, precision=w, p0=p0,
-                              positive=np.zeros(3, bool), max_iter=50, tol=1e-12)
+    opt = levenberg_marquardt(fit, Objective(at, jacobian), LoopSettings(
+        precision=w, p0=p0, positive=np.zeros(3, bool), max_iter=50, tol=1e-12))
     exact = np.linalg.solve(A.T @ A + np.diag(w), A.T @ b + w * p0)
     assert opt.converged
     np.testing.assert_allclose(opt.p, exact, rtol=1e-10)
@@ -63,8 +68,9 @@ def test_a_stall_is_not_called_convergence():
     at, jacobian = _problem(A, b, jac_error=np.array([[0.0, 0.0], [0.0, -2.0]]))
     fit = at(np.array([1.0, 3.0]))  # at the minimum in p1; the wrong Jacobian flips p2's slope
     jacobian(fit)
-    opt = levenberg_marquardt(fit, at, jacobian, precision=np.zeros(2), p0=np.zeros(2),
-                              positive=np.zeros(2, bool), max_iter=20, tol=1e-8)
+    opt = levenberg_marquardt(fit, Objective(at, jacobian), LoopSettings(
+        precision=np.zeros(2), p0=np.zeros(2), positive=np.zeros(2, bool), max_iter=20,
+        tol=1e-8))
     assert not opt.converged
     assert opt.reason.startswith("stopped: no damped step decreases J")
 
@@ -79,8 +85,9 @@ def test_a_step_that_leaves_j_unchanged_is_not_accepted():
 
     fit = at(np.array([1.0]))
     jacobian(fit)
-    opt = levenberg_marquardt(fit, at, jacobian, precision=np.zeros(1), p0=np.zeros(1),
-                              positive=np.zeros(1, bool), max_iter=5, tol=1e-8)
+    opt = levenberg_marquardt(fit, Objective(at, jacobian), LoopSettings(
+        precision=np.zeros(1), p0=np.zeros(1), positive=np.zeros(1, bool), max_iter=5,
+        tol=1e-8))
     assert not opt.converged and opt.iterations == 1
     assert opt.history[-1].step == 0.0
 
@@ -94,9 +101,10 @@ def test_undamped_steps_with_a_given_curvature_are_newton_steps():
         return Curvature(A.T @ f.residual, A.T @ A, "exact", 0.5)
 
     fit = at(np.zeros(2))
-    opt = levenberg_marquardt(fit, at, lambda f: None, precision=np.zeros(2), p0=np.zeros(2),
-                              positive=np.zeros(2, bool), max_iter=5, tol=1e-12,
-                              curvature=curvature, damped=False)
+    opt = levenberg_marquardt(fit, Objective(at, lambda f: None, curvature=curvature),
+                              LoopSettings(precision=np.zeros(2), p0=np.zeros(2),
+                                           positive=np.zeros(2, bool), max_iter=5, tol=1e-12,
+                                           damped=False))
     np.testing.assert_allclose(opt.history[0].p, np.linalg.lstsq(A, b, rcond=None)[0],
                                rtol=1e-12)
     assert opt.history[0].beta == 0.5 and opt.history[0].damping is None

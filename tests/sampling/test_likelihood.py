@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg as sla
 from scipy import integrate
 
-from bayesupdate.estimate.update import prior_precision, update
+from bayesupdate.estimate.update import update
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.kernel.residual import ResidualProblem
 from bayesupdate.measured.covariance import frequency_covariance
@@ -64,7 +64,7 @@ def closed_form_posterior(pm: ParametricModel, test: TestModes):
     no shape noise, W = I), floored at 1e-6 max as the kernel does.
     Precision H = Σ B̂ᵀB̂ + Q_p⁻¹; mean H⁻¹ (Q_p⁻¹ p₀ − Σ B̂ᵀâ).
     """
-    prec, _ = prior_precision(pm)
+    prec = pm.prior.precision_p
     Ka = pm.stiffness_derivatives(dense=True)
     K0 = pm.stiffness(np.zeros(2), dense=True)
     M = pm.mass(dense=True)
