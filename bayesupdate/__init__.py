@@ -36,6 +36,7 @@ _API = {
     "SandwichOptions": "estimate.calibrated",
     # sampling
     "LogPosterior": "sampling.likelihood", "sample": "sampling.sample",
+    "SampleOptions": "sampling.options",
     "laplace_approximation": "sampling.laplace", "compare": "sampling.compare",
     "compare_laplace_mcmc": "sampling.compare",
     "format_comparison_table": "sampling.compare",

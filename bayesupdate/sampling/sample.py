@@ -1,7 +1,14 @@
 """MCMC sampling of a log posterior with emcee, resumable, with arviz diagnostics.
 
 :func:`sample` runs ``emcee.EnsembleSampler`` on any callable log density,
-usually a :class:`~bayesupdate.sampling.likelihood.LogPosterior`.
+usually a :class:`~bayesupdate.sampling.likelihood.LogPosterior`, from walkers
+drawn around a start (Laplace) approximation.  Its settings are one
+:class:`~bayesupdate.sampling.options.SampleOptions`, each field also a keyword
+(``sample(logpost, start_mean=m, start_cov=c, walkers=16, steps=2000)``).  The run
+is made of steps in their own modules: the scheme and the starting walkers
+(:mod:`~bayesupdate.sampling.scheme`), the evaluation of the walkers
+(:mod:`~bayesupdate.sampling.pool`) and the stop rule
+(:mod:`~bayesupdate.sampling.convergence`).
 
 Coordinates
     By default (``transform="auto"``) the walkers move in the unconstrained
@@ -92,9 +99,7 @@ Parallel walkers
 
 from __future__ import annotations
 
-import json
 import math
-import multiprocessing
 import os
 import sys
 import time
@@ -108,27 +113,21 @@ from .inference_data import to_inference_data
 from .likelihood import LogTransform, Unconstrained
 from .moves import (
     LAPLACE_WEIGHTS,
-    MIXTURE_WEIGHT,
     GaussianMove,
-    MixtureMove,
     SnookerMove,
-    cholesky_factor,
     laplace_at_mode,
     laplace_moves,
 )
+from .options import MOVES, SampleOptions
+from .pool import Evaluator
+from .scheme import moves_of, new_scheme, open_backend, resolve_transform, start_state, write_scheme
 
-__all__ = ["LAPLACE_WEIGHTS", "MOVES", "GaussianMove", "SampleResult", "SnookerMove", "sample",
-           "chain_diagnostics", "laplace_at_mode", "laplace_moves", "to_inference_data"]
+__all__ = ["LAPLACE_WEIGHTS", "MOVES", "GaussianMove", "SampleOptions", "SampleResult",
+           "SnookerMove", "sample", "chain_diagnostics", "laplace_at_mode", "laplace_moves",
+           "to_inference_data"]
 
 #: Seconds between progress-bar updates when stderr is not a terminal.
 PROGRESS_INTERVAL = 30.0
-
-#: Rounds of redrawing the starting walkers that fall outside the support.
-_REDRAW_ROUNDS = 100
-#: The named move schemes of :func:`sample`.
-MOVES = ("laplace", "stretch")
-#: Attribute of the HDF5 chain group holding the scheme (JSON).
-_SCHEME_ATTR = "bayesupdate_scheme"
 
 
 @dataclass
@@ -227,118 +226,66 @@ class SampleResult:
         return out.reshape(-1, out.shape[-1]) if flat else out
 
 
-# ------------------------------------------------------------------ helpers
-_WORKER_LOGPOST = None
+
+# ------------------------------------------------------------------ the run
+@dataclass(frozen=True)
+class _Plan:
+    """A checked run: the start in p, the run's lengths, names and sampled coordinates."""
+
+    names: list[str]
+    mean: np.ndarray
+    cov: np.ndarray
+    walkers: int
+    steps: int
+    max_steps: int | None
+    tf: LogTransform
+    density: object
+    moves_name: str
+    backend_path: str | None
+
+    @property
+    def n_p(self) -> int:
+        """Parameters."""
+        return int(self.mean.size)
 
 
-def _install_worker(logpost) -> None:
-    global _WORKER_LOGPOST
-    _WORKER_LOGPOST = logpost
-
-
-class _WorkerCall:
-    """Calls the log density installed in the worker (small to pickle)."""
-
-    def __call__(self, p):
-        return _WORKER_LOGPOST(p)
-
-
-class _ChunkedPool:
-    """A pool of our own whose ``map`` sends each worker one chunk of walkers."""
-
-    def __init__(self, processes: int, logpost):
-        self.processes = processes
-        self.pool = multiprocessing.get_context().Pool(
-            processes, initializer=_install_worker, initargs=(logpost,))
-
-    def map(self, fn, items):
-        items = list(items)
-        return self.pool.map(fn, items, chunksize=max(1, math.ceil(len(items) / self.processes)))
-
-    def close(self) -> None:
-        self.pool.close()
-        self.pool.join()
-
-
-def _resolve_transform(logpost, transform, n_p: int) -> LogTransform:
-    if isinstance(transform, LogTransform):
-        out = transform
-    elif transform is None or (isinstance(transform, str) and transform == "auto"):
-        positive = getattr(logpost, "positive", None)
-        out = LogTransform(np.zeros(n_p, dtype=bool) if positive is None
-                           else np.broadcast_to(np.asarray(positive, dtype=bool), (n_p,)))
-    elif isinstance(transform, str) and transform == "none":
-        out = LogTransform(np.zeros(n_p, dtype=bool))
-    elif isinstance(transform, str):
-        raise ValueError(f"unknown transform {transform!r}; use 'auto', 'none' or a "
-                         "boolean mask of the log-transformed parameters")
-    else:
-        out = LogTransform(transform)
-    if out.n_params != n_p:
-        raise ValueError(f"the transform has {out.n_params} parameters, the start {n_p}")
-    return out
-
-
-def _initial_walkers(logpost, mean, cov, walkers, rng, evaluate):
+def _plan(logpost, opts: SampleOptions, start_mean, start_cov, names) -> _Plan:
+    """Check the arguments (ValueError) and resolve the defaults: the run's :class:`_Plan`."""
+    mean = np.asarray(start_mean, dtype=float).ravel()
+    cov = np.asarray(start_cov, dtype=float)
     n_p = mean.size
-    L = cholesky_factor(cov, "start_cov")
-    coords = mean + rng.standard_normal((walkers, n_p)) @ L.T
-    lp = evaluate(coords)
-    for _ in range(_REDRAW_ROUNDS):
-        bad = ~np.isfinite(lp)
-        if not np.any(bad):
-            return coords, lp
-        coords[bad] = mean + rng.standard_normal((int(bad.sum()), n_p)) @ L.T
-        lp[bad] = evaluate(coords[bad])
-    msg = getattr(logpost, "last_error", "")
-    raise ValueError(f"{int(np.sum(~np.isfinite(lp)))} of {walkers} starting walkers are "
-                     f"outside the support after {_REDRAW_ROUNDS} redraws"
-                     + (f" (last failure: {msg})" if msg else ""))
-
-
-def _read_scheme(backend) -> dict | None:
-    with backend.open() as f:
-        raw = f[backend.name].attrs.get(_SCHEME_ATTR)
-    if raw is None:
-        return None
-    return json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
-
-
-def _write_scheme(backend, scheme: dict) -> None:
-    with backend.open("a") as f:
-        f[backend.name].attrs[_SCHEME_ATTR] = json.dumps(scheme)
-
-
-def _moves_of(scheme: dict, custom):
-    if scheme["moves"] == "laplace":
-        moves = laplace_moves(np.array(scheme["proposal_cov"]), scheme["weights"])
-    elif scheme["moves"] == "stretch":
-        moves = [(emcee.moves.StretchMove(), 1.0)]
-    else:
-        return custom
-    if scheme.get("basins"):
-        means, covs, weights = zip(*scheme["basins"])
-        rest = 1.0 - MIXTURE_WEIGHT
-        total = sum(w for _, w in moves)
-        moves = [(m, rest * w / total) for m, w in moves]
-        moves.append((MixtureMove([np.array(m) for m in means], [np.array(c) for c in covs],
-                                  weights), MIXTURE_WEIGHT))
-    return moves if len(moves) > 1 or scheme["moves"] == "laplace" else moves[0][0]
-
-
-def _mixture_walkers(logpost, basins, walkers, rng, evaluate):
-    """Starting walkers from the basins' mixture: each basin's share by weight, at least one."""
-    w = np.array([b[2] for b in basins], dtype=float)
-    counts = np.maximum(1, np.floor(w / w.sum() * walkers)).astype(int)
-    while counts.sum() > walkers:
-        counts[np.argmax(counts)] -= 1
-    counts[np.argmax(w)] += walkers - counts.sum()
-    parts = [_initial_walkers(logpost, np.array(m), np.array(c), walkers, rng, evaluate)
-             for (m, c, _), k in zip(basins, counts) if k > 0]
-    kept = [k for k in counts if k > 0]
-    coords = np.vstack([c[:k] for (c, _), k in zip(parts, kept)])
-    lp = np.concatenate([v[:k] for (_, v), k in zip(parts, kept)])
-    return coords, lp
+    walkers = opts.n_walkers(n_p)
+    steps, max_steps = opts.run_lengths()
+    if walkers < 2 * n_p:
+        raise ValueError(f"emcee needs at least 2 n_p = {2 * n_p} walkers, got {walkers}")
+    if steps < 1:
+        raise ValueError("steps must be at least 1")
+    if max_steps is not None and max_steps < steps:
+        raise ValueError("max_steps must be at least steps")
+    if opts.vectorize and opts.pool is not None:
+        raise ValueError("vectorize=True evaluates the ensemble in one call; it cannot use a pool")
+    if opts.resume and opts.backend_path is None:
+        raise ValueError("resume=True needs backend_path")
+    moves = opts.moves
+    if isinstance(moves, str) and moves not in MOVES:
+        raise ValueError(f"unknown moves {moves!r}; use one of {', '.join(MOVES)} or a list "
+                         "of (emcee move, weight)")
+    if opts.max_rhat is not None and not opts.max_rhat > 1.0:
+        raise ValueError("max_rhat must be above 1")
+    if names is None:
+        names = list(getattr(logpost, "names", [f"p{j}" for j in range(n_p)]))
+    if len(names) != n_p:
+        raise ValueError(f"{len(names)} names for {n_p} parameters")
+    if cov.shape != (n_p, n_p) or not np.all(np.isfinite(cov)) or not np.all(np.isfinite(mean)):
+        raise ValueError(f"start_mean ({n_p},) and start_cov ({n_p}, {n_p}) must be finite "
+                         "(a NaN Eq. 36 covariance: use the Gauss-Newton one)")
+    tf = resolve_transform(logpost, opts.transform, n_p)
+    return _Plan(names=names, mean=mean, cov=cov, walkers=walkers, steps=steps,
+                 max_steps=max_steps, tf=tf,
+                 density=logpost if tf.is_identity else Unconstrained(logpost, tf),
+                 moves_name=moves if isinstance(moves, str) else "custom",
+                 backend_path=None if opts.backend_path is None
+                 else os.fspath(opts.backend_path))
 
 
 def _status_line(status, n: int, names: list[str], c_start: float) -> str:
@@ -352,28 +299,84 @@ def _status_line(status, n: int, names: list[str], c_start: float) -> str:
             f"max R-hat {np.nanmax(status.rhat):.4f}; not yet: {'; '.join(status.failures)}")
 
 
+def _run(plan: _Plan, opts: SampleOptions, evaluate: Evaluator, basins, c_start: float):
+    """Sample ``plan.steps`` (a new chain, or the rest of a resumed one), then extend.
+
+    Returns
+    -------
+    sampler : emcee.EnsembleSampler
+    scheme : dict
+        The run's scheme (:mod:`bayesupdate.sampling.scheme`).
+    resumed_from : int
+        Steps in the backend before this call.
+    status
+        The convergence assessment of the final chain (:func:`assess`).
+    """
+    shape = (plan.walkers, plan.n_p)
+    backend, done, scheme = open_backend(plan.backend_path, opts.resume, shape,
+                                         plan.moves_name, plan.tf)
+    if done == 0:
+        scheme = new_scheme(plan.density, plan.tf, plan.mean, plan.cov, plan.moves_name,
+                            opts.refine_start, basins)
+        if backend is not None:
+            backend.reset(*shape)
+            write_scheme(backend, scheme)
+    # redirected to a file or a CI log, the bar writes a line every 30 s, not every step
+    tty = getattr(sys.stderr, "isatty", None)
+    bar = None if tty is not None and tty() else {"mininterval": PROGRESS_INTERVAL}
+    sampler = emcee.EnsembleSampler(plan.walkers, plan.n_p, evaluate.fn, pool=evaluate.pool,
+                                    backend=backend, vectorize=opts.vectorize,
+                                    moves=moves_of(scheme, opts.moves))
+    if done == 0:
+        state = start_state(plan.density, scheme, plan.walkers, opts.seed, evaluate)
+        sampler.run_mcmc(state, plan.steps, progress=opts.progress, progress_kwargs=bar)
+    elif done < plan.steps:
+        sampler.run_mcmc(None, plan.steps - done, progress=opts.progress, progress_kwargs=bar)
+    return sampler, scheme, done, _extend(sampler, plan, opts, bar, c_start)
+
+
+def _extend(sampler, plan: _Plan, opts: SampleOptions, bar, c_start: float):
+    """Run an unconverged chain on, in rounds, until it converges or reaches ``max_steps``."""
+    n = sampler.iteration
+    status = assess(sampler.get_chain(), plan.tf, opts.tau_factor, opts.max_rhat, opts.min_ess)
+    while not status.met and plan.max_steps is not None and n < plan.max_steps:
+        target = int(min(plan.max_steps, max(math.ceil(1.1 * status.needed),
+                                             n + max(100, n // 10))))
+        if opts.progress:
+            print(_status_line(status, n, plan.names, c_start) + f"; extending to {target}",
+                  file=sys.stderr, flush=True)
+        sampler.run_mcmc(None, target - n, progress=opts.progress, progress_kwargs=bar)
+        n = sampler.iteration
+        status = assess(sampler.get_chain(), plan.tf, opts.tau_factor, opts.max_rhat,
+                        opts.min_ess)
+    return status
+
+
+def _reason(status, n: int, plan: _Plan, opts: SampleOptions) -> str:
+    """Why the run stopped, and which criterion failed if one did (:attr:`SampleResult.reason`)."""
+    if status.met:
+        reason = (f"converged: {n} steps >= {opts.tau_factor:g} x max tau = "
+                  f"{opts.tau_factor * largest_tau(status.tau):.0f}")
+        if opts.max_rhat is not None:
+            reason += f", max R-hat {np.max(status.rhat):.4f} <= {opts.max_rhat:g}"
+        if opts.min_ess is not None:
+            reason += f", min ESS {np.min(status.ess):.0f} >= {opts.min_ess:g}"
+        return reason
+    where = (f"reached max_steps = {plan.max_steps}" if plan.max_steps is not None
+             else f"after the requested {n} steps")
+    return (f"not converged ({where}): {'; '.join(status.failures)}; about "
+            f"{status.needed} steps in total would do")
+
+
 def sample(
     logpost,
+    options: SampleOptions | None = None,
     *,
     start_mean: np.ndarray,
     start_cov: np.ndarray,
-    walkers: int,
-    steps: int,
-    seed: int | None,
-    backend_path: str | os.PathLike | None = None,
-    resume: bool = False,
-    pool=None,
-    vectorize: bool = False,
-    progress: bool = True,
-    max_steps: int | None = None,
-    tau_factor: float = 50.0,
     names: list[str] | None = None,
-    moves="laplace",
-    transform="auto",
-    refine_start: bool = False,
-    max_rhat: float | None = None,
-    min_ess: float | None = None,
     basins: list | None = None,
+    **overrides,
 ) -> SampleResult:
     """Sample ``logpost`` with emcee (module docstring for the scheme and the rules).
 
@@ -381,49 +384,15 @@ def sample(
     ----------
     logpost : callable
         p (n_p,) → log π(p) (a :class:`~bayesupdate.sampling.likelihood.LogPosterior`).
+    options : SampleOptions, optional
+        The sampler's settings (default :class:`SampleOptions`(): walkers
+        max(2 n_p, 12), run until converged, seed 1, the Laplace moves in log p).
     start_mean : ndarray, shape (n_p,)
         Centre of the starting walkers (the estimate p̂).
     start_cov : ndarray, shape (n_p, n_p)
         Their covariance in p (Eq. 36, Q̂_p); carried to the sampled coordinates.
-    walkers : int
-        Ensemble size (at least 2 n_p).
-    steps : int
-        Total steps per walker (counting steps already in a resumed backend; a
-        backend that already holds more is returned whole, without sampling).
-    seed : int or None
-        Seed of the starting draws and of emcee's generator (a resumed run
-        continues the generator stored in the backend).
-    backend_path : path, optional
-        HDF5 file for the chain (``emcee.backends.HDFBackend``).
-    resume : bool
-        Continue the chain in ``backend_path`` with the scheme recorded in it.
-        Without it an existing non-empty file is refused (never overwritten).
-    pool : int or object with ``map``, optional
-        Processes for parallel walkers, or an existing pool.
-    vectorize : bool
-        Evaluate the walkers with one call of ``logpost.batch`` (shape (n, n_p) →
-        (n,)), or of ``logpost`` itself when it has no ``batch``.
-    progress : bool
-        Show emcee's progress bar.
-    max_steps : int, optional
-        Keep running past ``steps`` until converged, up to this many steps.
-    tau_factor : float
-        Converged when the chain is at least ``tau_factor · max τ`` long.
     names : list of str, optional
         Parameter names (default: ``logpost.names``, else ``p0, p1, ...``).
-    moves : {"laplace", "stretch"} or list of (emcee move, weight)
-        The proposal scheme (module docstring).
-    transform : {"auto", "none"}, LogTransform or boolean mask
-        The sampled coordinates: ``auto`` logs the parameters that
-        ``logpost.positive`` declares positive (none when it has no such
-        attribute).
-    refine_start : bool
-        Start from the mode and Hessian of the density sampled
-        (:func:`laplace_at_mode`) instead of ``start_mean``, ``start_cov``
-        (ignored on resume: the recorded scheme is used).
-    max_rhat, min_ess : float, optional
-        Further convergence criteria: every split R̂ at most ``max_rhat``,
-        every bulk ESS at least ``min_ess``.
     basins : list of (mean, cov, weight), optional
         Two or more optima of the density (in p: the global search's basins with
         their Laplace covariances and evidence weights).  The walkers start from
@@ -431,171 +400,39 @@ def sample(
         (:class:`~bayesupdate.sampling.moves.MixtureMove`, weight
         :data:`~bayesupdate.sampling.moves.MIXTURE_WEIGHT`) carries walkers between
         them; ``start_mean``, ``start_cov`` still set the local moves' scale.
+    **overrides
+        Fields of :class:`SampleOptions` to change (``walkers=16``, ``steps=2000``,
+        ``seed=3``, ``backend_path="chain.h5"``, ...); an unknown name is a TypeError.
 
     Returns
     -------
     SampleResult
     """
     t_start, c_start = time.perf_counter(), time.process_time()
-    mean = np.asarray(start_mean, dtype=float).ravel()
-    cov = np.asarray(start_cov, dtype=float)
-    n_p = mean.size
-    walkers, steps = int(walkers), int(steps)
-    if walkers < 2 * n_p:
-        raise ValueError(f"emcee needs at least 2 n_p = {2 * n_p} walkers, got {walkers}")
-    if steps < 1:
-        raise ValueError("steps must be at least 1")
-    if max_steps is not None and max_steps < steps:
-        raise ValueError("max_steps must be at least steps")
-    if vectorize and pool is not None:
-        raise ValueError("vectorize=True evaluates the ensemble in one call; it cannot use a pool")
-    if resume and backend_path is None:
-        raise ValueError("resume=True needs backend_path")
-    if isinstance(moves, str) and moves not in MOVES:
-        raise ValueError(f"unknown moves {moves!r}; use one of {', '.join(MOVES)} or a list "
-                         "of (emcee move, weight)")
-    if max_rhat is not None and not max_rhat > 1.0:
-        raise ValueError("max_rhat must be above 1")
-    if names is None:
-        names = list(getattr(logpost, "names", [f"p{j}" for j in range(n_p)]))
-    if len(names) != n_p:
-        raise ValueError(f"{len(names)} names for {n_p} parameters")
-    if cov.shape != (n_p, n_p) or not np.all(np.isfinite(cov)) or not np.all(np.isfinite(mean)):
-        raise ValueError(f"start_mean ({n_p},) and start_cov ({n_p}, {n_p}) must be finite "
-                         "(a NaN Eq. 36 covariance: use the Gauss-Newton one)")
-    tf = _resolve_transform(logpost, transform, n_p)
-    density = logpost if tf.is_identity else Unconstrained(logpost, tf)
-    moves_name = moves if isinstance(moves, str) else "custom"
-
-    own_pool = None
-    if isinstance(pool, int | np.integer) and not isinstance(pool, bool):
-        own_pool = _ChunkedPool(int(pool), density)
-        pool, fn = own_pool, _WorkerCall()
-    elif vectorize:
-        fn = getattr(density, "batch", density)
-    else:
-        fn = density
-
-    def evaluate(coords):
-        if vectorize:
-            return np.asarray(fn(coords), dtype=float)
-        mapper = pool.map if pool is not None else map
-        return np.array(list(mapper(fn, list(coords))), dtype=float)
-
+    opts = (options if options is not None else SampleOptions()).with_changes(overrides)
+    plan = _plan(logpost, opts, start_mean, start_cov, names)
+    evaluate = Evaluator(plan.density, opts.pool, opts.vectorize)
     try:
-        backend = None
-        done = 0
-        scheme = None
-        if backend_path is not None:
-            backend_path = os.fspath(backend_path)
-            backend = emcee.backends.HDFBackend(backend_path)
-            if backend.initialized and backend.iteration > 0:
-                if not resume:
-                    raise FileExistsError(
-                        f"{backend_path} already holds {backend.iteration} steps; pass "
-                        "resume=True to continue them or remove the file")
-                if backend.shape != (walkers, n_p):
-                    raise ValueError(f"{backend_path} holds {backend.shape} (walkers, n_p), "
-                                     f"the run asks for {(walkers, n_p)}")
-                done = backend.iteration
-                scheme = _read_scheme(backend) or {
-                    "moves": "stretch", "positive": [False] * n_p, "weights": [1.0],
-                    "start": "recorded before schemes were (stretch move in p)"}
-                if scheme["moves"] != moves_name:
-                    raise ValueError(f"{backend_path} was sampled with moves="
-                                     f"{scheme['moves']!r}, the run asks for {moves_name!r}")
-                if list(map(bool, scheme["positive"])) != tf.positive.tolist():
-                    raise ValueError(f"{backend_path} was sampled in other coordinates "
-                                     f"(log-transformed: {scheme['positive']}) than the run "
-                                     f"asks for ({tf.positive.tolist()})")
-        resumed_from = done
-        if done == 0:
-            mean_z, cov_z = tf.gaussian_to_z(mean, cov)
-            start_note = "the given (Laplace) mean and covariance"
-            if refine_start:
-                mean_z, cov_z, info = laplace_at_mode(density, mean_z, cov_z)
-                start_note = (f"mode and Hessian of the sampled density ({info['evaluations']} "
-                              f"evaluations, mode {info['shift']:.2f} start sd away; "
-                              f"{info['hessian']})")
-            cholesky_factor(cov_z, "start_cov")
-            mixture = None
-            if basins is not None and len(basins) > 1:
-                mixture = []
-                for b_mean, b_cov, b_w in basins:
-                    m_z, c_z = tf.gaussian_to_z(np.asarray(b_mean, dtype=float),
-                                                np.asarray(b_cov, dtype=float))
-                    mixture.append([m_z.tolist(), c_z.tolist(), float(b_w)])
-                start_note += f"; {len(mixture)} basins: walkers from their mixture"
-            scheme = {"moves": moves_name, "positive": tf.positive.tolist(),
-                      "basins": mixture,
-                      "weights": list(LAPLACE_WEIGHTS) if moves_name == "laplace" else
-                      [1.0] if moves_name == "stretch" else None,
-                      "proposal_mean": mean_z.tolist(), "proposal_cov": cov_z.tolist(),
-                      "start": start_note}
-            if backend is not None:
-                backend.reset(walkers, n_p)
-                _write_scheme(backend, scheme)
-        emcee_moves = _moves_of(scheme, moves)
-        # redirected to a file or a CI log, the bar writes a line every 30 s, not every step
-        tty = getattr(sys.stderr, "isatty", None)
-        bar = None if tty is not None and tty() else {"mininterval": PROGRESS_INTERVAL}
-        sampler = emcee.EnsembleSampler(walkers, n_p, fn, pool=pool, backend=backend,
-                                        vectorize=vectorize, moves=emcee_moves)
-        if done == 0:
-            rng = np.random.default_rng(seed)
-            if scheme.get("basins"):
-                coords, lp = _mixture_walkers(density, scheme["basins"], walkers, rng, evaluate)
-            else:
-                coords, lp = _initial_walkers(density, mean_z, cov_z, walkers, rng, evaluate)
-            emcee_seed = int(rng.integers(0, 2**32 - 1))
-            rstate = np.random.RandomState(emcee_seed).get_state()  # noqa: NPY002 (emcee's API)
-            state = emcee.State(coords, log_prob=lp, random_state=rstate)
-            sampler.run_mcmc(state, steps, progress=progress, progress_kwargs=bar)
-        elif done < steps:
-            sampler.run_mcmc(None, steps - done, progress=progress, progress_kwargs=bar)
+        sampler, scheme, resumed_from, status = _run(plan, opts, evaluate, basins, c_start)
         n = sampler.iteration
-        status = assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
-        while not status.met and max_steps is not None and n < max_steps:
-            target = int(min(max_steps, max(math.ceil(1.1 * status.needed),
-                                            n + max(100, n // 10))))
-            if progress:
-                print(_status_line(status, n, names, c_start) + f"; extending to {target}",
-                      file=sys.stderr, flush=True)
-            sampler.run_mcmc(None, target - n, progress=progress, progress_kwargs=bar)
-            n = sampler.iteration
-            status = assess(sampler.get_chain(), tf, tau_factor, max_rhat, min_ess)
         chain_z = sampler.get_chain()
         log_prob = sampler.get_log_prob()
         acc = np.asarray(sampler.acceptance_fraction, dtype=float)
     finally:
-        if own_pool is not None:
-            own_pool.close()
+        evaluate.close()
 
-    chain = tf.to_p(chain_z)
+    tf, tau = plan.tf, status.tau
     if not tf.is_identity:
         log_prob = log_prob - tf.log_jacobian(chain_z)
-    tau = status.tau
-    tau_max = largest_tau(tau)
-    if status.met:
-        reason = (f"converged: {n} steps >= {tau_factor:g} x max tau = "
-                  f"{tau_factor * tau_max:.0f}")
-        if max_rhat is not None:
-            reason += f", max R-hat {np.max(status.rhat):.4f} <= {max_rhat:g}"
-        if min_ess is not None:
-            reason += f", min ESS {np.min(status.ess):.0f} >= {min_ess:g}"
-    else:
-        where = (f"reached max_steps = {max_steps}" if max_steps is not None
-                 else f"after the requested {n} steps")
-        reason = (f"not converged ({where}): {'; '.join(status.failures)}; about "
-                  f"{status.needed} steps in total would do")
-    thin = max(1, int(np.min(tau) / 2)) if np.all(np.isfinite(tau)) else 1
-    scheme = {**scheme, "transform": tf.describe(names)}
     return SampleResult(
-        names=list(names), chain=chain, log_prob=log_prob, acceptance_fraction=acc, tau=tau,
-        burn_in=status.burn_in, thin=thin, converged=status.met, reason=reason,
+        names=list(plan.names), chain=tf.to_p(chain_z), log_prob=log_prob,
+        acceptance_fraction=acc, tau=tau, burn_in=status.burn_in,
+        thin=max(1, int(np.min(tau) / 2)) if np.all(np.isfinite(tau)) else 1,
+        converged=status.met, reason=_reason(status, n, plan, opts),
         n_steps=int(n), rhat=status.rhat, ess=status.ess, ess_tail=status.ess_tail,
-        tau_factor=float(tau_factor), resumed_from=int(resumed_from),
-        backend_path=backend_path, wall_time=time.perf_counter() - t_start,
+        tau_factor=float(opts.tau_factor), resumed_from=int(resumed_from),
+        backend_path=plan.backend_path, wall_time=time.perf_counter() - t_start,
         cpu_time=time.process_time() - c_start, needed_steps=int(status.needed),
-        max_rhat=max_rhat, min_ess=min_ess, scheme=scheme,
+        max_rhat=opts.max_rhat, min_ess=opts.min_ess,
+        scheme={**scheme, "transform": tf.describe(plan.names)},
     )
