@@ -366,12 +366,6 @@ class LogTransform:
         d = np.where(self.positive, 1.0 / np.where(self.positive, mean, 1.0), 1.0)
         return zbar, cov * d[:, None] * d[None, :]
 
-    def gaussian_to_p(self, mean_z, cov_z) -> tuple[np.ndarray, np.ndarray]:
-        """The inverse of :meth:`gaussian_to_z` (first order): p(z̄), D⁻¹ Σ_z D⁻¹."""
-        mean = self.to_p(mean_z)
-        d = np.where(self.positive, mean, 1.0)
-        return mean, np.asarray(cov_z, dtype=float) * d[:, None] * d[None, :]
-
     def describe(self, names=None) -> str:
         """Which parameters are sampled in log p (text)."""
         if self.is_identity:
