@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["marginal_plot", "pair_plot"]
+from ..estimate.options import Options
+
+__all__ = ["PairPlotOptions", "marginal_plot", "pair_plot"]
 
 
 def _require_matplotlib():
@@ -46,6 +49,63 @@ def _normal_pdf(x: np.ndarray, mu: float, sd: float) -> np.ndarray:
     return np.exp(-0.5 * ((x - mu) / sd) ** 2) / (sd * np.sqrt(2 * np.pi))
 
 
+@dataclass(frozen=True)
+class PairPlotOptions(Options):
+    """How :func:`pair_plot` draws; each field is also its keyword.
+
+    Attributes
+    ----------
+    title : str
+        Figure title (default none).
+    bins : int
+        Histogram bins on the diagonal (default 40).
+    max_points : int
+        Largest number of points drawn per scatter panel (default 5000).
+    seed : int
+        Seed of the subset drawn for the scatter panels (default 0).
+    """
+
+    title: str = ""
+    bins: int = 40
+    max_points: int = 5000
+    seed: int = 0
+
+    owner = "pair_plot()"
+
+
+def _diagonal_panel(ax, x: np.ndarray, mu: float, sd: float, truth: float | None,
+                    bins: int, legend: bool) -> None:
+    """The histogram of one parameter's samples, its Laplace marginal and the truth."""
+    ax.hist(x, bins=bins, density=True, color="0.75", label="MCMC")
+    lo = min(x.min(), mu - 4 * sd)
+    hi = max(x.max(), mu + 4 * sd)
+    grid = np.linspace(lo, hi, 300)
+    ax.plot(grid, _normal_pdf(grid, mu, sd), color="C3", label="Laplace")
+    if truth is not None:
+        ax.axvline(truth, color="k", lw=1.2, label="truth")
+    ax.set_yticks([])
+    if legend:
+        ax.legend(fontsize="small", frameon=False)
+
+
+def _pair_panel(ax, pts: np.ndarray, mu: np.ndarray, S: np.ndarray, truth: list) -> None:
+    """Samples of one pair (x, y) with the Laplace 1σ and 2σ ellipses and the truth.
+
+    ``pts`` (n, 2), ``mu`` (2,), ``S`` (2, 2) and ``truth`` (2 entries, ``None`` where
+    unknown) are of the pair, the x parameter first.
+    """
+    t = np.linspace(0.0, 2.0 * np.pi, 200)
+    circle = np.vstack([np.cos(t), np.sin(t)])
+    ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.5, color="0.4", alpha=0.4)
+    L = np.linalg.cholesky(0.5 * (S + S.T))
+    for r, style in ((1.0, "-"), (2.0, "--")):
+        e = mu[:, None] + r * (L @ circle)
+        ax.plot(e[0], e[1], style, color="C3", lw=1.2)
+    ax.plot(mu[0], mu[1], "+", color="C3", ms=8)
+    if truth[0] is not None and truth[1] is not None:
+        ax.plot(truth[0], truth[1], "*", color="k", ms=10, label="truth")
+
+
 def pair_plot(
     samples: np.ndarray,
     names: Sequence[str],
@@ -53,11 +113,9 @@ def pair_plot(
     laplace_cov: np.ndarray,
     path: str | os.PathLike,
     *,
-    bins: int = 40,
-    max_points: int = 5000,
-    seed: int = 0,
-    title: str = "",
     truth: Sequence[float | None] | None = None,
+    options: PairPlotOptions | None = None,
+    **overrides,
 ) -> str:
     """MCMC pair plot with the Laplace approximation N(p̂, Q̂_p) (Eq. 36) over it.
 
@@ -79,22 +137,19 @@ def pair_plot(
     laplace_cov : ndarray, shape (n_p, n_p)
     path : path
         Output file; the format follows the suffix (``.png``, ``.pdf``, ``.svg``).
-    bins : int
-        Histogram bins.
-    max_points : int
-        Largest number of points drawn per scatter panel.
-    seed : int
-        Seed of the subset drawn for the scatter panels.
-    title : str
-        Figure title.
     truth : sequence of float or None, optional
         The true value of each parameter (``None`` where unknown).
+    options : PairPlotOptions, optional
+        Title, bins, points and seed (default :class:`PairPlotOptions`()).
+    **overrides
+        Fields of :class:`PairPlotOptions` to change (``title="..."``, ``seed=1``).
 
     Returns
     -------
     str
         ``path``.
     """
+    opts = (options if options is not None else PairPlotOptions()).with_changes(overrides)
     X = np.asarray(samples, dtype=float)
     mu = np.asarray(laplace_mean, dtype=float)
     S = np.asarray(laplace_cov, dtype=float)
@@ -105,13 +160,12 @@ def pair_plot(
     truth = [None] * n_p if truth is None else [None if t is None else float(t) for t in truth]
     if len(truth) != n_p:
         raise ValueError(f"pair_plot: truth has {len(truth)} entries for {n_p} parameters")
-    rng = np.random.default_rng(seed)
-    pts = X if X.shape[0] <= max_points else X[rng.choice(X.shape[0], max_points, replace=False)]
+    rng = np.random.default_rng(opts.seed)
+    pts = X if X.shape[0] <= opts.max_points else X[rng.choice(X.shape[0], opts.max_points,
+                                                              replace=False)]
     size = 2.4 * max(n_p, 1)
     fig = _new_figure(size, size)
     axes = fig.subplots(n_p, n_p, squeeze=False)
-    t = np.linspace(0.0, 2.0 * np.pi, 200)
-    circle = np.vstack([np.cos(t), np.sin(t)])
     sd = np.sqrt(np.diag(S))
     for i in range(n_p):
         for j in range(n_p):
@@ -120,31 +174,15 @@ def pair_plot(
                 ax.set_axis_off()
                 continue
             if i == j:
-                ax.hist(X[:, j], bins=bins, density=True, color="0.75", label="MCMC")
-                lo = min(X[:, j].min(), mu[j] - 4 * sd[j])
-                hi = max(X[:, j].max(), mu[j] + 4 * sd[j])
-                x = np.linspace(lo, hi, 300)
-                ax.plot(x, _normal_pdf(x, mu[j], sd[j]), color="C3", label="Laplace")
-                if truth[j] is not None:
-                    ax.axvline(truth[j], color="k", lw=1.2, label="truth")
-                ax.set_yticks([])
-                if i == 0:
-                    ax.legend(fontsize="small", frameon=False)
+                _diagonal_panel(ax, X[:, j], mu[j], sd[j], truth[j], opts.bins, legend=i == 0)
             else:
-                ax.plot(pts[:, j], pts[:, i], ".", ms=1.5, color="0.4", alpha=0.4)
-                sub = S[np.ix_([j, i], [j, i])]
-                L = np.linalg.cholesky(0.5 * (sub + sub.T))
-                for r, style in ((1.0, "-"), (2.0, "--")):
-                    e = mu[[j, i], None] + r * (L @ circle)
-                    ax.plot(e[0], e[1], style, color="C3", lw=1.2)
-                ax.plot(mu[j], mu[i], "+", color="C3", ms=8)
-                if truth[j] is not None and truth[i] is not None:
-                    ax.plot(truth[j], truth[i], "*", color="k", ms=10, label="truth")
+                _pair_panel(ax, pts[:, [j, i]], mu[[j, i]], S[np.ix_([j, i], [j, i])],
+                            [truth[j], truth[i]])
             if i == n_p - 1:
                 ax.set_xlabel(names[j])
             if j == 0 and i > 0:
                 ax.set_ylabel(names[i])
-    return _save(fig, path, title, dpi=120)
+    return _save(fig, path, opts.title, dpi=120)
 
 
 def marginal_plot(
