@@ -85,7 +85,9 @@ the bad key or value.
 
 from ...estimate.staged import run_stages, staged_estimate
 from ...estimate.stages import CaseFileError, CaseSpec, SolverOptions, Stage
-from .read import bulk_parameter_specs, load_case_any, read_case_file, require_test_data
+from .models import bulk_parameter_specs
+from .read import load_case_any, read_case_file
+from .testdata import require_test_data
 
 __all__ = [
     "bulk_parameter_specs",
