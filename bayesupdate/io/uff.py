@@ -392,8 +392,46 @@ def read_uff_modes(
 
 
 def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> TestModes:
+    """The test modes of a parsed file at the model DOFs (the module docstring's rules)."""
     all_modes = content["modes"]
-    # Duplicates: the same mode number twice in a load case, or the same mode twice.
+    _check_duplicates(all_modes)
+    pairs, values, dropped = _measured_pairs(all_modes)
+    picked = _picked_modes(modes, len(all_modes))
+    rows, test_dofs, model_pairs, row_sign = _model_rows(pairs, dofmap, sign_map, direction_map)
+    values = values * np.array(row_sign, dtype=float)[:, None]
+    freqs, shapes, complexity = _real_shapes(all_modes, picked, values)
+    meta = {
+        "dof_pairs": model_pairs,
+        "test_dofs": test_dofs,
+        "dropped": dropped,
+        "nodes": content["nodes"],
+        "uff_sets": [all_modes[i]["set"] for i in picked],
+        "mode_numbers": [all_modes[i]["mode_n"] for i in picked],
+        "load_cases": [all_modes[i]["load_case"] for i in picked],
+        "complex": [all_modes[i]["complex"] for i in picked],
+        "complexity": complexity,
+        "damping": [all_modes[i]["damping"] for i in picked],
+        "modal_mass": [all_modes[i]["modal_mass"] for i in picked],
+        "skipped_sets": content["skipped"],
+    }
+    if content.get("text_between"):
+        meta["text_between"] = content["text_between"]
+    if content.get("rotated"):
+        meta["rotated_to_global"] = content["rotated"]
+    if content["frf"]:
+        meta["frf"] = content["frf"]
+    test = TestModes(
+        frequencies_hz=np.array(freqs),
+        shapes=np.column_stack(shapes),
+        dofs=np.array(rows, dtype=int),
+        labels=tuple(str(i + 1) for i in picked),
+        meta=meta,
+    )
+    return test
+
+
+def _check_duplicates(all_modes: list[dict]) -> None:
+    """Refuse the same mode number twice in a load case, or the same mode twice."""
     seen: dict[tuple[int, int], int] = {}
     for m in all_modes:
         if m["mode_n"] > 0:
@@ -410,7 +448,20 @@ def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> 
                 raise _Problem(f"duplicate mode: data sets {mb['set']} and {ma['set']} have the "
                                "same frequency and shape")
 
-    # Measured (node, direction) pairs: first appearance; all-zero pairs dropped.
+
+def _measured_pairs(all_modes: list[dict]
+                    ) -> tuple[list[tuple[int, int]], np.ndarray, list[tuple[int, str]]]:
+    """Measured (node, direction) pairs in order of first appearance; all-zero pairs dropped.
+
+    Returns
+    -------
+    pairs : list of (int, int)
+        (node, direction index into ``DOF_LABELS``) of the measured values.
+    values : ndarray, shape (len(pairs), n_modes_in_file), complex
+        Their values, one column per modal data set.
+    dropped : list of (int, str)
+        The (node, direction) pairs that are zero in every mode.
+    """
     order: dict[tuple[int, int], None] = {}
     for m in all_modes:
         for key in m["shape"]:
@@ -424,24 +475,39 @@ def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> 
     values = values[measured]
     if not pairs:
         raise _Problem("every mode shape value is zero (nothing was measured)")
+    return pairs, values, dropped
 
-    # Mode selection (1-based positions among the modal data sets).
-    n_all = len(all_modes)
+
+def _picked_modes(modes, n_all: int) -> list[int]:
+    """0-based indices of the selected modes (``modes``: 1-based positions, None for all)."""
     if modes is None:
-        picked = list(range(n_all))
-    else:
-        picked = []
-        for k in modes:
-            if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= n_all:
-                raise _Problem(f"mode {k!r} is out of range: the file has {n_all} modes "
-                               "(numbered from 1)")
-            if k - 1 in picked:
-                raise _Problem(f"mode {k} is selected twice")
-            picked.append(int(k) - 1)
-        if not picked:
-            raise _Problem("no mode selected")
+        return list(range(n_all))
+    picked: list[int] = []
+    for k in modes:
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= n_all:
+            raise _Problem(f"mode {k!r} is out of range: the file has {n_all} modes "
+                           "(numbered from 1)")
+        if k - 1 in picked:
+            raise _Problem(f"mode {k} is selected twice")
+        picked.append(int(k) - 1)
+    if not picked:
+        raise _Problem("no mode selected")
+    return picked
 
-    # Map test (node, direction) to model DOFs.
+
+def _model_rows(pairs: list[tuple[int, int]], dofmap: DofMap, sign_map, direction_map
+                ) -> tuple[list[int], list[tuple[int, str]], list[tuple[int, str]], list[float]]:
+    """Map test (node, direction) pairs to model DOFs through ``direction_map``/``sign_map``.
+
+    Returns
+    -------
+    rows : list of int
+        The model DOF of each pair (index into the free DOFs).
+    test_dofs, model_pairs : list of (int, str)
+        The (node, label) of each pair in the test file and in the model.
+    row_sign : list of int
+        The sign (±1) each pair's values are multiplied by.
+    """
     signs, dirs = _maps(sign_map, direction_map)
     rows, test_dofs, model_pairs, row_sign = [], [], [], []
     bad: list[str] = []
@@ -474,8 +540,15 @@ def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> 
     if bad:
         more = f" (and {len(bad) - 1} more test DOFs the model lacks)" if len(bad) > 1 else ""
         raise _Problem(bad[0] + more)
-    values = values * np.array(row_sign, dtype=float)[:, None]
+    return rows, test_dofs, model_pairs, row_sign
 
+
+def _real_shapes(all_modes: list[dict], picked: list[int], values: np.ndarray
+                 ) -> tuple[list[float], list[np.ndarray], list[float]]:
+    """Frequencies (Hz), real shapes (n_measured,) and complexity of the picked modes.
+
+    A complex shape is rotated to its dominant phase (:func:`_dominant_phase`).
+    """
     freqs, shapes, complexity = [], [], []
     for i in picked:
         m = all_modes[i]
@@ -490,31 +563,4 @@ def _assemble(content: dict, dofmap: DofMap, modes, sign_map, direction_map) -> 
         freqs.append(m["freq"])
         shapes.append(real)
         complexity.append(c)
-    meta = {
-        "dof_pairs": model_pairs,
-        "test_dofs": test_dofs,
-        "dropped": dropped,
-        "nodes": content["nodes"],
-        "uff_sets": [all_modes[i]["set"] for i in picked],
-        "mode_numbers": [all_modes[i]["mode_n"] for i in picked],
-        "load_cases": [all_modes[i]["load_case"] for i in picked],
-        "complex": [all_modes[i]["complex"] for i in picked],
-        "complexity": complexity,
-        "damping": [all_modes[i]["damping"] for i in picked],
-        "modal_mass": [all_modes[i]["modal_mass"] for i in picked],
-        "skipped_sets": content["skipped"],
-    }
-    if content.get("text_between"):
-        meta["text_between"] = content["text_between"]
-    if content.get("rotated"):
-        meta["rotated_to_global"] = content["rotated"]
-    if content["frf"]:
-        meta["frf"] = content["frf"]
-    test = TestModes(
-        frequencies_hz=np.array(freqs),
-        shapes=np.column_stack(shapes),
-        dofs=np.array(rows, dtype=int),
-        labels=tuple(str(i + 1) for i in picked),
-        meta=meta,
-    )
-    return test
+    return freqs, shapes, complexity
