@@ -4,7 +4,8 @@
 field (NASTRAN's compact exponent ``1.5-7`` where it saves columns; the
 shortest exact text when one fits).  :class:`BulkWriter` collects the cards of
 a new deck through ``add_*`` methods with pyNastran's signatures (which the
-element writers of :mod:`.writers` were written against) and writes the deck.
+element writers of :mod:`.writers` were written against; PBAR and PBEAM take
+their section as one :class:`BeamSection`) and writes the deck.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +22,34 @@ import numpy as np
 from ...errors import InputError
 from .bulk import parse_real
 
-__all__ = ["BulkWriter", "card_lines", "format_field", "format_real", "write_text_atomic"]
+__all__ = ["BeamSection", "BulkWriter", "card_lines", "format_field", "format_real",
+           "write_text_atomic"]
+
+
+@dataclass(frozen=True)
+class BeamSection:
+    """The section of a PBAR or PBEAM, constant along the element (model units).
+
+    Parameters
+    ----------
+    area : float
+        Cross-section area A, length².
+    i1, i2 : float
+        Area moments of inertia I1 (bending in plane 1) and I2 (plane 2), length⁴.
+    i12 : float
+        Product of inertia I12, length⁴.
+    j : float
+        Torsion constant J, length⁴.
+    nsm : float
+        Non-structural mass per unit length, mass/length.
+    """
+
+    area: float = 0.0
+    i1: float = 0.0
+    i2: float = 0.0
+    i12: float = 0.0
+    j: float = 0.0
+    nsm: float = 0.0
 
 
 def _compact(text: str) -> str:
@@ -170,7 +199,8 @@ class BulkWriter:
     """The cards of a new deck, added by kind and written sorted by kind and id.
 
     The ``add_*`` methods take pyNastran's arguments for the cards bayesupdate
-    writes (:mod:`.writers`, and element writers registered from outside).
+    writes (:mod:`.writers`, and element writers registered from outside), but
+    for the section of :meth:`add_pbar` and :meth:`add_pbeam`, a :class:`BeamSection`.
     """
 
     #: Order of the card groups in the written deck, with their comment headers.
@@ -229,26 +259,22 @@ class BulkWriter:
         """CROD EID PID G1 G2."""
         self.add_card("ELEMENTS", eid, ["CROD", eid, pid, *nids])
 
-    def add_pbar(self, pid: int, mid: int, A: float = 0.0, i1: float = 0.0,  # noqa: N803
-                 i2: float = 0.0, i12: float = 0.0, j: float = 0.0, nsm: float = 0.0,
-                 k1: float | None = None, k2: float | None = None, comment: str = "") -> None:
+    def add_pbar(self, pid: int, mid: int, section: BeamSection, k1: float | None = None,
+                 k2: float | None = None, comment: str = "") -> None:
         """PBAR PID MID A I1 I2 J NSM; (stress points); K1 K2 I12 (K blank: rigid in shear)."""
-        shear = [_f(k1), _f(k2), _f(i12)]
-        self.add_card("PROPERTIES", pid, ["PBAR", pid, mid, _f(A), _f(i1), _f(i2), _f(j),
-                                          _f(nsm), None, *([None] * 8 if any(
+        s = section
+        shear = [_f(k1), _f(k2), _f(s.i12)]
+        self.add_card("PROPERTIES", pid, ["PBAR", pid, mid, _f(s.area), _f(s.i1), _f(s.i2),
+                                          _f(s.j), _f(s.nsm), None, *([None] * 8 if any(
                                               v is not None for v in shear) else []), *shear],
                       comment)
 
-    def add_pbeam(self, pid: int, mid: int, xxb: Sequence[float], so: Sequence[str],
-                  area: Sequence[float], i1: Sequence[float], i2: Sequence[float],
-                  i12: Sequence[float], j: Sequence[float], nsm: Sequence[float] | None = None,
-                  k1: float = 1.0, k2: float = 1.0, comment: str = "") -> None:
-        """PBEAM of one station (end A): PID MID A I1 I2 I12 J NSM; (stress points); K1 K2."""
-        if len(xxb) != 1:
-            raise InputError(f"PBEAM {pid}: only constant sections are written")
-        nsm = nsm if nsm is not None else [0.0]
-        fields = ["PBEAM", pid, mid, float(area[0]), _f(i1[0]), _f(i2[0]), _f(i12[0]),
-                  _f(j[0]), _f(nsm[0])]
+    def add_pbeam(self, pid: int, mid: int, section: BeamSection, k1: float = 1.0,
+                  k2: float = 1.0, comment: str = "") -> None:
+        """PBEAM of one station (end A), a constant section: PID MID A I1 I2 I12 J NSM; K1 K2."""
+        s = section
+        fields = ["PBEAM", pid, mid, float(s.area), _f(s.i1), _f(s.i2), _f(s.i12), _f(s.j),
+                  _f(s.nsm)]
         fields += [None] * 8 + [float(k1), float(k2)]
         self.add_card("PROPERTIES", pid, fields, comment)
 

@@ -4,9 +4,9 @@
 class (or of the nearest base class registered).  A writer is a function
 ``writer(deck, eid, element)`` that adds the element's cards to
 ``deck.bdf`` (a :class:`~.cardwriter.BulkWriter`, whose ``add_*`` methods take
-pyNastran's arguments), numbering shared materials, properties
-and coordinate frames through :class:`BdfDeck`.  A new element class is
-written by one function and one line::
+pyNastran's arguments, and PBAR and PBEAM a :class:`~.cardwriter.BeamSection`),
+numbering shared materials, properties and coordinate frames through
+:class:`BdfDeck`.  A new element class is written by one function and one line::
 
     register_element_writer(MyElement, write_my_element)
 """
@@ -23,6 +23,7 @@ from ...errors import InputError
 from ...fem.dofs import DOF_LABELS
 from ...fem.elements import Bar, Beam3D, LumpedMass, ScalarMass, ScalarSpring, Spring6
 from ...fem.elements.spring import SPRING_RATES
+from .cardwriter import BeamSection
 
 __all__ = ["BdfDeck", "ElementWriter", "register_element_writer", "element_writer"]
 
@@ -108,17 +109,16 @@ def write_beam3d(deck: BdfDeck, eid: int, el: Beam3D) -> None:
                          "use lumped_rotations=False or the consistent mass")
     k1, k2 = el.shear
     bdf = deck.bdf
+    section = BeamSection(area=p["A"], i1=p["I1"], i2=p["I2"], j=p["J"], nsm=p.get("nsm", 0.0))
     if el.torsional_inertia:  # CBEAM: torsional inertia in both mass forms
         key = ("PBEAM", el.group, mid, p["A"], p["I1"], p["I2"], p["J"], p.get("nsm", 0), k1, k2)
         pid = deck.property(key, lambda pid: bdf.add_pbeam(
-            pid, mid, [0.0], ["YES"], [p["A"]], [p["I1"]], [p["I2"]], [0.0], [p["J"]],
-            nsm=[p.get("nsm", 0.0)], k1=k1, k2=k2, comment=f"group {el.group}"))
+            pid, mid, section, k1=k1, k2=k2, comment=f"group {el.group}"))
         bdf.add_cbeam(eid, pid, list(el.nodes), list(el.v), None)
     else:  # CBAR: no torsional inertia; K blank = no shear flexibility
         key = ("PBAR", el.group, mid, p["A"], p["I1"], p["I2"], p["J"], p.get("nsm", 0), k1, k2)
         pid = deck.property(key, lambda pid: bdf.add_pbar(
-            pid, mid, A=p["A"], i1=p["I1"], i2=p["I2"], j=p["J"], nsm=p.get("nsm", 0.0),
-            k1=k1 or None, k2=k2 or None, comment=f"group {el.group}"))
+            pid, mid, section, k1=k1 or None, k2=k2 or None, comment=f"group {el.group}"))
         bdf.add_cbar(eid, pid, list(el.nodes), list(el.v), None)
 
 
