@@ -267,7 +267,34 @@ class Model:
         """
         if not self.elements:
             raise ModelError("the model has no elements")
-        # Which parameter scales which (element, property).
+        owner = self._owners()
+        order = self._active_dofs()
+        full_index = {key: k for k, key in enumerate(order)}
+        n_full = len(order)
+        k_coo, m_coo, element_full_dofs = self._element_terms(owner, full_index)
+        k_full, m_full = _sparse_terms(k_coo, n_full), _sparse_terms(m_coo, n_full)
+        T, free, dependent = self._transformation(order, full_index)
+        Tt = T.T.tocsr()
+        k_terms = {key: (Tt @ mat @ T).tocsr() for key, mat in k_full.items()}
+        m_terms = {key: (Tt @ mat @ T).tocsr() for key, mat in m_full.items()}
+        for terms in (k_terms, m_terms):
+            for key, mat in terms.items():
+                terms[key] = 0.5 * (mat + mat.T)
+
+        constrained = frozenset((n, lab) for n, labs in self.spcs.items() for lab in labs
+                                if (n, lab) in full_index)
+        dofs = DofMap(tuple(free), constrained, dependent)
+        params = []
+        for spec in self.parameters:
+            where = f"elements {list(spec.elements)}" if spec.elements else f"group {spec.group}"
+            desc = spec.description or f"{spec.prop} of {where}"
+            params.append(Parameter(spec.name, spec.initial, spec.prior_cov, desc))
+        element_dofs = _free_element_dofs(T, element_full_dofs)
+        return ParametricModel(dofs, tuple(params), k_terms, m_terms, name=self.name,
+                               geometry=self, element_dofs=element_dofs)
+
+    def _owners(self) -> dict[tuple[int, str], int]:
+        """Which parameter (index) scales which (element id, property); one each at most."""
         owner: dict[tuple[int, str], int] = {}
         for j, spec in enumerate(self.parameters):
             for e in self.targets(spec):
@@ -280,17 +307,30 @@ class Model:
                                 f"of element {e}"
                             )
                         owner[(e, prop)] = j
+        return owner
 
-        # Active DOFs: every (node, label) touched by an element, in node order.
+    def _active_dofs(self) -> list[tuple[int, str]]:
+        """Every (node, label) touched by an element, in node order."""
         active = set()
         for el in self.elements.values():
             for n in el.nodes:
                 for lab in el.dofs:
                     active.add((n, lab))
-        order = sorted(active, key=lambda t: (t[0], DOF_LABELS.index(t[1])))
-        full_index = {key: k for k, key in enumerate(order)}
-        n_full = len(order)
+        return sorted(active, key=lambda t: (t[0], DOF_LABELS.index(t[1])))
 
+    def _element_terms(self, owner: dict[tuple[int, str], int],
+                       full_index: dict[tuple[int, str], int]) -> tuple[dict, dict, dict]:
+        """Element matrices grouped by parameter key and element size, for :func:`_sparse_terms`.
+
+        Returns
+        -------
+        k_coo, m_coo : dict
+            ``(key, n) -> (list of DOF index arrays (n,), list of matrices (n, n))``
+            for stiffness and mass; ``key`` is the sorted tuple of the parameters
+            that scale a term (empty: constant).
+        element_full_dofs : dict of int to ndarray
+            Each element's DOFs in the full (unconstrained) numbering.
+        """
         k_coo: dict[tuple[int, ...], list] = {}
         m_coo: dict[tuple[int, ...], list] = {}
         element_full_dofs: dict[int, np.ndarray] = {}
@@ -312,53 +352,7 @@ class Model:
                     idxs, mats = store.setdefault((key, idx.size), ([], []))
                     idxs.append(idx)
                     mats.append(mat)
-
-        def build(store):
-            # One vectorized COO build per (key, element size); a per-term
-            # meshgrid dominated assembly time for 10^4 elements.
-            itype = np.int32 if n_full < 2**31 - 1 else np.int64
-            out: dict[tuple[int, ...], sp.csr_matrix] = {}
-            for (key, n), (idxs, mats) in store.items():
-                idx_arr = np.array(idxs, dtype=itype)  # (n_terms, n)
-                r = np.repeat(idx_arr[:, :, None], n, axis=2).ravel()
-                c = np.repeat(idx_arr[:, None, :], n, axis=1).ravel()
-                mat = sp.coo_matrix((np.array(mats).ravel(), (r, c)),
-                                    shape=(n_full, n_full)).tocsr()
-                out[key] = out[key] + mat if key in out else mat
-            return out
-
-        k_full, m_full = build(k_coo), build(m_coo)
-        T, free, dependent = self._transformation(order, full_index)
-        Tt = T.T.tocsr()
-        k_terms = {key: (Tt @ mat @ T).tocsr() for key, mat in k_full.items()}
-        m_terms = {key: (Tt @ mat @ T).tocsr() for key, mat in m_full.items()}
-        for terms in (k_terms, m_terms):
-            for key, mat in terms.items():
-                terms[key] = 0.5 * (mat + mat.T)
-
-        constrained = frozenset((n, lab) for n, labs in self.spcs.items() for lab in labs
-                                if (n, lab) in full_index)
-        dofs = DofMap(tuple(free), constrained, dependent)
-        params = []
-        for spec in self.parameters:
-            where = f"elements {list(spec.elements)}" if spec.elements else f"group {spec.group}"
-            desc = spec.description or f"{spec.prop} of {where}"
-            params.append(Parameter(spec.name, spec.initial, spec.prior_cov, desc))
-        # element DOFs in the free numbering (dependent DOFs map through T's sparsity)
-        T_csr = T.tocsr()
-        row_nnz = np.diff(T_csr.indptr)
-        simple = row_nnz <= 1  # free (one entry) or constrained (none): no slicing needed
-        first = np.full(row_nnz.size, -1)
-        first[row_nnz > 0] = T_csr.indices[T_csr.indptr[:-1][row_nnz > 0]]
-        element_dofs = {}
-        for eid, idx in element_full_dofs.items():
-            if simple[idx].all():
-                cols = first[idx]
-                element_dofs[eid] = np.unique(cols[cols >= 0])
-            else:
-                element_dofs[eid] = np.unique(T_csr[idx].indices)
-        return ParametricModel(dofs, tuple(params), k_terms, m_terms, name=self.name,
-                               geometry=self, element_dofs=element_dofs)
+        return k_coo, m_coo, element_full_dofs
 
     def _transformation(self, order, full_index):
         """Sparse T (n_full, n_free) with u_full = T u_free, the free labels, dependents."""
@@ -430,3 +424,48 @@ class Model:
                         )
         T = sp.coo_matrix((vals, (rows, cols)), shape=(len(order), len(free))).tocsr()
         return T, free, dependent
+
+
+def _sparse_terms(store: dict, n_full: int) -> dict[tuple[int, ...], sp.csr_matrix]:
+    """The full-DOF sparse matrix (n_full, n_full) of each parameter key.
+
+    One vectorized COO build per (key, element size) of ``store`` (from
+    :meth:`Model._element_terms`); a per-term meshgrid dominated assembly time
+    for 10^4 elements.
+    """
+    itype = np.int32 if n_full < 2**31 - 1 else np.int64
+    out: dict[tuple[int, ...], sp.csr_matrix] = {}
+    for (key, n), (idxs, mats) in store.items():
+        idx_arr = np.array(idxs, dtype=itype)  # (n_terms, n)
+        r = np.repeat(idx_arr[:, :, None], n, axis=2).ravel()
+        c = np.repeat(idx_arr[:, None, :], n, axis=1).ravel()
+        mat = sp.coo_matrix((np.array(mats).ravel(), (r, c)),
+                            shape=(n_full, n_full)).tocsr()
+        out[key] = out[key] + mat if key in out else mat
+    return out
+
+
+def _free_element_dofs(T: sp.spmatrix, element_full_dofs: dict[int, np.ndarray]
+                       ) -> dict[int, np.ndarray]:
+    """Each element's DOFs in the free numbering (dependent DOFs map through T's sparsity).
+
+    Parameters
+    ----------
+    T : sparse matrix, shape (n_full, n_free)
+        u_full = T u_free.
+    element_full_dofs : dict of int to ndarray
+        Each element's DOFs in the full numbering.
+    """
+    T_csr = T.tocsr()
+    row_nnz = np.diff(T_csr.indptr)
+    simple = row_nnz <= 1  # free (one entry) or constrained (none): no slicing needed
+    first = np.full(row_nnz.size, -1)
+    first[row_nnz > 0] = T_csr.indices[T_csr.indptr[:-1][row_nnz > 0]]
+    element_dofs = {}
+    for eid, idx in element_full_dofs.items():
+        if simple[idx].all():
+            cols = first[idx]
+            element_dofs[eid] = np.unique(cols[cols >= 0])
+        else:
+            element_dofs[eid] = np.unique(T_csr[idx].indices)
+    return element_dofs
