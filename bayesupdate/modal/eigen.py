@@ -44,8 +44,9 @@ units (N/m and kg, or N/mm and t); frequencies are f = ω / 2π in Hz.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
@@ -55,6 +56,9 @@ import scipy.sparse.linalg as spla
 from .pencil import ModalError
 from .pencil import dense_lowest as _dense_lowest
 from .pencil import is_definite as _is_definite
+
+if TYPE_CHECKING:
+    from .massless import MassSplit
 
 __all__ = ["FewerModesError", "ModalError", "ModalSolution", "mass_normalize", "solve_modes"]
 
@@ -389,7 +393,16 @@ def solve_modes(
         subclass :class:`FewerModesError`).
     """
     Kc, Mc = check_pair(K, M)
-    n = Kc.shape[0]
+    n_modes = _check_request(n_modes, rigid_tol, Kc.shape[0])
+    pencil = _Pencil.of(Kc, Mc, dense_threshold, shift, dof_names)
+    k, lam, vecs, rigid = _lowest_classified(pencil, n_modes, rigid_tol)
+    if pencil.sparse_path(k) and shift is None:
+        lam, vecs, rigid = _solve_again_about_first(pencil, k, lam, vecs, rigid, rigid_tol)
+    return _solution(pencil, n_modes, lam, vecs, rigid)
+
+
+def _check_request(n_modes: object, rigid_tol: float, n: int) -> int:
+    """``n_modes`` as an int, checked against the ``n`` DOFs; ``rigid_tol`` checked."""
     if isinstance(n_modes, bool) or not isinstance(n_modes, int | np.integer) or n_modes < 1:
         raise ModalError(f"n_modes must be a positive integer, got {n_modes!r}")
     if not rigid_tol > 0.0:
@@ -397,70 +410,126 @@ def solve_modes(
     n_modes = int(n_modes)
     if n_modes > n:
         raise FewerModesError(f"n_modes = {n_modes} exceeds the number of DOFs ({n})")
-    from .massless import (
-        MAX_BLOCK,
-        check_mass_diagonal,
-        dense_condensed,
-        sparse_condensed,
-        split_mass,
-    )
+    return n_modes
 
-    zero = check_mass_diagonal(Kc, Mc, dof_names)
-    definite = zero.size == 0 and _is_definite(Mc)
-    dense = n <= dense_threshold
-    split = None if definite else split_mass(Kc, Mc, zero, dof_names,
-                                             max_block=None if dense else MAX_BLOCK)
-    n_massless = 0 if split is None else int(split.z.size)
-    n_finite = n - n_massless
-    sigma = 0.0
-    if not dense:
-        sigma = _default_shift(Kc, Mc) if shift is None else float(shift)
-        Kc, Mc = sp.csr_matrix(Kc), sp.csr_matrix(Mc)
-    dense_solver = None
 
-    def lowest(k: int, about: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+@dataclass
+class _Pencil:
+    """The pair K, M as :func:`solve_modes` solves it: path, massless split and shift.
+
+    ``K`` and ``M`` are csr matrices on the sparse path (``dense`` False);
+    ``split`` is the massless split of :func:`bayesupdate.modal.massless.split_mass`
+    (None for a definite M); ``n_finite`` is the number of finite eigenvalues.
+    """
+
+    K: np.ndarray | sp.csr_matrix
+    M: np.ndarray | sp.csr_matrix
+    dense: bool
+    split: MassSplit | None
+    n_massless: int
+    n_finite: int
+    sigma: float
+    dof_names: Sequence[str] | None
+    dense_solver: Callable[[int], tuple[np.ndarray, np.ndarray]] | None = None
+
+    @classmethod
+    def of(cls, Kc: np.ndarray | sp.csr_matrix, Mc: np.ndarray | sp.csr_matrix,
+           dense_threshold: int, shift: float | None,
+           dof_names: Sequence[str] | None) -> _Pencil:
+        """The pencil of a checked pair, with the path of ``dense_threshold``."""
+        from .massless import MAX_BLOCK, check_mass_diagonal, split_mass
+
+        n = Kc.shape[0]
+        zero = check_mass_diagonal(Kc, Mc, dof_names)
+        definite = zero.size == 0 and _is_definite(Mc)
+        dense = n <= dense_threshold
+        split = None if definite else split_mass(Kc, Mc, zero, dof_names,
+                                                 max_block=None if dense else MAX_BLOCK)
+        n_massless = 0 if split is None else int(split.z.size)
+        sigma = 0.0
+        if not dense:
+            sigma = _default_shift(Kc, Mc) if shift is None else float(shift)
+            Kc, Mc = sp.csr_matrix(Kc), sp.csr_matrix(Mc)
+        return cls(Kc, Mc, dense, split, n_massless, n - n_massless, sigma, dof_names)
+
+    def sparse_path(self, k: int) -> bool:
+        """Whether ``k`` pairs are solved by sparse Lanczos (else densely)."""
+        return not self.dense and k < self.n_finite - 1
+
+    def lowest(self, k: int, about: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The lowest k pairs: sparse Lanczos about σ (or ``about``), else dense."""
-        nonlocal dense_solver
-        if not dense and k < n_finite - 1:
-            at = sigma if about is None else about
-            if split is None:
-                return sparse_lowest(Kc, Mc, k, at)
-            return sparse_condensed(split, k, at)
-        if dense_solver is None:  # dense, or a sparse model asked for (nearly) all modes
-            if split is None:
-                pair = tuple(a.toarray() if sp.issparse(a) else a for a in (Kc, Mc))
-                dense_solver = lambda j: _dense_lowest(*pair, j)  # noqa: E731
+        from .massless import dense_condensed, sparse_condensed
+
+        if self.sparse_path(k):
+            at = self.sigma if about is None else about
+            if self.split is None:
+                return sparse_lowest(self.K, self.M, k, at)
+            return sparse_condensed(self.split, k, at)
+        if self.dense_solver is None:  # dense, or a sparse model asked for (nearly) all modes
+            if self.split is None:
+                pair = tuple(a.toarray() if sp.issparse(a) else a for a in (self.K, self.M))
+                self.dense_solver = lambda j: _dense_lowest(*pair, j)
             else:
-                dense_solver = dense_condensed(split, dof_names)
-        return dense_solver(k)
+                self.dense_solver = dense_condensed(self.split, self.dof_names)
+        return self.dense_solver(k)
 
-    k = min(n_finite, n_modes + _MAX_RIGID + _EXTRA)
+
+def _lowest_classified(pencil: _Pencil, n_modes: int, rigid_tol: float
+                       ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """The lowest k pairs with at least ``n_modes`` flexible ones (or all finite ones).
+
+    Returns
+    -------
+    k : int
+        Pairs computed.
+    lam : ndarray, shape (k,)
+        Eigenvalues, (rad/s)², ascending.
+    vecs : ndarray, shape (n_dof, k)
+        Their vectors.
+    rigid : ndarray of bool, shape (k,)
+        The rigid-body modes (:func:`_classify`).
+    """
+    k = min(pencil.n_finite, n_modes + _MAX_RIGID + _EXTRA)
     while True:
-        lam, vecs = lowest(k)
-        rigid = _classify(Kc, lam, vecs, rigid_tol)
+        lam, vecs = pencil.lowest(k)
+        rigid = _classify(pencil.K, lam, vecs, rigid_tol)
         n_flex = int(np.count_nonzero(~rigid))
-        if n_flex >= n_modes or k >= n_finite:
-            break
-        k = min(n_finite, 2 * k)  # more zero-energy modes than expected: ask for more
+        if n_flex >= n_modes or k >= pencil.n_finite:
+            return k, lam, vecs, rigid
+        k = min(pencil.n_finite, 2 * k)  # more zero-energy modes than expected: ask for more
 
-    sparse_path = not dense and k < n_finite - 1
-    if sparse_path and shift is None and rigid.any() and n_flex > 0:
-        # The tiny default shift makes ‖(K − σM)⁻¹‖ ≈ 1/|σ| when K is singular, and
-        # round-off of that size pollutes the flexible vectors (backward error
-        # ~ eps λ / |σ|).  If it shows, solve again about σ = −λ_1 (the first
-        # flexible eigenvalue just found), where the operator is well scaled.
-        lam1 = float(lam[~rigid][0])
-        if np.max(_backward_error(Kc, Mc, lam[~rigid], vecs[:, ~rigid])) > _BACKWARD_TOL:
-            lam, vecs = lowest(k, -lam1)
-            rigid = _classify(Kc, lam, vecs, rigid_tol)
-            n_flex = int(np.count_nonzero(~rigid))
 
+def _solve_again_about_first(pencil: _Pencil, k: int, lam: np.ndarray, vecs: np.ndarray,
+                         rigid: np.ndarray, rigid_tol: float
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sparse-path pairs again about σ = −λ_1 when the default shift has cost accuracy.
+
+    The tiny default shift makes ‖(K − σM)⁻¹‖ ≈ 1/|σ| when K is singular, and
+    round-off of that size pollutes the flexible vectors (backward error
+    ~ eps λ / |σ|).  If it shows (rigid modes found, backward error above
+    1e-14), solve again about σ = −λ_1 (the first flexible eigenvalue just
+    found), where the operator is well scaled; else the pairs as they are.
+    """
+    if not (rigid.any() and np.count_nonzero(~rigid) > 0):
+        return lam, vecs, rigid
+    lam1 = float(lam[~rigid][0])
+    if np.max(_backward_error(pencil.K, pencil.M, lam[~rigid], vecs[:, ~rigid])) > _BACKWARD_TOL:
+        lam, vecs = pencil.lowest(k, -lam1)
+        rigid = _classify(pencil.K, lam, vecs, rigid_tol)
+    return lam, vecs, rigid
+
+
+def _solution(pencil: _Pencil, n_modes: int, lam: np.ndarray, vecs: np.ndarray,
+              rigid: np.ndarray) -> ModalSolution:
+    """The lowest ``n_modes`` flexible pairs, mass-normalized and signed, and the rigid ones."""
+    n_flex = int(np.count_nonzero(~rigid))
     if n_flex < n_modes:
-        massless = f", {n_massless} massless" if n_massless else ""
+        massless = f", {pencil.n_massless} massless" if pencil.n_massless else ""
         raise FewerModesError(
             f"the model has only {n_flex} flexible modes ({int(rigid.sum())} rigid-body"
             f"{massless}), {n_modes} requested"
         )
+    Mc = pencil.M
     flex_idx = np.flatnonzero(~rigid)[:n_modes]
     rigid_idx = np.flatnonzero(rigid)
     shapes = sign_convention(mass_normalize(vecs[:, flex_idx], Mc))
@@ -474,5 +543,5 @@ def solve_modes(
         shapes=shapes,
         rigid_shapes=rshapes,
         n_rigid=int(rigid_idx.size),
-        n_massless=n_massless,
+        n_massless=pencil.n_massless,
     )
