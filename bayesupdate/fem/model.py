@@ -142,10 +142,6 @@ class Model:
         self.elements[element.id] = element
         return element
 
-    def next_element_id(self) -> int:
-        """A free element id."""
-        return max(self.elements, default=0) + 1
-
     def fix(self, node: int, labels: str | Iterable[str] = "all") -> None:
         """Constrain DOFs of a node (single-point constraint)."""
         if node not in self.nodes:

@@ -72,11 +72,6 @@ class ReducedModel:
     n_generalized: int
     fixed_interface_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
-    @property
-    def n_reduced(self) -> int:
-        """Size r of the reduced model."""
-        return int(self.K.shape[0])
-
     def expand(self, q: np.ndarray) -> np.ndarray:
         """Physical displacements u = T q.
 
