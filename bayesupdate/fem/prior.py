@@ -2,7 +2,7 @@
 
 Every estimator and sampler reads the prior from here (:attr:`ParametricModel.prior
 <bayesupdate.fem.parametric.ParametricModel.prior>`), so that a new kind is added in
-one place.  Two kinds (docs: DESIGN §4e):
+one place.  Two kinds (docs/DESIGN.md §4e):
 
 ``normal``
     p ~ N(p₀, σ²) with σ = COV·|p₀| (Eq. 34, the paper's prior).  The paper calls it

@@ -55,7 +55,7 @@ Cards and their semantics (MSC/NX Quick Reference Guide):
   coupled CBAR mass is the cubic consistent translational mass without
   torsional inertia, CBEAM's adds ρ(I1 + I2) L/6 [2 1; 1 2]; CROD consistent.
   (With these, bayesupdate's stiffness reproduced MSC/NX eigenvalue tables to
-  3e-7, DESIGN.md §4d.)  The rotations without mass are handled exactly by
+  3e-7, docs/DESIGN.md §4d.)  The rotations without mass are handled exactly by
   :func:`bayesupdate.modal.solve_modes` (massless DOFs).
 * Cards with no effect on K and M (eigen methods, loads, tables, SUPORT,
   PLOTEL, MDLPRM, USET/USET1, output PARAMs) are ignored and listed in the
