@@ -74,7 +74,7 @@ clear error names the mode).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -98,7 +98,7 @@ from .results import (
     laplace_precision,
     modal_data_result,
 )
-from .setup import FitSetup, prepare
+from .setup import FitSetup, prepared
 
 __all__ = ["ConstrainedError", "LatentFit", "fit_constrained", "latent_modes",
            "modal_fit_test", "update_constrained"]
@@ -158,64 +158,13 @@ def modal_fit_test(model: ParametricModel, test: TestModes, p: np.ndarray
                            fit.jac * prior.dp_dt(fit.p), prior.precision)
 
 
-def update_constrained(
-    model: ParametricModel, test: TestModes, options: UpdateOptions | None = None, *,
-    fixed: Sequence[str] | dict | None = None, start: np.ndarray | None = None,
-    callback: Callable | None = None, **changes: Any,
-) -> UpdateResult:
-    """Update ``model`` to ``test`` with the residual held as a constraint (module docstring).
-
-    :func:`~bayesupdate.estimate.update.update` with ``method="constrained"`` and
-    no global search.
-
-    Parameters
-    ----------
-    model, test, options
-        As in :func:`~bayesupdate.estimate.update.update` (the test with both
-        of A1/A2, σ_ω alone, or neither for perfect data with relative weights).
-    fixed, start, callback
-        As in :func:`~bayesupdate.estimate.update.update`.
-    **changes
-        Fields of
-        :class:`~bayesupdate.estimate.options.UpdateOptions` (``sigma_tol``,
-        ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``).
-
-    Returns
-    -------
-    UpdateResult
-        ``method="constrained"``, ``weighting="n/a"``; ``covariance`` and
-        ``covariance_gn`` both hold the Laplace covariance of the reduced
-        objective; ``goodness_of_fit`` the χ² test; ``diagnostics`` (a
-        :class:`~bayesupdate.estimate.results.ModalDiagnostics`) holds
-        ``model_frequencies_hz`` (latent), ``mac``, ``start`` (how the latent
-        modes were started), ``factorizations`` and ``newton_steps``
-        (counts), ``weights``, and ``fit`` (the final
-        :class:`~bayesupdate.modalfit.latent.LatentFit`) with ``keep_evaluation``.
-
-    Raises
-    ------
-    ConstrainedError
-        Incomplete noise model, or latent modes that cannot be started.
-    """
-    opts = (options or UpdateOptions()).with_changes({**changes, "method": "constrained"})
-    return fit_constrained(prepare(model, test, fixed, start, callback), opts)
-
-
 def fit_constrained(setup: FitSetup, opts: UpdateOptions, problem: None = None
                     ) -> UpdateResult:
-    """The registry's fit of ``constrained`` (:mod:`bayesupdate.estimate.registry`).
+    """The ``constrained`` entry's fit (``fit(setup, options, problem)`` of the registry).
 
-    Parameters
-    ----------
-    setup : FitSetup
-    opts : UpdateOptions
-        ``sigma_tol``, ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``.
-    problem : None
-        No residual kernel.
-
-    Returns
-    -------
-    UpdateResult
+    It reads ``sigma_tol``, ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation`` of the
+    options; ``problem`` (a residual kernel) is not used.  See
+    :mod:`bayesupdate.estimate.registry`.
     """
     model, test, prior = setup.model, setup.test, setup.prior
     problem = LatentProblem(model, test, opts.close_modes)
@@ -272,3 +221,43 @@ def _polished_estimate(problem: LatentProblem, opt: OptimizerResult, jacobian: C
                 fit = better
                 H = laplace_precision(prior, fit)
     return fit, H
+
+
+def update_constrained(
+    model: ParametricModel, test: TestModes, options: UpdateOptions | None = None,
+    **keywords: Any,
+) -> UpdateResult:
+    """Update ``model`` to ``test`` with the residual held as a constraint (module docstring).
+
+    :func:`~bayesupdate.estimate.update.update` with ``method="constrained"`` and
+    no global search.
+
+    Parameters
+    ----------
+    model, test, options
+        As in :func:`~bayesupdate.estimate.update.update` (the test with both
+        of A1/A2, σ_ω alone, or neither for perfect data with relative weights).
+    **keywords
+        ``fixed``, ``start``, ``callback`` (as in
+        :func:`~bayesupdate.estimate.update.update`) and fields of
+        :class:`~bayesupdate.estimate.options.UpdateOptions` (``sigma_tol``,
+        ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``).
+
+    Returns
+    -------
+    UpdateResult
+        ``method="constrained"``, ``weighting="n/a"``; ``covariance`` and
+        ``covariance_gn`` both hold the Laplace covariance of the reduced
+        objective; ``goodness_of_fit`` the χ² test; ``diagnostics`` (a
+        :class:`~bayesupdate.estimate.results.ModalDiagnostics`) holds
+        ``model_frequencies_hz`` (latent), ``mac``, ``start`` (how the latent
+        modes were started), ``factorizations`` and ``newton_steps``
+        (counts), ``weights``, and ``fit`` (the final
+        :class:`~bayesupdate.modalfit.latent.LatentFit`) with ``keep_evaluation``.
+
+    Raises
+    ------
+    ConstrainedError
+        Incomplete noise model, or latent modes that cannot be started.
+    """
+    return fit_constrained(*prepared(model, test, options, "constrained", dict(keywords)))

@@ -64,7 +64,6 @@ calibrated posterior (``covariance_note`` says so).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -77,7 +76,7 @@ from ..modalfit.eigenfit import EigenProblem, ModalFit
 from .optimizer import Objective, inverse_or_nan, levenberg_marquardt
 from .options import UpdateOptions
 from .results import ModalDiagnostics, UpdateResult, laplace_precision, modal_data_result
-from .setup import FitSetup, prepare
+from .setup import FitSetup, prepared
 
 __all__ = ["EigensensitivityError", "fit_eigensensitivity", "update_eigensensitivity"]
 
@@ -93,67 +92,13 @@ def _pairing_note(old: np.ndarray, new: np.ndarray, mac: np.ndarray, labels) -> 
 
 
 # ---------------------------------------------------------------- estimator
-def update_eigensensitivity(
-    model: ParametricModel, test: TestModes, options: UpdateOptions | None = None, *,
-    fixed: Sequence[str] | dict | None = None, start: np.ndarray | None = None,
-    callback: Callable | None = None, **changes: Any,
-) -> UpdateResult:
-    """Update the parameters of ``model`` to ``test`` by inverse eigensensitivity.
-
-    :func:`~bayesupdate.estimate.update.update` with ``method="eigensensitivity"``
-    and no global search (nor the correlation tables): the peer of the default
-    estimator, with the same inputs, prior and result type (``weighting="n/a"``),
-    whose residuals are the differences between paired model and test eigenvalues
-    and MSF-scaled mode shapes (module docstring).
-
-    Parameters
-    ----------
-    model, test, options
-        As in :func:`~bayesupdate.estimate.update.update` (the test with both
-        of A1/A2, or neither for perfect data with relative weights).
-    fixed, start, callback
-        As in :func:`~bayesupdate.estimate.update.update`.
-    **changes
-        Fields of
-        :class:`~bayesupdate.estimate.options.UpdateOptions` (``n_extra_modes``,
-        ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``).
-
-    Returns
-    -------
-    UpdateResult
-        ``diagnostics`` holds ``pairing`` (0-based model mode per test mode),
-        ``mac``, ``model_frequencies_hz`` (paired), ``pairing_history`` (one
-        array per iteration, the start first), ``mode_switches`` (tuples
-        ``(iteration, test label, old model mode, new model mode)``, 1-based
-        modes), ``weights``, ``eigensolutions`` and ``factorizations`` (counts),
-        and ``fit`` (the final :class:`~bayesupdate.modalfit.eigenfit.ModalFit`)
-        with ``keep_evaluation``.
-
-    Raises
-    ------
-    EigensensitivityError
-        Incomplete noise model, too few model modes, or a paired mode whose
-        eigenvalue is repeated.
-    """
-    opts = (options or UpdateOptions()).with_changes({**changes, "method": "eigensensitivity"})
-    return fit_eigensensitivity(prepare(model, test, fixed, start, callback), opts)
-
-
 def fit_eigensensitivity(setup: FitSetup, opts: UpdateOptions, problem: None = None
                          ) -> UpdateResult:
-    """The registry's fit of ``eigensensitivity`` (:mod:`bayesupdate.estimate.registry`).
+    """The ``eigensensitivity`` entry's fit (``fit(setup, options, problem)`` of the registry).
 
-    Parameters
-    ----------
-    setup : FitSetup
-    opts : UpdateOptions
-        ``n_extra_modes``, ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation``.
-    problem : None
-        No residual kernel.
-
-    Returns
-    -------
-    UpdateResult
+    It reads ``n_extra_modes``, ``close_modes``, ``max_iter``, ``tol``, ``keep_evaluation`` of the
+    options; ``problem`` (a residual kernel) is not used.  See
+    :mod:`bayesupdate.estimate.registry`.
     """
     model, test = setup.model, setup.test
     problem = EigenProblem(model, test, opts.n_extra_modes, opts.close_modes)
@@ -198,3 +143,45 @@ def fit_eigensensitivity(setup: FitSetup, opts: UpdateOptions, problem: None = N
         covariance=inverse_or_nan(laplace_precision(model.prior, fit)),
         note="Gauss-Newton (Laplace) covariance (J^T W J + Q_p^-1)^-1 in both fields",
         diagnostics=diagnostics)
+
+
+def update_eigensensitivity(
+    model: ParametricModel, test: TestModes, options: UpdateOptions | None = None,
+    **keywords: Any,
+) -> UpdateResult:
+    """Update the parameters of ``model`` to ``test`` by inverse eigensensitivity.
+
+    :func:`~bayesupdate.estimate.update.update` with ``method="eigensensitivity"``
+    and no global search (nor the correlation tables): the peer of the default
+    estimator, with the same inputs, prior and result type (``weighting="n/a"``),
+    whose residuals are the differences between paired model and test eigenvalues
+    and MSF-scaled mode shapes (module docstring).
+
+    Parameters
+    ----------
+    model, test, options
+        As in :func:`~bayesupdate.estimate.update.update` (the test with both
+        of A1/A2, or neither for perfect data with relative weights).
+    **keywords
+        Option fields to change (``n_extra_modes``, ``close_modes``, ``max_iter``,
+        ``tol``, ``keep_evaluation``), and ``fixed``, ``start``, ``callback``, which
+        ``update`` takes too.
+
+    Returns
+    -------
+    UpdateResult
+        ``diagnostics`` holds ``pairing`` (0-based model mode per test mode),
+        ``mac``, ``model_frequencies_hz`` (paired), ``pairing_history`` (one
+        array per iteration, the start first), ``mode_switches`` (tuples
+        ``(iteration, test label, old model mode, new model mode)``, 1-based
+        modes), ``weights``, ``eigensolutions`` and ``factorizations`` (counts),
+        and ``fit`` (the final :class:`~bayesupdate.modalfit.eigenfit.ModalFit`)
+        with ``keep_evaluation``.
+
+    Raises
+    ------
+    EigensensitivityError
+        Incomplete noise model, too few model modes, or a paired mode whose
+        eigenvalue is repeated.
+    """
+    return fit_eigensensitivity(*prepared(model, test, options, "eigensensitivity", dict(keywords)))

@@ -12,9 +12,13 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, TypeVar
 
 from .registry import DEFAULT, estimator
-from .setup import MAX_ITER, TOL
 
-__all__ = ["SEARCH_MODES", "Options", "UpdateOptions"]
+__all__ = ["MAX_ITER", "SEARCH_MODES", "TOL", "Options", "UpdateOptions"]
+
+#: The iteration limit of every estimator and loop (one default for every entry point).
+MAX_ITER = 200
+#: Convergence threshold on the relative parameter step.
+TOL = 1e-8
 
 #: When the modal-data methods search globally (:mod:`bayesupdate.estimate.search`).
 SEARCH_MODES = ("auto", "always", "off")
@@ -66,7 +70,7 @@ class UpdateOptions(Options):
         ``backend``, ``q_freeze`` and ``hybrid`` apply to the residual methods
         only.
     max_iter : int
-        The iteration limit (:data:`~bayesupdate.estimate.setup.MAX_ITER`).
+        The iteration limit (:data:`MAX_ITER`).
     tol : float
         Convergence threshold on the relative parameter step.
     beta : float

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -19,13 +20,9 @@ from ..fem.parametric import ParametricModel
 from ..fem.prior import Prior
 from ..measured.modes import TestModes
 from .optimizer import LoopSettings
+from .options import MAX_ITER, TOL, UpdateOptions
 
-__all__ = ["MAX_ITER", "TOL", "FitSetup", "fix_parameters", "prepare"]
-
-#: The iteration limit of every estimator and loop (one default for every entry point).
-MAX_ITER = 200
-#: Convergence threshold on the relative parameter step.
-TOL = 1e-8
+__all__ = ["FitSetup", "fix_parameters", "prepare", "prepared"]
 
 
 @dataclass(frozen=True)
@@ -153,3 +150,26 @@ def _check_identifiable(model: ParametricModel, test: TestModes) -> None:
             f"{test.n_data} data ({test.n_modes} modes x {test.n_meas} measured DOFs"
             f"{', frequencies only' if test.frequency_only else ''}): the posterior is "
             f"improper; give prior_cov to at least {len(flat) - test.n_data} of them")
+
+
+def prepared(model: ParametricModel, test: TestModes, options: UpdateOptions | None,
+             method: str, keywords: dict[str, Any]) -> tuple[FitSetup, UpdateOptions]:
+    """The set-up and options of one named estimator called directly (``update_constrained``).
+
+    Parameters
+    ----------
+    model, test, options
+        As in :func:`~bayesupdate.estimate.update.update`.
+    method : str
+        The estimator (it replaces ``options.method``).
+    keywords : dict
+        ``fixed``, ``start``, ``callback``, and fields of :class:`UpdateOptions`.
+
+    Returns
+    -------
+    setup : FitSetup
+    options : UpdateOptions
+    """
+    args = {k: keywords.pop(k, None) for k in ("fixed", "start", "callback")}
+    opts = (options or UpdateOptions()).with_changes({**keywords, "method": method})
+    return prepare(model, test, **args), opts

@@ -8,6 +8,8 @@ from pathlib import Path
 from ..errors import InputError
 from ..fem.parametric import ParametricModel
 from ..measured.modes import TestModes
+from .options import MAX_ITER, TOL
+from .registry import DEFAULT
 
 __all__ = ["CaseFileError", "CaseSpec", "SolverOptions", "Stage"]
 
@@ -57,11 +59,11 @@ class SolverOptions:
         Convergence threshold on the relative parameter step.
     """
 
-    method: str = "constrained"
+    method: str = DEFAULT
     beta: float = 0.95
     weighting: str = "flexibility"
-    max_iter: int = 200
-    tol: float = 1e-8
+    max_iter: int = MAX_ITER
+    tol: float = TOL
 
     def as_kwargs(self) -> dict:
         """Keyword arguments for :func:`bayesupdate.estimate.update.update`."""

@@ -13,6 +13,8 @@ import warnings
 import emcee
 import numpy as np
 
+from ..estimate.options import MAX_ITER
+
 __all__ = ["LAPLACE_WEIGHTS", "MIXTURE_WEIGHT", "GaussianMove", "MixtureMove", "SnookerMove",
            "basin_of", "laplace_at_mode", "laplace_moves"]
 
@@ -201,7 +203,7 @@ def _fd_hessian(f, u0: np.ndarray, f0: float, h: float) -> np.ndarray:
 
 
 def laplace_at_mode(logdensity, start: np.ndarray, cov: np.ndarray, *, step: float = 0.1,
-                    max_iter: int = 200) -> tuple[np.ndarray, np.ndarray, dict]:
+                    max_iter: int = MAX_ITER) -> tuple[np.ndarray, np.ndarray, dict]:
     """The Laplace approximation of ``logdensity``: its mode and inverse Hessian there.
 
     The mode is found by BFGS (finite-difference gradients) from ``start`` in
