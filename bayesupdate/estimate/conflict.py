@@ -1,4 +1,4 @@
-"""Prior-data conflict: do the data alone say what the prior says? (DESIGN §4e).
+"""Prior-data conflict: do the data alone say what the prior says? (docs/DESIGN.md §4e).
 
 At the MAP t̂ (in t: ln p where the prior is lognormal, :mod:`bayesupdate.fem.prior`)
 the Laplace precision splits into a data part and a prior part,

@@ -1,4 +1,4 @@
-"""The dynamic residual as an exact constraint: latent test modes (DESIGN §4c).
+"""The dynamic residual as an exact constraint: latent test modes (docs/DESIGN.md §4c).
 
 The paper's estimators minimize the generalized dynamic residual
 W(K − λ_E M)[φ_m; φ_o] with the noisy test data inside the operator.  That is

@@ -62,7 +62,7 @@ class UpdateOptions(Options):
     method : str
         An estimator of :data:`~bayesupdate.estimate.registry.ESTIMATORS`:
         ``constrained`` (the default): latent test modes with the dynamic
-        residual held as a constraint (:mod:`bayesupdate.estimate.constrained`, DESIGN
+        residual held as a constraint (:mod:`bayesupdate.estimate.constrained`, docs/DESIGN.md
         §4c), consistent when few DOFs are measured.  ``basic``,
         ``consistent`` and ``gauss-newton`` minimize the paper's dynamic
         residual (module docstring); ``eigensensitivity`` is the classical

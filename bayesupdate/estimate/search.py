@@ -1,4 +1,4 @@
-"""Global search: start again where a converged estimate fails its χ² test (DESIGN §4e).
+"""Global search: start again where a converged estimate fails its χ² test (docs/DESIGN.md §4e).
 
 A converged step whose goodness of fit is rejected (χ² p < :data:`REJECT_P`) is a
 local optimum or a wrong model, and only starting again tells them apart.  The

@@ -3,7 +3,7 @@
 The dense strategy of :mod:`bayesupdate.kernel.residual` solves the projection
 (Eq. 12) through the n_o × n_o normal matrix N = Ẑ_oᵀẐ_o of every mode.  This
 module gives the same numbers through systems of the size n_m of the *measured*
-set, built from the unmeasured block Z_oo of Z = K − λM only (DESIGN.md §2).
+set, built from the unmeasured block Z_oo of Z = K − λM only (docs/DESIGN.md §2).
 
 Null space of Z_oᵀ.  With X = −Z_oo⁻¹ Z_om and U = [I; X] (rows in (m, o)
 order), Z U = [S; 0] with the Schur complement S = Z_mm + Z_mo X, so U spans

@@ -1,7 +1,7 @@
 """The residual kernel: projection, residual, sensitivities, coupling, Q_i.
 
 One implementation, used by the estimator, the covariance, the sampler and the
-discovery workflow (DESIGN.md §2).  For test mode i with eigenvalue
+discovery workflow (docs/DESIGN.md §2).  For test mode i with eigenvalue
 λ_i = ω_E,i² and the weighting W (Eq. 32):
 
 * Z_i = K − λ_i M, whitened operator Ẑ_i = Q_i^{-1/2} W Z_i, partitioned into

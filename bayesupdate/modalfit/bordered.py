@@ -1,6 +1,6 @@
 """Newton steps on one latent mode's constraint, and solves with its bordered matrix.
 
-The constrained estimator (:mod:`bayesupdate.estimate.constrained`, DESIGN §4c)
+The constrained estimator (:mod:`bayesupdate.estimate.constrained`, docs/DESIGN.md §4c)
 holds every test mode's latent eigenpair (λ̃, χ) on
 (K − λ̃M)χ = 0, χᵀMχ = 1.  Both the Newton step on that constraint and the
 implicit-function derivatives solve with the bordered matrix

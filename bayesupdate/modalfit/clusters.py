@@ -1,4 +1,4 @@
-"""Close and repeated modes fitted as one subspace (DESIGN §4c, close modes).
+"""Close and repeated modes fitted as one subspace (docs/DESIGN.md §4c, close modes).
 
 Towers, chimneys and symmetric frames have bending modes in near-repeated
 pairs.  Inside such a pair the individual eigenvectors are not a property of

@@ -54,7 +54,7 @@ def modal_weights(test: TestModes) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         return (t, test.eigenvalues.copy(), np.ones(test.n_modes),
                 "relative (perfect data): lambda error / lambda_test, unit shapes")
     if test.frequency_only:
-        # the frequencies alone (DESIGN §4e): an infinite shape sd whitens every shape
+        # the frequencies alone (docs/DESIGN.md §4e): an infinite shape sd whitens every shape
         # residual, and its Jacobian, to zero; the shapes still pair the modes
         return (t, np.sqrt(frequency_covariance(test.omega, test.sigma_omega)),
                 np.full(test.n_modes, np.inf),

@@ -1,4 +1,4 @@
-"""Log-posterior densities for sampling the updated parameters (DESIGN.md §4).
+"""Log-posterior densities for sampling the updated parameters (docs/DESIGN.md §4).
 
 Every density of :class:`LogPosterior` is written in the parameters p
 themselves, with no Jacobian term.  Positive parameters (``Parameter.positive``)

@@ -155,7 +155,7 @@ class ModalDensity(Density):
 
     @classmethod
     def start_method(cls, test) -> str | None:
-        """The constrained estimate (DESIGN §4c) when σ_ω is given, with or without Eq. A2.
+        """The constrained estimate (docs/DESIGN.md §4c) when σ_ω is given, with or without Eq. A2.
 
         With σ_ω alone the data are frequency-only, and the constrained estimator
         fits that density too (:func:`~bayesupdate.modalfit.data.modal_weights`).
