@@ -16,6 +16,9 @@ Eq. 36 σ can be too small where it is biased, and a difference is not measured
 more finely than the default's σ).  A paper's estimate within its own wide
 interval is then no disagreement; a biased one with a tight σ still is.  Every
 interval (±1.96 σ) that misses a known truth is flagged too.
+
+This module compares results it is given; the second run that produces the other
+family's results is :func:`bayesupdate.workflows.judge.judge_case`.
 """
 
 from __future__ import annotations
@@ -28,8 +31,7 @@ import numpy as np
 from .conflict import CONFLICT_Z
 
 __all__ = ["FLAG_SIGMA", "Z95", "EstimatorComparison", "compare_estimators", "fit_test_lines",
-           "prior_conflict_lines",
-           "judge_case", "staged_values"]
+           "prior_conflict_lines", "staged_values"]
 
 #: Distance, in the default estimator's σ, above which the two estimates disagree.
 FLAG_SIGMA = 2.0
@@ -205,45 +207,6 @@ def compare_estimators(
     if truth:
         t = np.array([float(truth.get(n, np.nan)) for n in kept])
     return EstimatorComparison(kept, (default[0], paper[0]), est, std, dist, t)
-
-
-def judge_case(spec, results: Sequence[tuple], progress=None) -> EstimatorComparison:
-    """Run the other family of estimators on a case and compare it with ``results``.
-
-    A run of the default (``constrained``) or of the eigensensitivity peer is
-    judged against the paper's estimator (Gauss–Newton on the dynamic residual,
-    the case's weighting); a run of one of the paper's estimators against the
-    default.  Stages and reductions are those of the case.
-
-    Parameters
-    ----------
-    spec : CaseSpec
-    results : sequence of (Stage, UpdateResult)
-        From :func:`bayesupdate.io.casefile.run_stages` on ``spec``.
-    progress : callable, optional
-        Passed to :func:`~bayesupdate.io.casefile.run_stages` for the second run.
-
-    Returns
-    -------
-    EstimatorComparison
-        Row 0 is always the default family, row 1 the paper's.
-    """
-    from .staged import run_stages
-    from .update import RESIDUAL_METHODS
-
-    method = results[-1][1].method
-    names = spec.model.names
-    mine = staged_values(names, results)
-    if method in RESIDUAL_METHODS:
-        # the other estimator from the same starts, no global search: a comparison of the
-        # two estimators, not of two basins
-        other = run_stages(spec.with_solver(method="constrained"), progress=progress,
-                           search="off")
-        return compare_estimators(names, ("constrained", *staged_values(names, other)),
-                                  (method, *mine), spec.truth)
-    other = run_stages(spec.with_solver(method="gauss-newton"), progress=progress, search="off")
-    return compare_estimators(names, (method, *mine),
-                              ("gauss-newton", *staged_values(names, other)), spec.truth)
 
 
 def fit_test_lines(results) -> list[str]:

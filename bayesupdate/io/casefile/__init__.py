@@ -60,8 +60,9 @@ Bulk data (``model = "x.bdf"``)
 
 Stages
 ------
-:func:`run_stages` runs the stages in order.  The free parameters of a stage
-are its ``parameters``; every other parameter is held at its current value
+:func:`bayesupdate.workflows.staged.run_stages` runs the stages in order (this
+package only reads them).  The free parameters of a stage are its
+``parameters``; every other parameter is held at its current value
 (the initial value, or the estimate of the last stage that freed it) through
 :meth:`ParametricModel.fixed`.  A stage uses its ``modes`` (numbers of the
 test file, among those selected by the top-level ``modes``; default all) and
@@ -83,7 +84,6 @@ Every problem is one :class:`CaseFileError` line that names the case file and
 the bad key or value.
 """
 
-from ...estimate.staged import run_stages, staged_estimate
 from ...estimate.stages import CaseFileError, CaseSpec, SolverOptions, Stage
 from .read import bulk_parameter_specs, load_case_any, read_case_file, require_test_data
 
@@ -91,5 +91,4 @@ __all__ = [
     "bulk_parameter_specs",
     "require_test_data",
     "CaseFileError", "CaseSpec", "SolverOptions", "Stage", "load_case_any", "read_case_file",
-    "run_stages", "staged_estimate",
 ]

@@ -1,4 +1,11 @@
-"""Running the stages of a case in order (Sec. V.B; rules: :mod:`bayesupdate.io.casefile`)."""
+"""The staged run: the stages of a case in order, computed once (Sec. V.B).
+
+The rules of a case's stages are those of :mod:`bayesupdate.io.casefile` (which
+reads them into a :class:`~bayesupdate.estimate.stages.CaseSpec`); the run's
+``(Stage, UpdateResult)`` list is what the comparison
+(:mod:`bayesupdate.workflows.judge`), the update workflow
+(:mod:`bayesupdate.workflows.update`), the demo and the report reuse.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..errors import one_line as _one_line
-from .stages import CaseFileError, CaseSpec, Stage
+from ..estimate.stages import CaseFileError, CaseSpec, Stage
 
 __all__ = ["run_stages", "staged_estimate"]
 
@@ -25,6 +32,7 @@ def run_stages(
     Parameters
     ----------
     spec : CaseSpec
+        The case (:func:`bayesupdate.io.casefile.read_case_file`).
     progress : callable, optional
         Called as ``progress(number, stage, result)`` (number from 1) after
         each stage.
@@ -46,8 +54,8 @@ def run_stages(
         If a stage cannot be set up (e.g. a reduction with a singular K_oo),
         naming the case and the stage.
     """
+    from ..estimate.update import update
     from ..kernel.reduced import reduce_for_update
-    from .update import update
 
     model = spec.model
     current = dict(zip(model.names, model.initial.tolist()))
@@ -80,10 +88,21 @@ def run_stages(
 
 
 def staged_estimate(spec: CaseSpec, results: Sequence[tuple[Stage, object]]) -> np.ndarray:
-    """Every parameter of ``spec.model`` after the stages, shape ``(n_p,)``.
+    """Every parameter of ``spec.model`` after the stages.
 
     A parameter keeps the estimate of the last stage that freed it, or its
     initial value if no stage did.
+
+    Parameters
+    ----------
+    spec : CaseSpec
+    results : sequence of (Stage, UpdateResult)
+        From :func:`run_stages` on ``spec``.
+
+    Returns
+    -------
+    ndarray, shape (n_p,)
+        In the order of ``spec.model.names`` (the model's own units).
     """
     estimates: dict[str, float] = {}
     for _, result in results:

@@ -1,15 +1,50 @@
-"""The ``result.json`` document of ``bayesupdate update`` (and of the demo)."""
+"""The ``result.json`` document of an update (``bayesupdate update`` and the demo).
+
+Fields are described in ``docs/results.md``; the updated model's frequencies are
+solved here, once, so that the document is complete when it is written.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from ..estimate.results import UpdateResult
+    from ..estimate.stages import CaseSpec, Stage
+    from ..modal.correlation import CorrelationRow
 
 __all__ = ["update_document"]
 
 
-def update_document(spec, results, estimate, before, after) -> dict:
+def update_document(
+    spec: CaseSpec,
+    results: Sequence[tuple[Stage, UpdateResult]],
+    estimate: np.ndarray,
+    before: Sequence[CorrelationRow],
+    after: Sequence[CorrelationRow],
+) -> dict:
     """The ``result.json`` document of an update (one stage or several).
 
     Every parameter of the case is listed; its std and updated COV come from
     the last stage that freed it (Eq. 36 at that stage's estimate).
+
+    Parameters
+    ----------
+    spec : CaseSpec
+    results : sequence of (Stage, UpdateResult)
+        From :func:`bayesupdate.workflows.staged.run_stages`.
+    estimate : ndarray, shape (n_p,)
+        Every parameter after the stages.
+    before, after : sequence of CorrelationRow
+        Tables 4 and 6 (at the initial values and at ``estimate``).
+
+    Returns
+    -------
+    dict
+        JSON-ready.
     """
     last = results[-1][1]
     doc = last.as_dict()
@@ -50,7 +85,8 @@ def update_document(spec, results, estimate, before, after) -> dict:
     return doc
 
 
-def _updated_frequencies(spec, estimate, after) -> list[float]:
+def _updated_frequencies(spec: CaseSpec, estimate: np.ndarray,
+                         after: Sequence[CorrelationRow]) -> list[float]:
     """The updated model's first flexible frequencies, Hz (as many as the paired modes reach)."""
     from ..modal.eigen import solve_modes
 
