@@ -6,14 +6,16 @@ relative to initial, prior and posterior COV, per stage and overall) and Table
 6 (final comparison), with the test modes that no stage used marked
 *withheld* — and its figures (:mod:`bayesupdate.report.plots`): the MAC matrix
 before and after, the frequency error per mode, the convergence history of
-every stage and the residual indicator of Eq. 7 on the geometry (localization
-at the final estimate).  ``extra_sections`` append further sections (e.g. an
-MCMC comparison).
+every stage, the residual indicator of Eq. 7 on the geometry (localization
+at the final estimate) and the mode shapes.  ``extra_sections`` append further
+sections (e.g. an MCMC comparison).
 
 Figures are PNG files in ``figures/`` beside ``report.md``, which links them;
 ``report.html`` embeds them (base64) and its CSS, so it can be mailed alone.
 The report describes; it does not judge the case (its messages are the
-caller's).
+caller's), and it solves nothing: the model's modes, the MAC matrices, the
+localization and the bulk data values it shows come computed in a
+:class:`~bayesupdate.workflows.report_data.ReportData`.
 """
 
 from __future__ import annotations
@@ -25,8 +27,12 @@ import re
 import shutil
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..workflows.report_data import ReportData
 
 __all__ = ["markdown_page", "write_update_report", "withheld_modes", "markdown_to_html"]
 
@@ -102,53 +108,6 @@ def _truth_ratio(spec, name: str, initial: float) -> str:
     return f"{truth[name] / initial:.4g}" if name in truth else "–"
 
 
-#: Dimensions of the bulk data parameter fields, in the model's units of force F,
-#: length L and mass M (a BDF carries no unit system; a case's ``[units]`` names them).
-_FIELD_UNITS = {"A": "L²", "I1": "L⁴", "I2": "L⁴", "J": "L⁴", "NSM": "M/L", "E": "F/L²",
-                "G": "F/L²", "RHO": "M/L³", "K1": "F/L", "K2": "F/L", "K3": "F/L",
-                "K4": "F·L/rad", "K5": "F·L/rad", "K6": "F·L/rad", "K": "F/L", "M": "M",
-                "I11": "M·L²", "I22": "M·L²", "I33": "M·L²"}
-
-
-_PHYSICAL_CACHE: dict = {}
-
-
-def _physical(spec) -> dict[str, tuple[float, str]]:
-    """{parameter: (bulk data value at p = 1, unit)} for a NASTRAN case, else {}.
-
-    The parameters of a BDF case multiply a field (``K5 of PBUSH 2``): the
-    physical value of an estimate p is p times the field in the deck.
-    """
-    source = str(getattr(spec, "model_source", "") or "")
-    if not source.lower().endswith((".bdf", ".dat", ".nas", ".blk")):
-        return {}
-    key = (source, tuple((q.name, q.description) for q in spec.model.parameters))
-    if key not in _PHYSICAL_CACHE:
-        _PHYSICAL_CACHE.clear()
-        _PHYSICAL_CACHE[key] = _read_physical(spec, source)
-    return _PHYSICAL_CACHE[key]
-
-
-def _read_physical(spec, source: str) -> dict[str, tuple[float, str]]:
-    try:
-        from ..io.nastran.read import FIELDS, BulkParameter, card_object, load_bdf
-
-        bdf = load_bdf(source)[0]
-        out = {}
-        for q in spec.model.parameters:
-            field, _, rest = str(q.description).partition(" of ")
-            card, _, ident = rest.partition(" ")
-            bp = BulkParameter.coerce((q.name, card, int(ident), field))
-            attr, index = FIELDS[bp.card][bp.field][1][0]
-            value = getattr(card_object(bdf, bp, Path(source)), attr)
-            value = value if index is None else (list(value) + [None] * 6)[index]
-            out[q.name] = (float(np.ravel(np.asarray(value, dtype=float))[0]),
-                           _FIELD_UNITS.get(bp.field, ""))
-        return out
-    except Exception:  # noqa: BLE001 - the physical column is an addition, never a failure
-        return {}
-
-
 def _units(spec) -> dict[str, str]:
     """The case's ``[units]`` (force, length, mass labels), or {}."""
     return dict(getattr(spec, "units", None) or {})
@@ -169,8 +128,8 @@ def _value(phys: dict, name: str, p: float, units: dict[str, str] | None = None)
     return f"{p * nominal:.4g} {_in_units(unit, units or {})}".strip()
 
 
-def _stage_table(number: int, stage, res, spec) -> tuple:
-    phys = _physical(spec)
+def _stage_table(number: int, stage, res, data: ReportData) -> tuple:
+    spec, phys = data.spec, data.physical
     ones = bool(np.all(np.asarray(res.initial, dtype=float) == 1.0))
     header = (["Parameter"] + ([] if ones else ["Initial"])
               + ["Final / initial"] + (["Final value"] if phys else [])
@@ -196,12 +155,12 @@ def _stage_table(number: int, stage, res, spec) -> tuple:
     return ("table", caption, header, body, note, None)
 
 
-def _final_table(spec, results, estimate) -> tuple:
+def _final_table(data: ReportData) -> tuple:
+    spec, results, estimate, phys = data.spec, data.results, data.estimate, data.physical
     last = {}
     for _, res in results:
         for j, name in enumerate(res.names):
             last[name] = (res, j)
-    phys = _physical(spec)
     units = _units(spec)
     header = (["Parameter", "Final / initial"]
               + (["Initial value", "Final value"] if phys else [])
@@ -251,74 +210,44 @@ def _convergence_data(spec, results) -> list:
     return out
 
 
-def _mac_matrix(spec, p, n_extra: int = 4) -> np.ndarray:
-    from ..modal.correlation import mac
-    from ..modal.eigen import solve_modes
-
-    test = spec.test
-    p = spec.model.check_p(p)
-    sol = solve_modes(spec.model.stiffness(p), spec.model.mass(p), test.n_modes + n_extra)
-    return mac(test.shapes, sol.shapes[test.dofs])
-
-
-def _final_localization(spec, results, estimate):
-    """Localization on the full model's DOFs at the final estimate (recomputed if reduced)."""
-    from ..discovery.localize import localize
-    from ..kernel.residual import ResidualProblem
-
-    stage, res = results[-1]
-    ev = res.evaluation if stage.reduction == "none" else None
-    if ev is None:
-        test = spec.test.select([spec.mode_numbers.index(m) for m in stage.modes])
-        # the modal-data estimators have no W: localize with the case's (Eq. 7 on W Z φ)
-        weighting = res.weighting if res.weighting != "n/a" else stage.solver.weighting
-        problem = ResidualProblem(spec.model, test, weighting=weighting)
-        ev = problem.evaluate(spec.model.check_p(estimate), jacobian=False)
-    return localize(spec.model, ev)
-
-
-def _geometry_figure(spec, results, estimate, path: Path) -> tuple[str, list] | None:
+def _geometry_figure(data: ReportData, path: Path) -> tuple[str, list] | None:
+    """The residual indicator on the geometry and its five largest nodes, or None."""
     from .plots import geometry_indicator_plot
 
-    geo = spec.model.geometry
-    if geo is None or not hasattr(geo, "nodes") or not hasattr(geo, "elements"):
+    spec, loc = data.spec, data.localization
+    if loc is None:
         return None
-    loc = _final_localization(spec, results, estimate)
+    geo = spec.model.geometry
     segments = [tuple(el.nodes) for el in geo.elements.values() if len(el.nodes) == 2]
     sensors = sorted({int(spec.model.dofs.pair(int(k))[0]) for k in spec.test.dofs})
     values = {n: v for n, v in loc.node.items() if n in geo.nodes}
-    stage = results[-1][0]
+    stage = data.results[-1][0]
     geometry_indicator_plot(geo.nodes, segments, values, sensors, path,
                             title=f"Residual indicator at the final estimate\n(stage "
-                                  f"{len(results)}: {stage.name}; squares: sensors)",
+                                  f"{len(data.results)}: {stage.name}; squares: sensors)",
                             length_unit=_units(spec).get("length"))
     return str(path), loc.top_nodes(5)
 
 
-def _mode_shape_figure(spec, estimate, after, path: Path, limit: int = 12) -> str | None:
-    """Test against model shape for each paired test mode (the first ``limit``), or None."""
-    from ..modal.eigen import solve_modes
-    from .plots_modes import mode_shape_plot
+def _mode_shape_figure(data: ReportData, path: Path) -> str | None:
+    """Test against model shape for each paired test mode of ``data.shapes``, or None."""
+    from .plots_modes import ShapeGeometry, mode_shape_plot
 
-    rows = [r for r in after if r.model_mode > 0][:limit]
-    if not rows:
+    spec, shapes = data.spec, data.shapes
+    if shapes is None:
         return None
-    test = spec.test
-    p = spec.model.check_p(estimate)
-    sol = solve_modes(spec.model.stiffness(p), spec.model.mass(p),
-                      max(r.model_mode for r in rows))
-    cols = [r.test_mode - 1 for r in rows]
-    model = sol.shapes[:, [r.model_mode - 1 for r in rows]]
     titles = [f"test {spec.mode_numbers[r.test_mode - 1]} ({r.test_hz:.4g} Hz) / model "
-              f"{r.model_mode} ({r.model_hz:.4g} Hz)\nMAC {r.mac:.3f}" for r in rows]
+              f"{r.model_mode} ({r.model_hz:.4g} Hz)\nMAC {r.mac:.3f}" for r in shapes.rows]
     geo = spec.model.geometry
     nodes = getattr(geo, "nodes", None) if geo is not None else None
-    segments = ([tuple(el.nodes) for el in geo.elements.values() if len(el.nodes) == 2]
-                if nodes and hasattr(geo, "elements") else [])
-    pairs = [spec.model.dofs.pair(k) for k in range(spec.model.n_dof)] if nodes else None
-    return mode_shape_plot(test.shapes[:, cols], model, test.dofs, titles, path,
-                           dof_pairs=pairs, nodes=nodes, segments=segments,
-                           length_unit=_units(spec).get("length"))
+    geometry = None
+    if nodes:
+        segments = ([tuple(el.nodes) for el in geo.elements.values() if len(el.nodes) == 2]
+                    if hasattr(geo, "elements") else [])
+        geometry = ShapeGeometry([spec.model.dofs.pair(k) for k in range(spec.model.n_dof)],
+                                 nodes, segments, _units(spec).get("length"))
+    return mode_shape_plot(shapes.test, shapes.model, spec.test.dofs, titles, path,
+                           geometry=geometry)
 
 
 # --------------------------------------------------------------- render
@@ -487,12 +416,8 @@ def _header(spec, results) -> list:
 
 def write_update_report(
     out_dir: str | os.PathLike,
+    data: ReportData,
     *,
-    spec,
-    results: Sequence[tuple],
-    estimate: np.ndarray,
-    before: Sequence,
-    after: Sequence,
     extra_sections: Iterable[tuple[str, str, Sequence]] = (),
     notices: Sequence[str] = (),
 ) -> dict[str, Path]:
@@ -502,15 +427,10 @@ def write_update_report(
     ----------
     out_dir : path-like
         Directory (created if needed).
-    spec : CaseSpec
-        The case (:mod:`bayesupdate.io.casefile`); ``spec.model.geometry`` (a
-        :class:`~bayesupdate.fem.model.Model`) enables the geometry figure.
-    results : sequence of (Stage, UpdateResult)
-        From :func:`bayesupdate.io.casefile.run_stages`.
-    estimate : ndarray, shape (n_p,)
-        Every parameter after the stages (:func:`~bayesupdate.io.casefile.staged_estimate`).
-    before, after : sequence of CorrelationRow
-        :func:`bayesupdate.modal.tables.correlate` at the initial values and at ``estimate``.
+    data : ReportData
+        The staged run and what the report shows besides
+        (:func:`bayesupdate.workflows.report_data.report_data`); ``data.spec.model.geometry``
+        (a :class:`~bayesupdate.fem.model.Model`) enables the geometry figure.
     extra_sections : iterable of (title, markdown, figures)
         Appended sections: a title, Markdown text (a small subset is rendered
         in HTML, see :func:`markdown_to_html`) and PNG files (copied into
@@ -526,37 +446,53 @@ def write_update_report(
     dict of str to Path
         ``"markdown"``, ``"html"`` and one entry per figure written.
     """
-    from .plots import convergence_plot, frequency_error_plot, mac_matrix_plot
-
     out = Path(out_dir)
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
-    estimate = spec.model.check_p(estimate)
-    withheld = set(withheld_modes(spec))
-    labels = [f"{m}*" if m in withheld else str(m) for m in spec.mode_numbers]
+    blocks = _table_blocks(data, notices)
+    blocks += _figure_blocks(data, figdir, paths)
+    blocks += _extra_blocks(extra_sections, figdir, paths)
+    md, page = _render(blocks, out)
+    paths["markdown"] = out / "report.md"
+    paths["html"] = out / "report.html"
+    paths["markdown"].write_text(md, encoding="utf-8")
+    paths["html"].write_text(page, encoding="utf-8")
+    return paths
 
+
+def _table_blocks(data: ReportData, notices: Sequence[str]) -> list:
+    """The header, the warnings and Tables 4, 5 (final and per stage) and 6."""
+    spec, results = data.spec, data.results
     blocks = _header(spec, results)
     if notices:
         blocks += [("h2", "Warnings"), ("md", "\n".join(f"* ⚠ {t}" for t in notices))]
     blocks += [("h2", "Initial model–test comparison"),
-               _correlation_table(before, spec, "Table 4 Initial model test comparison"),
-               ("p", "Initial: " + _summary(before, spec))]
-    blocks += [("h2", "Parameter update results"), _final_table(spec, results, estimate)]
-    blocks += [_stage_table(k, st, res, spec) for k, (st, res) in enumerate(results, start=1)]
-    blocks += [("h2", "Final model–test comparison"),
-               _correlation_table(after, spec, "Table 6 Final model test comparison"),
-               ("p", "Final: " + _summary(after, spec))]
+               _correlation_table(data.before, spec, "Table 4 Initial model test comparison"),
+               ("p", "Initial: " + _summary(data.before, spec))]
+    blocks += [("h2", "Parameter update results"), _final_table(data)]
+    blocks += [_stage_table(k, st, res, data) for k, (st, res) in enumerate(results, start=1)]
+    return blocks + [("h2", "Final model–test comparison"),
+                     _correlation_table(data.after, spec, "Table 6 Final model test comparison"),
+                     ("p", "Final: " + _summary(data.after, spec))]
 
-    blocks.append(("h2", "Figures"))
+
+def _figure_blocks(data: ReportData, figdir: Path, paths: dict[str, Path]) -> list:
+    """The figures (MAC, frequency errors, convergence, geometry, mode shapes), drawn."""
+    from .plots import convergence_plot, frequency_error_plot, mac_matrix_plot
+
+    spec, results = data.spec, data.results
+    withheld = set(withheld_modes(spec))
+    labels = [f"{m}*" if m in withheld else str(m) for m in spec.mode_numbers]
+    blocks: list = [("h2", "Figures")]
     paths["mac"] = figdir / "mac.png"
-    mac_matrix_plot(_mac_matrix(spec, None), _mac_matrix(spec, estimate), labels, paths["mac"])
+    mac_matrix_plot(data.mac_initial, data.mac_final, labels, paths["mac"])
     blocks.append(("figure", paths["mac"], "MAC matrix of the test modes against the model "
                    "modes, initial (top) and updated (bottom), 3 decimals in the cells; "
                    "* withheld modes"))
     paths["frequency_errors"] = figdir / "frequency_errors.png"
-    frequency_error_plot(labels, np.array([r.diff_pct for r in before]),
-                         np.array([r.diff_pct for r in after]),
+    frequency_error_plot(labels, np.array([r.diff_pct for r in data.before]),
+                         np.array([r.diff_pct for r in data.after]),
                          np.array([m in withheld for m in spec.mode_numbers]),
                          paths["frequency_errors"])
     blocks.append(("figure", paths["frequency_errors"],
@@ -571,7 +507,7 @@ def write_update_report(
             "need not fall monotonically)")
     blocks.append(("figure", paths["convergence"], f"Convergence per stage: objective {what}; "
                    "free parameters relative to their initial values"))
-    geo = _geometry_figure(spec, results, estimate, figdir / "residual_geometry.png")
+    geo = _geometry_figure(data, figdir / "residual_geometry.png")
     if geo is not None:
         paths["residual_geometry"] = Path(geo[0])
         top = ", ".join(f"{n} ({v:.3f})" for n, v in geo[1])
@@ -580,7 +516,7 @@ def write_update_report(
                        f"estimate, full-model DOFs; largest at nodes {top}"))
     else:
         blocks.append(("p", "No geometry figure: the model has no node coordinates."))
-    shapes = _mode_shape_figure(spec, estimate, after, figdir / "mode_shapes.png")
+    shapes = _mode_shape_figure(data, figdir / "mode_shapes.png")
     if shapes is not None:
         paths["mode_shapes"] = Path(shapes)
         blocks.append(("figure", paths["mode_shapes"],
@@ -588,8 +524,14 @@ def write_update_report(
                        "at the sensors) against its model mode (blue, scaled to the test by "
                        "the modal scale factor)" + ("" if spec.model.geometry is not None
                                                     else ", per sensor DOF")))
+    return blocks
 
-    for k, (title, text, figures) in enumerate(extra_sections, start=1):
+
+def _extra_blocks(sections: Iterable[tuple[str, str, Sequence]], figdir: Path,
+                  paths: dict[str, Path]) -> list:
+    """The caller's sections, their figures copied into ``figdir``."""
+    blocks: list = []
+    for k, (title, text, figures) in enumerate(sections, start=1):
         blocks += [("h2", title), ("md", text)]
         for f, item in enumerate(figures, start=1):
             src, caption = (item if isinstance(item, tuple) else (item, None))
@@ -600,10 +542,4 @@ def write_update_report(
                 shutil.copyfile(src, target)
             paths[f"extra{k}_{f}"] = target
             blocks.append(("figure", target, caption or src.stem.replace("_", " ")))
-
-    md, page = _render(blocks, out)
-    paths["markdown"] = out / "report.md"
-    paths["html"] = out / "report.html"
-    paths["markdown"].write_text(md, encoding="utf-8")
-    paths["html"].write_text(page, encoding="utf-8")
-    return paths
+    return blocks

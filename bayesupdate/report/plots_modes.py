@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from .plots import new_figure, save_figure
 
-__all__ = ["mode_shape_plot", "scale_to_test"]
+__all__ = ["ShapeGeometry", "mode_shape_plot", "scale_to_test"]
 
 _TEST, _MODEL = "#c0504d", "#1f5fa8"
 _TRANSLATIONS = {"ux": 0, "uy": 1, "uz": 2}
@@ -49,6 +50,28 @@ def _translations(dof_pairs: Sequence[tuple[int, str]], column: np.ndarray,
     return out
 
 
+@dataclass(frozen=True)
+class ShapeGeometry:
+    """The structure a mode-shape figure is drawn on.
+
+    Attributes
+    ----------
+    dof_pairs : sequence of (node, label), length n_dof
+        The model's DOFs (``(12, "uz")``); translations are drawn.
+    nodes : mapping of int to ndarray (3,)
+        Node coordinates.
+    segments : sequence of (int, int)
+        Element end nodes.
+    length_unit : str or None
+        For the axis labels.
+    """
+
+    dof_pairs: Sequence[tuple[int, str]]
+    nodes: Mapping[int, np.ndarray]
+    segments: Sequence[tuple[int, int]] = ()
+    length_unit: str | None = None
+
+
 def mode_shape_plot(
     test_shapes: np.ndarray,
     model_shapes: np.ndarray,
@@ -56,10 +79,7 @@ def mode_shape_plot(
     titles: Sequence[str],
     path: str | os.PathLike,
     *,
-    dof_pairs: Sequence[tuple[int, str]] | None = None,
-    nodes: Mapping[int, np.ndarray] | None = None,
-    segments: Sequence[tuple[int, int]] = (),
-    length_unit: str | None = None,
+    geometry: ShapeGeometry | None = None,
     ncols: int = 3,
 ) -> str:
     """Test against model mode shapes, one panel per paired mode.
@@ -76,14 +96,9 @@ def mode_shape_plot(
         One per panel (mode numbers, frequencies, MAC).
     path : path-like
         Output PNG.
-    dof_pairs : sequence of (node, label), length n_dof, optional
-        The model's DOFs; with ``nodes`` the panels are drawn on the geometry.
-    nodes : mapping of int to ndarray (3,), optional
-        Node coordinates.
-    segments : sequence of (int, int)
-        Element end nodes.
-    length_unit : str or None
-        For the axis labels.
+    geometry : ShapeGeometry, optional
+        With node coordinates and translational DOFs the panels are drawn on
+        the structure; without, per sensor DOF.
     ncols : int
         Panels per row.
 
@@ -99,11 +114,10 @@ def mode_shape_plot(
     scaled = model_shapes * np.array(alphas)[None, :]
     ncols = max(1, min(ncols, n))
     nrows = int(np.ceil(n / ncols)) if n else 1
-    geometric = bool(nodes) and dof_pairs is not None and any(
-        lab in _TRANSLATIONS for _, lab in dof_pairs)
-    if geometric:
-        return _on_geometry(test_shapes, scaled, sensor_dofs, titles, path, dof_pairs, nodes,
-                            segments, length_unit, nrows, ncols)
+    if geometry is not None and geometry.nodes and any(
+            lab in _TRANSLATIONS for _, lab in geometry.dof_pairs):
+        return _on_geometry(test_shapes, scaled, sensor_dofs, titles, path, geometry,
+                            (nrows, ncols))
     fig = new_figure(3.6 * ncols, 2.8 * nrows + 0.4)
     fig.set_layout_engine("constrained")
     x = np.arange(1, len(sensor_dofs) + 1)
@@ -120,9 +134,14 @@ def mode_shape_plot(
     return save_figure(fig, path)
 
 
-def _on_geometry(test_shapes, scaled, sensor_dofs, titles, path, dof_pairs, nodes, segments,
-                 length_unit, nrows, ncols) -> str:
+def _on_geometry(test_shapes: np.ndarray, scaled: np.ndarray, sensor_dofs: np.ndarray,
+                 titles: Sequence[str], path: str | os.PathLike, geometry: ShapeGeometry,
+                 grid: tuple[int, int]) -> str:
+    """The panels drawn on the structure (``grid``: rows, columns); the saved path."""
     from .view import member_segments, structure_view
+
+    dof_pairs, nodes, segments = geometry.dof_pairs, geometry.nodes, geometry.segments
+    length_unit, (nrows, ncols) = geometry.length_unit, grid
 
     ids = sorted(nodes)
     xyz = np.array([nodes[k] for k in ids], dtype=float).reshape(-1, 3)

@@ -124,9 +124,9 @@ def test_mode_shapes_put_test_and_model_side_by_side(caught):
     sensors = np.array([k for k, (n, lab) in enumerate(pairs) if n in (3, 5) and lab != "uz"])
     test = -2.0 * model[sensors]  # the test is the model mode, scaled by -2
     assert plots_modes.scale_to_test(model[sensors, 0], test[:, 0]) == pytest.approx(-2.0)
+    geometry = plots_modes.ShapeGeometry(pairs, NODES, MEMBERS, "mm")
     plots_modes.mode_shape_plot(test, model, sensors, ["mode 1", "mode 2"], "m.png",
-                                dof_pairs=pairs, nodes=NODES, segments=MEMBERS,
-                                length_unit="mm")
+                                geometry=geometry)
     (fig,) = caught
     panels = [ax for ax in fig.axes if ax.get_title()]
     assert [ax.get_title() for ax in panels] == ["mode 1", "mode 2"]

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 
 from bayesupdate.fem.examples import example, measured_dofs
-from bayesupdate.io.casefile import read_case_file, run_stages, staged_estimate
+from bayesupdate.io.casefile import read_case_file
 from bayesupdate.io.jsonio import write_test_json
 from bayesupdate.measured import simulate
 from bayesupdate.modal.tables import correlate
 from bayesupdate.report.document import markdown_to_html, withheld_modes, write_update_report
+from bayesupdate.workflows.report_data import report_data
+from bayesupdate.workflows.staged import run_stages, staged_estimate
 
 CASE = """
 example = "planar-truss"
@@ -54,8 +56,7 @@ def report(tmp_path_factory):
     extra_fig = root / "extra.png"
     extra_fig.write_bytes(_png_bytes())
     out = root / "out"
-    paths = write_update_report(out, spec=spec, results=results, estimate=estimate,
-                                before=before, after=after,
+    paths = write_update_report(out, report_data(spec, results, estimate, before, after),
                                 extra_sections=[("MCMC comparison", "Laplace vs **MCMC**:\n\n"
                                                  "- item one\n\n| a | b |\n|---|---|\n| 1 | 2 |",
                                                  [extra_fig])],
@@ -146,12 +147,12 @@ def test_a_markdown_page_keeps_its_heading_levels(tmp_path):
 
 
 def test_localization_of_a_reduced_last_stage_is_on_the_full_model(report):
-    from bayesupdate.report.document import _final_localization
+    from bayesupdate.workflows.report_data import final_localization
 
     spec, _, _, results, estimate = report
     assert results[-1][0].reduction == "guyan"
     assert results[-1][1].evaluation.modes[0].r.size < spec.model.n_dof  # reduced DOFs
-    loc = _final_localization(spec, results, estimate)
+    loc = final_localization(spec, results, estimate)
     assert loc.dof.shape == (spec.model.n_dof,)
     assert set(loc.node) == set(spec.model.geometry.nodes)
     assert sum(loc.node.values()) == pytest.approx(1.0)
@@ -167,9 +168,9 @@ def test_table5_physical_values_with_units_for_a_bdf_case(tmp_path):
     results = run_stages(spec)
     estimate = staged_estimate(spec, results)
     out = tmp_path / "out"
-    write_update_report(out, spec=spec, results=results, estimate=estimate,
-                        before=correlate(spec.model, None, spec.test),
-                        after=correlate(spec.model, estimate, spec.test))
+    write_update_report(out, report_data(spec, results, estimate,
+                                         correlate(spec.model, None, spec.test),
+                                         correlate(spec.model, estimate, spec.test)))
     md = (out / "report.md").read_text()
     final = md[md.index("Table 5 Parameter update results (final)"):]
     header = next(ln for ln in final.splitlines() if ln.startswith("| Parameter"))
