@@ -129,11 +129,11 @@ def main(out: str | Path | None = None, plot: bool = False, seed: int = 0) -> di
         spec = run.spec
         if plot:
             from bayesupdate.report.document import write_update_report
+            from bayesupdate.workflows.report_data import report_data_of
 
             target = Path(out) if out is not None else \
                 Path(__file__).resolve().parent / "results" / "ladder"
-            write_update_report(target, spec=spec, results=run.results, estimate=run.estimate,
-                                before=run.before, after=run.after)
+            write_update_report(target, report_data_of(run))
     numbers = spec.mode_numbers
     assert tuple(withheld_modes(spec)) == WITHHELD
     before = _errors(run.before, numbers, numbers)

@@ -17,7 +17,6 @@ import numpy as np
 
 from ..errors import InputError
 from ..fem.dofs import ModelError
-from .document import update_document
 
 __all__ = ["main", "build_parser"]
 
@@ -105,15 +104,9 @@ def cmd_export_case(args) -> int:
 
 def cmd_update(args) -> int:
     """``bayesupdate update CASE --out OUT [options]``: the estimator (staged if the case says)."""
-    from ..io.casefile import (
-        bulk_parameter_specs,
-        load_case_any,
-        require_test_data,
-        run_stages,
-        staged_estimate,
-    )
+    from ..io.casefile import bulk_parameter_specs, load_case_any, require_test_data
     from ..io.outputs import check_output_dir, staged_output
-    from ..modal.tables import correlate, format_correlation_table, parameter_table
+    from ..workflows.update import check_case, run_update
 
     if args.beta is not None and not 0 < args.beta <= 1:
         raise InputError(f"--beta {args.beta:g}: beta of Eq. 35 must lie in (0, 1]")
@@ -126,13 +119,7 @@ def cmd_update(args) -> int:
         method=args.method, beta=args.beta, weighting=args.weighting, max_iter=args.max_iter,
         tol=args.tol)
     require_test_data(spec, "update")
-    before = correlate(spec.model, None, spec.test)
-    from ..io.loaders import check_model_test
-
-    check_model_test(before, str(args.case))
-    from ..measured.noise_rule import state_noise
-
-    state_noise(spec.test, spec.test_source)  # the one noise rule, said once
+    before = check_case(spec, str(args.case))  # the one noise rule, said once
 
     def progress(number, stage, result):
         _print(args, f"stage {number} ({stage.name}): {result.method}, {result.reason} "
@@ -140,50 +127,43 @@ def cmd_update(args) -> int:
 
     say(args, f"{spec.model.n_dof} DOFs, {spec.test.n_meas} measured, {spec.test.n_modes} "
               f"modes, {len(spec.stages)} stage(s)")
-    results = run_stages(spec, progress=progress if len(spec.stages) > 1 else None,
-                         **_iteration_progress(args))
-    estimate = staged_estimate(spec, results)
-    after = correlate(spec.model, estimate, spec.test)
-    doc = update_document(spec, results, estimate, before, after)
-    sections, notices = [], []
-    if not args.no_compare:
-        from ..estimate.judge import judge_case
-
-        say(args, "the paper's estimator beside the default (--no-compare skips it)")
-        comparison = judge_case(spec, results)
-        doc["paper_comparison"] = comparison.as_dict()
-        sections.append(("The paper's estimator beside the default", comparison.markdown(), []))
-        notices += comparison.warnings()
-    from ..estimate.judge import fit_test_lines, prior_conflict_lines
-
-    fit_lines = fit_test_lines(results)
-    if fit_lines:
-        sections.append(("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), []))
-    notices += [t for t in fit_lines if t.startswith("warning")]
-    conflict_warnings, conflict_table = prior_conflict_lines(results)
-    if conflict_table:
-        sections.append(("Prior-data conflict", conflict_table, []))
-    notices += conflict_warnings
-    notices += [f"warning: {_bound_text(b)}" for b in doc["at_bound"]]
-    for line in notices:
+    run = run_update(spec, before=before, compare=not args.no_compare,
+                     progress=progress if len(spec.stages) > 1 else None,
+                     callback=_iteration_progress(args),
+                     on_compare=lambda: say(args, "the paper's estimator beside the default "
+                                                  "(--no-compare skips it)"))
+    for line in run.notices:
         print(line, file=sys.stderr)
     deck = bulk_parameter_specs(spec)
     with staged_output(args.out, force=args.force) as tmp:
-        (tmp / "result.json").write_text(json.dumps(doc, indent=2))
+        (tmp / "result.json").write_text(json.dumps(run.result_document(), indent=2))
         if deck is not None:  # the engineer's own deck back, with the updated fields
             from ..io.nastran import write_updated_bdf
 
             src, specs = deck
             write_updated_bdf(src, tmp / f"{src.stem}_updated{src.suffix}",
-                              dict(zip(spec.model.names, estimate.tolist())), specs)
+                              dict(zip(spec.model.names, run.estimate.tolist())), specs)
         if not args.no_report:
             from ..report.document import write_update_report
+            from ..workflows.report_data import report_data_of
 
-            write_update_report(tmp, spec=spec, results=results, estimate=estimate,
-                                before=before, after=after, extra_sections=sections,
-                                notices=[n.removeprefix("warning: ") for n in notices]
-                                + _next_step(args, fit_lines))
-    _print(args, format_correlation_table(before, "Initial model-test comparison (Table 4 form)"))
+            write_update_report(tmp, report_data_of(run), extra_sections=run.sections(),
+                                notices=[n.removeprefix("warning: ") for n in run.notices]
+                                + _next_step(args, run.fit_lines))
+    _print_tables(args, run, None if deck is None else deck[0])
+    return 0 if run.converged else 1
+
+
+def _print_tables(args, run, deck) -> None:
+    """Update's terminal output: Tables 4, 5 (per stage) and 6, the summary, the status.
+
+    ``deck`` is the engineer's bulk data file when its updated copy was written.
+    """
+    from ..modal.tables import format_correlation_table, parameter_table
+
+    results = run.results
+    _print(args, format_correlation_table(run.before,
+                                          "Initial model-test comparison (Table 4 form)"))
     _print(args, "")
     for st, res in results:
         title = "Parameter update results (Table 5 form)"
@@ -191,24 +171,14 @@ def cmd_update(args) -> int:
             title += f", stage {st.name}"
         _print(args, parameter_table(res, title))
         _print(args, "")
-    _print(args, format_correlation_table(after, "Final model-test comparison (Table 6 form)"))
+    _print(args, format_correlation_table(run.after, "Final model-test comparison (Table 6 form)"))
     _print(args, "")
-    _print(args, _summary(args, results, doc, fit_lines))
-    converged = all(r.converged for _, r in results)
+    _print(args, _summary(args, results, run.document, run.fit_lines))
     reasons = "; ".join(_strip_status(r.reason) for _, r in results)
     wrote = "result.json" + ("" if deck is None else
-                             f", {deck[0].stem}_updated{deck[0].suffix} (the updated deck)")
-    _print(args, f"{'converged' if converged else 'NOT converged'}: {reasons}; "
+                             f", {deck.stem}_updated{deck.suffix} (the updated deck)")
+    _print(args, f"{'converged' if run.converged else 'NOT converged'}: {reasons}; "
                  f"wrote {args.out}/{wrote}")
-    return 0 if converged else 1
-
-
-def _bound_text(b: dict) -> str:
-    """One at-bound parameter, in words."""
-    return (f"{b['name']} is at its {b['kind']} ({b['estimate']:.3g}, initial "
-            f"{b['initial']:.4g}): the data push it past {b['bound']:g}, so its COV and "
-            "interval describe the boundary, not a posterior (hold it, give it a lognormal "
-            "prior, or look for what the model lacks)")
 
 
 def _discover_hint(case: str) -> str:
@@ -227,13 +197,15 @@ def _summary(args, results, doc: dict, fit_lines: Sequence[str]) -> str:
     flagged; the χ² goodness-of-fit line; when the final test rejects the fit
     (:func:`bayesupdate.estimate.judge.fit_test_lines` warns), the command to run next.
     """
+    from ..workflows.update import bound_text
+
     final = results[-1][1]
     low, high = final.interval()
     bound = {b["name"] for b in doc.get("at_bound", [])}
     lines = ["95 % intervals (final stage): " + ", ".join(
         f"{n} {est:.4g} [{lo:.4g}, {hi:.4g}]" + (" AT BOUND" if n in bound else "")
         for n, est, lo, hi in zip(final.names, final.estimate, low, high))]
-    lines += [f"at a bound: {_bound_text(b)}" for b in doc.get("at_bound", [])]
+    lines += [f"at a bound: {bound_text(b)}" for b in doc.get("at_bound", [])]
     if doc.get("close_modes"):
         lines.append("close or repeated modes fitted as one subspace each: " + ", ".join(
             "+".join(c) if len(c) > 1 else f"{c[0]} (with its unmeasured twin)"
@@ -258,14 +230,10 @@ def _strip_status(reason: str) -> str:
     return reason.split(": ", 1)[1] if reason.startswith("converged: ") else reason
 
 
-def _iteration_progress(args) -> dict:
-    """``run_stages`` keyword arguments for per-iteration progress lines, where supported."""
-    import inspect
-
-    from ..io.casefile import run_stages
-
-    if getattr(args, "quiet", False) or "callback" not in inspect.signature(run_stages).parameters:
-        return {}
+def _iteration_progress(args):
+    """The per-iteration progress callback of the stages (None with --quiet)."""
+    if getattr(args, "quiet", False):
+        return None
 
     def callback(state) -> None:
         it = getattr(state, "iteration", None)
@@ -273,7 +241,7 @@ def _iteration_progress(args) -> dict:
         if it is not None and J is not None:
             say(args, f"  iteration {it}: J = {J:.6g}")
 
-    return {"callback": callback}
+    return callback
 
 
 # -------------------------------------------------------------------- parser

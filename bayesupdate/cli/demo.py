@@ -73,17 +73,21 @@ import shutil
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..measured.units import rotation_scale, to_sensor_units
 from .options import add_output_options
 
+if TYPE_CHECKING:
+    from ..workflows.update import UpdateRun
+
 __all__ = [
     "DEMO_SEED", "LADDER_TRUTH", "LADDER_SIGMA_OMEGA", "LADDER_EXPECTED_MAC",
-    "LADDER_N_MODES", "LADDER_STAGES", "ROTATION_LENGTH", "LadderRun", "add_subcommands",
+    "LADDER_N_MODES", "LADDER_STAGES", "ROTATION_LENGTH", "add_subcommands",
     "data_dir", "ladder_case_path", "ladder_joint_nodes", "make_ladder_demo_data",
     "run_demo", "run_ladder", "sensor_units",
 ]
@@ -274,35 +278,16 @@ def sensor_units(spec, rotation_length: float = ROTATION_LENGTH):
                    description=f"{spec.description}; {note}" if spec.description else note)
 
 
-@dataclass
-class LadderRun:
-    """A staged LADDER update and its correlation tables.
-
-    Attributes
-    ----------
-    spec : CaseSpec
-        In sensor units.
-    results : list of (Stage, UpdateResult)
-    estimate : ndarray, shape (n_p,)
-    before, after : list of CorrelationRow
-        Tables 4 and 6 (all 14 test modes).
-    seconds : float
-        Wall time of the stages.
-    """
-
-    spec: object
-    results: list
-    estimate: np.ndarray
-    before: list
-    after: list
-    seconds: float
-
-
 def run_ladder(case: str | os.PathLike | None = None, *,
                rotation_length: float | None = None,
                progress: Callable[[int, object, object], None] | None = None,
-               callback: Callable[[object], None] | None = None) -> LadderRun:
-    """Run the LADDER case file as ``bayesupdate update`` does; correlate before and after.
+               callback: Callable[[object], None] | None = None,
+               compare: bool = False,
+               on_compare: Callable[[], None] | None = None) -> UpdateRun:
+    """Run the LADDER case file as ``bayesupdate update`` does (one staged run, once).
+
+    The run is :func:`bayesupdate.workflows.update.run_update` of the case; the
+    demo, the study and the report read it, none runs a stage again.
 
     Parameters
     ----------
@@ -313,27 +298,27 @@ def run_ladder(case: str | os.PathLike | None = None, *,
         ℓ of :func:`sensor_units` (mm) for a case file that gives none
         (default: the case file's; a case that has one is used as it is).
     progress : callable, optional
-        Passed to :func:`bayesupdate.io.casefile.run_stages`.
+        Called as ``progress(number, stage, result)`` after each stage.
     callback : callable, optional
         Called with every iteration's record (progress lines).
+    compare : bool
+        Also run the paper's estimator beside the default (the demo's comparison).
+    on_compare : callable, optional
+        Called before that second run.
 
     Returns
     -------
-    LadderRun
+    UpdateRun
+        In sensor units; ``before``, ``after`` over all 14 test modes (Tables 4, 6).
     """
-    from ..io.casefile import read_case_file, run_stages, staged_estimate
-    from ..modal.tables import correlate
+    from ..io.casefile import read_case_file
+    from ..workflows.update import run_update
 
     spec = read_case_file(case or ladder_case_path())
     if spec.rotation_length is None and rotation_length is not None:
         spec = replace(sensor_units(spec, rotation_length), rotation_length=rotation_length)
-    before = correlate(spec.model, None, spec.test)
-    t0 = time.perf_counter()
-    results = run_stages(spec, progress=progress, callback=callback)
-    seconds = time.perf_counter() - t0
-    estimate = staged_estimate(spec, results)
-    after = correlate(spec.model, estimate, spec.test)
-    return LadderRun(spec, results, estimate, before, after, seconds)
+    return run_update(spec, compare=compare, progress=progress, callback=callback,
+                      on_compare=on_compare)
 
 
 def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
@@ -369,12 +354,12 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
     Path
         ``out_dir/report.html``.
     """
-    from ..estimate.judge import fit_test_lines, judge_case, prior_conflict_lines
     from ..io.casefile import bulk_parameter_specs
     from ..io.nastran import ladder_bdf_path, write_updated_bdf
     from ..io.outputs import check_output_dir, staged_output
     from ..report.document import write_update_report
-    from .document import update_document
+    from ..workflows.report_data import report_data_of
+    from .demo_one_stage import one_stage_document, one_stage_section, run_one_stage
 
     out = Path(out_dir) if out_dir is not None else Path("bayesupdate-demo")
     check_output_dir(out, force)
@@ -384,60 +369,40 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
         if not quiet:
             print(text, file=sys.stderr, flush=True)
 
-    def iteration(rec) -> None:
-        say(f"  iteration {rec.iteration}: J = {rec.objective:.6g}")
-
     def progress(number, stage, result):
         say(f"stage {number} ({stage.name}, modes {stage.modes[0]}-{stage.modes[-1]}, "
             f"{stage.reduction}): {result.reason} after {result.iterations} iterations")
 
     say(f"bayesupdate demo: LADDER (Alvin 1997, Sec. V.B) from {ladder_case_path()}")
-    run = run_ladder(progress=progress, callback=None if quiet else iteration)
+    run = run_ladder(progress=progress, compare=True,
+                     callback=None if quiet else lambda rec: say(
+                         f"  iteration {rec.iteration}: J = {rec.objective:.6g}"),
+                     on_compare=lambda: say("the default estimator (constrained) beside the "
+                                            "paper's"))
     spec = run.spec
-    doc = update_document(spec, run.results, run.estimate, run.before, run.after)
-    doc["sensor_units"] = {"rotation_length_mm": spec.rotation_length,
-                           "note": "model and test rotations multiplied by the length; "
-                                   "MAC values are in these units"}
-    say("the default estimator (constrained) beside the paper's")
-    comparison = judge_case(spec, run.results)
-    doc["paper_comparison"] = comparison.as_dict()
-    fit_lines = fit_test_lines(run.results)
-    conflict_warnings, conflict_table = prior_conflict_lines(run.results)
-    notices = (comparison.warnings() + [t for t in fit_lines if t.startswith("warning")]
-               + conflict_warnings)
-    for line in notices:
+    doc = run.result_document(sensor_units={
+        "rotation_length_mm": spec.rotation_length,
+        "note": "model and test rotations multiplied by the length; MAC values are in these "
+                "units"})
+    for line in run.notices:
         say(line)
-    sections = [("The paper's estimator beside the default", comparison.markdown() + "\n\n"
-                 + LADDER_PRIOR_NOTE, []),
-                ("Goodness of fit", "\n".join(f"* {t}" for t in fit_lines), [])]
-    if conflict_table:
-        sections.append(("Prior-data conflict (the staged run's last stage)", conflict_table, []))
-    from .demo_one_stage import one_stage_document, one_stage_section, run_one_stage
-
+    sections = run.sections(comparison_note=LADDER_PRIOR_NOTE,
+                            conflict_title="Prior-data conflict (the staged run's last stage)")
     say("the default estimator in one stage, all seven parameters, lognormal springs")
     _, one = run_one_stage(spec)
     say(f"one stage: {one.reason} after {one.iterations} iterations")
     doc["one_stage"] = one_stage_document(one, spec.truth)
-    staged_values = dict(zip(spec.model.names, run.estimate.tolist()))
-    sections.insert(0, one_stage_section(one, staged_values, spec.truth))
-    lm = None
-    if mcmc:
-        from .demo_mcmc import run_ladder_mcmc
-
-        say("sampling the modal posterior of the last stage (MCMC, until converged)")
-        lm = run_ladder_mcmc(spec, run.results, min_ess=mcmc_min_ess, progress=not quiet)
-        say(f"MCMC: {lm.result.reason} ({lm.cpu_time:.0f} CPU-s)")
-        doc["mcmc"] = _mcmc_document(lm)
     values = dict(zip(spec.model.names, run.estimate.tolist()))
+    sections.insert(0, one_stage_section(one, values, spec.truth))
+    lm = _demo_mcmc(run, doc, say, mcmc_min_ess, quiet) if mcmc else None
     with staged_output(out, force=force) as tmp:
         if lm is not None:
             from .demo_mcmc import mcmc_section
 
             (tmp / "figures").mkdir(parents=True, exist_ok=True)
             sections.append(mcmc_section(lm, tmp / "figures"))
-        write_update_report(tmp, spec=spec, results=run.results, estimate=run.estimate,
-                            before=run.before, after=run.after, extra_sections=sections,
-                            notices=[n.removeprefix("warning: ") for n in notices])
+        write_update_report(tmp, report_data_of(run), extra_sections=sections,
+                            notices=[n.removeprefix("warning: ") for n in run.notices])
         write_updated_bdf(ladder_bdf_path(), tmp / "ladder_updated.bdf", values,
                           bulk_parameter_specs(spec)[1])
         doc["seconds"] = {"stages": run.seconds, "total": time.perf_counter() - t0}
@@ -447,6 +412,18 @@ def run_demo(out_dir: str | os.PathLike | None = None, quiet: bool = False,
         "result.json, ladder_updated.bdf")
     print(path)
     return path
+
+
+def _demo_mcmc(run: UpdateRun, doc: dict, say: Callable[[str], None], min_ess: float,
+               quiet: bool):
+    """Sample the modal posterior of the staged run's last stage; ``doc["mcmc"]`` its summary."""
+    from .demo_mcmc import run_ladder_mcmc
+
+    say("sampling the modal posterior of the last stage (MCMC, until converged)")
+    lm = run_ladder_mcmc(run.spec, run.results, min_ess=min_ess, progress=not quiet)
+    say(f"MCMC: {lm.result.reason} ({lm.cpu_time:.0f} CPU-s)")
+    doc["mcmc"] = _mcmc_document(lm)
+    return lm
 
 
 def _mcmc_document(lm) -> dict:

@@ -52,7 +52,7 @@ def one_stage_spec(spec: CaseSpec) -> CaseSpec:
 
 def run_one_stage(spec: CaseSpec):
     """Run :func:`one_stage_spec` of ``spec``: ``(Stage, UpdateResult)``."""
-    from ..estimate.staged import run_stages
+    from ..workflows.staged import run_stages
 
     one = one_stage_spec(spec)
     (stage, result), = run_stages(one)

@@ -302,7 +302,7 @@ def final_stage(spec):
     starts the walkers (the last stage's own result when it is unreduced).
     """
     from ..estimate.update import update
-    from ..io.casefile import run_stages, staged_estimate
+    from ..workflows.staged import run_stages, staged_estimate
 
     last = spec.stages[-1]
     numbers = tuple(spec.mode_numbers)
