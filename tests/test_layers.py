@@ -1,11 +1,15 @@
 """The package's layering, read from the source (every import, lazy ones too).
 
-The core (fem, modal, measured, kernel, estimate, sampling, discovery,
-experiments) never imports the edges (io, report, cli), and no module imports
-itself through others (no import cycle).  The graph is built with :mod:`ast`
-from the files, so a test module that imported the package could not hide an
-edge import behind an import that already happened.  Imports under ``if
-TYPE_CHECKING:`` (annotations only) never run and are not counted.
+Each folder of the package is a layer on a floor; :data:`FLOORS` is the table of
+the imports allowed between layers, and every import of another layer must be in
+it.  In particular the core (fem, modal, measured, kernel, estimate, sampling,
+discovery, experiments) and io never import workflows, report or cli; workflows
+never imports report or cli; report never imports cli, and never a module that
+solves (:data:`SOLVERS`: report formats results).  No module imports itself
+through others (no import cycle).  The graph is built with :mod:`ast` from the
+files, so a test module that imported the package could not hide an edge import
+behind an import that already happened.  Imports under ``if TYPE_CHECKING:``
+(annotations only) never run and are not counted.
 """
 
 from __future__ import annotations
@@ -16,6 +20,47 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "bayesupdate"
 CORE = {"fem", "modal", "measured", "kernel", "estimate", "sampling", "discovery", "experiments"}
 EDGE = {"io", "report", "cli"}
+
+# The floors, bottom up, as a table: layer -> the layers it may import at runtime (its
+# own modules always).  A doc page of the layout mirrors this table row for row.
+#   errors                                  the one exception hierarchy
+#   fem                                     elements, assembly, parameters
+#   modal, measured                         eigen-solution, correlation; test data
+#   kernel                                  the residual kernel
+#   estimate                                estimators, covariances, comparisons
+#   io | discovery, sampling, experiments   files | the tools beside the estimators
+#   workflows                               a staged run computed once, and what is read from it
+#   report                                  a view of results (no kernel, no workflows,
+#                                           no solver: SOLVERS)
+#   cli                                     parses arguments, calls workflows and report
+_BELOW_KERNEL = {"errors", "fem", "modal", "measured"}
+_BELOW_TOOLS = _BELOW_KERNEL | {"kernel", "estimate"}
+_TOOLS = {"discovery", "sampling", "experiments"}
+FLOORS: dict[str, set[str]] = {
+    "errors": set(),
+    "fem": {"errors"},
+    "modal": {"errors", "fem", "measured"},
+    "measured": {"errors", "fem", "modal"},
+    "kernel": _BELOW_KERNEL,
+    "estimate": _BELOW_KERNEL | {"kernel"},
+    "io": _BELOW_TOOLS,
+    "discovery": _BELOW_TOOLS | (_TOOLS - {"discovery"}),
+    "sampling": _BELOW_TOOLS | (_TOOLS - {"sampling"}),
+    "experiments": _BELOW_TOOLS | (_TOOLS - {"experiments"}),
+    "workflows": _BELOW_TOOLS | _TOOLS | {"io"},
+    # the report reads results; their types from kernel and workflows under TYPE_CHECKING
+    "report": _BELOW_KERNEL | {"estimate", "io"} | _TOOLS,
+    "cli": _BELOW_TOOLS | _TOOLS | {"io", "workflows", "report"},
+}
+#: Modules that solve (eigenproblems, the residual kernel, the estimators, the staged run
+#: and its second run): report/ imports none of them at runtime (their result types under
+#: ``if TYPE_CHECKING:`` only).  A name covers its submodules.
+SOLVERS = ("bayesupdate.modal.eigen", "bayesupdate.modal.reduction", "bayesupdate.kernel",
+           "bayesupdate.estimate.update", "bayesupdate.estimate.constrained",
+           "bayesupdate.estimate.eigensens", "bayesupdate.estimate.optimizer",
+           "bayesupdate.estimate.search", "bayesupdate.discovery.localize",
+           "bayesupdate.discovery.discover", "bayesupdate.sampling.sample",
+           "bayesupdate.workflows")
 
 
 def _module_name(path: Path) -> str:
@@ -62,20 +107,54 @@ def import_graph() -> dict[str, set[str]]:
 
 
 def _layer(module: str) -> str | None:
+    """The layer (folder, or ``errors``) of a module; None for the package's façade."""
     parts = module.split(".")
-    return parts[1] if len(parts) > 2 or (len(parts) == 2 and parts[1] in CORE | EDGE) else None
+    return parts[1] if len(parts) > 2 or (len(parts) == 2 and parts[1] in FLOORS) else None
+
+
+def _cross_layer_imports() -> list[tuple[str, str, str, str]]:
+    """(module, its layer, imported module, its layer) for every import between layers."""
+    return sorted((m, _layer(m), d, _layer(d)) for m, deps in import_graph().items()
+                  for d in deps if _layer(m) and _layer(d) and _layer(m) != _layer(d))
 
 
 def test_the_graph_sees_known_imports():
     g = import_graph()
     assert "bayesupdate.kernel.residual" in g["bayesupdate.estimate.update"]
     assert "bayesupdate.estimate.update" in g["bayesupdate.cli.app"]  # a lazy import
+    assert "bayesupdate.estimate.update" in g["bayesupdate.workflows.staged"]  # lazy too
+    # a type under ``if TYPE_CHECKING:`` is not an import
+    assert "bayesupdate.workflows.report_data" not in g["bayesupdate.report.document"]
+
+
+def test_every_layer_is_in_the_table():
+    layers = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
+    assert layers | {"errors"} == set(FLOORS)
+    assert all(allowed <= set(FLOORS) for allowed in FLOORS.values())
 
 
 def test_core_never_imports_io_report_or_cli():
     bad = sorted((m, d) for m, deps in import_graph().items() if _layer(m) in CORE
                  for d in deps if _layer(d) in EDGE)
     assert not bad, "core modules import the edges: " + ", ".join(f"{m} -> {d}" for m, d in bad)
+
+
+def test_every_import_between_layers_is_in_the_floors_table():
+    bad = [(m, d) for m, a, d, b in _cross_layer_imports() if b not in FLOORS[a]]
+    assert not bad, "imports outside FLOORS: " + ", ".join(f"{m} -> {d}" for m, d in bad)
+
+
+def test_the_table_keeps_workflows_a_floor_above_core_and_io():
+    for layer in CORE | {"io"}:
+        assert not FLOORS[layer] & {"workflows", "report", "cli"}, layer
+    assert not FLOORS["workflows"] & {"report", "cli"}
+    assert "cli" not in FLOORS["report"]
+
+
+def test_the_report_imports_no_solver():
+    bad = sorted((m, d) for m, deps in import_graph().items() if _layer(m) == "report"
+                 for d in deps if any(d == s or d.startswith(s + ".") for s in SOLVERS))
+    assert not bad, "report modules import solvers: " + ", ".join(f"{m} -> {d}" for m, d in bad)
 
 
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:

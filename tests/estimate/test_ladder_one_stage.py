@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bayesupdate.estimate.staged import run_stages
 from bayesupdate.io.casefile import read_case_file
+from bayesupdate.workflows.staged import run_stages
 
 DATA = Path(__file__).resolve().parents[2] / "bayesupdate" / "data"
 TRUTH = {"K_uy": 0.425, "K_thx": 0.258, "K_thy": 104.0, "K_thz": 1.46, "I1": 0.9415,

@@ -16,14 +16,13 @@ from bayesupdate.io.casefile import (
     SolverOptions,
     load_case_any,
     read_case_file,
-    run_stages,
-    staged_estimate,
 )
 from bayesupdate.io.jsonio import write_test_json
 from bayesupdate.io.matrixcase import write_matrix_case
 from bayesupdate.io.uff import write_uff_modes
 from bayesupdate.measured import TestModes
 from bayesupdate.measured.synthetic import simulate
+from bayesupdate.workflows.staged import run_stages, staged_estimate
 
 TRUTH = {"E1": 0.6, "E2": 1.4}
 

@@ -23,8 +23,9 @@ import pytest
 
 from bayesupdate.cli import main
 from bayesupdate.estimate.update import update
-from bayesupdate.io.casefile import read_case_file, run_stages
+from bayesupdate.io.casefile import read_case_file
 from bayesupdate.kernel.residual import ResidualProblem
+from bayesupdate.workflows.staged import run_stages
 from tests.cantilever import TRUTH, model_and_test, rx_dofs, write_case
 from tests.kernel.test_condensed import _reference
 
