@@ -119,7 +119,7 @@ def cmd_update(args) -> int:
         method=args.method, beta=args.beta, weighting=args.weighting, max_iter=args.max_iter,
         tol=args.tol)
     require_test_data(spec, "update")
-    before = check_case(spec, str(args.case))  # the one noise rule, said once
+    before = check_case(spec, str(args.case))  # Table 4, a test of another model refused
 
     def progress(number, stage, result):
         _print(args, f"stage {number} ({stage.name}): {result.method}, {result.reason} "
