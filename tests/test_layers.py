@@ -19,10 +19,11 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "bayesupdate"
 CORE = {"fem", "modal", "measured", "kernel", "estimate", "sampling", "discovery", "experiments"}
-EDGE = {"io", "report", "cli"}
+EDGE = {"io", "workflows", "report", "cli"}
 
-# The floors, bottom up, as a table: layer -> the layers it may import at runtime (its
-# own modules always).  A doc page of the layout mirrors this table row for row.
+# The floors, bottom up, and below them the table FLOORS: layer -> the layers it may
+# import at runtime (its own modules always).  A doc page of the layout mirrors the
+# table row for row; a new folder adds its row.
 #   errors                                  the one exception hierarchy
 #   fem                                     elements, assembly, parameters
 #   modal, measured                         eigen-solution, correlation; test data
@@ -33,24 +34,23 @@ EDGE = {"io", "report", "cli"}
 #   report                                  a view of results (no kernel, no workflows,
 #                                           no solver: SOLVERS)
 #   cli                                     parses arguments, calls workflows and report
-_BELOW_KERNEL = {"errors", "fem", "modal", "measured"}
-_BELOW_TOOLS = _BELOW_KERNEL | {"kernel", "estimate"}
-_TOOLS = {"discovery", "sampling", "experiments"}
+_BASE = ("errors", "fem", "modal", "measured")
 FLOORS: dict[str, set[str]] = {
     "errors": set(),
     "fem": {"errors"},
     "modal": {"errors", "fem", "measured"},
     "measured": {"errors", "fem", "modal"},
-    "kernel": _BELOW_KERNEL,
-    "estimate": _BELOW_KERNEL | {"kernel"},
-    "io": _BELOW_TOOLS,
-    "discovery": _BELOW_TOOLS | (_TOOLS - {"discovery"}),
-    "sampling": _BELOW_TOOLS | (_TOOLS - {"sampling"}),
-    "experiments": _BELOW_TOOLS | (_TOOLS - {"experiments"}),
-    "workflows": _BELOW_TOOLS | _TOOLS | {"io"},
-    # the report reads results; their types from kernel and workflows under TYPE_CHECKING
-    "report": _BELOW_KERNEL | {"estimate", "io"} | _TOOLS,
-    "cli": _BELOW_TOOLS | _TOOLS | {"io", "workflows", "report"},
+    "kernel": {*_BASE},
+    "estimate": {*_BASE, "kernel"},
+    "io": {*_BASE, "kernel", "estimate"},
+    "discovery": {*_BASE, "kernel", "estimate", "sampling", "experiments"},
+    "sampling": {*_BASE, "kernel", "estimate", "discovery", "experiments"},
+    "experiments": {*_BASE, "kernel", "estimate", "discovery", "sampling"},
+    "workflows": {*_BASE, "kernel", "estimate", "io", "discovery", "sampling", "experiments"},
+    # the report's types from kernel and workflows come under ``if TYPE_CHECKING:``
+    "report": {*_BASE, "estimate", "io", "discovery", "sampling", "experiments"},
+    "cli": {*_BASE, "kernel", "estimate", "io", "discovery", "sampling", "experiments",
+            "workflows", "report"},
 }
 #: Modules that solve (eigenproblems, the residual kernel, the estimators, the staged run
 #: and its second run): report/ imports none of them at runtime (their result types under
@@ -133,7 +133,7 @@ def test_every_layer_is_in_the_table():
     assert all(allowed <= set(FLOORS) for allowed in FLOORS.values())
 
 
-def test_core_never_imports_io_report_or_cli():
+def test_core_never_imports_io_workflows_report_or_cli():
     bad = sorted((m, d) for m, deps in import_graph().items() if _layer(m) in CORE
                  for d in deps if _layer(d) in EDGE)
     assert not bad, "core modules import the edges: " + ", ".join(f"{m} -> {d}" for m, d in bad)
