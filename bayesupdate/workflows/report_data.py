@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from ..estimate.results import UpdateResult
     from ..estimate.stages import CaseSpec, Stage
     from ..modal.correlation import CorrelationRow
+    from .update import UpdateRun
 
 __all__ = ["MAC_EXTRA_MODES", "MODE_SHAPE_PANELS", "FIELD_UNITS", "ModeShapes", "ReportData",
            "final_localization", "physical_values", "report_data", "report_data_of"]
@@ -129,8 +130,17 @@ def report_data(
                       _mode_shapes(spec, estimate, after), physical_values(spec))
 
 
-def report_data_of(run) -> ReportData:
-    """:func:`report_data` of an :class:`~bayesupdate.workflows.update.UpdateRun`."""
+def report_data_of(run: UpdateRun) -> ReportData:
+    """:func:`report_data` of an :class:`~bayesupdate.workflows.update.UpdateRun`.
+
+    Parameters
+    ----------
+    run : UpdateRun
+
+    Returns
+    -------
+    ReportData
+    """
     return report_data(run.spec, run.results, run.estimate, run.before, run.after)
 
 
