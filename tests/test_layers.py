@@ -2,7 +2,7 @@
 
 Each folder of the package is a layer on a floor; :data:`FLOORS` is the table of
 the imports allowed between layers, and every import of another layer must be in
-it.  In particular the core (fem, modal, measured, kernel, estimate, sampling,
+it.  In particular the core (fem, modal, measured, kernel, modalfit, estimate, sampling,
 discovery, experiments) and io never import workflows, report or cli; workflows
 never imports report or cli; report never imports cli, and never a module that
 solves (:data:`SOLVERS`: report formats results).  No module imports itself
@@ -18,7 +18,8 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "bayesupdate"
-CORE = {"fem", "modal", "measured", "kernel", "estimate", "sampling", "discovery", "experiments"}
+CORE = {"fem", "modal", "measured", "kernel", "modalfit", "estimate", "sampling", "discovery",
+        "experiments"}
 EDGE = {"io", "workflows", "report", "cli"}
 
 # The floors, bottom up, and below them the table FLOORS: layer -> the layers it may
@@ -28,11 +29,12 @@ EDGE = {"io", "workflows", "report", "cli"}
 #   fem                                     elements, assembly, parameters
 #   modal, measured                         eigen-solution, correlation; test data
 #   kernel                                  the residual kernel
+#   modalfit                                the one modal-data fit
 #   estimate                                estimators, covariances, comparisons
 #   io | discovery, sampling, experiments   files | the tools beside the estimators
 #   workflows                               a staged run computed once, and what is read from it
-#   report                                  a view of results (no kernel, no workflows,
-#                                           no solver: SOLVERS)
+#   report                                  a view of results (no kernel, modalfit or
+#                                           workflows, no solver: SOLVERS)
 #   cli                                     parses arguments, calls workflows and report
 _BASE = ("errors", "fem", "modal", "measured")
 FLOORS: dict[str, set[str]] = {
@@ -41,21 +43,24 @@ FLOORS: dict[str, set[str]] = {
     "modal": {"errors", "fem", "measured"},
     "measured": {"errors", "fem", "modal"},
     "kernel": {*_BASE},
-    "estimate": {*_BASE, "kernel"},
-    "io": {*_BASE, "kernel", "estimate"},
-    "discovery": {*_BASE, "kernel", "estimate", "sampling", "experiments"},
-    "sampling": {*_BASE, "kernel", "estimate", "discovery", "experiments"},
-    "experiments": {*_BASE, "kernel", "estimate", "discovery", "sampling"},
-    "workflows": {*_BASE, "kernel", "estimate", "io", "discovery", "sampling", "experiments"},
-    # the report's types from kernel and workflows come under ``if TYPE_CHECKING:``
+    "modalfit": {*_BASE, "kernel"},
+    "estimate": {*_BASE, "kernel", "modalfit"},
+    "io": {*_BASE, "kernel", "modalfit", "estimate"},
+    "discovery": {*_BASE, "kernel", "modalfit", "estimate", "sampling", "experiments"},
+    "sampling": {*_BASE, "kernel", "modalfit", "estimate", "discovery", "experiments"},
+    "experiments": {*_BASE, "kernel", "modalfit", "estimate", "discovery", "sampling"},
+    "workflows": {*_BASE, "kernel", "modalfit", "estimate", "io", "discovery", "sampling",
+                  "experiments"},
+    # the report's types from kernel, modalfit and workflows come under ``if TYPE_CHECKING:``
     "report": {*_BASE, "estimate", "io", "discovery", "sampling", "experiments"},
-    "cli": {*_BASE, "kernel", "estimate", "io", "discovery", "sampling", "experiments",
-            "workflows", "report"},
+    "cli": {*_BASE, "kernel", "modalfit", "estimate", "io", "discovery", "sampling",
+            "experiments", "workflows", "report"},
 }
 #: Modules that solve (eigenproblems, the residual kernel, the estimators, the staged run
 #: and its second run): report/ imports none of them at runtime (their result types under
 #: ``if TYPE_CHECKING:`` only).  A name covers its submodules.
 SOLVERS = ("bayesupdate.modal.eigen", "bayesupdate.modal.reduction", "bayesupdate.kernel",
+           "bayesupdate.modalfit",
            "bayesupdate.estimate.update", "bayesupdate.estimate.constrained",
            "bayesupdate.estimate.eigensens", "bayesupdate.estimate.optimizer",
            "bayesupdate.estimate.search", "bayesupdate.discovery.localize",

@@ -110,7 +110,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..estimate.update import prior_precision
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
@@ -149,7 +148,7 @@ class Prior:
     @classmethod
     def from_model(cls, model: ParametricModel) -> Prior:
         """The prior of ``model``'s parameters (initial values, prior COVs)."""
-        precision, _ = prior_precision(model)
+        precision = model.prior.precision_p
         positive = np.array([q.positive for q in model.parameters], dtype=bool)
         return cls(model.initial, precision, positive)
 
@@ -365,12 +364,6 @@ class LogTransform:
                              "parameter is not > 0")
         d = np.where(self.positive, 1.0 / np.where(self.positive, mean, 1.0), 1.0)
         return zbar, cov * d[:, None] * d[None, :]
-
-    def gaussian_to_p(self, mean_z, cov_z) -> tuple[np.ndarray, np.ndarray]:
-        """The inverse of :meth:`gaussian_to_z` (first order): p(z̄), D⁻¹ Σ_z D⁻¹."""
-        mean = self.to_p(mean_z)
-        d = np.where(self.positive, mean, 1.0)
-        return mean, np.asarray(cov_z, dtype=float) * d[:, None] * d[None, :]
 
     def describe(self, names=None) -> str:
         """Which parameters are sampled in log p (text)."""
