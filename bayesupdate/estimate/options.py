@@ -12,9 +12,13 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, TypeVar
 
 from .registry import DEFAULT, estimator
-from .setup import MAX_ITER, TOL
 
-__all__ = ["SEARCH_MODES", "Options", "UpdateOptions"]
+__all__ = ["MAX_ITER", "SEARCH_MODES", "TOL", "Options", "UpdateOptions"]
+
+#: The iteration limit of every estimator and loop (one default for every entry point).
+MAX_ITER = 200
+#: Convergence threshold on the relative parameter step.
+TOL = 1e-8
 
 #: When the modal-data methods search globally (:mod:`bayesupdate.estimate.search`).
 SEARCH_MODES = ("auto", "always", "off")
@@ -58,7 +62,7 @@ class UpdateOptions(Options):
     method : str
         An estimator of :data:`~bayesupdate.estimate.registry.ESTIMATORS`:
         ``constrained`` (the default): latent test modes with the dynamic
-        residual held as a constraint (:mod:`bayesupdate.estimate.constrained`, DESIGN
+        residual held as a constraint (:mod:`bayesupdate.estimate.constrained`, docs/DESIGN.md
         §4c), consistent when few DOFs are measured.  ``basic``,
         ``consistent`` and ``gauss-newton`` minimize the paper's dynamic
         residual (module docstring); ``eigensensitivity`` is the classical
@@ -66,7 +70,7 @@ class UpdateOptions(Options):
         ``backend``, ``q_freeze`` and ``hybrid`` apply to the residual methods
         only.
     max_iter : int
-        The iteration limit (:data:`~bayesupdate.estimate.setup.MAX_ITER`).
+        The iteration limit (:data:`MAX_ITER`).
     tol : float
         Convergence threshold on the relative parameter step.
     beta : float
