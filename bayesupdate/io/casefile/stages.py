@@ -3,7 +3,7 @@
 Each stage names its free parameters, its test modes and its reduction
 (``guyan``, ``craig-bampton`` or ``none``) with its extra kept DOFs; its
 solver keys override ``[solver]``.  The stages run in
-:func:`bayesupdate.estimate.staged.run_stages`.
+:func:`bayesupdate.workflows.staged.run_stages`.
 """
 
 from __future__ import annotations
