@@ -1,11 +1,12 @@
 """The package's layering, read from the source (every import, lazy ones too).
 
-Each folder of the package is a layer on a floor; :data:`FLOORS` is the table of
-the imports allowed between layers, and every import of another layer must be in
-it.  In particular the core (fem, modal, measured, kernel, modalfit, estimate, sampling,
-discovery, experiments) and io never import workflows, report or cli; workflows
-never imports report or cli; report never imports cli, and never a module that
-solves (:data:`SOLVERS`: report formats results).  No module imports itself
+Each folder of the package is a layer on a floor; the table of ``docs/layers.md``
+(:data:`FLOORS`, read from the page) lists the imports allowed between layers, and
+every import of another layer must be in it.  In particular the core (fem, modal,
+measured, kernel, modalfit, estimate, sampling, discovery, experiments) and io
+never import workflows, report or cli; workflows never imports report or cli;
+report never imports cli, and never a module that solves (:data:`SOLVERS`: report
+formats results).  No module imports itself
 through others (no import cycle).  The graph is built with :mod:`ast` from the
 files, so a test module that imported the package could not hide an edge import
 behind an import that already happened.  Imports under ``if TYPE_CHECKING:``
@@ -22,40 +23,30 @@ CORE = {"fem", "modal", "measured", "kernel", "modalfit", "estimate", "sampling"
         "experiments"}
 EDGE = {"io", "workflows", "report", "cli"}
 
-# The floors, bottom up, and below them the table FLOORS: layer -> the layers it may
-# import at runtime (its own modules always).  A doc page of the layout mirrors the
-# table row for row; a new folder adds its row.
-#   errors                                  the one exception hierarchy
-#   fem                                     elements, assembly, parameters
-#   modal, measured                         eigen-solution, correlation; test data
-#   kernel                                  the residual kernel
-#   modalfit                                the one modal-data fit
-#   estimate                                estimators, covariances, comparisons
-#   io | discovery, sampling, experiments   files | the tools beside the estimators
-#   workflows                               a staged run computed once, and what is read from it
-#   report                                  a view of results (no kernel, modalfit or
-#                                           workflows, no solver: SOLVERS)
-#   cli                                     parses arguments, calls workflows and report
-_BASE = ("errors", "fem", "modal", "measured")
-FLOORS: dict[str, set[str]] = {
-    "errors": set(),
-    "fem": {"errors"},
-    "modal": {"errors", "fem", "measured"},
-    "measured": {"errors", "fem", "modal"},
-    "kernel": {*_BASE},
-    "modalfit": {*_BASE, "kernel"},
-    "estimate": {*_BASE, "kernel", "modalfit"},
-    "io": {*_BASE, "kernel", "modalfit", "estimate"},
-    "discovery": {*_BASE, "kernel", "modalfit", "estimate", "sampling", "experiments"},
-    "sampling": {*_BASE, "kernel", "modalfit", "estimate", "discovery", "experiments"},
-    "experiments": {*_BASE, "kernel", "modalfit", "estimate", "discovery", "sampling"},
-    "workflows": {*_BASE, "kernel", "modalfit", "estimate", "io", "discovery", "sampling",
-                  "experiments"},
-    # the report's types from kernel, modalfit and workflows come under ``if TYPE_CHECKING:``
-    "report": {*_BASE, "estimate", "io", "discovery", "sampling", "experiments"},
-    "cli": {*_BASE, "kernel", "modalfit", "estimate", "io", "discovery", "sampling",
-            "experiments", "workflows", "report"},
-}
+#: The page that draws the floors; its table is the rule this module enforces.
+LAYERS_PAGE = PACKAGE.parent / "docs" / "layers.md"
+
+
+def read_floors(page: Path = LAYERS_PAGE) -> dict[str, set[str]]:
+    """The table of ``docs/layers.md``: layer -> the layers it may import at run time.
+
+    Rows ``| layer | a, b, c |`` between the header ``| layer | may import |`` and the
+    first line that is not a table row.
+    """
+    floors: dict[str, set[str]] = {}
+    rows = False
+    for line in page.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("| layer | may import |"):
+            rows = True
+        elif rows and line.startswith("|") and not set(line) <= set("|- "):
+            floors[cells[0]] = {x.strip() for x in cells[1].split(",") if x.strip()}
+        elif rows and not line.startswith("|"):
+            break
+    return floors
+
+
+FLOORS = read_floors()
 #: Modules that solve (eigenproblems, the residual kernel, the estimators, the staged run
 #: and its second run): report/ imports none of them at runtime (their result types under
 #: ``if TYPE_CHECKING:`` only).  A name covers its submodules.
@@ -230,3 +221,18 @@ def test_private_import_finder_finds_one(tmp_path, monkeypatch):
     (pkg / "a.py").write_text("from .b import _hidden\nfrom .b import visible as _alias\n")
     monkeypatch.setitem(globals(), "PACKAGE", pkg)
     assert private_imports() == ["bayesupdate/a.py:1 _hidden"]
+
+
+def test_the_floors_page_is_read_and_names_the_solvers():
+    """The page's table has every layer's row, and its report rule names every solver."""
+    assert FLOORS["fem"] == {"errors"} and "modalfit" in FLOORS["estimate"]
+    assert "workflows" not in FLOORS["io"] and "report" in FLOORS["cli"]
+    text = LAYERS_PAGE.read_text()
+    missing = [s for s in SOLVERS if f"`{s.removeprefix('bayesupdate.')}`" not in text]
+    assert not missing, f"docs/layers.md does not name the solvers {missing}"
+
+
+def test_read_floors_reads_a_table(tmp_path):
+    page = tmp_path / "layers.md"
+    page.write_text("# x\n\n| layer | may import |\n|---|---|\n| a | |\n| b | a, c |\n\nafter\n")
+    assert read_floors(page) == {"a": set(), "b": {"a", "c"}}
