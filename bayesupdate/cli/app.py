@@ -248,7 +248,7 @@ def _iteration_progress(args):
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     from .. import __version__
-    from ..estimate.update import METHODS
+    from ..estimate.registry import DEFAULT, help_text, names
     from ..io.loaders import example_names
     from ..kernel.weighting import WEIGHTINGS
     from .options import add_noise_options, add_output_options
@@ -288,10 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("update", help="update a case's parameters from its test data")
     p.add_argument("case", help="matrix case directory or .toml case file")
     add_output_options(p, "result.json and the report")
-    p.add_argument("--method", choices=METHODS, default=None,
-                   help="estimator (default: the case's, else constrained, the latent-mode "
-                        "estimator; gauss-newton, consistent and basic are the paper's, "
-                        "eigensensitivity the classical peer)")
+    p.add_argument("--method", choices=names(), default=None,
+                   help=f"estimator (default: the case's, else {DEFAULT}). {help_text()}")
     p.add_argument("--beta", type=float, default=None,
                    help="beta of Eq. 35 for the consistent method, in (0, 1] (default 0.95)")
     p.add_argument("--weighting", choices=WEIGHTINGS, default=None,
