@@ -117,7 +117,7 @@ def _cross_layer_imports() -> list[tuple[str, str, str, str]]:
 def test_the_graph_sees_known_imports():
     g = import_graph()
     assert "bayesupdate.kernel.residual" in g["bayesupdate.estimate.update"]
-    assert "bayesupdate.estimate.update" in g["bayesupdate.cli.app"]  # a lazy import
+    assert "bayesupdate.estimate.registry" in g["bayesupdate.cli.app"]  # a lazy import
     assert "bayesupdate.estimate.update" in g["bayesupdate.workflows.staged"]  # lazy too
     # a type under ``if TYPE_CHECKING:`` is not an import
     assert "bayesupdate.workflows.report_data" not in g["bayesupdate.report.document"]
