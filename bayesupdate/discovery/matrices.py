@@ -516,11 +516,6 @@ def extend_released(model: ParametricModel, cand: Candidate) -> ParametricModel:
                            model.name, model.geometry, model.element_dofs)
 
 
-def _groups_text(geo, node: int) -> str:
-    groups = sorted({e.group or e.kind for e in elements_at(geo, node)})
-    return ", ".join(groups)
-
-
 COMPONENT_WORDS = {
     "456": "all rotations", "4": "torsion (rotation about its axis)",
     "5": "bending about its element y axis", "6": "bending about its element z axis",

@@ -152,7 +152,7 @@ class TestModes:
 
         Ambient tests and textbook frames often give frequencies alone (shapes at
         one DOF, or none worth weighting); the modal-data density then has its
-        frequency term only (Q_φ = 0 of the shapes' information: DESIGN §4e).
+        frequency term only (Q_φ = 0 of the shapes' information: docs/DESIGN.md §4e).
         """
         return bool(self.sigma_omega) and self.expected_mac is None
 

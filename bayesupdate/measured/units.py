@@ -12,7 +12,7 @@ unchanged:
     K ↦ S⁻¹ K S⁻¹,   M ↦ S⁻¹ M S⁻¹,   φ ↦ S φ,   S = diag(ℓ at rotations, 1 elsewhere).
 
 Without it, 48 rotational channels of order 1e-3 rad next to translations of
-order 1 mm carry relative noise 1000× that of the translations (DESIGN.md §2,
+order 1 mm carry relative noise 1000× that of the translations (docs/DESIGN.md §2,
 "known pitfall").
 """
 
