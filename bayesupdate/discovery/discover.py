@@ -78,11 +78,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ..errors import InputError
 from ..estimate.eigensens import EigensensitivityError
+from ..estimate.options import Options
 from ..estimate.update import update
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
@@ -110,6 +113,7 @@ __all__ = [
     "APPENDIX_SIGMA_OMEGA",
     "APPENDIX_EXPECTED_MAC",
     "CandidateScore",
+    "DiscoverOptions",
     "DiscoveryResult",
     "FitTest",
     "Gap",
@@ -185,36 +189,14 @@ def _where(result_maps: Localization, score_map: dict | None, k: int = 6) -> dic
     return {"nodes_eq7": nodes, "elements_eq7": elements, "nodes_score": scored}
 
 
-def discover(
-    model: ParametricModel,
-    test: TestModes,
-    *,
-    kinds: Sequence[str] | None = None,
-    fixed: dict[str, float] | Sequence[str] | None = None,
-    weighting: str = "flexibility",
-    alpha: float = 0.01,
-    min_gain: float = 3.0,
-    max_steps: int = 3,
-    n_refine: int = 6,
-    per_kind: int = 2,
-    max_iter: int = 15,
-    max_screen: int = 6000,
-    n_nodes: int = 6,
-    prune: bool = True,
-    initial: str = "update",
-) -> DiscoveryResult:
-    """Find, name and add the effects the model lacks (module docstring).
+@dataclass(frozen=True)
+class DiscoverOptions(Options):
+    """How :func:`discover` searches; each field is also a keyword of :func:`discover`.
 
-    Parameters
+    Attributes
     ----------
-    model : ParametricModel
-        The current model; its parameters (those not ``fixed``) are updated.
-    test : TestModes
-        Test modes with a noise model (``sigma_omega`` > 0, ``expected_mac`` < 1).
-    kinds : sequence of str, optional
+    kinds : tuple of str or None
         Effect kinds to consider (default: every kind in :data:`EFFECTS`).
-    fixed : dict or sequence of str, optional
-        Parameters held (at the given values, or at their initial values).
     weighting : str
         W of Eq. 32 of the Eq. 7 indicators (and of a residual step-0 update).
     alpha : float
@@ -239,6 +221,52 @@ def discover(
         Step 0 starts from the default estimator's update and the prior mean
         (``"update"``), or from the prior mean only (``"prior"``, faster; the
         modal fit is the same objective).
+    """
+
+    kinds: tuple[str, ...] | None = field(
+        default=None, metadata={"help": "comma list of effect kinds (default all: {kinds})"})
+    weighting: str = "flexibility"
+    alpha: float = field(default=0.01, metadata={"help": "level of the fit test"})
+    min_gain: float = 3.0
+    max_steps: int = 3
+    n_refine: int = 6
+    per_kind: int = 2
+    max_iter: int = 15
+    max_screen: int = 6000
+    n_nodes: int = 6
+    prune: bool = True
+    initial: str = "update"
+
+    owner = "discover()"
+
+    def __post_init__(self) -> None:
+        if self.kinds is not None:
+            object.__setattr__(self, "kinds", tuple(self.kinds))
+
+
+def discover(
+    model: ParametricModel,
+    test: TestModes,
+    options: DiscoverOptions | None = None,
+    *,
+    fixed: dict[str, float] | Sequence[str] | None = None,
+    **changes: Any,
+) -> DiscoveryResult:
+    """Find, name and add the effects the model lacks (module docstring).
+
+    Parameters
+    ----------
+    model : ParametricModel
+        The current model; its parameters (those not ``fixed``) are updated.
+    test : TestModes
+        Test modes with a noise model (``sigma_omega`` > 0, ``expected_mac`` < 1).
+    options : DiscoverOptions, optional
+        The search's settings (default :class:`DiscoverOptions`()).
+    fixed : dict or sequence of str, optional
+        Parameters held (at the given values, or at their initial values).
+    **changes
+        Fields of :class:`DiscoverOptions` to change (``kinds=["added_mass"]``,
+        ``alpha=0.05``, ``max_steps=1``, ...).
 
     Returns
     -------
@@ -249,28 +277,34 @@ def discover(
     InputError
         Unknown kinds or parameters, no noise model, or modes the modal fit
         cannot use (a repeated eigenvalue: one line saying which).
+    TypeError
+        A keyword that is not a field of :class:`DiscoverOptions`.
     """
+    opts = (options or DiscoverOptions()).with_changes(changes)
     try:
-        return _discover(model, test, kinds=kinds, fixed=fixed, weighting=weighting,
-                         alpha=alpha, min_gain=min_gain, max_steps=max_steps, n_refine=n_refine,
-                         per_kind=per_kind, max_iter=max_iter, max_screen=max_screen,
-                         n_nodes=n_nodes, prune=prune, initial=initial)
+        return _discover(model, test, opts, fixed)
     except EigensensitivityError as exc:
         raise InputError(f"discover: {exc}") from None
 
 
-def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_steps, n_refine,
-              per_kind, max_iter, max_screen, n_nodes, prune, initial) -> DiscoveryResult:
-    if kinds is not None:
-        unknown = [k for k in kinds if k not in EFFECTS]
+def _check(model: ParametricModel, test: TestModes, opts: DiscoverOptions) -> None:
+    """Refuse unknown kinds, test data without a noise model, an unknown ``initial``."""
+    if opts.kinds is not None:
+        unknown = [k for k in opts.kinds if k not in EFFECTS]
         if unknown:
             raise InputError(f"unknown effect kinds {unknown}; choose from {', '.join(EFFECTS)}")
     if not (test.sigma_omega and test.expected_mac is not None and test.expected_mac < 1):
         raise InputError("discover needs the test's noise model: sigma_omega > 0 (Eq. A1) and "
                          "expected_mac < 1 (Eq. A2)")
-    if initial not in ("update", "prior"):
-        raise InputError(f"initial={initial!r}: use 'update' or 'prior'")
+    if opts.initial not in ("update", "prior"):
+        raise InputError(f"initial={opts.initial!r}: use 'update' or 'prior'")
     test.check_against(model.n_dof)
+
+
+def _discover(model: ParametricModel, test: TestModes, opts: DiscoverOptions,
+              fixed: dict[str, float] | Sequence[str] | None) -> DiscoveryResult:
+    _check(model, test, opts)
+    alpha, weighting, min_gain = opts.alpha, opts.weighting, opts.min_gain
     values: dict[str, float] = {}
     if fixed:
         try:
@@ -284,7 +318,7 @@ def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_step
     first = None
     if model.n_params:
         state = modal_state(model, data, model.initial, alpha=alpha)
-        if initial == "update":
+        if opts.initial == "update":
             try:
                 # discovery expects the model to be wrong: a rejected fit is its cue, not a
                 # reason to search other starts
@@ -331,79 +365,116 @@ def _discover(model, test, *, kinds, fixed, weighting, alpha, min_gain, max_step
     pruned: list[Pruned] = []
     reason = ""
     last_ranking: list[CandidateScore] = []
-    for step in range(1, max_steps + 1):
+    for step in range(1, opts.max_steps + 1):
         if state.test.passed:
             break
-        _, cands = _search_locations(state.model, maps[-1], n_nodes, max_screen, kinds, values)
+        _, cands = _search_locations(state.model, maps[-1], opts.n_nodes, opts.max_screen,
+                                     opts.kinds, values)
         neutral = {n_base + k: s.candidate.neutral for k, s in enumerate(found)}
-        ranking = score_candidates(state, data, cands, n_refine=n_refine, per_kind=per_kind,
-                                   max_iter=max_iter, reset=range(n_base), neutral=neutral)
+        ranking = score_candidates(state, data, cands, n_refine=opts.n_refine,
+                                   per_kind=opts.per_kind, max_iter=opts.max_iter,
+                                   reset=range(n_base), neutral=neutral)
         last_ranking = ranking
         scores.append(_score_map(ranking))
         best = next((r for r in ranking if r.qualified), None)
         if best is None or not best.log_evidence_gain > min_gain:
             g = "none" if best is None else f"{best.log_evidence_gain:.3g} ({best.candidate.name})"
             reason = (f"the model still disagrees with the test (p = {state.test.pvalue:.3g}"
-                      + (f", {len(gaps[-1].unmatched)} unmatched test mode(s)"
-                         if gaps[-1].unmatched else "")
+                      + _unmatched_note(gaps[-1])
                       + f") and no candidate of the library explains it: none gains more than "
                       f"{min_gain} nats of log evidence (best qualified: {g})")
             break
         found.append(Step(step, best, ranking, min_gain))
         state = best.state
-        if prune and len(found) > 1:
-            state, dropped = _prune(state, base, n_base, found, data, min_gain, alpha, max_iter,
-                                    step)
+        if opts.prune and len(found) > 1:
+            state, dropped = _prune(state, base, n_base, found, data, opts, step)
             for d in dropped:
                 found.remove(d.step)
             pruned += dropped
         record(state, step)
-    effects = [s.candidate for s in found]
     for k, s in enumerate(found):  # the final model's estimate of each effect
         s.estimate = float(state.estimate[n_base + k])
         s.std = float(state.result.std_gn[n_base + k])
-    p = state.test.pvalue
-    # the pair's p is Bonferroni's 2 min(p_T, p_f), capped at 1: both are named
-    both = (f"p = {p:.3g}: χ² p = {state.test.chi2_pvalue:.3g}, "
-            f"frequency p = {state.test.frequency_pvalue:.3g}")
-    if not reason:
-        if state.test.passed and not found and not pruned:
-            reason = f"the fit test passes at step 0 ({both}; level {alpha})"
-        elif state.test.passed:
-            reason = f"the fit test passes with {len(found)} added effect(s) ({both})"
-        else:
-            reason = (f"stopped after {max_steps} added effect(s); the model still disagrees "
-                      f"with the test (p = {p:.3g} < {alpha}"
-                      + (f", {len(gaps[-1].unmatched)} unmatched test mode(s)"
-                         if gaps[-1].unmatched else "") + ")")
-    verdict = {"agrees": bool(state.test.passed), "explained": bool(state.test.passed),
-               "effects": [c.name for c in effects]}
-    if state.test.passed:
-        verdict["message"] = ("nothing missing: the model agrees with the test" if not found
-                              else "the model with the effects found agrees with the test")
-    else:
-        where = _where(maps[-1], scores[-1] if scores else None)
-        verdict.update(where)
-        verdict["unmatched_modes"] = [{"mode": i, "what": w} for i, w in gaps[-1].unmatched]
-        best = next((r for r in last_ranking if r.qualified), None)
-        verdict["best_candidate"] = None if best is None else {
-            "parameter": best.candidate.name,
-            "log_evidence_gain": finite_or_none(best.log_evidence_gain)}
-        verdict["message"] = (
-            "the model still disagrees with the test; no candidate of the library explains "
-            f"{'it' if not found else 'the rest'}; the disagreement is largest at GRIDs "
-            f"{', '.join(str(n) for n in where['nodes_eq7'][:6]) or '(no residual map)'} "
-            "(Eq. 7 residual)"
-            + (f" and the unmatched test modes {[i for i, _ in gaps[-1].unmatched]}"
-               if gaps[-1].unmatched else ""))
+    reason = reason or _reason(state, found, pruned, gaps[-1], opts)
+    verdict = _verdict(state, found, gaps[-1], maps[-1], scores[-1] if scores else None,
+                       last_ranking)
     return DiscoveryResult(found, gaps, nominal, states, maps, scores, first, reason,
                            pruned=pruned, verdict=verdict)
 
 
+def _unmatched_note(gap: Gap) -> str:
+    """``", 2 unmatched test mode(s)"``, or nothing when every test mode has a partner."""
+    return f", {len(gap.unmatched)} unmatched test mode(s)" if gap.unmatched else ""
+
+
+def _reason(state: ModalState, found: Sequence[Step], pruned: Sequence[Pruned], gap: Gap,
+            opts: DiscoverOptions) -> str:
+    """Why the search stopped, when it was not for want of a candidate."""
+    p, alpha = state.test.pvalue, opts.alpha
+    # the pair's p is Bonferroni's 2 min(p_T, p_f), capped at 1: both are named
+    both = (f"p = {p:.3g}: χ² p = {state.test.chi2_pvalue:.3g}, "
+            f"frequency p = {state.test.frequency_pvalue:.3g}")
+    if state.test.passed and not found and not pruned:
+        return f"the fit test passes at step 0 ({both}; level {alpha})"
+    if state.test.passed:
+        return f"the fit test passes with {len(found)} added effect(s) ({both})"
+    return (f"stopped after {opts.max_steps} added effect(s); the model still disagrees "
+            f"with the test (p = {p:.3g} < {alpha}" + _unmatched_note(gap) + ")")
+
+
+def _verdict(state: ModalState, found: Sequence[Step], gap: Gap, where_map: Localization,
+             score_map: dict | None, ranking: Sequence[CandidateScore]) -> dict:
+    """The verdict of the JSON and the report: agrees, or where it disagrees and why."""
+    verdict = {"agrees": bool(state.test.passed), "explained": bool(state.test.passed),
+               "effects": [s.candidate.name for s in found]}
+    if state.test.passed:
+        verdict["message"] = ("nothing missing: the model agrees with the test" if not found
+                              else "the model with the effects found agrees with the test")
+        return verdict
+    where = _where(where_map, score_map)
+    verdict.update(where)
+    verdict["unmatched_modes"] = [{"mode": i, "what": w} for i, w in gap.unmatched]
+    best = next((r for r in ranking if r.qualified), None)
+    verdict["best_candidate"] = None if best is None else {
+        "parameter": best.candidate.name,
+        "log_evidence_gain": finite_or_none(best.log_evidence_gain)}
+    verdict["message"] = (
+        "the model still disagrees with the test; no candidate of the library explains "
+        f"{'it' if not found else 'the rest'}; the disagreement is largest at GRIDs "
+        f"{', '.join(str(n) for n in where['nodes_eq7'][:6]) or '(no residual map)'} "
+        "(Eq. 7 residual)"
+        + (f" and the unmatched test modes {[i for i, _ in gap.unmatched]}"
+           if gap.unmatched else ""))
+    return verdict
+
+
 def _prune(state: ModalState, base: ParametricModel, n_base: int, found: list[Step],
-           data: ModalData, min_gain: float, alpha: float, max_iter: int,
+           data: ModalData, opts: DiscoverOptions,
            step: int) -> tuple[ModalState, list[Pruned]]:
-    """Drop effects whose removal costs less than ``min_gain`` (the cheapest first, repeated)."""
+    """Drop effects whose removal costs less than ``min_gain`` (the cheapest first, repeated).
+
+    Parameters
+    ----------
+    state : ModalState
+        The current model with every effect of ``found``, fitted.
+    base : ParametricModel
+        The model without the effects; its ``n_base`` parameters come first.
+    n_base : int
+    found : list of Step
+        The effects added, in order (the last is kept).
+    data : ModalData
+    opts : DiscoverOptions
+        ``min_gain``, ``alpha`` and ``max_iter`` are used.
+    step : int
+        The current step, recorded on each dropped effect.
+
+    Returns
+    -------
+    state : ModalState
+        The model without the dropped effects, fitted.
+    dropped : list of Pruned
+    """
+    min_gain, alpha, max_iter = opts.min_gain, opts.alpha, opts.max_iter
     dropped: list[Pruned] = []
     current = list(found)
     exempt = current[-1]  # just added: its removal cost is its gain

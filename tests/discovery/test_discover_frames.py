@@ -236,8 +236,8 @@ def test_a_spurious_first_pick_is_pruned(tmp_path, rng):
                  if r.qualified)
     assert right.candidate.name == "support_spring:8:uz" and right.log_evidence_gain > 3.0
     found.append(Step(2, right, [right]))
-    state, dropped = dmod._prune(right.state, model, model.n_params, found, data, 3.0, 0.01,
-                                 10, 2)
+    opts = dmod.DiscoverOptions(min_gain=3.0, alpha=0.01, max_iter=10)
+    state, dropped = dmod._prune(right.state, model, model.n_params, found, data, opts, 2)
     assert [d.step.candidate.name for d in dropped] == [wrong.candidate.name]
     assert dropped[0].cost < 3.0
     assert state.model.names == ["E", "support_spring:8:uz"]
