@@ -1,5 +1,6 @@
 """What :func:`~bayesupdate.discovery.discover.discover` returns, and its Markdown report.
 
+:class:`CandidateScore` (a candidate effect, screened and perhaps fitted),
 :class:`Step` (one added effect, its ranking and the candidates not told apart
 from it), :class:`Pruned` (an effect dropped when a later one made it
 redundant), :class:`DiscoveryResult` (the steps, the gap table, the fitted
@@ -19,9 +20,70 @@ from .effects import Candidate
 from .evidence import ModalState
 from .gap import Gap, finite_or_none
 from .localize import Localization
-from .scoring import CandidateScore
 
-__all__ = ["DiscoveryResult", "Pruned", "Step", "format_report"]
+__all__ = ["CandidateScore", "DiscoveryResult", "Pruned", "Step", "format_report"]
+
+
+@dataclass
+class CandidateScore:
+    """A scored candidate.
+
+    Attributes
+    ----------
+    candidate : Candidate
+    linear_gain : float
+        Screening score: log-evidence gain of one Gauss–Newton step (score
+        test), or of the lift screen for an unmatched mode, whichever is larger.
+    step : float
+        That step of the candidate parameter from its no-effect value.
+    log_evidence_gain : float or None
+        Laplace gain after the fit with the candidate (None if not refined,
+        −inf if the fit failed or the candidate was disqualified).
+    estimate, std : float
+        The candidate parameter and its posterior std (NaN if not refined).
+    state : ModalState or None
+        The current model with the candidate, fitted.
+    note : str
+        Why a refinement failed or the candidate was disqualified.
+    disqualified : bool
+        The estimate left the kind's physical range.
+    lift_value : float or None
+        The value the lift screen puts an unmatched mode at.
+    magnitude : float
+        ½ g²/s of the score test, whatever the sign of its step.
+    secant_gain, secant_value : float
+        The secant screen's best gain and value, the base parameters held.
+    """
+
+    candidate: Candidate
+    linear_gain: float
+    step: float = 0.0
+    log_evidence_gain: float | None = None
+    estimate: float = math.nan
+    std: float = math.nan
+    state: ModalState | None = None
+    note: str = ""
+    disqualified: bool = False
+    lift_value: float | None = None
+    magnitude: float = -math.inf
+    secant_gain: float = -math.inf
+    secant_value: float = math.nan
+
+    @property
+    def value(self) -> float:
+        """Physical value of the estimate (multiplier, mass, stiffness, fixity ...)."""
+        return self.candidate.value(self.estimate)
+
+    @property
+    def score(self) -> float:
+        """The refined gain if there is one, else the screening score."""
+        return self.linear_gain if self.log_evidence_gain is None else self.log_evidence_gain
+
+    @property
+    def qualified(self) -> bool:
+        """Refined, within its bounds, with a finite gain."""
+        return (self.log_evidence_gain is not None and not self.disqualified
+                and np.isfinite(self.log_evidence_gain))
 
 
 @dataclass

@@ -10,16 +10,19 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..estimate.eigensens import (
     EigensensitivityError,
 )
+from ..estimate.options import Options
 from ..measured.modes import TestModes
 from ..modal.eigen import ModalError, solve_modes
 from .effects import Candidate
 from .evidence import ModalState, modal_state
+from .findings import CandidateScore
 from .modal_fit import (
     CLOSE_GAP,
     ModalData,
@@ -29,7 +32,7 @@ from .modal_fit import (
 )
 from .reanalysis import Reanalysis
 
-__all__ = ["CandidateScore", "score_candidates"]
+__all__ = ["CandidateScore", "ScoringOptions", "score_candidates"]
 
 #: Candidates of each kind that the secant screen sees: the largest score-test magnitudes
 #: and the largest score-test gains.
@@ -43,68 +46,6 @@ SCREEN_TIE, SCREEN_REL, MAX_TIES = 1.0, 0.05, 4
 #: and any within a share GOLDEN_REL of the best gain (frame joint trial 10: the true release
 #: screened 5 % below a dozen look-alikes on the grid, and only its refined value ties them)
 GOLDEN_TOP, GOLDEN_REL = 6, 0.10
-
-
-@dataclass
-class CandidateScore:
-    """A scored candidate.
-
-    Attributes
-    ----------
-    candidate : Candidate
-    linear_gain : float
-        Screening score: log-evidence gain of one Gauss–Newton step (score
-        test), or of the lift screen for an unmatched mode, whichever is larger.
-    step : float
-        That step of the candidate parameter from its no-effect value.
-    log_evidence_gain : float or None
-        Laplace gain after the fit with the candidate (None if not refined,
-        −inf if the fit failed or the candidate was disqualified).
-    estimate, std : float
-        The candidate parameter and its posterior std (NaN if not refined).
-    state : ModalState or None
-        The current model with the candidate, fitted.
-    note : str
-        Why a refinement failed or the candidate was disqualified.
-    disqualified : bool
-        The estimate left the kind's physical range.
-    lift_value : float or None
-        The value the lift screen puts an unmatched mode at.
-    magnitude : float
-        ½ g²/s of the score test, whatever the sign of its step.
-    secant_gain, secant_value : float
-        The secant screen's best gain and value, the base parameters held.
-    """
-
-    candidate: Candidate
-    linear_gain: float
-    step: float = 0.0
-    log_evidence_gain: float | None = None
-    estimate: float = math.nan
-    std: float = math.nan
-    state: ModalState | None = None
-    note: str = ""
-    disqualified: bool = False
-    lift_value: float | None = None
-    magnitude: float = -math.inf
-    secant_gain: float = -math.inf
-    secant_value: float = math.nan
-
-    @property
-    def value(self) -> float:
-        """Physical value of the estimate (multiplier, mass, stiffness, fixity ...)."""
-        return self.candidate.value(self.estimate)
-
-    @property
-    def score(self) -> float:
-        """The refined gain if there is one, else the screening score."""
-        return self.linear_gain if self.log_evidence_gain is None else self.log_evidence_gain
-
-    @property
-    def qualified(self) -> bool:
-        """Refined, within its bounds, with a finite gain."""
-        return (self.log_evidence_gain is not None and not self.disqualified
-                and np.isfinite(self.log_evidence_gain))
 
 
 def _family(c: Candidate) -> str:
@@ -436,11 +377,35 @@ def _siblings(picks: Sequence[CandidateScore],
         or (s.candidate.element is None and s.candidate.node in grids))]
 
 
+@dataclass(frozen=True)
+class ScoringOptions(Options):
+    """How :func:`score_candidates` screens and fits; each field is also its keyword.
+
+    Attributes
+    ----------
+    n_refine, per_kind : int
+        Best-screened candidates fitted, overall and per kind.
+    max_iter : int
+        Iterations of each candidate's fit.
+    tol : float
+        Its convergence threshold on the relative step.
+    n_short : int
+        Largest score-test magnitudes of each line short-listed for the secant screen.
+    """
+
+    n_refine: int = 6
+    per_kind: int = 2
+    max_iter: int = 15
+    tol: float = 1e-5
+    n_short: int = 60
+
+    owner = "score_candidates()"
+
+
 def score_candidates(state: ModalState, test: TestModes | ModalData | None,
-                     candidates: Sequence[Candidate], *, n_refine: int = 6, per_kind: int = 2,
-                     max_iter: int = 15, tol: float = 1e-5, n_short: int = 60,
-                     reset: Sequence[int] = (),
-                     neutral: Mapping[int, float] | None = None) -> list[CandidateScore]:
+                     candidates: Sequence[Candidate], options: ScoringOptions | None = None, *,
+                     reset: Sequence[int] = (), neutral: Mapping[int, float] | None = None,
+                     **changes: Any) -> list[CandidateScore]:
     """Screen every candidate by its score test, then fit the best ``n_refine``.
 
     The score test is made at the current estimate and, when ``reset`` names
@@ -465,13 +430,15 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
     test : TestModes or ModalData or None
         The data (default: the state's).
     candidates : sequence of Candidate
-    n_refine, per_kind : int
-    max_iter : int
-        Iterations of each candidate's fit.
-    tol : float
-        Its convergence threshold on the relative step.
+    options : ScoringOptions, optional
+        The screen's and the fits' settings (default :class:`ScoringOptions`()).
     reset : sequence of int
         Indices of the parameters reset to their prior mean for the second line.
+    neutral : mapping of int to float, optional
+        Parameters set to these values (the effects already added, at no effect)
+        for a further line.
+    **changes
+        Fields of :class:`ScoringOptions` to change (``n_refine=2``, ``max_iter=10``, ...).
 
     Returns
     -------
@@ -479,14 +446,56 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
         The qualified fits first, by log-evidence gain, then the disqualified
         and failed fits, then the rest by screening score.
     """
+    opts = (options or ScoringOptions()).with_changes(changes)
     if not candidates:
         return []
     if state.data is None:
         state.data = as_data(test)
+    lines, line_states, screens = _lines(state, list(candidates), reset, neutral)
+    short = _shortlist(line_states, screens, opts)
+    for ls in line_states:
+        secant = _secant_screen(ls, list(short.values()), state.fit.misfit)
+        for name, (g, v) in secant.items():
+            if g > short[name].secant_gain:
+                short[name].secant_gain, short[name].secant_value = g, v
+    chosen = _choose(short, opts)
+    refined = []
+    for s in chosen.values():
+        r = _refine(state, s, lines, opts.max_iter, opts.tol, (s.secant_value,))
+        r.magnitude, r.secant_gain, r.secant_value = s.magnitude, s.secant_gain, s.secant_value
+        refined.append(r)
+    refined.sort(key=lambda s: (not s.qualified,
+                                -(s.log_evidence_gain if s.log_evidence_gain is not None
+                                  and np.isfinite(s.log_evidence_gain) else -math.inf)))
+    best_screen: dict[str, CandidateScore] = {}
+    for sc in screens:
+        for s in sc:
+            old = best_screen.get(s.candidate.name)
+            if old is None or s.linear_gain > old.linear_gain:
+                best_screen[s.candidate.name] = s
+    rest = sorted((s for n, s in best_screen.items() if n not in chosen),
+                  key=lambda s: -s.linear_gain)
+    return refined + rest
+
+
+def _lines(state: ModalState, candidates: list[Candidate], reset: Sequence[int],
+           neutral: Mapping[int, float] | None) -> tuple[list, list, list]:
+    """The lines the candidates are screened and fitted on, their states and their screens.
+
+    Returns
+    -------
+    lines : list of ndarray, each (n_p,)
+        The estimate, then (when it moved far) the estimate with ``reset`` at
+        the prior mean, then the estimate with ``neutral`` set.
+    line_states : list of ModalState
+        The states of the lines whose model could be solved.
+    screens : list of list of CandidateScore
+        The score test and lift screen of each of those states.
+    """
     lines = [state.estimate]
     line_states = [state]
-    first = _screen(state, list(candidates))
-    _lift_screen(state, list(candidates), first)
+    first = _screen(state, candidates)
+    _lift_screen(state, candidates, first)
     screens = [first]
     extra_lines = []
     if len(reset):
@@ -516,16 +525,23 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
         except (EigensensitivityError, ModalError, np.linalg.LinAlgError):
             continue
         line_states.append(other)
-        sc = _screen(other, list(candidates))
-        _lift_screen(other, list(candidates), sc)
+        sc = _screen(other, candidates)
+        _lift_screen(other, candidates, sc)
         screens.append(sc)
+    return lines, line_states, screens
+
+
+def _shortlist(line_states: Sequence[ModalState], screens: Sequence[list[CandidateScore]],
+               opts: ScoringOptions) -> dict[str, CandidateScore]:
+    """The candidates the secant screen sees, by name (the best score of each)."""
     # shortlist: the largest score-test magnitudes (whatever the sign of the step),
     # the best of each kind, the lift picks and the siblings of picked releases
+    per_kind = opts.per_kind
     short: dict[str, CandidateScore] = {}
     for ls, sc in zip(line_states, screens):
         by_mag = sorted(sc, key=lambda s: -s.magnitude)
         finite = [s for s in by_mag if np.isfinite(s.magnitude)]
-        picks = finite[:n_short]
+        picks = finite[:opts.n_short]
         by_gain = sorted(finite, key=lambda s: -s.linear_gain)
         for kind in dict.fromkeys(_family(s.candidate) for s in finite):
             # many of a kind (every unjoined pair of nearby grids a missing member) and a
@@ -545,15 +561,17 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
             old = short.get(s.candidate.name)
             if old is None or s.linear_gain > old.linear_gain:
                 short[s.candidate.name] = s
-    for ls in line_states:
-        secant = _secant_screen(ls, list(short.values()), state.fit.misfit)
-        for name, (g, v) in secant.items():
-            if g > short[name].secant_gain:
-                short[name].secant_gain, short[name].secant_value = g, v
+    return short
+
+
+def _choose(short: dict[str, CandidateScore],
+            opts: ScoringOptions) -> dict[str, CandidateScore]:
+    """The short-listed candidates that are fitted, by name, in the order of their picking."""
+    per_kind = opts.per_kind
     ranked = sorted(short.values(), key=lambda s: (-s.secant_gain, -s.linear_gain))
     ranked = [s for s in ranked if np.isfinite(s.secant_gain) or np.isfinite(s.linear_gain)]
     chosen: dict[str, CandidateScore] = {}
-    picks = ranked[:n_refine]
+    picks = ranked[:opts.n_refine]
     by_linear = sorted(ranked, key=lambda s: -s.linear_gain)
     for kind in dict.fromkeys(_family(s.candidate) for s in ranked):
         family = [s for s in ranked if _family(s.candidate) == kind]
@@ -573,20 +591,4 @@ def score_candidates(state: ModalState, test: TestModes | ModalData | None,
                   and np.isfinite(s.linear_gain)][:1]
     for s in picks:
         chosen.setdefault(s.candidate.name, s)
-    refined = []
-    for s in chosen.values():
-        r = _refine(state, s, lines, max_iter, tol, (s.secant_value,))
-        r.magnitude, r.secant_gain, r.secant_value = s.magnitude, s.secant_gain, s.secant_value
-        refined.append(r)
-    refined.sort(key=lambda s: (not s.qualified,
-                                -(s.log_evidence_gain if s.log_evidence_gain is not None
-                                  and np.isfinite(s.log_evidence_gain) else -math.inf)))
-    best_screen: dict[str, CandidateScore] = {}
-    for sc in screens:
-        for s in sc:
-            old = best_screen.get(s.candidate.name)
-            if old is None or s.linear_gain > old.linear_gain:
-                best_screen[s.candidate.name] = s
-    rest = sorted((s for n, s in best_screen.items() if n not in chosen),
-                  key=lambda s: -s.linear_gain)
-    return refined + rest
+    return chosen
