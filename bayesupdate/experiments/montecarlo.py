@@ -42,17 +42,20 @@ import multiprocessing
 import os
 import time
 from collections import Counter
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, nullcontext
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
 from ..errors import InputError
 from ..estimate.calibrated import sandwich_covariance
+from ..estimate.options import Options
 from ..estimate.update import RESIDUAL_METHODS, UpdateOptions, update
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
+from ..measured.noise_rule import APPENDIX_EXPECTED_MAC, APPENDIX_SIGMA_OMEGA
 from ..measured.synthetic import simulate
 from .coverage import (
     FORMS,
@@ -68,6 +71,7 @@ from .coverage import (
 __all__ = [
     "FORMS",
     "IntervalSummary",
+    "MonteCarloOptions",
     "ParameterSummary",
     "ReplicateOutcome",
     "MonteCarloResult",
@@ -76,7 +80,6 @@ __all__ = [
     "summarize",
 ]
 
-#: Options of :func:`update` that the Monte Carlo manages itself.
 #: Seconds to wait for a Dask scheduler given by its address.
 DASK_CONNECT_TIMEOUT = 30
 #: Environment variables that set the thread count of the usual BLAS libraries.
@@ -273,45 +276,19 @@ def _open_executor(executor, workers: int | None):
                      f"or an Executor, not {executor!r}")
 
 
-def run_montecarlo(
-    model: ParametricModel,
-    truth: np.ndarray,
-    measured_dofs: Sequence[int] | np.ndarray,
-    n_modes: int,
-    *,
-    replicates: int,
-    sigma_omega: float | None,
-    expected_mac: float | None,
-    seed: int,
-    update_options: UpdateOptions | dict | None = None,
-    calibrated_options: dict | None = None,
-    calibrated: bool = True,
-    executor=None,
-    workers: int | None = None,
-    chunks_per_worker: int = 4,
-    progress: bool = True,
-) -> MonteCarloResult:
-    """Update the model on N synthetic noisy tests and check its intervals.
+@dataclass(frozen=True)
+class MonteCarloOptions(Options):
+    """How :func:`run_montecarlo` runs; each field is also a keyword of :func:`run_montecarlo`.
 
-    Parameters
+    Attributes
     ----------
-    model : ParametricModel
-        The model; its ``initial`` values are the prior mean and starting point.
-        Fix parameters beforehand with :meth:`ParametricModel.fixed`.
-    truth : ndarray, shape (n_p,)
-        Parameters the data are simulated at.
-    measured_dofs : array of int, shape (n_meas,)
-        Global DOF indices of the sensors.
-    n_modes : int
-        Lowest flexible modes used.
     replicates : int
         N ≥ 2.
     sigma_omega : float or None
-        Frequency noise σ_ω, rad/s (Eq. A1).
+        Frequency noise σ_ω, rad/s (Eq. A1; default the Appendix's); None for
+        exact frequencies.
     expected_mac : float or None
-        Shape noise as E[MAC] (Eq. A2).
-    seed : int
-        Root seed; replicate r uses ``SeedSequence(seed).spawn(N)[r]``.
+        Shape noise as E[MAC] (Eq. A2; default the Appendix's); None for exact shapes.
     update_options : UpdateOptions or dict, optional
         The estimator's options (:class:`~bayesupdate.estimate.update.UpdateOptions`,
         or a dict of its fields: ``method``, ``weighting``, ``tol``, ...); the
@@ -333,30 +310,120 @@ def run_montecarlo(
         Replicates are sent in ``workers × chunks_per_worker`` contiguous chunks.
     progress : bool
         Show a tqdm progress bar.
+    """
+
+    replicates: int = field(default=100,
+                            metadata={"help": "number of synthetic tests (at least 2)"})
+    sigma_omega: float | None = APPENDIX_SIGMA_OMEGA
+    expected_mac: float | None = APPENDIX_EXPECTED_MAC
+    update_options: UpdateOptions | dict | None = None
+    calibrated_options: dict | None = None
+    calibrated: bool = True
+    executor: Any = None
+    workers: int | None = field(default=None, metadata={
+        "help": "worker processes (default: CPU count; 1 runs in this process)"})
+    chunks_per_worker: int = 4
+    progress: bool = True
+
+    owner = "run_montecarlo()"
+
+
+def run_montecarlo(
+    model: ParametricModel,
+    truth: np.ndarray,
+    measured_dofs: Sequence[int] | np.ndarray,
+    n_modes: int,
+    options: MonteCarloOptions | None = None,
+    *,
+    seed: int,
+    **changes: Any,
+) -> MonteCarloResult:
+    """Update the model on N synthetic noisy tests and check its intervals.
+
+    Parameters
+    ----------
+    model : ParametricModel
+        The model; its ``initial`` values are the prior mean and starting point.
+        Fix parameters beforehand with :meth:`ParametricModel.fixed`.
+    truth : ndarray, shape (n_p,)
+        Parameters the data are simulated at.
+    measured_dofs : array of int, shape (n_meas,)
+        Global DOF indices of the sensors.
+    n_modes : int
+        Lowest flexible modes used.
+    options : MonteCarloOptions, optional
+        The experiment's settings (default :class:`MonteCarloOptions`()).
+    seed : int
+        Root seed; replicate r uses ``SeedSequence(seed).spawn(N)[r]``.
+    **changes
+        Fields of :class:`MonteCarloOptions` to change (``replicates=200``,
+        ``sigma_omega=0.34``, ``executor="serial"``, ...).
 
     Returns
     -------
     MonteCarloResult
     """
+    opts = (options or MonteCarloOptions()).with_changes(changes)
     truth = model.check_p(truth)
     dofs = np.asarray(measured_dofs, dtype=int)
-    n = int(replicates)
+    n = int(opts.replicates)
     if n < 2:
         raise InputError("replicates must be at least 2 (a spread needs two estimates)")
-    opts = _update_options(update_options)
-    cal_opts = {} if calibrated_options is None else dict(calibrated_options)
+    upd = _update_options(opts.update_options)
+    cal_opts = {} if opts.calibrated_options is None else dict(opts.calibrated_options)
     seeds = replicate_seeds(seed, n)
 
     def chunk(r: range) -> _Chunk:
-        return _Chunk(model, truth, dofs, int(n_modes), sigma_omega, expected_mac, opts,
-                      cal_opts if calibrated else None, tuple(r), tuple(seeds[i] for i in r))
-
-    from tqdm import tqdm
+        return _Chunk(model, truth, dofs, int(n_modes), opts.sigma_omega, opts.expected_mac,
+                      upd, cal_opts if opts.calibrated else None, tuple(r),
+                      tuple(seeds[i] for i in r))
 
     t0 = time.perf_counter()
-    pool, owned, description, n_workers = _open_executor(executor, workers)
+    results, description, n_workers = _run_all(chunk, n, opts)
+    outcomes = [results[i] for i in range(n)]
+    bad_runs = [o for o in outcomes if not o.converged]
+    reasons = Counter(reason_key(o.reason) for o in bad_runs)
+    settings = {
+        "model": model.name, "truth": {k: float(v) for k, v in zip(model.names, truth)},
+        "measured_dofs": [int(d) for d in dofs], "n_modes": int(n_modes),
+        "sigma_omega": opts.sigma_omega, "expected_mac": opts.expected_mac, "seed": int(seed),
+        "update_options": asdict(upd),
+        "calibrated_options": cal_opts if opts.calibrated else None,
+    }
+    return MonteCarloResult(
+        names=list(model.names), truth=truth, replicates=n, outcomes=outcomes,
+        parameters=summarize(model.names, truth, outcomes), nonconverged=len(bad_runs),
+        nonconverged_reasons=dict(reasons.most_common()), settings=settings,
+        elapsed=time.perf_counter() - t0, executor=description, workers=n_workers,
+    )
+
+
+def _run_all(chunk: Callable[[range], _Chunk], n: int,
+             opts: MonteCarloOptions) -> tuple[dict[int, ReplicateOutcome], str, int]:
+    """Run the ``n`` replicates on the options' executor.
+
+    Parameters
+    ----------
+    chunk : callable
+        ``range`` of replicate indices ↦ the :class:`_Chunk` that runs them.
+    n : int
+        Number of replicates.
+    opts : MonteCarloOptions
+        ``executor``, ``workers``, ``chunks_per_worker`` and ``progress`` are used.
+
+    Returns
+    -------
+    results : dict of int to ReplicateOutcome
+        Every replicate's outcome, by index.
+    description : str
+        The executor, for the result (``"serial"``, ``"process(4)"``, ``"dask"``, ...).
+    n_workers : int
+    """
+    from tqdm import tqdm
+
+    pool, owned, description, n_workers = _open_executor(opts.executor, opts.workers)
     results: dict[int, ReplicateOutcome] = {}
-    bar = tqdm(total=n, disable=not progress, desc="Monte Carlo", unit="replicate")
+    bar = tqdm(total=n, disable=not opts.progress, desc="Monte Carlo", unit="replicate")
     try:
         if pool is None:
             for r in _chunks(n, n):
@@ -364,7 +431,7 @@ def run_montecarlo(
                     results[o.index] = o
                 bar.update(len(r))
         else:
-            blocks = _chunks(n, n_workers * max(1, int(chunks_per_worker)))
+            blocks = _chunks(n, n_workers * max(1, int(opts.chunks_per_worker)))
             threads = max(1, (os.cpu_count() or 1) // n_workers)
             # only processes started here can be given a thread limit
             limit = isinstance(pool, cf.ProcessPoolExecutor) and pool in owned
@@ -395,22 +462,7 @@ def run_montecarlo(
                 res.shutdown(wait=True, cancel_futures=True)
             else:
                 res.close()
-    outcomes = [results[i] for i in range(n)]
-    bad_runs = [o for o in outcomes if not o.converged]
-    reasons = Counter(reason_key(o.reason) for o in bad_runs)
-    settings = {
-        "model": model.name, "truth": {k: float(v) for k, v in zip(model.names, truth)},
-        "measured_dofs": [int(d) for d in dofs], "n_modes": int(n_modes),
-        "sigma_omega": sigma_omega, "expected_mac": expected_mac, "seed": int(seed),
-        "update_options": asdict(opts),
-        "calibrated_options": cal_opts if calibrated else None,
-    }
-    return MonteCarloResult(
-        names=list(model.names), truth=truth, replicates=n, outcomes=outcomes,
-        parameters=summarize(model.names, truth, outcomes), nonconverged=len(bad_runs),
-        nonconverged_reasons=dict(reasons.most_common()), settings=settings,
-        elapsed=time.perf_counter() - t0, executor=description, workers=n_workers,
-    )
+    return results, description, n_workers
 
 
 def format_summary(result: MonteCarloResult) -> str:
