@@ -7,7 +7,8 @@
 * :func:`simulate` eigen-solves a :class:`~bayesupdate.fem.parametric.ParametricModel`
   at a "truth" (optionally with a hidden stiffness or mass effect added), keeps
   the lowest flexible modes at the measured DOFs and returns one
-  :class:`~bayesupdate.measured.modes.TestModes` per replicate.
+  :class:`~bayesupdate.measured.modes.TestModes` per replicate; its noise,
+  replicates and hidden effect are a :class:`SimulateOptions`.
 
 What the shape noise means.  With σ_φ² from A2, E[MAC(φ̃, φ_true)] equals the
 requested E[MAC] to first order; the exact value is
@@ -26,17 +27,20 @@ close frequencies cross.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
+from ..estimate.options import Options
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from .covariance import shape_variance
 from .modes import TestModes
 
-__all__ = ["APPENDIX_EXPECTED_MAC", "APPENDIX_SIGMA_OMEGA2", "appendix_noise", "draw_noisy_modes",
-           "simulate"]
+__all__ = ["APPENDIX_EXPECTED_MAC", "APPENDIX_SIGMA_OMEGA2", "SimulateOptions", "appendix_noise",
+           "draw_noisy_modes", "simulate"]
 
 #: The Appendix's frequency noise: σ_ω² = 0.1140 (rad/s)² (Eq. A1).
 APPENDIX_SIGMA_OMEGA2 = 0.1140
@@ -139,39 +143,15 @@ def draw_noisy_modes(
         is not positive (σ_ω too large for the Gaussian model of Eq. A1).
     """
     rng = _as_rng(rng)
-    f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
-    phi = np.asarray(shapes_m, dtype=float)
-    if phi.ndim == 1:
-        phi = phi[:, None]
-    if f.ndim != 1 or phi.ndim != 2 or phi.shape[1] != f.size:
-        raise ValueError(
-            f"draw_noisy_modes: shapes_m has shape {phi.shape}, expected (n_meas, {f.size})"
-        )
-    if not (np.all(np.isfinite(f)) and np.all(f > 0)):
-        raise ValueError("draw_noisy_modes: true frequencies must be finite and positive")
+    f, phi = _true_modes(frequencies_hz, shapes_m)
     k = int(replicates)
     if k < 1:
         raise ValueError("draw_noisy_modes: replicates must be at least 1")
     n_meas, n_modes = phi.shape
+    s_om, s_phi = _noise_levels(phi, sigma_omega, expected_mac)
 
-    s_om = np.zeros(n_modes) if sigma_omega is None else np.broadcast_to(
-        np.asarray(sigma_omega, dtype=float), (n_modes,))
-    if not np.all(np.isfinite(s_om)) or np.any(s_om < 0):
-        raise ValueError("draw_noisy_modes: sigma_omega must be finite and non-negative")
-    if expected_mac is None:
-        s_phi = np.zeros(n_modes)
-    else:
-        s_phi = np.sqrt(shape_variance(phi, expected_mac))
-
+    z_om, z_phi, sign_scale, z_om2 = _standard_draws(rng, k, n_meas, n_modes, second_estimator)
     omega = 2.0 * np.pi * f
-    # Fixed layout of the random stream (see docstring).
-    z_om = rng.standard_normal((k, n_modes))
-    z_phi = rng.standard_normal((k, n_meas, n_modes))
-    sign = rng.choice(np.array([-1.0, 1.0]), size=(k, n_modes))
-    log_lo, log_hi = np.log(SCALE_RANGE[0]), np.log(SCALE_RANGE[1])
-    scale = np.exp(rng.uniform(log_lo, log_hi, size=(k, n_modes)))
-    z_om2 = rng.standard_normal((k, n_modes)) if second_estimator else None
-
     om = omega + s_om * z_om
     om2 = omega + s_om * z_om2 if second_estimator else None
     for name, w in (("", om), (" (second estimator)", om2)):
@@ -184,7 +164,7 @@ def draw_noisy_modes(
             )
     shapes = phi[None] + s_phi[None, None, :] * z_phi
     if random_scale:
-        shapes = shapes * (sign * scale)[:, None, :]
+        shapes = shapes * sign_scale[:, None, :]
 
     out: list[tuple[np.ndarray, ...]] = []
     for j in range(k):
@@ -193,6 +173,62 @@ def draw_noisy_modes(
             item = item + (om2[j] / (2.0 * np.pi),)
         out.append(item)
     return out
+
+
+def _true_modes(frequencies_hz: np.ndarray, shapes_m: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The true modes as ``f (n_modes,)`` and ``phi (n_meas, n_modes)``, checked."""
+    f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
+    phi = np.asarray(shapes_m, dtype=float)
+    if phi.ndim == 1:
+        phi = phi[:, None]
+    if f.ndim != 1 or phi.ndim != 2 or phi.shape[1] != f.size:
+        raise ValueError(
+            f"draw_noisy_modes: shapes_m has shape {phi.shape}, expected (n_meas, {f.size})"
+        )
+    if not (np.all(np.isfinite(f)) and np.all(f > 0)):
+        raise ValueError("draw_noisy_modes: true frequencies must be finite and positive")
+    return f, phi
+
+
+def _noise_levels(phi: np.ndarray, sigma_omega: float | np.ndarray | None,
+                  expected_mac: float | np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """σ_ω (rad/s) and σ_φ (Eq. A2 on the true shapes ``phi``) per mode, each ``(n_modes,)``."""
+    n_modes = phi.shape[1]
+    s_om = np.zeros(n_modes) if sigma_omega is None else np.broadcast_to(
+        np.asarray(sigma_omega, dtype=float), (n_modes,))
+    if not np.all(np.isfinite(s_om)) or np.any(s_om < 0):
+        raise ValueError("draw_noisy_modes: sigma_omega must be finite and non-negative")
+    if expected_mac is None:
+        s_phi = np.zeros(n_modes)
+    else:
+        s_phi = np.sqrt(shape_variance(phi, expected_mac))
+    return s_om, s_phi
+
+
+def _standard_draws(rng: np.random.Generator, k: int, n_meas: int, n_modes: int,
+                    second_estimator: bool) -> tuple[np.ndarray, ...]:
+    """The random stream of :func:`draw_noisy_modes`, in its fixed layout.
+
+    Returns
+    -------
+    z_om : ndarray, shape (k, n_modes)
+        Standard normal frequency draws.
+    z_phi : ndarray, shape (k, n_meas, n_modes)
+        Standard normal shape draws.
+    sign_scale : ndarray, shape (k, n_modes)
+        A random sign times a log-uniform scale in :data:`SCALE_RANGE`.
+    z_om2 : ndarray, shape (k, n_modes), or None
+        The second estimator's frequency draws (drawn last, so that the others
+        do not depend on ``second_estimator``).
+    """
+    z_om = rng.standard_normal((k, n_modes))
+    z_phi = rng.standard_normal((k, n_meas, n_modes))
+    sign = rng.choice(np.array([-1.0, 1.0]), size=(k, n_modes))
+    log_lo, log_hi = np.log(SCALE_RANGE[0]), np.log(SCALE_RANGE[1])
+    scale = np.exp(rng.uniform(log_lo, log_hi, size=(k, n_modes)))
+    z_om2 = rng.standard_normal((k, n_modes)) if second_estimator else None
+    return z_om, z_phi, sign * scale, z_om2
 
 
 def _truth_vector(
@@ -210,6 +246,19 @@ def _truth_vector(
     return model.check_p(truth)
 
 
+def _sensor_dofs(measured_dofs: Sequence[int] | np.ndarray, n: int) -> np.ndarray:
+    """The sensors' global DOF indices ``(n_meas,)``, checked against ``n`` DOFs."""
+    dofs = np.atleast_1d(np.asarray(measured_dofs))
+    if dofs.ndim != 1 or dofs.size == 0 or dofs.dtype.kind not in "iu":
+        raise ValueError("simulate: measured_dofs must be a non-empty 1-D array of integers")
+    if np.any((dofs < 0) | (dofs >= n)):
+        bad = int(dofs[(dofs < 0) | (dofs >= n)][0])
+        raise ValueError(f"simulate: measured DOF {bad} is out of range for {n} DOFs")
+    if len(set(dofs.tolist())) != dofs.size:
+        raise ValueError("simulate: a measured DOF is listed twice")
+    return dofs
+
+
 def _extra(mat: sp.spmatrix | np.ndarray | None, n: int, name: str) -> sp.csr_matrix | None:
     if mat is None:
         return None
@@ -219,20 +268,48 @@ def _extra(mat: sp.spmatrix | np.ndarray | None, n: int, name: str) -> sp.csr_ma
     return out
 
 
+@dataclass(frozen=True)
+class SimulateOptions(Options):
+    """The noise and the truth model of :func:`simulate`; each field is also its keyword.
+
+    Attributes
+    ----------
+    sigma_omega : float or None
+        Frequency noise σ_ω, rad/s (Eq. A1); None for exact frequencies.
+    expected_mac : float or None
+        E[MAC] of the shape noise (Eq. A2); None for exact shapes.
+    replicates : int
+        Number of independent replicate tests.
+    second_estimator : bool
+        Also draw a second frequency estimate per replicate (independent noise,
+        same σ_ω), stored in ``meta["frequencies_hz_estimator2"]``.
+    random_scale : bool
+        Random sign and log-uniform scale in [0.5, 2] for every shape.
+    extra_stiffness, extra_mass : sparse matrix, shape (n_dof, n_dof), or None
+        Hidden effect added to the truth model only (see :func:`simulate`).
+    """
+
+    sigma_omega: float | None = None
+    expected_mac: float | None = None
+    replicates: int = field(default=1, metadata={"help": "number of test files"})
+    second_estimator: bool = field(default=False, metadata={
+        "help": "also draw a second estimator's frequencies (Appendix)"})
+    random_scale: bool = True
+    extra_stiffness: sp.spmatrix | np.ndarray | None = None
+    extra_mass: sp.spmatrix | np.ndarray | None = None
+
+    owner = "simulate()"
+
+
 def simulate(
     model: ParametricModel,
     measured_dofs: Sequence[int] | np.ndarray,
     n_modes: int,
+    options: SimulateOptions | None = None,
     *,
     truth: Mapping[str, float] | Sequence[float] | np.ndarray | None = None,
-    sigma_omega: float | None = None,
-    expected_mac: float | None = None,
-    replicates: int = 1,
     rng: np.random.Generator | int,
-    second_estimator: bool = False,
-    random_scale: bool = True,
-    extra_stiffness: sp.spmatrix | np.ndarray | None = None,
-    extra_mass: sp.spmatrix | np.ndarray | None = None,
+    **changes: Any,
 ) -> list[TestModes]:
     """Synthetic test data from a parametric model at a known truth.
 
@@ -257,24 +334,17 @@ def simulate(
         Global (0-based) model DOF indices of the sensors, distinct.
     n_modes : int
         Number of flexible modes to keep.
+    options : SimulateOptions, optional
+        The noise, the replicates and the hidden effect (default
+        :class:`SimulateOptions`(): one replicate of exact data).
     truth : dict or ndarray or None
         True parameter values: ``{name: value}`` (names not given stay at their
         initial values), a full vector ``(n_p,)``, or None for the initial values.
-    sigma_omega : float or None
-        Frequency noise σ_ω, rad/s (Eq. A1); None for exact frequencies.
-    expected_mac : float or None
-        E[MAC] of the shape noise (Eq. A2); None for exact shapes.
-    replicates : int
-        Number of independent replicate tests.
     rng : numpy.random.Generator or int
         Random generator (or a seed).
-    second_estimator : bool
-        Also draw a second frequency estimate per replicate (independent noise,
-        same σ_ω), stored in ``meta["frequencies_hz_estimator2"]``.
-    random_scale : bool
-        Random sign and log-uniform scale in [0.5, 2] for every shape.
-    extra_stiffness, extra_mass : sparse matrix, shape (n_dof, n_dof), or None
-        Hidden effect added to the truth model only.
+    **changes
+        Fields of :class:`SimulateOptions` to change (``sigma_omega=0.34``,
+        ``expected_mac=0.999``, ``replicates=5``, ...).
 
     Returns
     -------
@@ -286,25 +356,20 @@ def simulate(
         ``"hidden_effect"`` (bool) and, with ``second_estimator``,
         ``"frequencies_hz_estimator2"`` (n_modes,).
     """
+    opts = (options or SimulateOptions()).with_changes(changes)
+    sigma_omega, expected_mac = opts.sigma_omega, opts.expected_mac
     # Imported here so that the test-data package (TestModes, file I/O) does not
     # depend on the modal package at import time.
     from ..modal.eigen import solve_modes
 
     p = _truth_vector(model, truth)
     n = model.n_dof
-    dofs = np.atleast_1d(np.asarray(measured_dofs))
-    if dofs.ndim != 1 or dofs.size == 0 or dofs.dtype.kind not in "iu":
-        raise ValueError("simulate: measured_dofs must be a non-empty 1-D array of integers")
-    if np.any((dofs < 0) | (dofs >= n)):
-        bad = int(dofs[(dofs < 0) | (dofs >= n)][0])
-        raise ValueError(f"simulate: measured DOF {bad} is out of range for {n} DOFs")
-    if len(set(dofs.tolist())) != dofs.size:
-        raise ValueError("simulate: a measured DOF is listed twice")
+    dofs = _sensor_dofs(measured_dofs, n)
 
     K = model.stiffness(p)
     M = model.mass(p)
-    dk = _extra(extra_stiffness, n, "extra_stiffness")
-    dm = _extra(extra_mass, n, "extra_mass")
+    dk = _extra(opts.extra_stiffness, n, "extra_stiffness")
+    dm = _extra(opts.extra_mass, n, "extra_mass")
     if dk is not None:
         K = K + dk
     if dm is not None:
@@ -315,7 +380,8 @@ def simulate(
 
     draws = draw_noisy_modes(
         f_true, phi_true, sigma_omega=sigma_omega, expected_mac=expected_mac, rng=rng,
-        replicates=replicates, random_scale=random_scale, second_estimator=second_estimator,
+        replicates=opts.replicates, random_scale=opts.random_scale,
+        second_estimator=opts.second_estimator,
     )
     truth_dict = {name: float(v) for name, v in zip(model.names, p)}
     out = []
@@ -327,7 +393,7 @@ def simulate(
             "shapes_true": phi_true.copy(),
             "hidden_effect": dk is not None or dm is not None,
         }
-        if second_estimator:
+        if opts.second_estimator:
             meta["frequencies_hz_estimator2"] = draw[2]
         out.append(TestModes(
             frequencies_hz=draw[0], shapes=draw[1], dofs=dofs, sigma_omega=sigma_omega,
