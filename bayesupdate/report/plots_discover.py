@@ -18,16 +18,56 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["plot_discovery"]
+__all__ = ["Panel", "plot_discovery"]
 
 
-def _draw(fig, index: int, n: int, view, geo, values: dict, title: str, cmap, marks=()):
-    """One panel: two-node elements coloured by ``values``, one-node ones as dots."""
+class Panel(NamedTuple):
+    """One panel of the map.
+
+    Attributes
+    ----------
+    values : dict
+        Element id → the value it is coloured by.
+    title : str
+    cmap : str
+        A matplotlib colormap name.
+    marks : sequence of (ndarray (3,), str)
+        Points starred and labelled (the added effects).
+    """
+
+    values: dict
+    title: str
+    cmap: str
+    marks: Sequence[tuple] = ()
+
+
+def _draw(fig, index: int, n: int, view, geo, panel: Panel):
+    """Panel ``index`` of ``n``: two-node elements coloured by its values, one-node ones as dots.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    index, n : int
+        The panel's row (from 1) and the number of rows.
+    view : StructureView
+        The plane or the 3-D view (:func:`bayesupdate.report.view.structure_view`).
+    geo : Geometry
+        The model's nodes and elements.
+    panel : Panel
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
     from matplotlib.colors import Normalize
+
+    values, title, cmap, marks = panel
 
     from .view import member_segments
 
@@ -98,10 +138,10 @@ def plot_discovery(result, out_dir: str | os.PathLike, *,
     geo = result.states[0].model.geometry
     if geo is not None and hasattr(geo, "nodes") and geo.nodes:
         view = structure_view(np.array(list(geo.nodes.values())), length_unit)
-        panels = [(result.residual_maps[0].element, "Eq. 7 residual share, step 0", "viridis",
-                   ()),
-                  (result.residual_maps[-1].element,
-                   f"Eq. 7 residual share, step {len(result.residual_maps) - 1}", "viridis", ())]
+        panels = [Panel(result.residual_maps[0].element, "Eq. 7 residual share, step 0",
+                        "viridis"),
+                  Panel(result.residual_maps[-1].element,
+                        f"Eq. 7 residual share, step {len(result.residual_maps) - 1}", "viridis")]
         if result.score_maps:
             marks = []
             for s in result.found:
@@ -109,12 +149,12 @@ def plot_discovery(result, out_dir: str | os.PathLike, *,
                 node = c.node if c.node is not None else (c.nodes[0] if c.nodes else None)
                 if node is not None and node in geo.nodes:
                     marks.append((geo.nodes[node], f"{s.index}: {c.name}"))
-            panels.append((_element_scores(result, geo),
-                           "score test: best log-evidence gain (step 1)", "magma_r", marks))
+            panels.append(Panel(_element_scores(result, geo),
+                                "score test: best log-evidence gain (step 1)", "magma_r", marks))
         fig = new_figure(7.5, (4.6 if view.three_d else 3.2) * len(panels))
         fig.set_layout_engine("constrained")
-        for k, (vals, title, cmap, marks) in enumerate(panels, start=1):
-            _draw(fig, k, len(panels), view, geo, vals, title, cmap, marks)
+        for k, panel in enumerate(panels, start=1):
+            _draw(fig, k, len(panels), view, geo, panel)
         path = out_dir / "residual_map.png"
         fig.savefig(path, dpi=120, metadata={"Software": None})
         written.append(path)

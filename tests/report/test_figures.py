@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from bayesupdate.report import plots, plots_mcmc, plots_modes
-from bayesupdate.report.plots_discover import _draw
+from bayesupdate.report.plots_discover import Panel, _draw
 from bayesupdate.report.view import StructureView, member_segments, structure_view
 
 #: A 3-D frame: two columns along z, a beam along x and one along y (the member an x–z
@@ -110,8 +110,9 @@ def test_discoverys_map_draws_every_member_in_3d_with_no_label_on_a_title():
     fig = new_figure(7.5, 13.8)
     fig.set_layout_engine("constrained")
     for k in (1, 2, 3):
-        _draw(fig, k, 3, view, geo, {e: float(e) for e in elements}, f"panel {k}", "viridis",
-              [(NODES[5], "1: added_mass")] if k == 3 else ())
+        _draw(fig, k, 3, view, geo, Panel({e: float(e) for e in elements}, f"panel {k}",
+                                          "viridis",
+                                          [(NODES[5], "1: added_mass")] if k == 3 else ()))
     lengths = _projected_lengths(fig)
     assert len(lengths) == 3 * len(MEMBERS) and min(lengths) > 10.0
     _no_label_on_a_title(fig)
