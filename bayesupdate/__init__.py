@@ -29,6 +29,7 @@ _API = {
     # measured: the test-modes container, noise models, synthetic data, sensor units
     "TestModes": "measured.modes", "simulate": "measured.synthetic",
     "draw_noisy_modes": "measured.synthetic", "to_sensor_units": "measured.units",
+    "SimulateOptions": "measured.synthetic",
     # kernel, estimate
     "ResidualProblem": "kernel.residual", "update": "estimate.update",
     "UpdateOptions": "estimate.update",
@@ -43,6 +44,7 @@ _API = {
     # discovery, experiments
     "discover": "discovery.discover", "localize": "discovery.localize",
     "run_montecarlo": "experiments.montecarlo",
+    "DiscoverOptions": "discovery.discover", "MonteCarloOptions": "experiments.montecarlo",
     # io (the edge)
     "read_bdf_model": "io.nastran.read", "read_uff_modes": "io.uff",
     "write_uff_modes": "io.uff", "read_test_json": "io.jsonio", "write_test_json": "io.jsonio",

@@ -9,9 +9,10 @@ from .covariance import (
     sigma_omega_from_estimators,
 )
 from .modes import TestDataError, TestModes
-from .synthetic import appendix_noise, draw_noisy_modes, simulate
+from .synthetic import SimulateOptions, appendix_noise, draw_noisy_modes, simulate
 
 __all__ = [
+    "SimulateOptions",
     "TestDataError",
     "TestModes",
     "align_replicates",
