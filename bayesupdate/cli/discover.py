@@ -11,7 +11,7 @@ import math
 import re
 import sys
 
-from ..discovery.discover import discover, format_report
+from ..discovery.discover import DiscoverOptions, discover, format_report
 from ..discovery.effects import EFFECTS
 from ..errors import InputError
 from ..fem.dofs import ModelError
@@ -23,6 +23,7 @@ from ..measured.noise_rule import (
     default_noise,
     state_noise,
 )
+from .fields import add_field_option
 from .options import add_output_options
 
 __all__ = ["add_subcommands", "cmd_discover"]
@@ -131,7 +132,8 @@ def cmd_discover(args) -> int:
         fixed = model.held(fixed)
     except ModelError as err:
         raise InputError(f"--fix: {err}") from None
-    result = discover(model, test, kinds=kinds, fixed=fixed or None, alpha=args.alpha)
+    result = discover(model, test, DiscoverOptions(kinds=kinds, alpha=args.alpha),
+                      fixed=fixed or None)
     doc = result.as_dict()
     doc["model"], doc["test"] = sources
     doc["noise"] = {"sigma_omega": sigma, "expected_mac": emac}
@@ -164,9 +166,9 @@ def add_subcommands(sub) -> None:
                    help="shape noise as E[MAC] (A2; default: the test file's, else the "
                         f"Appendix's {APPENDIX_EXPECTED_MAC}, said in one line)")
     p.add_argument("--modes", default=None, help="test modes to use, 1-based (e.g. 1-8,10)")
-    p.add_argument("--kinds", default=None,
-                   help=f"comma list of effect kinds (default all: {', '.join(EFFECTS)})")
+    add_field_option(p, "--kinds", DiscoverOptions, "kinds",
+                     help_values={"kinds": ", ".join(EFFECTS)})
     p.add_argument("--fix", nargs="*", metavar="NAME[=VALUE]", help="parameters held fixed")
-    p.add_argument("--alpha", type=float, default=0.01, help="level of the fit test")
+    add_field_option(p, "--alpha", DiscoverOptions, "alpha", type=float)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_discover)

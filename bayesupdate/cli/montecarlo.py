@@ -13,11 +13,17 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import InputError
-from ..experiments.montecarlo import format_summary, replicate_seeds, run_montecarlo
+from ..experiments.montecarlo import (
+    MonteCarloOptions,
+    format_summary,
+    replicate_seeds,
+    run_montecarlo,
+)
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..measured.noise_rule import state_noise
-from ..measured.synthetic import simulate
+from ..measured.synthetic import SimulateOptions, simulate
+from .fields import add_field_option
 from .options import add_noise_options, add_output_options
 
 __all__ = ["add_subcommands", "cmd_montecarlo", "cmd_simulate"]
@@ -151,15 +157,17 @@ def cmd_simulate(args) -> int:
     if args.sigma_omega is None and args.expected_mac is None:
         # the one noise rule, said once (a bare case's "test source" is the case file)
         state_noise(test, case.path if test.meta.get("bare") else case.test_source)
+    # one replicate per file, each from its own seed
+    options = SimulateOptions(sigma_omega=sigma, expected_mac=emac,
+                              second_estimator=args.second_estimator,
+                              extra_stiffness=extra_k, extra_mass=extra_m)
     width = max(3, len(str(args.replicates - 1)))
     seeds = replicate_seeds(args.seed, args.replicates)
     with staged_output(args.out, force=args.force) as tmp:
         for r, s in enumerate(seeds):
             try:
-                rep = simulate(model, test.dofs, test.n_modes, truth=truth, sigma_omega=sigma,
-                               expected_mac=emac, rng=np.random.default_rng(s),
-                               second_estimator=args.second_estimator,
-                               extra_stiffness=extra_k, extra_mass=extra_m)[0]
+                rep = simulate(model, test.dofs, test.n_modes, options, truth=truth,
+                               rng=np.random.default_rng(s))[0]
             except ValueError as exc:
                 raise InputError(f"replicate {r}: {exc}") from None
             # sensors by grid where the model has grids (a renumbered deck keeps them)
@@ -191,11 +199,11 @@ def cmd_montecarlo(args) -> int:
         state_noise(test, case.test_source)
     executor = args.scheduler if args.scheduler else (
         "serial" if args.workers == 1 else "process")
-    result = run_montecarlo(
-        model, truth, test.dofs, test.n_modes, replicates=args.replicates, sigma_omega=sigma,
-        expected_mac=emac, seed=args.seed,
+    options = MonteCarloOptions(
+        replicates=args.replicates, sigma_omega=sigma, expected_mac=emac,
         update_options={"method": args.method, "weighting": args.weighting},
         executor=executor, workers=args.workers, progress=not args.quiet)
+    result = run_montecarlo(model, truth, test.dofs, test.n_modes, options, seed=args.seed)
     doc = result.as_dict()
     doc["case"] = str(args.case)
     with staged_output(args.out, force=args.force) as tmp:
@@ -209,7 +217,7 @@ def cmd_montecarlo(args) -> int:
 
 def add_subcommands(sub) -> None:
     """Add the ``simulate`` and ``montecarlo`` subcommands to an argparse subparsers action."""
-    from ..estimate.update import METHODS
+    from ..estimate.update import METHODS, UpdateOptions
     from ..kernel.weighting import WEIGHTINGS
 
     p = sub.add_parser("simulate", help="synthetic noisy replicates of a case's test data",
@@ -217,7 +225,7 @@ def add_subcommands(sub) -> None:
                                    "truth the case records (export-case --truth), else at its "
                                    "initial values; --truth overrides single values.")
     p.add_argument("case", help="matrix case directory or .toml case file")
-    p.add_argument("--replicates", type=int, required=True, help="number of test files")
+    add_field_option(p, "--replicates", SimulateOptions, "replicates", type=int, required=True)
     add_noise_options(p)
     p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
                    help="true parameter values (default: the case's recorded truth, else "
@@ -228,8 +236,8 @@ def add_subcommands(sub) -> None:
                         ".toml case whose model is a NASTRAN deck, with --modes")
     p.add_argument("--modes", type=int, default=None, metavar="N",
                    help="with --sensors: the number of modes (default the case's n_modes)")
-    p.add_argument("--second-estimator", action="store_true",
-                   help="also draw a second estimator's frequencies (Appendix)")
+    add_field_option(p, "--second-estimator", SimulateOptions, "second_estimator",
+                     action="store_true")
     p.add_argument("--hide", action="append", default=[], metavar="KIND:LOCATION:VALUE",
                    help="an effect in the truth model that the case's model lacks, e.g. "
                         "joint_spring:1002:rz:0.1 or added_mass:7:0.5 (repeatable)")
@@ -239,18 +247,18 @@ def add_subcommands(sub) -> None:
 
     p = sub.add_parser("montecarlo", help="coverage of the Eq. 36 intervals by Monte Carlo")
     p.add_argument("case", help="matrix case directory or .toml case file that records a truth")
-    p.add_argument("--replicates", type=int, required=True,
-                   help="number of synthetic tests (at least 2)")
+    add_field_option(p, "--replicates", MonteCarloOptions, "replicates", type=int,
+                     required=True)
     add_noise_options(p)
     add_output_options(p, "coverage.json and the figures")
-    p.add_argument("--workers", type=int, default=None,
-                   help="worker processes (default: CPU count; 1 runs in this process)")
+    add_field_option(p, "--workers", MonteCarloOptions, "workers", type=int)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (tcp://host:port) instead of local processes")
-    p.add_argument("--method", choices=METHODS, default="constrained",
-                   help="estimator (default constrained; gauss-newton, consistent and basic "
-                        "are the paper's, with the calibrated sandwich form)")
-    p.add_argument("--weighting", choices=WEIGHTINGS, default="flexibility",
-                   help="W of Eq. 32 (default flexibility)")
+    estimator = UpdateOptions()  # the estimator's defaults are update()'s
+    p.add_argument("--method", choices=METHODS, default=estimator.method,
+                   help=f"estimator (default {estimator.method}; gauss-newton, consistent and "
+                        "basic are the paper's, with the calibrated sandwich form)")
+    p.add_argument("--weighting", choices=WEIGHTINGS, default=estimator.weighting,
+                   help=f"W of Eq. 32 (default {estimator.weighting})")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=cmd_montecarlo)
