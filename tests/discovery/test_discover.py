@@ -24,6 +24,7 @@ from bayesupdate.cli.discover import add_subcommands
 from bayesupdate.discovery.discover import (
     APPENDIX_EXPECTED_MAC,
     APPENDIX_SIGMA_OMEGA,
+    DiscoverOptions,
     discover,
     format_report,
     modal_objective,
@@ -179,6 +180,11 @@ def test_refuses_data_without_noise_model(ladder, rng):
         discover(model, test)
     with pytest.raises(InputError, match="unknown effect kinds"):
         discover(model, _test_data(ladder, rng), kinds=["gremlin"])
+    with pytest.raises(InputError, match="unknown effect kinds"):
+        discover(model, _test_data(ladder, rng), DiscoverOptions(kinds=["gremlin"]))
+    with pytest.raises(TypeError, match=r"discover\(\) got unexpected keyword arguments "
+                                        r"\['n_step'\]"):
+        discover(model, _test_data(ladder, rng), n_step=2)
 
 
 def _cli(argv):

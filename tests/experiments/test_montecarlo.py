@@ -19,6 +19,7 @@ from bayesupdate.cli.montecarlo import add_subcommands
 from bayesupdate.errors import InputError
 from bayesupdate.experiments.montecarlo import (
     FORMS,
+    MonteCarloOptions,
     replicate_seeds,
     run_montecarlo,
     summarize,
@@ -99,6 +100,19 @@ def test_replicate_data_come_from_spawned_seeds(truss, serial_run):
                     rng=np.random.default_rng(s))[0]
     np.testing.assert_allclose(update(pm, test, method="gauss-newton").estimate,
                                serial_run.outcomes[3].estimate, rtol=1e-12)
+
+
+def test_an_options_object_gives_the_numbers_of_its_keywords(truss, serial_run):
+    pm, dofs = truss
+    opts = MonteCarloOptions(replicates=12, sigma_omega=SIGMA_OMEGA, expected_mac=EMAC,
+                             update_options={"method": "gauss-newton"}, executor="serial",
+                             progress=False)
+    _same(serial_run, run_montecarlo(pm, TRUTH, dofs, 5, opts, seed=5))
+    with pytest.raises(TypeError, match=r"run_montecarlo\(\) got unexpected keyword "
+                                        r"arguments \['replicate'\]"):
+        run_montecarlo(pm, TRUTH, dofs, 5, opts, seed=5, replicate=3)
+    with pytest.raises(InputError, match="at least 2"):
+        run_montecarlo(pm, TRUTH, dofs, 5, opts, seed=5, replicates=1)
 
 
 def test_other_seed_other_numbers(truss, serial_run):

@@ -8,6 +8,7 @@ from scipy import stats
 
 from bayesupdate.fem.parametric import Parameter, ParametricModel
 from bayesupdate.measured import (
+    SimulateOptions,
     TestModes,
     appendix_noise,
     draw_noisy_modes,
@@ -147,6 +148,21 @@ def test_simulate_same_seed_same_data():
         assert not np.array_equal(x.shapes, z.shapes)
     assert [t.meta["replicate"] for t in a] == [0, 1, 2]
     assert a[0].sigma_omega == 0.3 and a[0].expected_mac == 0.99
+
+
+def test_simulate_takes_its_options_or_their_keywords():
+    model, dofs = chain(), [0, 2, 3, 5]
+    opts = SimulateOptions(sigma_omega=0.3, expected_mac=0.99, replicates=2)
+    a = simulate(model, dofs, 3, opts, rng=7)
+    b = simulate(model, dofs, 3, sigma_omega=0.3, expected_mac=0.99, replicates=2, rng=7)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x.shapes, y.shapes)
+    # a keyword beside the options changes that one field
+    (one,) = simulate(model, dofs, 3, opts, rng=7, replicates=1)
+    np.testing.assert_array_equal(one.frequencies_hz, a[0].frequencies_hz)
+    with pytest.raises(TypeError, match=r"simulate\(\) got unexpected keyword arguments "
+                                        r"\['sigma'\]"):
+        simulate(model, dofs, 3, rng=7, sigma=0.3)
 
 
 def test_simulate_replicates_keep_mode_identity(rng):
