@@ -27,13 +27,12 @@ close frequencies cross.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..estimate.options import Options
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from .covariance import shape_variance
@@ -269,8 +268,12 @@ def _extra(mat: sp.spmatrix | np.ndarray | None, n: int, name: str) -> sp.csr_ma
 
 
 @dataclass(frozen=True)
-class SimulateOptions(Options):
+class SimulateOptions:
     """The noise and the truth model of :func:`simulate`; each field is also its keyword.
+
+    The contract of the options classes (:class:`bayesupdate.estimate.options.Options`:
+    :meth:`with_changes`, one TypeError line for an unknown name), written out here:
+    ``measured`` lies a floor below ``estimate`` and may not import it (docs/layers.md).
 
     Attributes
     ----------
@@ -298,7 +301,28 @@ class SimulateOptions(Options):
     extra_stiffness: sp.spmatrix | np.ndarray | None = None
     extra_mass: sp.spmatrix | np.ndarray | None = None
 
+    #: The function the options belong to, for error messages.
     owner = "simulate()"
+
+    def with_changes(self, changes: dict[str, Any]) -> SimulateOptions:
+        """These options with some fields changed (an unknown name is a TypeError).
+
+        Parameters
+        ----------
+        changes : dict
+            Field name → new value.
+
+        Returns
+        -------
+        SimulateOptions
+            ``self`` when ``changes`` is empty, else a new object.
+        """
+        names = [f.name for f in fields(self)]
+        unknown = sorted(set(changes) - set(names))
+        if unknown:
+            raise TypeError(f"{self.owner} got unexpected keyword arguments {unknown}; its "
+                            f"options are {names}")
+        return replace(self, **changes) if changes else self
 
 
 def simulate(
