@@ -125,7 +125,7 @@ def test_the_graph_sees_known_imports():
 
 def test_every_layer_is_in_the_table():
     layers = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
-    assert layers | {"errors"} == set(FLOORS)
+    assert layers | {"errors", "options"} == set(FLOORS)
     assert all(allowed <= set(FLOORS) for allowed in FLOORS.values())
 
 
@@ -225,7 +225,7 @@ def test_private_import_finder_finds_one(tmp_path, monkeypatch):
 
 def test_the_floors_page_is_read_and_names_the_solvers():
     """The page's table has every layer's row, and its report rule names every solver."""
-    assert FLOORS["fem"] == {"errors"} and "modalfit" in FLOORS["estimate"]
+    assert FLOORS["fem"] == {"errors", "options"} and "modalfit" in FLOORS["estimate"]
     assert "workflows" not in FLOORS["io"] and "report" in FLOORS["cli"]
     text = LAYERS_PAGE.read_text()
     missing = [s for s in SOLVERS if f"`{s.removeprefix('bayesupdate.')}`" not in text]

@@ -7,7 +7,7 @@ poses it: the six parameters of stage 3 (K_θx, K_θy, K_θz, I1, I2, J) on test
 modes 1–12 of the full model, K_uy held at its staged value.  It is the
 reference for what the modal data say, and the density whose Laplace
 approximation the default (constrained) estimator gives (the same objective,
-DESIGN §4c).  The walkers start from the mode and Hessian of that density
+docs/DESIGN.md §4c).  The walkers start from the mode and Hessian of that density
 (:func:`bayesupdate.sample.laplace_at_mode`, from the constrained estimate)
 and run with the default scheme of :func:`bayesupdate.sample.sample` (log p,
 Laplace-informed Gaussian and differential-evolution moves) until converged:

@@ -6,7 +6,7 @@ under the paper's prior N(1, 1²) on the joint springs the default estimator sto
 at a local optimum (χ² 98,834 on 1,146 degrees of freedom), and the truth
 K_θy = 104 lies about 100 prior σ out.  This run is the default estimator on that
 problem with ``prior = "lognormal"`` on the four springs (median 1, COV 100 %,
-DESIGN §4e), the global search on, and the prior-data conflict check; the report
+docs/DESIGN.md §4e), the global search on, and the prior-data conflict check; the report
 shows it beside the staged estimate and the truth.
 """
 

@@ -85,7 +85,6 @@ import numpy as np
 
 from ..errors import InputError
 from ..estimate.eigensens import EigensensitivityError
-from ..estimate.options import Options
 from ..estimate.update import update
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
@@ -93,6 +92,7 @@ from ..kernel.residual import ResidualProblem
 from ..measured.modes import TestModes
 from ..measured.noise_rule import APPENDIX_EXPECTED_MAC, APPENDIX_SIGMA_OMEGA
 from ..modal.eigen import ModalError
+from ..options import Options
 from .effects import EFFECTS, Candidate, EffectError, Locations, generate_candidates
 from .evidence import (
     FitTest,

@@ -17,9 +17,9 @@ import numpy as np
 from ..estimate.eigensens import (
     EigensensitivityError,
 )
-from ..estimate.options import Options
 from ..measured.modes import TestModes
 from ..modal.eigen import ModalError, solve_modes
+from ..options import Options
 from .effects import Candidate
 from .evidence import ModalState, modal_state
 from .findings import CandidateScore

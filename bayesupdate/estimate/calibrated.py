@@ -79,7 +79,7 @@ from ..fem.parametric import ParametricModel
 from ..kernel.residual import KernelEvaluation, ResidualProblem
 from ..measured.covariance import shape_variance
 from ..measured.modes import TestModes
-from .options import Options
+from ..options import Options
 
 __all__ = [
     "SandwichOptions",

@@ -2,7 +2,8 @@
 
 The default estimator (``constrained``, :mod:`bayesupdate.estimate.constrained`) is
 consistent with few sensors; the paper's SB-EBE estimators minimize the
-dynamic residual and are biased there (errors in variables, DESIGN §4c).
+dynamic residual and are biased there (errors in variables,
+docs/DESIGN.md §4c).
 Every update report puts both side by side: estimates, standard deviations
 (the Laplace form of the constrained estimator; Eq. 36 for the paper's), and
 their distance in units of the default's σ.

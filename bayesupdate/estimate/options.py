@@ -1,16 +1,16 @@
-"""Options dataclasses: a function's settings as one frozen value, changed field by field.
+"""The estimators' options: :class:`UpdateOptions` and the one iteration-limit default.
 
-:class:`UpdateOptions` and
-:class:`~bayesupdate.estimate.calibrated.SandwichOptions` derive from
-:class:`Options`; the function that takes one also takes its fields as
-keywords, each changing one field (``update(model, test, opts, tol=1e-10)``).
+:class:`UpdateOptions` (and :class:`~bayesupdate.estimate.calibrated.SandwichOptions`)
+derive from :class:`~bayesupdate.options.Options`: the function that takes one also
+takes its fields as keywords, each changing one field (``update(model, test, opts,
+tol=1e-10)``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
-from typing import Any, TypeVar
+from dataclasses import dataclass
 
+from ..options import Options
 from .registry import DEFAULT, estimator
 
 __all__ = ["MAX_ITER", "SEARCH_MODES", "TOL", "Options", "UpdateOptions"]
@@ -23,34 +23,6 @@ TOL = 1e-8
 #: When the modal-data methods search globally (:mod:`bayesupdate.estimate.search`).
 SEARCH_MODES = ("auto", "always", "off")
 
-_O = TypeVar("_O", bound="Options")
-
-
-class Options:
-    """A frozen dataclass of settings (subclasses are ``@dataclass(frozen=True)``)."""
-
-    #: The function the options belong to, for error messages.
-    owner = "this function"
-
-    def with_changes(self: _O, changes: dict[str, Any]) -> _O:
-        """These options with some fields changed (an unknown name is a TypeError).
-
-        Parameters
-        ----------
-        changes : dict
-            Field name → new value.
-
-        Returns
-        -------
-        Options
-            ``self`` when ``changes`` is empty, else a new object.
-        """
-        names = [f.name for f in fields(self)]
-        unknown = sorted(set(changes) - set(names))
-        if unknown:
-            raise TypeError(f"{self.owner} got unexpected keyword arguments {unknown}; its "
-                            f"options are {names}")
-        return replace(self, **changes) if changes else self
 
 
 @dataclass(frozen=True)

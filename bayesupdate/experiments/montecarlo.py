@@ -51,12 +51,12 @@ import numpy as np
 
 from ..errors import InputError
 from ..estimate.calibrated import sandwich_covariance
-from ..estimate.options import Options
 from ..estimate.update import RESIDUAL_METHODS, UpdateOptions, update
 from ..fem.parametric import ParametricModel
 from ..kernel.residual import ResidualProblem
 from ..measured.noise_rule import APPENDIX_EXPECTED_MAC, APPENDIX_SIGMA_OMEGA
 from ..measured.synthetic import simulate
+from ..options import Options
 from .coverage import (
     FORMS,
     IntervalSummary,

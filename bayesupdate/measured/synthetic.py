@@ -27,7 +27,7 @@ close frequencies cross.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -35,6 +35,7 @@ import scipy.sparse as sp
 
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
+from ..options import Options
 from .covariance import shape_variance
 from .modes import TestModes
 
@@ -268,12 +269,11 @@ def _extra(mat: sp.spmatrix | np.ndarray | None, n: int, name: str) -> sp.csr_ma
 
 
 @dataclass(frozen=True)
-class SimulateOptions:
+class SimulateOptions(Options):
     """The noise and the truth model of :func:`simulate`; each field is also its keyword.
 
-    The contract of the options classes (:class:`bayesupdate.estimate.options.Options`:
-    :meth:`with_changes`, one TypeError line for an unknown name), written out here:
-    ``measured`` lies a floor below ``estimate`` and may not import it (docs/layers.md).
+    An :class:`~bayesupdate.options.Options`: :meth:`with_changes`, one TypeError line
+    for an unknown name.
 
     Attributes
     ----------
@@ -303,26 +303,6 @@ class SimulateOptions:
 
     #: The function the options belong to, for error messages.
     owner = "simulate()"
-
-    def with_changes(self, changes: dict[str, Any]) -> SimulateOptions:
-        """These options with some fields changed (an unknown name is a TypeError).
-
-        Parameters
-        ----------
-        changes : dict
-            Field name → new value.
-
-        Returns
-        -------
-        SimulateOptions
-            ``self`` when ``changes`` is empty, else a new object.
-        """
-        names = [f.name for f in fields(self)]
-        unknown = sorted(set(changes) - set(names))
-        if unknown:
-            raise TypeError(f"{self.owner} got unexpected keyword arguments {unknown}; its "
-                            f"options are {names}")
-        return replace(self, **changes) if changes else self
 
 
 def simulate(

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..estimate.options import Options
+from ..options import Options
 
 __all__ = ["PairPlotOptions", "marginal_plot", "pair_plot"]
 

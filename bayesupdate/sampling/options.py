@@ -13,7 +13,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..estimate.options import Options
+from ..options import Options
 
 __all__ = ["AUTO_FIRST_STEPS", "AUTO_MAX_STEPS", "MIN_WALKERS", "MOVES", "SampleOptions"]
 
