@@ -79,14 +79,14 @@ def resolve_path(base: Path, value: object, key: str) -> Path:
 
 def solver_options(table: dict, where: str, base: SolverOptions) -> SolverOptions:
     """``base`` with the solver keys of ``table`` (``[solver]`` or a stage), checked."""
-    from ...estimate.update import METHODS
+    from ...estimate.registry import names
     from ...kernel.weighting import WEIGHTINGS
 
     out = {}
     if "method" in table:
         out["method"] = as_str(table["method"], f"{where} method")
-        if out["method"] not in METHODS:
-            raise BadCase(f"{where} method = {out['method']!r} (use one of {', '.join(METHODS)})")
+        if out["method"] not in names():
+            raise BadCase(f"{where} method = {out['method']!r} (use one of {', '.join(names())})")
     if "weighting" in table:
         out["weighting"] = as_str(table["weighting"], f"{where} weighting")
         if out["weighting"] not in WEIGHTINGS:
