@@ -276,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("example", help=f"built-in example ({examples})")
     p.add_argument("out", help="output directory of the matrix case (must not exist or be "
                                "empty)")
-    p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
+    p.add_argument("--truth", nargs="+", action="extend", metavar="NAME=VALUE",
                    help="true parameter values of the synthetic test data (recorded in "
                         "test.json; simulate and montecarlo use them)")
     p.add_argument("--modes", type=int, default=None,

@@ -227,7 +227,7 @@ def add_subcommands(sub) -> None:
     p.add_argument("case", help="matrix case directory or .toml case file")
     add_field_option(p, "--replicates", SimulateOptions, "replicates", type=int, required=True)
     add_noise_options(p)
-    p.add_argument("--truth", nargs="*", metavar="NAME=VALUE",
+    p.add_argument("--truth", nargs="+", action="extend", metavar="NAME=VALUE",
                    help="true parameter values (default: the case's recorded truth, else "
                         "its initial values)")
     p.add_argument("--sensors", default=None, metavar="GRID:COMPONENTS,...",

@@ -48,3 +48,13 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
     assert main(["export-case", "planar-truss", str(tmp_path / "c"), "--truth", "E9=1"]) == 2
     assert "E9" in capsys.readouterr().err
+
+
+def test_repeated_truth_options_add_up_instead_of_replacing_each_other():
+    """``--truth A=1 --truth B=2`` gives both (argparse's default would keep the last)."""
+    from bayesupdate.cli.app import build_parser
+
+    truth = ["--truth", "E_a=0.9", "--truth", "E_b=1.1", "E_c=1.2"]
+    for command in (["export-case", "planar-truss", "out", *truth],
+                    ["simulate", "case.toml", *truth, "--replicates", "1", "--out", "o"]):
+        assert build_parser().parse_args(command).truth == ["E_a=0.9", "E_b=1.1", "E_c=1.2"]
