@@ -27,7 +27,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["WEIGHTINGS", "Weight", "make_weight", "rigid_body_modes"]
+__all__ = ["WEIGHTINGS", "Weight", "fill_reducing_ordering", "make_weight", "mean_front",
+           "nested_dissection", "rigid_body_modes", "splu_symmetric"]
 
 WEIGHTINGS = ("identity", "flexibility", "flexibility-updated", "mass-flexibility")
 
@@ -232,6 +233,141 @@ class _ColumnSolver:
         return x
 
 
+#: Columns with more than this many times √n entries (the borders of a bordered matrix) are
+#: ordered last, outside the nested dissection (it would cut through them).
+DENSE_FACTOR = 10.0
+#: Mean RCM front, in units of √n, above which a pattern is ordered by nested dissection
+#: (below it SuperLU's minimum degree ``MMD_AT_PLUS_A``).  Measured fronts/√n: frame
+#: towers 2.1, 0.72, 0.23 at 10^3, 10^4, 10^5 DOFs; double-layer grids 2.5, 2.3, 2.3.
+FRONT_RATIO = 1.0
+
+
+def _dense_columns(S: sp.csr_matrix) -> np.ndarray:
+    """Mask of the columns of a symmetric pattern with more than ``DENSE_FACTOR √n`` entries."""
+    n = S.shape[0]
+    return np.diff(S.indptr) > max(16.0, DENSE_FACTOR * np.sqrt(n))
+
+
+def _pattern(A) -> sp.csr_matrix:
+    """The pattern of A + Aᵀ + I as a CSR matrix of ones."""
+    S = sp.csr_matrix(A)
+    S = sp.csr_matrix((np.ones(S.nnz), S.indices, S.indptr), shape=S.shape)
+    return sp.csr_matrix(S + S.T + sp.eye(S.shape[0], format="csr"))
+
+
+def mean_front(A) -> float:
+    """Mean front (envelope row width) of A's sparse part in reverse Cuthill–McKee order.
+
+    The dense columns (:data:`DENSE_FACTOR`) are left out.  A banded,
+    1-D-like graph (a tower) has a front independent of n; a 2-D-like one
+    (a shell, a double-layer grid) a front growing like √n.
+
+    Parameters
+    ----------
+    A : sparse matrix, shape (n, n)
+
+    Returns
+    -------
+    float
+        Σᵢ (i − min{j : A_ij ≠ 0, j ≤ i}) / n, in rows.
+    """
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    S = _pattern(A)
+    keep = np.flatnonzero(~_dense_columns(S))
+    S = sp.csr_matrix(S[keep][:, keep])
+    if S.shape[0] == 0:
+        return 0.0
+    p = reverse_cuthill_mckee(S, symmetric_mode=True)
+    P = sp.csr_matrix(S[p][:, p])
+    rows = np.arange(P.shape[0])
+    first = np.minimum.reduceat(P.indices, P.indptr[:-1])
+    return float(np.sum(rows - np.minimum(first, rows))) / P.shape[0]
+
+
+def fill_reducing_ordering(A) -> np.ndarray | None:
+    """The symmetric ordering :func:`splu_symmetric` factors A in, or None for SuperLU's own.
+
+    Nested dissection (:func:`nested_dissection`) where A's graph is 2-D-like
+    (its :func:`mean_front` above ``FRONT_RATIO √n``); ``None`` (SuperLU's
+    minimum degree on A + Aᵀ, ``MMD_AT_PLUS_A``) where it is banded.  Measured
+    with ``benchmarks/bench_shell.py`` (refactor in a given ordering, nnz(L + U)):
+    on the 99,798-DOF double-layer grid nested dissection 5.4 s, 4.6e7 against
+    minimum degree 15.9 s, 1.0e8 (COLAMD 34 s, 1.4e8); on the 10^5-DOF frame
+    tower minimum degree 0.67 s, 1.2e7 against nested dissection 0.94 s, 1.8e7.
+
+    Parameters
+    ----------
+    A : sparse matrix, shape (n, n)
+
+    Returns
+    -------
+    ndarray of int, shape (n,), or None
+    """
+    n = A.shape[0]
+    if n < 2 or mean_front(A) <= FRONT_RATIO * np.sqrt(n):
+        return None
+    return nested_dissection(A)
+
+
+def nested_dissection(A) -> np.ndarray:
+    """Symmetric fill-reducing ordering q of A's pattern by METIS nested dissection.
+
+    The pattern of A + Aᵀ is compressed to its supervariables (columns of
+    identical pattern, such as the DOFs of a node whose element matrices
+    couple them all) before METIS partitions it, and
+    the dense columns (more than ``DENSE_FACTOR √n`` entries, the borders
+    −Mχ of a bordered matrix) are ordered last.  Nested dissection is the
+    ordering of a 2-D-like graph (a shell or a double-layer grid): on the
+    99,798-DOF grid of ``benchmarks/bench_shell.py`` it fills half as much as
+    SuperLU's minimum degree ``MMD_AT_PLUS_A`` (on a banded tower 1.5 times
+    as much: :func:`fill_reducing_ordering` chooses).
+
+    Parameters
+    ----------
+    A : sparse matrix, shape (n, n)
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        q such that A[q][:, q] factors with little fill.
+
+    Raises
+    ------
+    ImportError
+        ``pymetis`` is not installed.
+    """
+    try:
+        import pymetis
+    except ImportError as err:
+        raise ImportError("the nested-dissection ordering needs pymetis (a dependency of "
+                          "bayesupdate): pip install pymetis") from err
+    S = _pattern(A)
+    dense = _dense_columns(S)
+    keep = np.flatnonzero(~dense)
+    S = sp.csr_matrix(S[keep][:, keep])
+    # supervariables: equal sums of two random weights over a column's pattern (a collision
+    # of different patterns would cost fill only, never correctness)
+    w = np.random.default_rng(0).random((keep.size, 2))
+    _, group = np.unique(S @ w, axis=0, return_inverse=True)
+    group = group.ravel()
+    n_group = int(group.max()) + 1 if group.size else 0
+    order_sparse = np.arange(keep.size)
+    if n_group > 1:
+        P = sp.csr_matrix((np.ones(keep.size), (group, np.arange(keep.size))),
+                          shape=(n_group, keep.size))
+        G = sp.csr_matrix(P @ S @ P.T)
+        G.setdiag(0.0)
+        G.eliminate_zeros()
+        sizes = np.bincount(group, minlength=n_group)
+        perm = pymetis.nested_dissection(pymetis.CSRAdjacency(G.indptr, G.indices),
+                                         vweights=sizes)[0]
+        rank = np.empty(n_group, dtype=int)
+        rank[np.asarray(perm)] = np.arange(n_group)
+        order_sparse = np.argsort(rank[group], kind="stable")
+    return np.concatenate([keep[order_sparse], np.flatnonzero(dense)])
+
+
 def splu_symmetric(A, *, definite: bool = False, backward_tol: float = 1e-12,
                    componentwise: bool = False,
                    ordering: np.ndarray | None = None) -> _ColumnSolver:
@@ -262,7 +398,9 @@ def splu_symmetric(A, *, definite: bool = False, backward_tol: float = 1e-12,
         ``ordering`` of an earlier factor of a matrix of the same pattern).
         On the 10^5-DOF frame tower the minimum-degree ordering was three
         quarters of the factorization's time (2.4 s against 0.64 s for the
-        numeric factorization in a given order, the same fill).
+        numeric factorization in a given order, the same fill).  Without it
+        the ordering is :func:`fill_reducing_ordering`'s: nested dissection
+        on 2-D-like patterns, SuperLU's minimum degree on banded ones.
 
     Returns
     -------
@@ -270,7 +408,9 @@ def splu_symmetric(A, *, definite: bool = False, backward_tol: float = 1e-12,
     """
     A = sp.csc_matrix(A)
     try:
-        if ordering is not None and ordering.size == A.shape[0]:
+        if ordering is None or ordering.size != A.shape[0]:
+            ordering = fill_reducing_ordering(A)
+        if ordering is not None:
             q = np.asarray(ordering)
             solver = _ColumnSolver(spla.splu(sp.csc_matrix(A[q][:, q]), permc_spec="NATURAL",
                                              diag_pivot_thresh=0.0,

@@ -39,11 +39,19 @@ def check_positive_definite(M: np.ndarray | sp.csr_matrix) -> None:
         )
     s = 1.0 / np.sqrt(d)
     if sp.issparse(M):
+        # the ordering of splu_symmetric (nested dissection on 2-D-like patterns, minimum
+        # degree on banded ones): a consistent M has K's pattern, and on the 10^5-DOF
+        # double-layer grid of benchmarks/bench_shell.py minimum degree filled twice as much
+        from ..kernel.weighting import fill_reducing_ordering
+
         Ms = sp.csc_matrix(sp.diags(s) @ M @ sp.diags(s))
+        q = fill_reducing_ordering(Ms)
+        if q is not None:
+            Ms = sp.csc_matrix(Ms[q][:, q])
         try:
             lu = spla.splu(
                 Ms,
-                permc_spec="MMD_AT_PLUS_A",
+                permc_spec="MMD_AT_PLUS_A" if q is None else "NATURAL",
                 diag_pivot_thresh=0.0,
                 options={"SymmetricMode": True},
             )
