@@ -6,8 +6,8 @@ spent more than 30 CPU-minutes in its first sparse LU (SuperLU with the
 COLAMD.  This script builds such grids at any size and puts side by side, in
 one run,
 
-* the sparse LU of K − σM (the constrained estimator's start,
-  ``LatentProblem.start_fit``) and of one bordered matrix
+* the sparse LU of K − σM with σ = λ₁/2 (the constrained estimator's start,
+  ``LatentProblem.start_fit``, at the nominal parameters) and of one bordered matrix
   [[K − λM, −Mφ], [−φᵀM, 0]] (``modalfit.bordered.ModeSolver``) under each
   ordering tested: factor time (medians of interleaved repeats), nnz(L + U),
   the time of a re-factor in the ordering found (what the estimator does for
@@ -58,7 +58,7 @@ Usage::
     python benchmarks/bench_shell.py                              # 10^4 DOFs
     python benchmarks/bench_shell.py --dofs 1e5                   # issue 32's size
     python benchmarks/bench_shell.py --dofs 1e5 --model tower --no-update
-    python benchmarks/bench_shell.py --dofs 1e6 --orderings COLAMD METIS --no-update
+    python benchmarks/bench_shell.py --dofs 1e6 --orderings default METIS --repeats 1 --no-update
 """
 
 from __future__ import annotations
@@ -367,13 +367,14 @@ def main(dofs: float = 1e4, kind: str = "grid", orderings=ORDERINGS, repeats: in
     """Build the model, print and return the orderings table and the estimator runs."""
     t0 = time.perf_counter()
     pm, sensors, info = build(kind, dofs)
-    test, truth, modes = make_test(pm, sensors, seed)
-    info.update(modes, build_s=time.perf_counter() - t0)
+    if methods:  # 12 modes only where they are used (an eigen-solution at 10^6 DOFs is long)
+        test, truth, modes = make_test(pm, sensors, seed)
+        info.update(modes)
+    info["build_s"] = time.perf_counter() - t0
     print(json.dumps(info), flush=True)
     K, M = pm.stiffness(), pm.mass()
-    lam = (2.0 * np.pi * test.frequencies_hz) ** 2
     sol = solve_modes(K, M, 1)
-    matrices = {"K - sigma M": sp.csc_matrix(K - 0.5 * lam.min() * M),
+    matrices = {"K - sigma M": sp.csc_matrix(K - 0.5 * float(sol.eigenvalues[0]) * M),
                 "bordered": bordered(K, M, float(sol.eigenvalues[0]),
                                      np.asarray(M @ sol.shapes[:, 0]))}
     table = orderings_table(matrices, orderings, repeats, timeout) if orderings else []

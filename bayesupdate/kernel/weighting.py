@@ -313,11 +313,10 @@ def fill_reducing_ordering(A) -> np.ndarray | None:
 def nested_dissection(A) -> np.ndarray:
     """Symmetric fill-reducing ordering q of A's pattern by METIS nested dissection.
 
-    The pattern of A + Aᵀ is compressed to its supervariables (columns of
-    identical pattern, such as the DOFs of a node whose element matrices
-    couple them all) before METIS partitions it, and
-    the dense columns (more than ``DENSE_FACTOR √n`` entries, the borders
-    −Mχ of a bordered matrix) are ordered last.  Nested dissection is the
+    METIS orders the graph of A + Aᵀ (compressing vertices of equal
+    adjacency, such as the DOFs of a node, itself); the dense columns (more
+    than ``DENSE_FACTOR √n`` entries, the borders −Mχ of a bordered matrix)
+    are left out and ordered last.  Nested dissection is the
     ordering of a 2-D-like graph (a shell or a double-layer grid): on the
     99,798-DOF grid of ``benchmarks/bench_shell.py`` it fills half as much as
     SuperLU's minimum degree ``MMD_AT_PLUS_A`` (on a banded tower 1.5 times
@@ -346,25 +345,14 @@ def nested_dissection(A) -> np.ndarray:
     dense = _dense_columns(S)
     keep = np.flatnonzero(~dense)
     S = sp.csr_matrix(S[keep][:, keep])
-    # supervariables: equal sums of two random weights over a column's pattern (a collision
-    # of different patterns would cost fill only, never correctness)
-    w = np.random.default_rng(0).random((keep.size, 2))
-    _, group = np.unique(S @ w, axis=0, return_inverse=True)
-    group = group.ravel()
-    n_group = int(group.max()) + 1 if group.size else 0
+    S.setdiag(0.0)
+    S.eliminate_zeros()
+    # no vertex weights: with them METIS does not compress vertices of equal adjacency
+    # (the DOFs of a node), and filled 10 % more on the 10^4-DOF double-layer grid
     order_sparse = np.arange(keep.size)
-    if n_group > 1:
-        P = sp.csr_matrix((np.ones(keep.size), (group, np.arange(keep.size))),
-                          shape=(n_group, keep.size))
-        G = sp.csr_matrix(P @ S @ P.T)
-        G.setdiag(0.0)
-        G.eliminate_zeros()
-        sizes = np.bincount(group, minlength=n_group)
-        perm = pymetis.nested_dissection(pymetis.CSRAdjacency(G.indptr, G.indices),
-                                         vweights=sizes)[0]
-        rank = np.empty(n_group, dtype=int)
-        rank[np.asarray(perm)] = np.arange(n_group)
-        order_sparse = np.argsort(rank[group], kind="stable")
+    if keep.size > 1:
+        perm = pymetis.nested_dissection(pymetis.CSRAdjacency(S.indptr, S.indices))[0]
+        order_sparse = np.asarray(perm, dtype=int)
     return np.concatenate([keep[order_sparse], np.flatnonzero(dense)])
 
 
