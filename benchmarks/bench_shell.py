@@ -17,14 +17,14 @@ one run,
   on perfect data: wall time, CPU time, peak memory, iterations and the largest
   relative error of the estimate.
 
-Orderings: ``default`` (:func:`bayesupdate.kernel.weighting.splu_symmetric` as
+Orderings: ``default`` (:func:`bayesupdate.modal.factor.splu_symmetric` as
 shipped), SuperLU's own ``MMD_AT_PLUS_A``, ``MMD_ATA`` and ``COLAMD`` (symmetric
 static pivoting, as ``splu_symmetric`` uses them), and ``METIS``
-(:func:`bayesupdate.kernel.weighting.nested_dissection`: METIS by ``pymetis``
+(:func:`bayesupdate.modal.factor.nested_dissection`: METIS by ``pymetis``
 on the graph of the nodes, dense border columns last, passed as a pre-permuted
 matrix in NATURAL order).  ``default`` before this script's change was
 ``MMD_AT_PLUS_A``; now it is ``METIS`` on 2-D-like patterns and ``MMD_AT_PLUS_A``
-on banded ones (:func:`bayesupdate.kernel.weighting.fill_reducing_ordering`).
+on banded ones (:func:`bayesupdate.modal.factor.fill_reducing_ordering`).
 
 The model (:func:`double_layer_grid`) is a square-on-square offset
 double-layer grid, units N, mm, t, s: a top layer of (nx + 1) × (ny + 1)
@@ -83,9 +83,9 @@ import scipy.sparse.linalg as spla  # noqa: E402
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem import Bar, Beam3D, LumpedMass, Model, ParametricModel  # noqa: E402
 from bayesupdate.fem.examples import frame_tower, measured_dofs  # noqa: E402
-from bayesupdate.kernel.weighting import splu_symmetric  # noqa: E402
 from bayesupdate.measured import TestModes  # noqa: E402
 from bayesupdate.modal import solve_modes  # noqa: E402
+from bayesupdate.modal.factor import splu_symmetric  # noqa: E402
 from bayesupdate.modalfit.bordered import bordered  # noqa: E402
 
 BAY = 3000.0  # mm, top-layer grid spacing
@@ -277,7 +277,7 @@ def factor(A: sp.csc_matrix, ordering: str) -> dict:
     if ordering == "default":
         lu = splu_symmetric(A)
     elif ordering == "METIS":
-        from bayesupdate.kernel.weighting import nested_dissection  # absent before issue 32
+        from bayesupdate.modal.factor import nested_dissection
 
         lu = splu_symmetric(A, ordering=nested_dissection(A))
     else:

@@ -49,7 +49,7 @@ class ModeFactor:
     n_resonant = 3
 
     def __init__(self, Z: sp.csc_matrix, w: Weight, m: np.ndarray, o: np.ndarray):
-        from .weighting import splu_symmetric
+        from ..modal.factor import splu_symmetric
 
         n = Z.shape[0]
         self.Z, self.w, self.m, self.o, self.n = Z, w, m, o, n

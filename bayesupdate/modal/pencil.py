@@ -42,7 +42,7 @@ def check_positive_definite(M: np.ndarray | sp.csr_matrix) -> None:
         # the ordering of splu_symmetric (nested dissection on 2-D-like patterns, minimum
         # degree on banded ones): a consistent M has K's pattern, and on the 10^5-DOF
         # double-layer grid of benchmarks/bench_shell.py minimum degree filled twice as much
-        from ..kernel.weighting import fill_reducing_ordering
+        from .factor import fill_reducing_ordering
 
         Ms = sp.csc_matrix(sp.diags(s) @ M @ sp.diags(s))
         q = fill_reducing_ordering(Ms)
