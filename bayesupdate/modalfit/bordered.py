@@ -21,7 +21,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..kernel.weighting import splu_symmetric
+from ..modal.factor import splu_symmetric
+from .krylov import gmres
+from .shared import SHARED_FORCING, SharedFactor
 
 __all__ = ["CONSTRAINT_TOL", "ModeSolver", "bordered", "gmres", "newton_on_constraint",
            "relative_constraint"]
@@ -73,8 +75,12 @@ class ModeSolver:
     the 10^5-DOF tower it was three quarters of each factorization's time.
     """
 
-    def __init__(self, counter: list[int], ordering: list | None = None):
+    def __init__(self, counter: list[int], ordering: list | None = None,
+                 shared: SharedFactor | None = None):
         self.lu = None
+        #: The factor shared by the problem's lone modes (:mod:`bayesupdate.modalfit.shared`),
+        #: tried first where a solve names its mode; ``None``: this mode's own LU only.
+        self.shared = shared
         self.counter = counter
         #: ``[q]``, the fill-reducing ordering shared by the modes of one problem (their
         #: bordered matrices have one pattern): computed by the first factor, reused after.
@@ -83,12 +89,26 @@ class ModeSolver:
         #: arithmetic's floor, or ten times where a fresh factor's refinement ended.
         self.floor = FLOOR
 
+    def forcing(self, rel: float) -> float:
+        """Relative residual asked of a Newton step's solve at constraint error ``rel``.
+
+        With a factor of the mode's own, 1e-3 rel (quadratic convergence; the
+        refinement's digits are cheap); with the shared factor a constant
+        :data:`SHARED_FORCING` (superlinear: every GMRES digit costs a solve).
+        """
+        if self.shared is not None and self.lu is None:
+            return SHARED_FORCING
+        return max(1e-3 * min(1.0, rel), FLOOR)
+
     def solve(self, A: sp.csc_matrix, b: np.ndarray, rtol: float,
-              refactor: bool = True) -> np.ndarray | None:
+              refactor: bool = True, mode: tuple | None = None,
+              x0: np.ndarray | None = None) -> np.ndarray | None:
         """x with ‖b − A x‖ ≤ rtol ‖b‖ (or the best a fresh factor gives).
 
-        With ``refactor=False`` no new factor is made: ``None`` where the older
-        one does not reach ``rtol`` (or its floor).
+        With ``refactor=False`` no new factor of the mode's own is made: ``None``
+        where the older one does not reach ``rtol`` (or its floor).  ``mode``,
+        (λ̃, χ, Mχ) of a lone mode's A, lets the shared factor serve first
+        (its GMRES from ``x0``, where given).
 
         Raises
         ------
@@ -97,6 +117,10 @@ class ModeSolver:
         """
         b = np.asfortranarray(b)
         bnorm = max(float(np.linalg.norm(b)), 1e-300)
+        if mode is not None and self.shared is not None and self.lu is None:
+            x = self.shared.solve(A, b, max(rtol, self.floor), mode, x0)
+            if x is not None:
+                return x
         if self.lu is not None and b.ndim == 1 and KRYLOV_MAX:
             out = gmres(A, self.lu, b, np.zeros_like(b), max(rtol, self.floor), KRYLOV_MAX)
             if out is not None:
@@ -125,7 +149,7 @@ class ModeSolver:
             # was tried, it was 1/5 of the estimator's time at 10^5 DOFs)
         if not refactor:
             return None
-        # symmetric ordering, static pivoting, probe-checked (weighting.splu_symmetric): on a
+        # symmetric ordering, static pivoting, probe-checked (modal.factor.splu_symmetric): on a
         # 10^4-DOF tower 1.5x less fill than COLAMD and 2x faster solves; the accuracy a
         # small pivot of a near-singular K - lam M costs is restored by the refinement
         self.lu = splu_symmetric(A, backward_tol=1e-10, ordering=self.ordering[0])
@@ -144,45 +168,6 @@ class ModeSolver:
             if np.isfinite(rel) and rel > rtol:  # where this mode's refinement ends
                 self.floor = min(max(FLOOR, 10.0 * rel), MAX_FLOOR)
         return x
-
-
-def gmres(A, F, b: np.ndarray, x0: np.ndarray, rtol: float,
-          max_it: int) -> tuple[np.ndarray, int] | None:
-    """Right-preconditioned GMRES (Saad 2003, Alg. 9.5) for A x = b from ``x0``, M⁻¹ = ``F``.
-
-    Returns ``(x, iterations)`` with ‖b − A x‖ ≤ rtol ‖b‖ (the true residual,
-    checked), or ``None`` after ``max_it`` iterations.
-    """
-    bnorm = max(float(np.linalg.norm(b)), 1e-300)
-    r = b - A @ x0
-    beta = float(np.linalg.norm(r))
-    if beta <= rtol * bnorm:
-        return x0, 0
-    V = np.zeros((max_it + 1, b.size))  # rows: contiguous basis vectors
-    Z = np.zeros((max_it, b.size))
-    H = np.zeros((max_it + 1, max_it))
-    V[0] = r / beta
-    e1 = np.zeros(max_it + 1)
-    e1[0] = beta
-    for k in range(max_it):
-        Z[k] = F.solve(V[k])
-        w = A @ Z[k]
-        for _ in range(2):  # classical Gram-Schmidt, twice (it is enough)
-            h = V[:k + 1] @ w
-            H[:k + 1, k] += h
-            w = w - h @ V[:k + 1]
-        H[k + 1, k] = float(np.linalg.norm(w))
-        y = np.linalg.lstsq(H[:k + 2, :k + 1], e1[:k + 2], rcond=None)[0]
-        estimate = float(np.linalg.norm(e1[:k + 2] - H[:k + 2, :k + 1] @ y))
-        if not np.isfinite(estimate):
-            return None
-        if estimate <= 0.5 * rtol * bnorm or H[k + 1, k] <= 1e-14 * beta:
-            x = x0 + y @ Z[:k + 1]
-            if float(np.linalg.norm(b - A @ x)) <= rtol * bnorm:
-                return x, k + 1
-            return None
-        V[k + 1] = w / H[k + 1, k]
-    return None
 
 
 def relative_constraint(K, M, lam: float, chi: np.ndarray) -> tuple[float, np.ndarray,
@@ -237,8 +222,8 @@ def newton_on_constraint(K, M, lam: float, chi: np.ndarray, max_steps: int,
             return lam, chi, Mchi, rel, steps
         prev = rel
         A = bordered(K, M, lam, Mchi)
-        d = solver.solve(A, -np.append(r, norm_err), max(1e-3 * min(1.0, rel), FLOOR),
-                         refactor)
+        d = solver.solve(A, -np.append(r, norm_err), solver.forcing(rel), refactor,
+                         mode=(lam, chi, Mchi))
         if d is None:
             return lam, chi, Mchi, rel, steps
         chi = chi + d[:n]

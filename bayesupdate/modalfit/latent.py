@@ -18,9 +18,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..fem.parametric import ParametricModel
-from ..kernel.weighting import splu_symmetric
 from ..measured.modes import TestModes
 from ..modal.eigen import ModalError, solve_modes
+from ..modal.factor import splu_symmetric
 from .bordered import CONSTRAINT_TOL, ModeSolver, bordered, newton_on_constraint
 from .clusters import (
     Cluster,
@@ -36,6 +36,7 @@ from .clusters import (
 from .data import ModalData, ModalDataError
 from .misfit import ModalResiduals, clustered_residuals, modal_jacobian
 from .pairing import pair_start
+from .shared import SHARED_MIN_DOF, SharedFactor, newton_together
 
 __all__ = ["LatentError", "LatentFit", "LatentProblem"]
 
@@ -107,6 +108,10 @@ class LatentProblem:
         With both of A1/A2, σ_ω alone (frequency-only), or neither (perfect data).
     close_modes : bool
         Fit clusters of close or repeated modes as subspaces.
+    shared_factor : bool or None
+        Let the lone modes share one sparse factor (:mod:`bayesupdate.modalfit.shared`)
+        instead of one LU each; ``None``: from :data:`~bayesupdate.modalfit.shared.SHARED_MIN_DOF`
+        DOFs up.
 
     Raises
     ------
@@ -114,7 +119,8 @@ class LatentProblem:
         Test data without usable weights (:func:`~bayesupdate.modalfit.data.modal_weights`).
     """
 
-    def __init__(self, model: ParametricModel, test: TestModes, close_modes: bool = True):
+    def __init__(self, model: ParametricModel, test: TestModes, close_modes: bool = True,
+                 shared_factor: bool | None = None):
         test.check_against(model.n_dof)
         self.close_modes = close_modes
         self.model, self.test = model, test
@@ -127,15 +133,21 @@ class LatentProblem:
         self.m, self.lam_t, self.t, self.s_lambda, self.s_phi, self.weights = (
             d.m, d.lam_t, d.t, d.s_lambda, d.s_phi, d.weights)
         self._factorizations = [0]
+        if shared_factor is None:
+            shared_factor = model.n_dof >= SHARED_MIN_DOF
+        #: The factor the lone modes share (None: one LU per mode).
+        self.shared = (SharedFactor(self._factorizations, 0.5 * float(self.lam_t.min()))
+                       if shared_factor else None)
         # one sparsity pattern for every lone mode's bordered matrix
         self._ordering: list = [None]
-        self.solvers = [ModeSolver(self._factorizations, self._ordering)
-                        for _ in range(test.n_modes)]
+        self.solvers = [self._lone_solver() for _ in range(test.n_modes)]
         #: Clusters of close test modes fitted as subspaces (set at the start, then fixed).
         self.clusters: list[Cluster] = []
         self._in_cluster = np.zeros(test.n_modes, dtype=bool)
         self.n_newton = 0
         self.start = ""
+        #: (∂λ̃/∂p, ∂χ/∂p) of the last Jacobian: where the next one's solves start.
+        self._derivatives = (np.zeros((0, 0)), None)
 
     def set_clusters(self, lam_partner: np.ndarray, lam_free: np.ndarray) -> np.ndarray:
         """Find the clusters of close test modes (and of close start partners); fix them.
@@ -169,8 +181,7 @@ class LatentProblem:
         n_slots = n_t + len(kept_extra)
         self._in_cluster = np.zeros(n_slots, dtype=bool)
         # lone modes get single-mode solvers again (an earlier start may have clustered them)
-        self.solvers = [s if s.ordering is self._ordering else
-                        ModeSolver(self._factorizations, self._ordering)
+        self.solvers = [s if s.ordering is self._ordering else self._lone_solver()
                         for s in self.solvers[:n_t]] + [None] * len(kept_extra)
         orderings: dict[int, list] = {}
         for c in self.clusters:
@@ -179,6 +190,9 @@ class LatentProblem:
                 self.solvers[i] = ModeSolver(self._factorizations, ordering)
                 self._in_cluster[i] = True
         return extra[kept_extra] if len(kept_extra) else np.array([], dtype=int)
+
+    def _lone_solver(self) -> ModeSolver:
+        return ModeSolver(self._factorizations, self._ordering, self.shared)
 
     @property
     def n_slots(self) -> int:
@@ -215,6 +229,8 @@ class LatentProblem:
         try:
             lu = splu_symmetric(K - sigma * M)
             self._factorizations[0] += 1
+            if self.shared is not None:
+                self.shared.set_factor(lu, p)
             for _ in range(START_SWEEPS):
                 X = lu.solve(np.asfortranarray(M @ X))
                 X /= np.maximum(np.linalg.norm(X, axis=0), 1e-300)
@@ -251,8 +267,13 @@ class LatentProblem:
         twins = []
         for i in np.flatnonzero(~self._in_cluster[:n_t]):
             lu = self.solvers[i].lu
-            found = None if lu is None else find_twin(K, M, float(fit.eigenvalues[i]),
-                                                      fit.shapes[:, i], lu)
+            if lu is None:
+                lu = self._exact_inverse(K, M, fit, i)
+            try:
+                found = None if lu is None else find_twin(K, M, float(fit.eigenvalues[i]),
+                                                          fit.shapes[:, i], lu)
+            except RuntimeError:  # the shared factor did not solve it: no twin looked for
+                found = None
             if found is not None:
                 twins.append((int(i), *found))
         if not twins or len(self.solvers) + len(twins) > self.m.size + n_t:
@@ -276,6 +297,14 @@ class LatentProblem:
             return fit
         return out
 
+    def _exact_inverse(self, K, M, fit: LatentFit, i: int) -> _SharedSolve | None:
+        if self.shared is None:
+            return None
+        lam, chi = float(fit.eigenvalues[i]), fit.shapes[:, i]
+        Mchi = np.asarray(M @ chi).ravel()
+        self.shared.set_basis(K, M, fit.shapes, fit.p)
+        return _SharedSolve(self.shared, bordered(K, M, lam, Mchi), (lam, chi, Mchi))
+
     def _ritz_start(self, p, K, M, basis: np.ndarray) -> LatentFit | None:
         Q, _ = np.linalg.qr(basis)
         Kr = Q.T @ (K @ Q)
@@ -290,6 +319,8 @@ class LatentProblem:
                         np.sqrt(theta) / (2 * np.pi))
         free = np.setdiff1d(np.arange(theta.size), pairing)
         slots = np.concatenate([pairing, free[self.set_clusters(theta[pairing], theta[free])]])
+        if self.shared is not None:  # the lowest Ritz vectors no latent mode takes
+            self.shared.extra = shapes[:, np.setdiff1d(free, slots)[:self.test.n_modes]]
         return self._fit(p, K, M, theta[slots], shapes[:, slots], MAX_NEWTON_START)
 
     def _start_problem(self, fit: LatentFit | None, M) -> str:
@@ -350,6 +381,8 @@ class LatentProblem:
         lam = np.empty(n_s)
         chi = np.empty((self.model.n_dof, n_s))
         rel = np.empty(n_s)
+        if self.shared is not None:
+            self.shared.set_basis(K, M, chi0, p)
         for c in self.clusters:
             s = c.slots
             try:
@@ -365,7 +398,16 @@ class LatentProblem:
                     or rel[s].max() > ACCEPT_TOL):
                 return None
             lam[s], chi[:, s] = mu, X
-        for i in np.flatnonzero(~self._in_cluster):
+        lone = np.flatnonzero(~self._in_cluster)
+        if self.shared is not None and lone.size:  # all lone modes' steps in one block
+            lam0, chi0 = np.array(lam0, dtype=float), np.array(chi0, dtype=float)
+            lam0[lone], chi0[:, lone], rel[lone], steps = newton_together(
+                K, M, lam0[lone], chi0[:, lone], max_steps, self.shared, tol)
+            self.n_newton += steps
+        for i in lone:
+            if self.shared is not None and rel[i] <= ACCEPT_TOL:
+                lam[i], chi[:, i] = lam0[i], chi0[:, i]
+                continue
             try:
                 li, ci, _, rel[i], steps = newton_on_constraint(
                     K, M, float(lam0[i]), chi0[:, i].copy(), max_steps, self.solvers[i], tol,
@@ -425,6 +467,9 @@ class LatentProblem:
         dM = self.model.mass_derivatives(p)
         fit.dlam = np.zeros((n_s, n_p))
         fit.dshapes = np.zeros((n_s, n, n_p))
+        previous = self._derivatives if self._derivatives[0].shape == fit.dlam.shape else None
+        if self.shared is not None:
+            self.shared.set_basis(K, M, fit.shapes, p)
         jac = np.zeros((n_t, 1 + n_m, n_p))
         for c in self.clusters:
             s, tt = c.slots, c.tests
@@ -435,19 +480,66 @@ class LatentProblem:
             jac[tt] = cluster_jacobian(X[self.m], fit.dshapes[s][:, self.m],
                                        fit.dlam[s][chosen], self.t[:, tt], self.s_lambda[tt],
                                        self.s_phi[tt])
-        for i in np.flatnonzero(~self._in_cluster):
+        lone = np.flatnonzero(~self._in_cluster)
+        solved = (self._lone_derivatives(K, M, dK, dM, fit, lone, previous, rtol)
+                  if self.shared is not None and n_p and lone.size else False)
+        for i in lone:
             li, ci = float(fit.eigenvalues[i]), fit.shapes[:, i]
-            if n_p:
+            if n_p and not solved:
                 dMc = [np.asarray(dM[j] @ ci).ravel() for j in range(n_p)]
                 top = np.column_stack([-(np.asarray(dK[j] @ ci).ravel() - li * dMc[j])
                                        for j in range(n_p)])
                 bottom = np.array([0.5 * float(ci @ dMc[j]) for j in range(n_p)])
-                A = bordered(K, M, li, np.asarray(M @ ci).ravel())
-                x = self.solvers[i].solve(A, np.vstack([top, bottom]), rtol)
+                Mci = np.asarray(M @ ci).ravel()
+                A = bordered(K, M, li, Mci)
+                x0 = None if previous is None else np.vstack([previous[1][i], previous[0][i]])
+                x = self.solvers[i].solve(A, np.vstack([top, bottom]), rtol, mode=(li, ci, Mci),
+                                          x0=x0)
                 fit.dshapes[i], fit.dlam[i] = x[:n], x[n]
             jac[i] = modal_jacobian(fit.shapes[self.m, i], fit.dshapes[i][self.m], fit.dlam[i],
                                     fit.msf[i], self.t[:, i], self.s_lambda[i], self.s_phi[i])
         fit.jac = jac.reshape(n_t * (1 + n_m), n_p)
+        self._derivatives = (fit.dlam, fit.dshapes)
+
+    def _lone_derivatives(self, K, M, dK, dM, fit: LatentFit, lone: np.ndarray, previous,
+                          rtol: float) -> bool:
+        """∂λ̃/∂p, ∂χ/∂p of the lone modes in one block solve by the shared factor.
+
+        Fills ``fit.dlam[lone]``, ``fit.dshapes[lone]``; False (nothing filled) where
+        the shared factor does not solve them.
+        """
+        n, n_p = self.model.n_dof, self.model.n_params
+        X, lam = fit.shapes[:, lone], fit.eigenvalues[lone]
+        MX = np.asarray(M @ X)
+        B = np.empty((n + 1, lone.size * n_p))
+        for j in range(n_p):
+            dMX = np.asarray(dM[j] @ X)
+            B[:n, j::n_p] = -(np.asarray(dK[j] @ X) - dMX * lam)
+            B[n, j::n_p] = 0.5 * np.einsum("ij,ij->j", X, dMX)
+        x0 = None
+        if previous is not None:
+            x0 = np.vstack([previous[1][lone].transpose(0, 2, 1).reshape(-1, n).T,
+                            previous[0][lone].reshape(1, -1)])
+        out = self.shared.solve_block(self.shared.block(K, M, lam, X, MX), B,
+                                      np.repeat(np.arange(lone.size), n_p), rtol, x0)
+        if out is None:
+            return False
+        fit.dshapes[lone] = out[:n].T.reshape(lone.size, n_p, n).transpose(0, 2, 1)
+        fit.dlam[lone] = out[n].reshape(lone.size, n_p)
+        return True
+
+
+class _SharedSolve:
+    """Solves with one mode's bordered matrix to 1e-10 by the shared factor (``find_twin``'s)."""
+
+    def __init__(self, shared: SharedFactor, A, mode: tuple):
+        self.shared, self.A, self.mode = shared, A, mode
+
+    def solve(self, v: np.ndarray) -> np.ndarray:
+        x = self.shared.solve(self.A, v, 1e-10, self.mode)
+        if x is None:
+            raise RuntimeError("the shared factor does not solve this bordered matrix")
+        return x
 
 
 def _duplicates(fit: LatentFit, M) -> bool:
