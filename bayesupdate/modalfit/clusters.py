@@ -407,50 +407,58 @@ def subspace_cosine(M, X: np.ndarray, Y: np.ndarray) -> float:
     return float(np.min(s))
 
 
-def find_twin(K, M, lam: float, chi: np.ndarray, lu, close: float = CLOSE_REL,
-              sweeps: int = 3) -> tuple[float, np.ndarray] | None:
-    """The model mode nearest (λ, χ) other than χ itself, if it is within ``close``.
+def find_twin(K, M, lam, chi: np.ndarray, lu, close: float = CLOSE_REL,
+              sweeps: int = 3) -> list[tuple[float, np.ndarray] | None]:
+    """The model mode nearest each (λ_k, χ_k) other than χ_k itself, if within ``close``.
 
-    Inverse iteration with a factor of the mode's bordered matrix
-    A = [[K − λM, −Mχ], [−χᵀM, 0]]: solving A [y; z] = [M x; 0] keeps y
-    M-orthogonal to χ, so the sweeps converge to the eigenvector whose
-    eigenvalue is nearest λ among the others — at once for the twin of a
-    repeated pair, which no single-mode fit can tell from χ.
+    Inverse iteration with the modes' bordered matrices
+    A_k = [[K − λ_k M, −Mχ_k], [−χ_kᵀM, 0]]: solving A_k [y; z] = [M x; 0] keeps y
+    M-orthogonal to χ_k, so the sweeps converge to the eigenvector whose
+    eigenvalue is nearest λ_k among the others — at once for the twin of a
+    repeated pair, which no single-mode fit can tell from χ_k.
 
     Parameters
     ----------
     K, M : sparse matrix
-    lam : float
-        The latent eigenvalue, (rad/s)².
-    chi : ndarray, shape (n_dof,)
-        The latent mode (mass-normalized).
+    lam : float or ndarray, shape (k,)
+        The latent eigenvalues, (rad/s)².
+    chi : ndarray, shape (n_dof,) or (n_dof, k)
+        The latent modes (mass-normalized).
     lu : object with ``solve``
-        A factor of the bordered matrix at (or near) this state.
+        Solves A_k for column k of an (n_dof + 1, k) block: a factor of the one
+        mode's bordered matrix (k = 1), or the shared factor's block solve
+        (:meth:`~bayesupdate.modalfit.shared.SharedFactor.solve_block`).
     close : float
         Relative frequency within which a neighbour counts as a twin.
     sweeps : int
 
     Returns
     -------
-    (mu, x) or None
+    list, one per mode, of (mu, x) or None
         The twin's Rayleigh quotient and mass-normalized vector.
     """
-    n = chi.size
-    Mchi = np.asarray(M @ chi).ravel()
-    x = np.random.default_rng(0).standard_normal(n)
+    chi = chi.reshape(chi.shape[0], -1)
+    lam = np.atleast_1d(np.asarray(lam, dtype=float))
+    n, k = chi.shape
+    Mchi = np.asarray(M @ chi)
+    x = np.random.default_rng(0).standard_normal((n, k))
     for _ in range(sweeps):
-        x = x - chi * float(Mchi @ x)
-        y = lu.solve(np.append(np.asarray(M @ x).ravel(), 0.0))[:n]
-        norm = float(np.linalg.norm(y))
-        if not np.isfinite(norm) or norm == 0.0:
-            return None
+        x = x - chi * np.einsum("ij,ij->j", Mchi, x)
+        rhs = np.vstack([np.asarray(M @ x), np.zeros((1, k))])
+        y = np.asarray(lu.solve(rhs)).reshape(n + 1, k)[:n]
+        norm = np.linalg.norm(y, axis=0)
+        if not np.all(np.isfinite(norm)) or np.any(norm == 0.0):
+            return [None] * k
         x = y / norm
-    x = x - chi * float(Mchi @ x)
-    xMx = float(x @ np.asarray(M @ x).ravel())
-    mu = float(x @ np.asarray(K @ x).ravel()) / xMx
-    if abs(np.sqrt(max(mu, 0.0)) - np.sqrt(max(lam, 0.0))) > close * np.sqrt(max(lam, 1e-300)):
-        return None
-    return mu, x / np.sqrt(xMx)
+    x = x - chi * np.einsum("ij,ij->j", Mchi, x)
+    xMx = np.einsum("ij,ij->j", x, np.asarray(M @ x))
+    mu = np.einsum("ij,ij->j", x, np.asarray(K @ x)) / xMx
+    found: list[tuple[float, np.ndarray] | None] = []
+    for q in range(k):
+        far = abs(np.sqrt(max(mu[q], 0.0)) - np.sqrt(max(lam[q], 0.0))) > (
+            close * np.sqrt(max(lam[q], 1e-300)))
+        found.append(None if far else (float(mu[q]), x[:, q] / np.sqrt(xMx[q])))
+    return found
 
 
 def newton_on_cluster(K, M, mu: np.ndarray, X: np.ndarray, max_steps: int,

@@ -45,6 +45,11 @@ MAX_NEWTON = 8
 MAX_NEWTON_START = 30
 #: Block inverse-iteration sweeps that expand the test shapes for the start.
 START_SWEEPS = 3
+#: Block inverse-iteration sweeps that sharpen the shared factor's extra vectors at the
+#: start (one more at every Jacobian: ``SharedFactor.refine_extra``).
+EXTRA_SWEEPS = 3
+#: Relative residual of the inverse-iteration solves that look for a lone mode's twin.
+TWIN_RTOL = 1e-6
 #: Relative residual of the derivative solves during the iteration, and at the estimate.
 DERIVATIVE_RTOL = 1e-6
 FINAL_RTOL = 1e-10
@@ -264,18 +269,21 @@ class LatentProblem:
         n_t = self.test.n_modes
         if not self.close_modes:
             return fit
-        twins = []
-        for i in np.flatnonzero(~self._in_cluster[:n_t]):
-            lu = self.solvers[i].lu
-            if lu is None:
-                lu = self._exact_inverse(K, M, fit, i)
+        lone = np.flatnonzero(~self._in_cluster[:n_t])
+        found: dict[int, tuple | None] = {}
+        for i in lone:  # modes with a factor of their own
+            if self.solvers[i].lu is not None:
+                found[int(i)] = find_twin(K, M, fit.eigenvalues[i], fit.shapes[:, i],
+                                          self.solvers[i].lu)[0]
+        rest = [int(i) for i in lone if int(i) not in found]
+        if rest and self.shared is not None:  # the others: one block by the shared factor
+            shared = _SharedSolve(self.shared, K, M, fit, rest)
             try:
-                found = None if lu is None else find_twin(K, M, float(fit.eigenvalues[i]),
-                                                          fit.shapes[:, i], lu)
-            except RuntimeError:  # the shared factor did not solve it: no twin looked for
-                found = None
-            if found is not None:
-                twins.append((int(i), *found))
+                found.update(zip(rest, find_twin(K, M, fit.eigenvalues[rest],
+                                                 fit.shapes[:, rest], shared)))
+            except RuntimeError:  # the shared factor did not solve them: no twin looked for
+                pass
+        twins = [(i, *found[i]) for i in sorted(found) if found[i] is not None]
         if not twins or len(self.solvers) + len(twins) > self.m.size + n_t:
             return fit
         saved = (list(self.clusters), list(self.solvers), self._in_cluster.copy())
@@ -297,14 +305,6 @@ class LatentProblem:
             return fit
         return out
 
-    def _exact_inverse(self, K, M, fit: LatentFit, i: int) -> _SharedSolve | None:
-        if self.shared is None:
-            return None
-        lam, chi = float(fit.eigenvalues[i]), fit.shapes[:, i]
-        Mchi = np.asarray(M @ chi).ravel()
-        self.shared.set_basis(K, M, fit.shapes, fit.p)
-        return _SharedSolve(self.shared, bordered(K, M, lam, Mchi), (lam, chi, Mchi))
-
     def _ritz_start(self, p, K, M, basis: np.ndarray) -> LatentFit | None:
         Q, _ = np.linalg.qr(basis)
         Kr = Q.T @ (K @ Q)
@@ -319,8 +319,9 @@ class LatentProblem:
                         np.sqrt(theta) / (2 * np.pi))
         free = np.setdiff1d(np.arange(theta.size), pairing)
         slots = np.concatenate([pairing, free[self.set_clusters(theta[pairing], theta[free])]])
-        if self.shared is not None:  # the lowest Ritz vectors no latent mode takes
+        if self.shared is not None:  # the lowest Ritz vectors no latent mode takes, sharpened
             self.shared.extra = shapes[:, np.setdiff1d(free, slots)[:self.test.n_modes]]
+            self.shared.refine_extra(K, M, shapes[:, slots], EXTRA_SWEEPS)
         return self._fit(p, K, M, theta[slots], shapes[:, slots], MAX_NEWTON_START)
 
     def _start_problem(self, fit: LatentFit | None, M) -> str:
@@ -469,6 +470,7 @@ class LatentProblem:
         fit.dshapes = np.zeros((n_s, n, n_p))
         previous = self._derivatives if self._derivatives[0].shape == fit.dlam.shape else None
         if self.shared is not None:
+            self.shared.refine_extra(K, M, fit.shapes, 1)
             self.shared.set_basis(K, M, fit.shapes, p)
         jac = np.zeros((n_t, 1 + n_m, n_p))
         for c in self.clusters:
@@ -530,16 +532,18 @@ class LatentProblem:
 
 
 class _SharedSolve:
-    """Solves with one mode's bordered matrix to 1e-10 by the shared factor (``find_twin``'s)."""
+    """``find_twin``'s solves for several lone modes, by the shared factor in one block."""
 
-    def __init__(self, shared: SharedFactor, A, mode: tuple):
-        self.shared, self.A, self.mode = shared, A, mode
+    def __init__(self, shared: SharedFactor, K, M, fit: LatentFit, modes: list[int]):
+        X, lam = fit.shapes[:, modes], fit.eigenvalues[modes]
+        shared.set_basis(K, M, fit.shapes, fit.p)
+        self.shared, self.block = shared, shared.block(K, M, lam, X, np.asarray(M @ X))
 
-    def solve(self, v: np.ndarray) -> np.ndarray:
-        x = self.shared.solve(self.A, v, 1e-10, self.mode)
-        if x is None:
-            raise RuntimeError("the shared factor does not solve this bordered matrix")
-        return x
+    def solve(self, B: np.ndarray) -> np.ndarray:
+        out = self.shared.solve_block(self.block, B, np.arange(B.shape[1]), TWIN_RTOL)
+        if out is None:
+            raise RuntimeError("the shared factor does not solve these bordered matrices")
+        return out
 
 
 def _duplicates(fit: LatentFit, M) -> bool:
