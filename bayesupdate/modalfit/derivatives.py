@@ -20,6 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..modal.factor import splu_symmetric
 from .data import ModalDataError
 
 __all__ = ["REPEATED_RTOL", "check_distinct", "eigenvalue_derivatives",
@@ -53,7 +54,8 @@ def eigenvalue_derivatives(phi: np.ndarray, lam: float, dK: Sequence, dM: Sequen
 
 
 def nelson_derivatives(
-    K, M, lam: float, phi: np.ndarray, dK: Sequence, dM: Sequence
+    K, M, lam: float, phi: np.ndarray, dK: Sequence, dM: Sequence,
+    ordering: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalue and mass-normalized eigenvector derivatives of one mode (Nelson 1976).
 
@@ -74,6 +76,13 @@ def nelson_derivatives(
         Its mass-normalized shape.
     dK, dM : sequence of n_p matrices, shape (n_dof, n_dof)
         ∂K/∂p_j and ∂M/∂p_j.
+    ordering : ndarray of int, shape (n_dof,), optional
+        A symmetric fill-reducing ordering of K − λM's pattern (nested dissection
+        of a shell-like model, :func:`~bayesupdate.modal.factor.fill_reducing_ordering`):
+        the LU is then :func:`~bayesupdate.modal.factor.splu_symmetric`'s in that
+        order.  Without it SuperLU's COLAMD (on banded models it fills less than
+        minimum degree on A + Aᵀ, which filled a 3-D frame 20×; on a 3·10^4-DOF
+        shell-like grid it took 5.7 s a factor).
 
     Returns
     -------
@@ -105,7 +114,8 @@ def nelson_derivatives(
     D = sp.diags(keep)
     A = (D @ (K - lam * M) @ D).tocsc() + sp.csc_matrix(([1.0], ([k], [k])), shape=(n, n))
     try:
-        lu = spla.splu(A.tocsc())  # COLAMD: MMD on A+Aᵀ filled a 3-D frame 20x
+        lu = (spla.splu(A.tocsc()) if ordering is None
+              else splu_symmetric(A, backward_tol=1e-10, ordering=ordering))
     except RuntimeError:
         raise ModalDataError(
             f"Nelson's method: K - lambda M with DOF {k} removed is singular at lambda = "

@@ -21,6 +21,7 @@ import numpy as np
 from ..fem.parametric import ParametricModel
 from ..measured.modes import TestModes
 from ..modal.eigen import solve_modes
+from ..modal.factor import fill_reducing_ordering
 from .bordered import ModeSolver
 from .clusters import (
     CLUSTER_FREQUENCY_WEIGHT,
@@ -95,6 +96,9 @@ class EigenProblem:
                 f"the model has {n_flex} flexible modes, fewer than the {n_t} test modes")
         self.n_eigensolutions = 0
         self.n_factorizations = 0
+        #: Nested dissection of K − λM's pattern for Nelson's LUs on shell-like models
+        #: (``False``: not 2-D-like, COLAMD; ``None``: not yet looked at).
+        self._ordering: np.ndarray | bool | None = None
 
     def fit(self, p: np.ndarray) -> ModalFit:
         """Model modes at ``p``, paired to the test modes by MAC, and the residuals."""
@@ -151,11 +155,16 @@ class EigenProblem:
             jac[tt] = cluster_jacobian(X[self.m], dX[:, self.m], dmu[chosen], self.t[:, tt],
                                        self.s_lambda[tt], self.s_phi[tt])
             in_cluster[tt] = True
+        if self._ordering is None:
+            q = fill_reducing_ordering(K + M)
+            self._ordering = False if q is None else q
+        ordering = None if self._ordering is False else self._ordering
         for i, j in enumerate(fit.pairing):
             if in_cluster[i]:
                 continue
             check_distinct(self.test.labels[i], int(j), lam)
-            dlam, dphi = nelson_derivatives(K, M, float(lam[j]), fit.shapes[:, j], dK, dM)
+            dlam, dphi = nelson_derivatives(K, M, float(lam[j]), fit.shapes[:, j], dK, dM,
+                                            ordering)
             self.n_factorizations += 1
             jac[i] = modal_jacobian(fit.shapes[self.m, j], dphi[self.m], dlam, fit.msf[i],
                                     self.t[:, i], self.s_lambda[i], self.s_phi[i])
