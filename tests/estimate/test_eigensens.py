@@ -124,6 +124,23 @@ def test_fox_kapoor_and_nelson_match_central_differences(free, mass_parameter):
             assert abs(2 * phi[:, mode] @ (M @ dphi[:, j]) + phi[:, mode] @ dmj) < 1e-10
 
 
+def test_nelson_in_a_nested_dissection_order_equals_colamd():
+    """The shell-like path (an ordering given) solves the same equations as COLAMD's."""
+    from bayesupdate.modal.factor import nested_dissection
+
+    pm = chain(free=False, mass_parameter=True)
+    p = np.linspace(0.9, 1.1, pm.n_params)
+    lam, phi = _dense_modes(pm, p)
+    K, M = pm.stiffness(p), pm.mass(p)
+    dK, dM = pm.stiffness_derivatives(p), pm.mass_derivatives(p)
+    q = nested_dissection(K + M)
+    for mode in (0, 3, pm.n_dof - 1):
+        ref = nelson_derivatives(K, M, lam[mode], phi[:, mode], dK, dM)
+        nd = nelson_derivatives(K, M, lam[mode], phi[:, mode], dK, dM, ordering=q)
+        np.testing.assert_allclose(nd[0], ref[0], rtol=1e-10, atol=1e-12 * lam[mode])
+        np.testing.assert_allclose(nd[1], ref[1], rtol=0, atol=1e-8 * np.abs(ref[1]).max())
+
+
 def test_residual_jacobian_with_msf_matches_central_differences():
     """∂r/∂p of the weighted residual (eigenvalue and MSF-scaled shape) against FD."""
     pm = chain(mass_parameter=True)
