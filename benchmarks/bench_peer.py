@@ -70,6 +70,7 @@ import tracemalloc  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from _memory import rss_reset, vm  # noqa: E402
 
 from bayesupdate.estimate.constrained import update_constrained  # noqa: E402
 from bayesupdate.estimate.eigensens import update_eigensensitivity  # noqa: E402
@@ -132,23 +133,6 @@ def make_case(target_dofs: int, seed: int):
 
 
 # ----------------------------------------------------------------- one case
-def _rss_reset() -> bool:
-    try:
-        with open("/proc/self/clear_refs", "w") as fh:
-            fh.write("5")
-        return True
-    except OSError:
-        return False
-
-
-def _vm(field: str) -> float | None:
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith(field + ":"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
     return None
 
 
@@ -173,8 +157,8 @@ def run_case(target_dofs: int, method: str, seed: int, max_iter: int, tol: float
         report("iteration", {"iteration": rec.iteration, "objective": rec.objective,
                              "step": rec.step, "wall": stamps[-1][0], "cpu": stamps[-1][1]})
 
-    reset = _rss_reset()
-    rss_before = _vm("VmRSS")
+    reset = rss_reset()
+    rss_before = vm("VmRSS")
     load_start = os.getloadavg()[0]
     tracemalloc.start()
     prof = None
@@ -211,7 +195,7 @@ def run_case(target_dofs: int, method: str, seed: int, max_iter: int, tol: float
     total_s, cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
     _, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    rss_peak = _vm("VmHWM") if reset else None
+    rss_peak = vm("VmHWM") if reset else None
     per_iter, per_iter_cpu = _per_iteration(stamps, total_s, cpu_s, res.iterations)
     rel_err = (res.estimate - truth) / truth
     out = dict(info)

@@ -79,6 +79,7 @@ import tracemalloc  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
+from _memory import rss_reset, vm  # noqa: E402
 
 from bayesupdate.estimate.update import update  # noqa: E402
 from bayesupdate.fem import Bar, Beam3D, LumpedMass, Model, ParametricModel  # noqa: E402
@@ -231,10 +232,10 @@ def _in_child(fn, timeout: float):
 
     def run():
         try:
-            before = _vm("VmRSS")
-            reset = _rss_reset()
+            before = vm("VmRSS")
+            reset = rss_reset()
             out = fn()
-            peak = _vm("VmHWM") if reset else resource.getrusage(
+            peak = vm("VmHWM") if reset else resource.getrusage(
                 resource.RUSAGE_SELF).ru_maxrss / 1024.0
             child.send((out, peak - before if peak and before else None))
         except Exception as err:  # reported in the table, not swallowed
@@ -251,23 +252,6 @@ def _in_child(fn, timeout: float):
     return f"stopped after {timeout:.0f} s"
 
 
-def _rss_reset() -> bool:
-    try:
-        with open("/proc/self/clear_refs", "w") as fh:
-            fh.write("5")
-        return True
-    except OSError:
-        return False
-
-
-def _vm(field: str) -> float | None:
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith(field + ":"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
     return None
 
 

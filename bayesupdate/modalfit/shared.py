@@ -114,15 +114,11 @@ class SharedFactor:
         self._current = (K, M, np.array(p, dtype=float))
         if self.extra is not None:
             shapes = np.hstack([shapes, self.extra])
-        Q, _ = np.linalg.qr(shapes)
-        MQ = np.asarray(M @ Q)
-        Kr, Mr = Q.T @ np.asarray(K @ Q), Q.T @ MQ
-        try:
-            theta, V = sla.eigh(0.5 * (Kr + Kr.T), 0.5 * (Mr + Mr.T))
-        except (np.linalg.LinAlgError, ValueError):
+        pairs = _rayleigh_ritz(K, M, shapes)
+        if pairs is None:
             self.basis = None
             return
-        self.basis, self.m_basis, self.theta = Q @ V, MQ @ V, theta
+        self.theta, self.basis, self.m_basis = pairs
 
     def refine_extra(self, K, M, shapes: np.ndarray, sweeps: int) -> None:
         """Sharpen :attr:`extra` by block inverse iteration with the factor.
@@ -141,15 +137,11 @@ class SharedFactor:
         for _ in range(sweeps):
             Y = self.lu.solve(np.asfortranarray(M @ Y)).reshape(Y.shape)
             Y /= np.maximum(np.linalg.norm(Y, axis=0), 1e-300)
-        Q, _ = np.linalg.qr(Y)
-        MQ = np.asarray(M @ Q)
-        Kr, Mr = Q.T @ np.asarray(K @ Q), Q.T @ MQ
-        try:
-            theta, V = sla.eigh(0.5 * (Kr + Kr.T), 0.5 * (Mr + Mr.T))
-        except (np.linalg.LinAlgError, ValueError):
+        pairs = _rayleigh_ritz(K, M, Y)
+        if pairs is None:
             return
-        ritz = Q @ V
-        overlap = np.abs((MQ @ V).T @ shapes)  # (Ritz vectors, latent modes)
+        theta, ritz, m_ritz = pairs
+        overlap = np.abs(m_ritz.T @ shapes)  # (Ritz vectors, latent modes)
         taken = set()
         for i in np.argsort(-overlap.max(axis=0)):
             order = np.argsort(-overlap[:, i])
@@ -217,6 +209,18 @@ class SharedFactor:
         out = self.solve_block(block, cols, np.zeros(cols.shape[1], dtype=int), rtol,
                                None if x0 is None else x0.reshape(cols.shape))
         return None if out is None else out.reshape(b.shape)
+
+
+def _rayleigh_ritz(K, M, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Ritz values θ (s,), M-orthonormal Ritz vectors D and M D (n_dof, s) of (K, M) on span(Y)."""
+    Q, _ = np.linalg.qr(Y)
+    MQ = np.asarray(M @ Q)
+    Kr, Mr = Q.T @ np.asarray(K @ Q), Q.T @ MQ
+    try:
+        theta, V = sla.eigh(0.5 * (Kr + Kr.T), 0.5 * (Mr + Mr.T))
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    return theta, Q @ V, MQ @ V
 
 
 class ModeBlock:
