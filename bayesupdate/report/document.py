@@ -103,9 +103,34 @@ def _cov_updated(res, j: int) -> tuple[str, bool]:
     return (f"{gn:.3g}†", True) if np.isfinite(gn) else ("–", False)
 
 
-def _truth_ratio(spec, name: str, initial: float) -> str:
+def _truth_ratio(spec, name: str, initial: float, res=None, j: int | None = None) -> str:
+    """Truth / initial, marked ✗ where the truth lies outside the 95 % interval of ``res``."""
     truth = spec.truth or {}
-    return f"{truth[name] / initial:.4g}" if name in truth else "–"
+    if name not in truth:
+        return "–"
+    cell = f"{truth[name] / initial:.4g}"
+    return cell + " ✗" if res is not None and _misses(res, j, truth[name]) else cell
+
+
+def _misses(res, j: int, truth: float) -> bool:
+    """Whether ``truth`` lies outside the 95 % interval of parameter ``j`` of ``res``."""
+    low, high = res.interval()
+    lo, hi = float(low[j]), float(high[j])
+    return bool(np.isfinite(lo) and np.isfinite(hi) and not lo <= truth <= hi)
+
+
+def _truth_note(spec, pairs) -> str:
+    """The line under a Table 5 naming every parameter whose 95 % interval misses the truth."""
+    truth = spec.truth or {}
+    missed = []
+    for name, res, j in pairs:
+        if name in truth and _misses(res, j, truth[name]):
+            low, high = res.interval()
+            missed.append(f"{name} (truth {truth[name]:.4g}, interval "
+                          f"[{float(low[j]):.4g}, {float(high[j]):.4g}])")
+    if not missed:
+        return ""
+    return "✗ The truth lies outside the 95 % interval: " + "; ".join(missed) + "."
 
 
 def _units(spec) -> dict[str, str]:
@@ -142,7 +167,7 @@ def _stage_table(number: int, stage, res, data: ReportData) -> tuple:
         row = ([name] + ([] if ones else [f"{init:.5g}"]) + [f"{est / init:.4f}"]
                + ([_value(phys, name, est, _units(spec))] if phys else [])
                + [_num(float(res.cov_pct_initial[j]), ".3g"), cu])
-        body.append(row + ([_truth_ratio(spec, name, init)] if spec.truth else []))
+        body.append(row + ([_truth_ratio(spec, name, init, res, j)] if spec.truth else []))
     modes = list(stage.modes)
     span = f"{modes[0]}–{modes[-1]}" if modes == list(range(modes[0], modes[-1] + 1)) else \
         ", ".join(map(str, modes))
@@ -152,6 +177,8 @@ def _stage_table(number: int, stage, res, data: ReportData) -> tuple:
                f"{res.reason}, {res.iterations} iterations")
     note = "† Gauss–Newton covariance (the Newton curvature is not positive definite)." \
         if gn else ""
+    missed = _truth_note(spec, [(name, res, j) for j, name in enumerate(res.names)])
+    note = " ".join(x for x in (note, missed) if x)
     return ("table", caption, header, body, note, None)
 
 
@@ -174,7 +201,9 @@ def _final_table(data: ReportData) -> tuple:
                + ([_value(phys, q.name, init, units), _value(phys, q.name,
                                                              float(estimate[j]), units)]
                   if phys else []) + [ci, cu])
-        body.append(row + ([_truth_ratio(spec, q.name, init)] if spec.truth else []))
+        body.append(row + ([_truth_ratio(spec, q.name, init, *last[q.name])]
+                           if spec.truth and q.name in last else
+                           [_truth_ratio(spec, q.name, init)] if spec.truth else []))
     modal = all(res.method in ("constrained", "eigensensitivity") for _, res in results)
     source = ("the Laplace covariance of the modal-data posterior, (CᵀC + Q_p⁻¹)⁻¹," if modal
               else "Eq. 36")
@@ -186,6 +215,9 @@ def _final_table(data: ReportData) -> tuple:
     elif phys:
         note += (" Values: the bulk data field times the estimate, in the deck's own units of "
                  "force F, length L and mass M (name them in the case file's [units]).")
+    missed = _truth_note(spec, [(n, *last[n]) for n in spec.model.names if n in last])
+    if missed:
+        note += " " + missed
     return ("table", "Table 5 Parameter update results (final)", header, body, note, None)
 
 

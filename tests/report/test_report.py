@@ -202,3 +202,29 @@ def test_a_flat_objective_is_labelled_without_an_offset(tmp_path, monkeypatch):
     top = fig.axes[0]
     assert top.get_yscale() == "linear" and top.yaxis.get_offset_text().get_text() == ""
     assert any(t.get_text().startswith("515020.") for t in top.get_yticklabels())
+
+
+def test_a_truth_outside_its_95_percent_interval_is_flagged(report, tmp_path):
+    """Table 5 (final) marks ✗ and names the parameter whose interval misses a known truth.
+
+    (The stage tables flag against each stage's own intervals: stage 1 holds E2.)
+    """
+    import dataclasses
+
+    spec, _, _, results, estimate = report
+    res = results[-1][1]
+    low, high = res.interval()
+    j = res.names.index("E1")
+    far = float(high[j]) + 10.0 * (float(high[j]) - float(low[j]))
+    inside = dict(zip(res.names, res.estimate.tolist()))
+    for truth, flagged in ((inside, False), ({**inside, "E1": far}, True)):
+        case = dataclasses.replace(spec, truth=truth)
+        before, after = correlate(case.model, None, case.test), correlate(case.model, estimate,
+                                                                          case.test)
+        out = tmp_path / ("missed" if flagged else "inside")
+        paths = write_update_report(out, report_data(case, results, estimate, before, after))
+        text = paths["markdown"].read_text()
+        final = text.split("Table 5 Parameter update results (final)")[1].split("**Table 5,")[0]
+        assert ("✗ The truth lies outside the 95 % interval: E1 (truth" in final) is flagged
+        assert ("| E1 |" in final and " ✗ |" in final) is flagged
+        assert "E2 (truth" not in final
