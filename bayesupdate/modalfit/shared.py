@@ -78,9 +78,6 @@ class SharedFactor:
         self.sigma = float(sigma)
         #: (K, M, p) of the current basis: where a factor is made again.
         self._current: tuple | None = None
-        self.refreshes = 0
-        #: GMRES iterations run with this preconditioner.
-        self.iterations = 0
 
     def set_factor(self, lu, p: np.ndarray) -> None:
         """Adopt ``lu``, a factor of K(p) − σM(p) made elsewhere (the start's)."""
@@ -106,7 +103,6 @@ class SharedFactor:
             self.ordering = self.lu.ordering
         self.p = np.array(p, dtype=float)
         self.counter[0] += 1
-        self.refreshes += 1
         return True
 
     def set_basis(self, K, M, shapes: np.ndarray, p: np.ndarray) -> None:
@@ -191,9 +187,7 @@ class SharedFactor:
                                   lambda V, cols: block.precondition(V, mode_of[cols]),
                                   B, x0, rtol, KRYLOV_MAX, STALL_FLOOR)
             if found is not None:
-                self.iterations += found[1]
                 return found[0]
-            self.iterations += KRYLOV_MAX
             if attempt or not self.refactor():
                 break
         return None
