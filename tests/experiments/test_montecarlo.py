@@ -72,12 +72,14 @@ def test_chunking_does_not_change_the_numbers(truss, serial_run):
                            chunks_per_worker=1))
 
 
-def test_dask_local_cluster_gives_identical_numbers(truss, serial_run):
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address=None) as cluster:
-        res = _run(truss, 12, seed=5, executor=cluster.scheduler_address)
-    assert res.executor.startswith("dask(")
+def test_dask_cluster_of_separate_processes_gives_identical_numbers(truss, serial_run):
+    """A scheduler and two workers, each its own OS process, give the serial run's numbers."""
+    pytest.importorskip("distributed")
+    from bayesupdate.experiments.cluster import process_cluster
+
+    with process_cluster(2) as address:
+        res = _run(truss, 12, seed=5, executor=address)
+    assert res.executor == f"dask({address})" and res.workers == 2
     _same(serial_run, res)
 
 
