@@ -53,6 +53,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .factor import factor_definite
 from .pencil import ModalError
 from .pencil import dense_lowest as _dense_lowest
 from .pencil import is_definite as _is_definite
@@ -265,14 +266,17 @@ def sparse_lowest(
     """Lowest ``k`` eigenpairs by shift-invert Lanczos about ``sigma``, Ritz-refined.
 
     ``op_inv`` applies (K − σM)⁻¹ when a factorization is already at hand;
-    otherwise K − σM is factorized here by sparse LU.  M must be positive
-    definite (ARPACK's M-inner product); a semi-definite M goes through
-    :func:`bayesupdate.modal.massless.sparse_condensed`.
+    otherwise K − σM is factorized here (:func:`bayesupdate.modal.factor.factor_definite`:
+    a Cholesky factor where σ lies below the spectrum and CHOLMOD is
+    installed, else a sparse LU, in a symmetric fill-reducing order; SuperLU's
+    default COLAMD ordering with partial pivoting fills far more on shell-like
+    patterns).  M must be positive definite (ARPACK's M-inner product); a
+    semi-definite M goes through :func:`bayesupdate.modal.massless.sparse_condensed`.
     """
     n = K.shape[0]
     if op_inv is None:
         try:
-            lu = spla.splu(sp.csc_matrix(K - sigma * M))
+            lu = factor_definite(K - sigma * M)
         except RuntimeError as err:
             raise ModalError(
                 f"K - sigma*M is singular for the shift sigma = {sigma:.6g}; pass another shift"

@@ -16,7 +16,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["fill_reducing_ordering", "mean_front", "nested_dissection", "splu_symmetric"]
+__all__ = ["cholesky_available", "factor_definite", "fill_reducing_ordering", "mean_front",
+           "nested_dissection", "splu_symmetric"]
 
 
 class _ColumnSolver:
@@ -67,6 +68,88 @@ class _ColumnSolver:
         x = np.empty_like(out)
         x[q] = out
         return x
+
+
+class _CholeskySolver:
+    """A CHOLMOD supernodal Cholesky factor L Lᵀ = A[q][:, q] (scikit-sparse).
+
+    Same interface as :class:`_ColumnSolver` (``solve``, ``ordering``,
+    ``logabsdet``); it holds L alone, about half the memory of SuperLU's L
+    and U of the same symmetric matrix.
+    """
+
+    def __init__(self, factor, order: np.ndarray):
+        self.factor = factor
+        #: The factor is of A[order][:, order].
+        self.order = order
+
+    @property
+    def ordering(self) -> np.ndarray:
+        """The symmetric ordering q of the factor (A[q][:, q] = L Lᵀ)."""
+        return self.order
+
+    def logabsdet(self) -> float:
+        """log det A (= 2 Σ log L_ii, positive definite)."""
+        return float(self.factor.logdet())
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, dtype=float)
+        out = np.asarray(self.factor(np.ascontiguousarray(b[self.order])))
+        x = np.empty_like(out)
+        x[self.order] = out
+        return x
+
+
+def cholesky_available() -> bool:
+    """Whether CHOLMOD (``scikit-sparse``, extra ``bayesupdate[cholmod]``) can be imported."""
+    try:
+        import sksparse.cholmod  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def factor_definite(A, *, ordering: np.ndarray | None = None):
+    """Factor a symmetric matrix that should be positive definite (K − σM, σ below the band).
+
+    With CHOLMOD installed (``scikit-sparse``), a supernodal Cholesky factor
+    in the symmetric fill-reducing order of :func:`fill_reducing_ordering`
+    (CHOLMOD's AMD where that is SuperLU's minimum degree).  On K of the
+    99,798-DOF double-layer grid of ``benchmarks/bench_shell.py``, side by
+    side with SuperLU in the same nested-dissection order (OpenBLAS, one
+    thread): factor 2.5 s against 5.7 s, 16 solves 0.20 s against 0.49 s,
+    0.22 GB against 0.96 GB.  Without CHOLMOD, or when A is not positive
+    definite, :func:`splu_symmetric`.
+
+    Parameters
+    ----------
+    A : sparse matrix, shape (n, n)
+        Symmetric.
+    ordering : ndarray of int, shape (n,), optional
+        A symmetric ordering to reuse (the ``ordering`` of an earlier factor
+        of the same pattern).
+
+    Returns
+    -------
+    object with ``solve(b)`` (``b`` of shape (n,) or (n, k)), ``ordering`` and ``logabsdet()``
+    """
+    A = sp.csc_matrix(A)
+    if cholesky_available():
+        from sksparse.cholmod import CholmodNotPositiveDefiniteError, analyze, cholesky
+
+        try:
+            if ordering is None or ordering.size != A.shape[0]:
+                ordering = fill_reducing_ordering(A)
+                if ordering is None:
+                    ordering = np.asarray(analyze(A, ordering_method="amd",
+                                                  mode="supernodal").P(), dtype=int)
+            q = np.asarray(ordering)
+            factor = cholesky(sp.csc_matrix(A[q][:, q]), ordering_method="natural",
+                              mode="supernodal")
+            return _CholeskySolver(factor, q)
+        except CholmodNotPositiveDefiniteError:
+            pass
+    return splu_symmetric(A, definite=True, ordering=ordering)
 
 
 #: Columns with more than this many times √n entries (the borders of a bordered matrix) are

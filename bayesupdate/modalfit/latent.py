@@ -20,7 +20,7 @@ import scipy.linalg as sla
 from ..fem.parametric import ParametricModel
 from ..measured.modes import TestModes
 from ..modal.eigen import ModalError, solve_modes
-from ..modal.factor import splu_symmetric
+from ..modal.factor import factor_definite
 from .bordered import CONSTRAINT_TOL, ModeSolver, bordered, newton_on_constraint
 from .clusters import (
     Cluster,
@@ -232,7 +232,7 @@ class LatentProblem:
         sigma = 0.5 * float(self.lam_t.min())
         blocks = []
         try:
-            lu = splu_symmetric(K - sigma * M)
+            lu = factor_definite(K - sigma * M)
             self._factorizations[0] += 1
             if self.shared is not None:
                 self.shared.set_factor(lu, p)

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from ..modal.factor import splu_symmetric
+from ..modal.factor import factor_definite
 from .krylov import gmres_columns
 
 __all__ = ["KRYLOV_MAX", "SHARED_MIN_DOF", "ModeBlock", "SharedFactor"]
@@ -98,7 +98,7 @@ class SharedFactor:
         K, M, p = self._current
         if self.p is not None and np.array_equal(self.p, p):
             return False
-        self.lu = splu_symmetric(K - self.sigma * M, ordering=self.ordering)
+        self.lu = factor_definite(K - self.sigma * M, ordering=self.ordering)
         if self.ordering is None:
             self.ordering = self.lu.ordering
         self.p = np.array(p, dtype=float)
