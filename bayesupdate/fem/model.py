@@ -138,7 +138,7 @@ class Model:
         for n in element.nodes:
             if n not in self.nodes:
                 raise ModelError(f"{element.kind} element {element.id} refers to unknown node {n}")
-        element.terms(self.coords(element.nodes))  # validates geometry now, not at assembly
+        element.check(self.coords(element.nodes))  # geometry is checked now, not at assembly
         self.elements[element.id] = element
         return element
 

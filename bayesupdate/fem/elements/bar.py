@@ -69,6 +69,10 @@ class Bar(Element):
         """Properties named by this element's terms (``nu`` only sets the default G)."""
         return set(self.props) - {"nu"}
 
+    def check(self, coords: np.ndarray) -> None:
+        """A bar needs a non-zero length."""
+        element_length(self, coords)
+
     def terms(self, coords: np.ndarray) -> tuple[list[Term], list[Term]]:
         """Stiffness terms ``(E, A)`` and ``(G, J)``; mass terms ``(rho, A)`` and ``(nsm,)``."""
         d = self.dim

@@ -92,6 +92,21 @@ class Element:
         """
         raise NotImplementedError
 
+    def check(self, coords: np.ndarray) -> None:
+        """Raise :class:`ModelError` if the element cannot be formed at ``coords``.
+
+        :meth:`Model.add` calls it, so that bad geometry is reported where the
+        element is added; by default it forms the terms.  Elements whose only
+        geometric conditions are cheap to test (a non-zero length, an
+        orientation vector off the axis) override it: forming a beam's
+        terms twice was half the build of a 10^6-DOF grid.
+
+        Parameters
+        ----------
+        coords : ndarray, shape (n_nodes, 3)
+        """
+        self.terms(coords)
+
     def property_names(self) -> set[str]:
         """Names of the properties that this element's terms can name."""
         return set(self.props)

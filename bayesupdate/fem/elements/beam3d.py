@@ -185,6 +185,11 @@ class Beam3D(Element):
         return tuple(12.0 * p["E"] * p[i] / (k * p["G"] * p["A"] * length**2) if k > 0.0
                      else 0.0 for i, k in zip(("I1", "I2"), self.shear))  # type: ignore[return-value]
 
+    def check(self, coords: np.ndarray) -> None:
+        """A non-zero length, and an orientation vector off the beam axis."""
+        element_length(self, coords)
+        beam_axes(coords, np.asarray(self.v), f"beam3d element {self.id}")
+
     def terms(self, coords: np.ndarray) -> tuple[list[Term], list[Term]]:
         """Stiffness and mass terms in global axes.
 
