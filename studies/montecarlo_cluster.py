@@ -23,11 +23,25 @@ a 95 % confidence interval: the prior pulls every estimate toward nominal by
 about (p_true − p₀) σ_post²/σ_prior², here up to 0.15 × (0.14/0.3)² ≈ 0.03,
 0.2 σ on the softest-determined parameters; the table's bias/σ shows it.
 
+Cost, measured (2 cores, one BLAS thread).  From the nominal start the default
+estimator, and the eigensensitivity peer alike, converge on this tower at 10,008
+DOFs to another optimum than the truth's: χ² 31,647 on 1,142 degrees of
+freedom with perfect data (E_by0 at 8.3 × its true value, the first two
+frequencies 8.6 % low), 33,122 with replicate 0's noise; the test modes 10 and
+11, 2.4 % apart, change order between the nominal model and the truth.  The χ²
+test rejects that optimum (p = 0), so ``search="auto"`` runs the global search
+(16 Sobol starts screened, 3 finished), which finds the truth's basin (J 1,153):
+about 310 s a replicate (of which 65–104 s, 20–25 iterations, the fit from
+the nominal start).  200 replicates are then about 9 hours on 2 cores, not the
+issue's 20 minutes; the full run below was stopped after 12 replicates in 75
+minutes (a third job shared the machine).  On the 1,008-DOF tower
+(``--quick``) the nominal start lies in the truth's basin: 2–3 s a replicate.
+
 Run ``python studies/montecarlo_cluster.py`` (200 replicates on a 2-worker
-cluster, then 20 again on the local pool; about 15 + 2 minutes on 2 cores)
-to print the table and write ``studies/results/montecarlo_cluster/`` (the
-JSON, ``estimates.png`` and ``coverage.png``); ``--quick`` for 12 replicates
-on a 1,008-DOF tower.
+cluster, then 20 again on the local pool) to print the table and write
+``studies/results/montecarlo_cluster/`` (the JSON, ``estimates.png`` and
+``coverage.png``); ``--quick`` for 12 replicates on a 1,008-DOF tower (about
+30 s), ``--levels`` for another height.
 """
 
 from __future__ import annotations
@@ -102,7 +116,7 @@ def main(levels: int = 139, replicates: int = 200, compare: int = 20, workers: i
     with process_cluster(workers) as address:
         started = time.perf_counter() - t0
         cluster = run_montecarlo(pm, truth, dofs, N_MODES, replicates=replicates,
-                                 executor=address, **common)
+                                 executor=address, **{**common, "progress": True})
     print(f"cluster {cluster.executor}: {replicates} replicates in {cluster.elapsed:.0f} s wall "
           f"(+{started:.1f} s to start the scheduler and {workers} workers)")
     print(format_table(cluster))
