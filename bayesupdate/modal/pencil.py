@@ -27,8 +27,9 @@ def check_positive_definite(M: np.ndarray | sp.csr_matrix) -> None:
     """Raise ModalError("M is not positive definite") unless M is numerically SPD.
 
     M is scaled to unit diagonal (Jacobi) and factorized, densely by Cholesky or
-    sparsely by LDLᵀ-like LU with symmetric pivoting only; a failed factorization,
-    a row interchange or a scaled pivot below 1e-12 means M is not positive definite.
+    sparsely by CHOLMOD's Cholesky where it is installed, else by LDLᵀ-like LU with
+    symmetric pivoting only; a failed factorization, a row interchange or a scaled
+    pivot below 1e-12 means M is not positive definite.
     """
     d = M.diagonal()
     if np.any(d <= 0.0):
@@ -42,12 +43,15 @@ def check_positive_definite(M: np.ndarray | sp.csr_matrix) -> None:
         # the ordering of splu_symmetric (nested dissection on 2-D-like patterns, minimum
         # degree on banded ones): a consistent M has K's pattern, and on the 10^5-DOF
         # double-layer grid of benchmarks/bench_shell.py minimum degree filled twice as much
-        from .factor import fill_reducing_ordering
+        from .factor import cholesky_available, fill_reducing_ordering
 
         Ms = sp.csc_matrix(sp.diags(s) @ M @ sp.diags(s))
         q = fill_reducing_ordering(Ms)
         if q is not None:
             Ms = sp.csc_matrix(Ms[q][:, q])
+        if cholesky_available():
+            _cholmod_check(Ms, q)
+            return
         try:
             lu = spla.splu(
                 Ms,
@@ -68,6 +72,23 @@ def check_positive_definite(M: np.ndarray | sp.csr_matrix) -> None:
         ok = True
         piv = np.diag(L) ** 2
     if not ok or np.min(piv) <= PIVOT_TOL:
+        raise ModalError("M is not positive definite (factorization has a non-positive pivot)")
+
+
+def _cholmod_check(Ms: sp.csc_matrix, q: np.ndarray | None) -> None:
+    """The pivots of CHOLMOD's Cholesky factor of the scaled M (in order ``q``, else AMD).
+
+    Half the memory of SuperLU's LU of the same matrix: at 10^6 DOFs that LU of a
+    consistent mass alone was about 11 GB (``benchmarks/README.md``).
+    """
+    from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
+
+    try:
+        factor = cholesky(Ms, ordering_method="natural" if q is not None else "amd",
+                          mode="supernodal")
+    except CholmodNotPositiveDefiniteError as err:
+        raise ModalError("M is not positive definite (Cholesky factorization failed)") from err
+    if np.min(factor.D()) <= PIVOT_TOL:
         raise ModalError("M is not positive definite (factorization has a non-positive pivot)")
 
 
