@@ -176,6 +176,10 @@ def cmd_simulate(args) -> int:
     if not args.quiet:
         print(f"wrote {args.replicates} test files to {args.out} ({test.n_modes} modes, "
               f"{test.n_meas} measured DOFs, truth {dict(zip(model.names, truth.tolist()))})")
+        unseen = rep.meta.get("unseen_modes") or []
+        if unseen:
+            print(f"skipped the model's flexible mode(s) {', '.join(map(str, unseen))}: they do "
+                  "not move at the sensors, so a test with them would not identify them")
     return 0
 
 

@@ -17,7 +17,12 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["TestModes", "TestDataError", "warn_frequency_order"]
+__all__ = ["TestModes", "TestDataError", "UNSEEN_RATIO", "warn_frequency_order"]
+
+#: A test mode whose shape norm at the sensors is at most this fraction of the largest
+#: mode's is zero to round-off: the sensors do not see it (an out-of-plane mode of a
+#: frame measured in its plane has 1e-13 of the in-plane modes' norm).
+UNSEEN_RATIO = 1e-9
 
 
 class TestDataError(InputError):
@@ -79,8 +84,16 @@ class TestModes:
             )
         if not np.all(np.isfinite(s)):
             raise TestDataError("test data: mode shapes contain NaN or inf")
-        if np.any(np.linalg.norm(s, axis=0) == 0):
+        norms = np.linalg.norm(s, axis=0)
+        if np.any(norms == 0):
             raise TestDataError("test data: a mode shape is all zeros")
+        unseen = np.flatnonzero(norms <= UNSEEN_RATIO * norms.max())
+        if unseen.size:
+            raise TestDataError(
+                f"test data: the shape of mode(s) {', '.join(str(k + 1) for k in unseen)} is "
+                f"zero to round-off at every sensor (norm {norms[unseen[0]]:.2g} against "
+                f"{norms.max():.2g}); a mode the sensors do not see cannot be paired or "
+                "updated on: drop it, or measure the DOFs it moves")
         if d.dtype.kind not in "iu":
             if not np.all(np.equal(np.mod(d, 1), 0)):
                 raise TestDataError("test data: DOF indices must be integers")

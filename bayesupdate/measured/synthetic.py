@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import InputError
 from ..fem.dofs import ModelError
 from ..fem.parametric import ParametricModel
 from ..options import Options
@@ -40,7 +41,7 @@ from .covariance import shape_variance
 from .modes import TestModes
 
 __all__ = ["APPENDIX_EXPECTED_MAC", "APPENDIX_SIGMA_OMEGA2", "SimulateOptions", "appendix_noise",
-           "draw_noisy_modes", "simulate"]
+           "draw_noisy_modes", "seen_modes", "simulate"]
 
 #: The Appendix's frequency noise: σ_ω² = 0.1140 (rad/s)² (Eq. A1).
 APPENDIX_SIGMA_OMEGA2 = 0.1140
@@ -305,6 +306,54 @@ class SimulateOptions(Options):
     owner = "simulate()"
 
 
+def seen_modes(K, M, dofs: np.ndarray, n_modes: int
+               ) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """The lowest ``n_modes`` flexible modes that move at the sensors.
+
+    A mode whose shape at the sensors is zero to round-off (norm at most
+    :data:`~bayesupdate.measured.modes.UNSEEN_RATIO` of its largest entry; an
+    out-of-plane mode of a frame measured in its plane) is not what a modal test
+    identifies; it is skipped, and more modes are solved for until ``n_modes``
+    seen ones are found.
+
+    Returns
+    -------
+    f_hz : ndarray, shape (n_modes,)
+    shapes : ndarray, shape (n_meas, n_modes)
+        Mass-normalized, at the sensors.
+    unseen : list of int
+        1-based indices (among the flexible modes) of the skipped modes.
+    """
+    # imported here so that the test-data package (TestModes, file I/O) does not
+    # depend on the modal package at import time
+    from ..modal.eigen import FewerModesError, solve_modes
+    from .modes import UNSEEN_RATIO
+
+    def solved(k: int):
+        sol = solve_modes(K, M, k, dense_threshold=DENSE_MAX_DOF)
+        at = sol.shapes[dofs, :]
+        return sol, at, np.linalg.norm(at, axis=0) > UNSEEN_RATIO * np.abs(sol.shapes).max(axis=0)
+
+    k = n_modes
+    sol, at, seen = solved(k)  # FewerModesError here: the model has fewer modes than asked
+    top = K.shape[0]  # an upper bound of the flexible modes, lowered when solve_modes says so
+    while np.count_nonzero(seen) < n_modes and k < top - 1:
+        more = min(top - 1, max(2 * k, k + n_modes - int(np.count_nonzero(seen))))
+        try:
+            sol, at, seen = solved(more)
+            k = more
+        except FewerModesError:
+            top = more  # more than the model has: try one fewer
+            if more - k <= 1:
+                break
+    keep = np.flatnonzero(seen)[:n_modes]
+    if keep.size < n_modes:
+        raise InputError(f"the sensors see only {keep.size} of the model's {k} lowest flexible "
+                         f"modes, {n_modes} requested: measure more DOFs or ask for fewer modes")
+    unseen = [int(j) + 1 for j in np.flatnonzero(~seen) if j < keep[-1]]
+    return sol.frequencies_hz[keep], at[:, keep], unseen
+
+
 def simulate(
     model: ParametricModel,
     measured_dofs: Sequence[int] | np.ndarray,
@@ -321,8 +370,11 @@ def simulate(
     eigen-solved with :func:`bayesupdate.modal.eigen.solve_modes` (dense
     ``scipy.linalg.eigh`` up to 2000 DOFs, shift-invert Lanczos beyond; rigid-body
     modes, |λ| < 1e-6 of the largest computed eigenvalue, are skipped).  The
-    lowest ``n_modes`` flexible modes, mass-normalized, restricted to the
-    measured DOFs, are passed to :func:`draw_noisy_modes`.
+    lowest ``n_modes`` flexible modes that move at the sensors (:func:`seen_modes`:
+    one whose shape there is zero to round-off, such as an out-of-plane mode of a
+    frame measured in its plane, is skipped and listed in ``meta["unseen_modes"]``),
+    mass-normalized, restricted to the measured DOFs, are passed to
+    :func:`draw_noisy_modes`.
 
     The hidden-effect hook: ``extra_stiffness`` / ``extra_mass`` are sparse
     ``(n_dof, n_dof)`` matrices added to the truth model only (a joint
@@ -362,10 +414,6 @@ def simulate(
     """
     opts = (options or SimulateOptions()).with_changes(changes)
     sigma_omega, expected_mac = opts.sigma_omega, opts.expected_mac
-    # Imported here so that the test-data package (TestModes, file I/O) does not
-    # depend on the modal package at import time.
-    from ..modal.eigen import solve_modes
-
     p = _truth_vector(model, truth)
     n = model.n_dof
     dofs = _sensor_dofs(measured_dofs, n)
@@ -378,9 +426,7 @@ def simulate(
         K = K + dk
     if dm is not None:
         M = M + dm
-    sol = solve_modes(K, M, int(n_modes), dense_threshold=DENSE_MAX_DOF)
-    f_true = sol.frequencies_hz
-    phi_true = sol.shapes[dofs, :]
+    f_true, phi_true, unseen = seen_modes(K, M, dofs, int(n_modes))
 
     draws = draw_noisy_modes(
         f_true, phi_true, sigma_omega=sigma_omega, expected_mac=expected_mac, rng=rng,
@@ -396,6 +442,7 @@ def simulate(
             "frequencies_hz_true": f_true.copy(),
             "shapes_true": phi_true.copy(),
             "hidden_effect": dk is not None or dm is not None,
+            "unseen_modes": unseen,
         }
         if opts.second_estimator:
             meta["frequencies_hz_estimator2"] = draw[2]

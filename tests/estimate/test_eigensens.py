@@ -250,7 +250,14 @@ def test_repeated_pair_is_fitted_as_one_subspace(method):
     repeated (the partners' closeness forms the clusters: modalfit/clusters.py).  Perfect
     data of four modes (two pairs) at p = (1.15, 0.9), the first pair's shapes given in a
     basis of its plane rotated by 0.7 rad: the subspace fit, invariant to that rotation,
-    gives back p from the start p₀, every subspace MAC 1."""
+    gives back p from the start p₀, every subspace MAC 1.
+
+    Fitted as two subspaces, the data cannot tell y- from z-bending: the sensors
+    measure uy and uz alike, each pair's plane at the sensors and its two
+    frequencies are those of p = (0.9, 1.15) as well.  Which of the two exact fits
+    (J 1.3e-20 at both, measured) the iteration reaches from the symmetric start is
+    decided by round-off (SuperLU's and CHOLMOD's factors reach different ones), so
+    either is the answer."""
     pm = cantilever(I2=1.0)
     dofs = np.array([pm.dofs.index(n, lab) for n in (3, 5, 7) for lab in ("uy", "uz")])
     truth = np.array([1.15, 0.9])
@@ -262,7 +269,9 @@ def test_repeated_pair_is_fitted_as_one_subspace(method):
     res = update(pm, test, method=method, search="off")
     assert res.converged
     assert res.diagnostics.clusters == [["1", "2"], ["3", "4"]]
-    np.testing.assert_allclose(res.estimate, truth, rtol=1e-6)
+    mirror = truth[::-1]
+    reached = truth if np.allclose(res.estimate, truth, rtol=1e-6) else mirror
+    np.testing.assert_allclose(res.estimate, reached, rtol=1e-6)
     np.testing.assert_allclose(res.diagnostics.mac, 1.0, atol=1e-9)
 
 

@@ -279,3 +279,42 @@ def test_draw_checks_shapes(rng):
     with pytest.raises(ValueError, match="expected \\(n_meas, 2\\)"):
         draw_noisy_modes(np.array([1.0, 2.0]), np.ones((3, 3)), sigma_omega=None,
                          expected_mac=None, rng=rng)
+
+
+def _beam_measured_in_y():
+    """A clamped Beam3D cantilever measured in uy only: its z-bending and axial modes are unseen."""
+    from bayesupdate.fem import Beam3D, Model
+
+    m = Model("cantilever")
+    props = {"E": 2.0e5, "A": 100.0, "I1": 1.0e4, "I2": 1.3e4, "J": 1.5e4, "rho": 7.85e-9}
+    for i in range(7):
+        m.add_node(i + 1, 100.0 * i, 0.0, 0.0)
+    for i in range(6):
+        m.add(Beam3D(i + 1, (i + 1, i + 2), dict(props), group="beam", v=(0.0, 1.0, 0.0)))
+    m.fix(1)
+    m.add_parameter("I1", "I1", group="beam")
+    pm = m.assemble()
+    return pm, np.array([pm.dofs.index(n, "uy") for n in (3, 5, 7)])
+
+
+def test_simulate_skips_the_modes_the_sensors_do_not_see():
+    """Reference: the model's own eigen-solution; the y-bending modes are its modes that move uy."""
+    from bayesupdate.modal import solve_modes
+
+    pm, dofs = _beam_measured_in_y()
+    sol = solve_modes(pm.stiffness(), pm.mass(), 12)
+    moves = np.linalg.norm(sol.shapes[dofs], axis=0) > 1e-6 * np.abs(sol.shapes).max(axis=0)
+    assert not moves.all()  # z-bending (I2 > I1: above each y mode) and axial modes in between
+    test = simulate(pm, dofs, 3, truth=pm.initial, sigma_omega=None, expected_mac=None,
+                    rng=np.random.default_rng(0))[0]
+    np.testing.assert_allclose(test.frequencies_hz, sol.frequencies_hz[moves][:3], rtol=1e-10)
+    assert test.meta["unseen_modes"] == [int(j) + 1 for j in np.flatnonzero(~moves)
+                                         if j < np.flatnonzero(moves)[2]]
+
+
+def test_a_test_mode_zero_at_every_sensor_is_refused():
+    from bayesupdate.measured.modes import TestDataError
+
+    shapes = np.array([[1.0, 1e-14], [0.5, -2e-14]])
+    with pytest.raises(TestDataError, match=r"mode\(s\) 2 is zero to round-off"):
+        TestModes(np.array([1.0, 2.0]), shapes, np.array([0, 1]))

@@ -130,7 +130,8 @@ def _bare_test(model: ParametricModel, doc: dict) -> TestModes:
     ``meta["bare"]``, gives ``simulate`` the sensors and mode count, and is refused
     by the commands that need measured data.
     """
-    from ...modal.eigen import ModalError, solve_modes
+    from ...measured.synthetic import seen_modes
+    from ...modal.eigen import FewerModesError, ModalError
     from ..jsonio import sensor_dofs
 
     if "n_modes" not in doc:
@@ -141,14 +142,14 @@ def _bare_test(model: ParametricModel, doc: dict) -> TestModes:
     except InputError as err:
         raise BadCase(str(err)) from None
     try:
-        sol = solve_modes(model.stiffness(), model.mass(), n_modes)
+        f_hz, shapes, _ = seen_modes(model.stiffness(), model.mass(), np.array(dofs), n_modes)
+    except FewerModesError as err:
+        raise BadCase(f"n_modes = {n_modes}: {err}") from None
     except ModalError as err:
         raise BadCase(f"sensors: the model's modes cannot be solved ({err})") from None
-    if sol.eigenvalues.size < n_modes:
-        raise BadCase(f"n_modes = {n_modes}: the model has {sol.eigenvalues.size} flexible "
-                      "modes")
-    return TestModes(sol.frequencies_hz[:n_modes], sol.shapes[dofs, :n_modes], np.array(dofs),
-                     meta={"bare": True})
+    except InputError as err:  # fewer modes move at the sensors than asked for
+        raise BadCase(f"n_modes = {n_modes}: {err}") from None
+    return TestModes(f_hz, shapes, np.array(dofs), meta={"bare": True})
 
 
 def case_test(doc: dict, base: Path, model: ParametricModel, default_test: TestModes | None,
