@@ -100,6 +100,14 @@ class _CholeskySolver:
         return x
 
 
+#: Matrices from this many rows up are factored by CHOLMOD where it is installed; smaller
+#: ones by SuperLU.  With CHOLMOD on every factor, the test suite (models of 10^2-10^4
+#: DOFs, BLAS threads at their default) took 834 s on Python 3.11, against 537 s for the
+#: same suite on 3.13 with SuperLU in the same CI run; its slowest test, a discovery
+#: run, 155 s against 22 s.  The gain in time and memory is at 10^5 DOFs.
+CHOLMOD_MIN_DOF = 20_000
+
+
 def cholesky_available() -> bool:
     """Whether CHOLMOD (``scikit-sparse``, extra ``bayesupdate[cholmod]``) can be imported."""
     try:
@@ -109,7 +117,8 @@ def cholesky_available() -> bool:
     return True
 
 
-def factor_definite(A, *, ordering: np.ndarray | None = None):
+def factor_definite(A, *, ordering: np.ndarray | None = None,
+                    min_dof: int | None = None):
     """Factor a symmetric matrix that should be positive definite (K − σM, σ below the band).
 
     With CHOLMOD installed (``scikit-sparse``), a supernodal Cholesky factor
@@ -119,7 +128,7 @@ def factor_definite(A, *, ordering: np.ndarray | None = None):
     side with SuperLU in the same nested-dissection order (OpenBLAS, one
     thread): factor 2.5 s against 5.7 s, 16 solves 0.20 s against 0.49 s,
     0.22 GB against 0.96 GB.  Without CHOLMOD, or when A is not positive
-    definite, :func:`splu_symmetric`.
+    definite, or below ``min_dof`` rows, :func:`splu_symmetric`.
 
     Parameters
     ----------
@@ -128,13 +137,16 @@ def factor_definite(A, *, ordering: np.ndarray | None = None):
     ordering : ndarray of int, shape (n,), optional
         A symmetric ordering to reuse (the ``ordering`` of an earlier factor
         of the same pattern).
+    min_dof : int, optional
+        Rows from which CHOLMOD is used (default :data:`CHOLMOD_MIN_DOF`).
 
     Returns
     -------
     object with ``solve(b)`` (``b`` of shape (n,) or (n, k)), ``ordering`` and ``logabsdet()``
     """
     A = sp.csc_matrix(A)
-    if cholesky_available():
+    least = CHOLMOD_MIN_DOF if min_dof is None else int(min_dof)
+    if A.shape[0] >= least and cholesky_available():
         from sksparse.cholmod import CholmodNotPositiveDefiniteError, analyze, cholesky
 
         try:

@@ -43,13 +43,13 @@ def check_positive_definite(M: np.ndarray | sp.csr_matrix) -> None:
         # the ordering of splu_symmetric (nested dissection on 2-D-like patterns, minimum
         # degree on banded ones): a consistent M has K's pattern, and on the 10^5-DOF
         # double-layer grid of benchmarks/bench_shell.py minimum degree filled twice as much
-        from .factor import cholesky_available, fill_reducing_ordering
+        from .factor import CHOLMOD_MIN_DOF, cholesky_available, fill_reducing_ordering
 
         Ms = sp.csc_matrix(sp.diags(s) @ M @ sp.diags(s))
         q = fill_reducing_ordering(Ms)
         if q is not None:
             Ms = sp.csc_matrix(Ms[q][:, q])
-        if cholesky_available():
+        if Ms.shape[0] >= CHOLMOD_MIN_DOF and cholesky_available():
             _cholmod_check(Ms, q)
             return
         try:

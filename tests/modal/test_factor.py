@@ -46,7 +46,7 @@ def pencil(request):
 def test_cholesky_solves_the_shifted_stiffness_to_round_off(pencil):
     _, K, M, lam1 = pencil
     A = sp.csc_matrix(K - 0.5 * lam1 * M)
-    f = factor_definite(A)
+    f = factor_definite(A, min_dof=0)
     assert type(f).__name__ == "_CholeskySolver"
     np.testing.assert_array_equal(np.sort(f.ordering), np.arange(A.shape[0]))
     B = np.random.default_rng(1).standard_normal((A.shape[0], 5))
@@ -56,7 +56,7 @@ def test_cholesky_solves_the_shifted_stiffness_to_round_off(pencil):
     assert np.linalg.norm(X - ref) / np.linalg.norm(ref) < 1e-10
     np.testing.assert_allclose(f.solve(B[:, 2]), X[:, 2], rtol=1e-12)
     assert f.logabsdet() == pytest.approx(np.linalg.slogdet(A.toarray())[1], rel=1e-12)
-    again = factor_definite(sp.csc_matrix(K - 0.25 * lam1 * M), ordering=f.ordering)
+    again = factor_definite(sp.csc_matrix(K - 0.25 * lam1 * M), ordering=f.ordering, min_dof=0)
     np.testing.assert_array_equal(again.ordering, f.ordering)
 
 
@@ -66,7 +66,7 @@ def test_an_indefinite_matrix_falls_back_to_the_symmetric_lu(pencil):
     _, K, M, _ = pencil
     lam = solve_modes(K, M, 2).eigenvalues
     A = sp.csc_matrix(K - 0.5 * (lam[0] + lam[1]) * M)
-    f = factor_definite(A)
+    f = factor_definite(A, min_dof=0)
     assert type(f).__name__ == "_ColumnSolver"
     b = np.linspace(1.0, 2.0, A.shape[0])
     ref = np.linalg.solve(A.toarray(), b)
@@ -80,7 +80,16 @@ def test_without_cholmod_the_definite_factor_is_the_symmetric_lu(pencil, monkeyp
     monkeypatch.setattr(factor, "cholesky_available", lambda: False)
     A = sp.csc_matrix(K - 0.5 * lam1 * M)
     b = np.linspace(1.0, 2.0, A.shape[0])
-    f = factor.factor_definite(A)
+    f = factor.factor_definite(A, min_dof=0)
     assert type(f).__name__ == "_ColumnSolver"
     ref = splu_symmetric(A).solve(b)
     assert np.linalg.norm(f.solve(b) - ref) / np.linalg.norm(ref) < 1e-12
+
+
+def test_small_matrices_keep_the_symmetric_lu(pencil):
+    """Below CHOLMOD_MIN_DOF rows the factor is SuperLU's (CHOLMOD's gain is at 10^5 DOFs)."""
+    from bayesupdate.modal.factor import CHOLMOD_MIN_DOF
+
+    _, K, M, lam1 = pencil
+    assert K.shape[0] < CHOLMOD_MIN_DOF
+    assert type(factor_definite(sp.csc_matrix(K - 0.5 * lam1 * M))).__name__ == "_ColumnSolver"
